@@ -1,0 +1,294 @@
+"""Stage 3: exact path-based assignment of drones to goals and approach directions
+[paper: Eq. 1, 7-10].
+
+The paper's cost is total path cost plus a *spread* term (goals covered) and a *force* term
+(drones per goal).  We solve it exactly as a small mixed-integer program on HiGHS
+(``scipy.optimize.milp``):
+
+* ``x[d, g, a]`` = 1 when drone ``d`` flies to goal ``g`` through approach slot ``a``;
+* ``y[g, m]`` = 1 when goal ``g`` has at least ``m`` drones.
+
+Every drone takes exactly one slot, every slot at most one drone (drones sharing a goal take
+distinct approach nodes), and two slots of one goal whose arrival points would be too close
+(closer than the drones' separation, or bearings closer than ``min_approach_angle``) are
+never both used.  The objective is ``sum c x - sum_g sum_m value_m y[g, m]`` with
+``value_1`` large when there are fewer drones than goals (spread: cover as many goals as
+possible; with at least as many drones as goals every goal is covered by constraint) and
+``value_m = force / m`` for ``m >= 2``: each extra drone at a goal is worth less than the
+previous one, so extra drones spread over goals unless paths say otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.sparse import coo_matrix
+
+from swarmsync.errors import InfeasiblePlanError, NoPathError
+from swarmsync.roadmap import Roadmap
+from swarmsync.scenario import Scenario
+from swarmsync.search import PathTable
+
+__all__ = [
+    "Assignment",
+    "AssignmentOptions",
+    "assign",
+    "assign_goals",
+    "assignment_objective",
+    "slot_conflicts",
+]
+
+
+@dataclass(frozen=True)
+class AssignmentOptions:
+    """Settings of the assignment.
+
+    Attributes
+    ----------
+    force_weight:
+        Value of a second drone at a goal, as a fraction of the median path cost; the m-th
+        drone is worth ``force_weight * median / (m - 1)`` (diminishing).
+    min_approach_angle:
+        Least angle [deg] between the approach bearings of drones sharing a goal.
+    separation_margin:
+        Extra distance [m] between arrival points beyond ``r_i + r_j``.
+    """
+
+    force_weight: float = 0.3
+    min_approach_angle: float = 20.0
+    separation_margin: float = 1.0
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """Which goal and approach slot each drone takes.
+
+    Attributes
+    ----------
+    goal:
+        (N,) goal index of each drone.
+    slot:
+        (N,) approach-slot index of each drone (index into ``Roadmap.approach[goal]``).
+    cost:
+        (N,) path cost of each drone's choice [m].
+    objective:
+        Optimal objective value.
+    """
+
+    goal: np.ndarray
+    slot: np.ndarray
+    cost: np.ndarray
+    objective: float
+
+    def drones_at(self, g: int) -> np.ndarray:
+        return np.flatnonzero(self.goal == g)
+
+
+def slot_conflicts(
+    bearings: np.ndarray, arrival_radius: float, separation: float, min_angle_deg: float
+) -> list[tuple[int, int]]:
+    """Pairs of approach slots of one goal that two drones may not use together.
+
+    Parameters
+    ----------
+    bearings:
+        (A,) approach bearings [rad] from the goal.
+    arrival_radius:
+        Radius [m] of the arrival ring.
+    separation:
+        Least distance [m] between two arrival points.
+    """
+    out = []
+    for a in range(len(bearings)):
+        for b in range(a + 1, len(bearings)):
+            dth = abs((bearings[a] - bearings[b] + np.pi) % (2 * np.pi) - np.pi)
+            chord = 2.0 * arrival_radius * np.sin(dth / 2.0)
+            if chord < separation or np.degrees(dth) < min_angle_deg:
+                out.append((a, b))
+    return out
+
+
+def _values(n_drones: int, n_goals: int, cap: int, force: float) -> np.ndarray:
+    """value[m-1] of having at least m drones at a goal, m = 1..cap."""
+    v = np.zeros(cap)
+    if cap:
+        v[0] = 0.0 if n_drones >= n_goals else 1e3 * max(force, 1.0) * n_drones
+        m = np.arange(2, cap + 1)
+        v[1:] = force / (m - 1)
+    return v
+
+
+def assignment_objective(
+    cost: list[np.ndarray], goal: np.ndarray, slot: np.ndarray, force: float
+) -> float:
+    """Objective of a given assignment (same formula as :func:`assign`), for testing."""
+    n = len(goal)
+    total = float(sum(cost[g][d, a] for d, (g, a) in enumerate(zip(goal, slot, strict=True))))
+    for g in range(len(cost)):
+        m = int(np.sum(goal == g))
+        v = _values(n, len(cost), max(m, 1), force)
+        total -= float(v[:m].sum())
+    return total
+
+
+def assign(
+    cost: list[np.ndarray],
+    conflicts: list[list[tuple[int, int]]],
+    force: float,
+) -> Assignment:
+    """Solve the assignment MILP exactly.
+
+    Parameters
+    ----------
+    cost:
+        Per goal g, an (N, A_g) array of path costs; ``inf`` marks unreachable slots.
+    conflicts:
+        Per goal, the slot pairs that may not both be used.
+    force:
+        Value [m] of a second drone at a goal (the m-th is worth ``force / (m - 1)``).
+
+    Raises
+    ------
+    InfeasiblePlanError
+        When no assignment meets the constraints (e.g. more drones than slots).
+    """
+    n = cost[0].shape[0]
+    n_goals = len(cost)
+    # x variables over finite (d, g, a) only.
+    xd, xg, xa, xc = [], [], [], []
+    for g, c in enumerate(cost):
+        d, a = np.nonzero(np.isfinite(c))
+        xd.append(d)
+        xg.append(np.full(len(d), g))
+        xa.append(a)
+        xc.append(c[d, a])
+    xd_a, xg_a, xa_a = np.concatenate(xd), np.concatenate(xg), np.concatenate(xa)
+    xc_a = np.concatenate(xc)
+    nx = len(xd_a)
+    caps = [min(n, c.shape[1]) for c in cost]
+    y_off = np.cumsum([0, *caps])[:-1] + nx
+    ny = int(sum(caps))
+    nv = nx + ny
+    obj = np.concatenate([xc_a, np.zeros(ny)])
+    for g in range(n_goals):
+        obj[y_off[g] : y_off[g] + caps[g]] = -_values(n, n_goals, caps[g], force)
+
+    rows, cols, vals, lo, hi = [], [], [], [], []
+    r = 0
+
+    def add(cidx: np.ndarray, cval: np.ndarray, lb: float, ub: float) -> None:
+        nonlocal r
+        rows.append(np.full(len(cidx), r))
+        cols.append(cidx)
+        vals.append(cval)
+        lo.append(lb)
+        hi.append(ub)
+        r += 1
+
+    xi = np.arange(nx)
+    for d in range(n):  # each drone exactly one slot
+        sel = xi[xd_a == d]
+        add(sel, np.ones(len(sel)), 1.0, 1.0)
+    key = xg_a * max(c.shape[1] for c in cost) + xa_a
+    for k in np.unique(key):  # each slot at most one drone
+        sel = xi[key == k]
+        add(sel, np.ones(len(sel)), -np.inf, 1.0)
+    for g in range(n_goals):
+        sel = xi[xg_a == g]
+        ys = y_off[g] + np.arange(caps[g])
+        add(np.concatenate([sel, ys]), np.concatenate([np.ones(len(sel)), -np.ones(len(ys))]),
+            0.0, 0.0)
+        for m in range(caps[g] - 1):  # y[g, m] >= y[g, m + 1]
+            add(np.array([ys[m], ys[m + 1]]), np.array([1.0, -1.0]), 0.0, np.inf)
+        if n >= n_goals and caps[g]:  # spread: every goal gets a drone
+            add(np.array([ys[0]]), np.array([1.0]), 1.0, 1.0)
+        for a, b in conflicts[g]:
+            sel2 = xi[(xg_a == g) & ((xa_a == a) | (xa_a == b))]
+            if len(sel2) > 1:
+                add(sel2, np.ones(len(sel2)), -np.inf, 1.0)
+    for g in range(n_goals):
+        if n >= n_goals and caps[g] == 0:
+            raise NoPathError(f"goal index {g} has no approach", goal=str(g))
+    mat = coo_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r, nv)
+    ).tocsr()
+    res = milp(
+        obj,
+        constraints=LinearConstraint(mat, np.array(lo), np.array(hi)),
+        integrality=np.ones(nv),
+        bounds=Bounds(0, 1),
+        options={"presolve": True},
+    )
+    if res.status != 0 or res.x is None:
+        raise InfeasiblePlanError(
+            f"no assignment of drones to goals meets the constraints ({res.message})",
+            stage="assignment",
+            constraint="assignment",
+        )
+    x = np.round(res.x[:nx]).astype(bool)
+    goal = np.full(n, -1)
+    slot = np.full(n, -1)
+    goal[xd_a[x]] = xg_a[x]
+    slot[xd_a[x]] = xa_a[x]
+    chosen = np.array([cost[goal[d]][d, slot[d]] for d in range(n)])
+    return Assignment(goal=goal, slot=slot, cost=chosen, objective=float(res.fun))
+
+
+def assign_goals(
+    sc: Scenario, rm: Roadmap, table: PathTable, options: AssignmentOptions | None = None
+) -> Assignment:
+    """Stage 3 on a scenario: build costs and conflicts from the roadmap and solve exactly.
+
+    Raises
+    ------
+    NoPathError
+        When a drone reaches no goal, or (with at least as many drones as goals) a goal is
+        reached by no drone; names them and the zones around.
+    """
+    opt = options or AssignmentOptions()
+    cost = list(table.cost)
+    reach = np.stack([np.isfinite(c).any(axis=1) for c in cost], axis=1)  # (N, G)
+    for d in np.flatnonzero(~reach.any(axis=1)):
+        zones = _zones_around(sc, rm, sc.starts[d])
+        raise NoPathError(
+            f"drone {sc.drones[d].id} can reach no goal: its start is walled in by zones "
+            f"{', '.join(zones)} (gaps narrower than the drone's diameter)",
+            drone=sc.drones[d].id,
+            zones=zones,
+        )
+    if len(sc.drones) >= len(sc.goals):
+        for g in np.flatnonzero(~reach.any(axis=0)):
+            zones = _zones_around(sc, rm, sc.goal_positions[g])
+            raise NoPathError(
+                f"goal {sc.goals[g].id} is enclosed by zones {', '.join(zones)}: no drone can "
+                "reach it; move the goal or shrink those zones",
+                goal=sc.goals[g].id,
+                zones=zones,
+            )
+    sep = 2.0 * float(sc.drone_radii.max()) + opt.separation_margin
+    conflicts = []
+    for g, goal in enumerate(sc.goals):
+        app = rm.nodes[rm.approach[g]] - np.asarray(goal.position)
+        bearings = np.arctan2(app[:, 1], app[:, 0])
+        conflicts.append(slot_conflicts(bearings, goal.arrival_radius, sep, opt.min_approach_angle))
+    finite = np.concatenate([c[np.isfinite(c)] for c in cost])
+    force = opt.force_weight * float(np.median(finite))
+    try:
+        return assign(cost, conflicts, force)
+    except InfeasiblePlanError as e:
+        raise InfeasiblePlanError(
+            f"{e}; each goal can hold only as many drones as it has approach directions "
+            "spaced for separation — add goals, enlarge arrival_radius or use fewer drones",
+            stage="assignment",
+            constraint="capacity",
+        ) from e
+
+
+def _zones_around(sc: Scenario, rm: Roadmap, p: np.ndarray, k: int = 4) -> list[str]:
+    """Ids of the (up to k) zones nearest to point ``p``."""
+    if len(rm.zones) == 0:
+        return []
+    idx = rm.zones.nearest_zones(np.asarray(p), k=min(k, len(rm.zones)))[0]
+    return [sc.zone_id(int(i)) for i in idx]

@@ -1,0 +1,145 @@
+"""Piecewise Bezier curves in the Bernstein basis: evaluation, derivatives, exact Gram matrices.
+
+A piece of degree ``n`` on ``[t0, t1]`` (duration ``h``) is ``p(t) = sum_i B_{i,n}(tau) c_i`` with
+``tau = (t - t0) / h``.  Its derivative is a Bezier curve of degree ``n - 1`` with control points
+``n / h * (c_{i+1} - c_i)``; by the convex-hull property, bounds on those control points bound the
+derivative everywhere on the piece.  All matrices are cached per degree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from math import comb
+
+import numpy as np
+
+__all__ = [
+    "BezierTrajectory",
+    "bernstein",
+    "bernstein_gram",
+    "derivative_matrix",
+    "elevation_matrix",
+    "jerk_cost_matrix",
+]
+
+
+def bernstein(n: int, tau: np.ndarray) -> np.ndarray:
+    """Bernstein basis of degree ``n`` at ``tau`` in [0, 1]: (len(tau), n + 1) array."""
+    tau = np.asarray(tau, dtype=float).reshape(-1, 1)
+    i = np.arange(n + 1)
+    binom = np.array([comb(n, k) for k in i], dtype=float)
+    return binom * tau**i * (1.0 - tau) ** (n - i)
+
+
+@lru_cache(maxsize=64)
+def derivative_matrix(n: int, order: int = 1) -> np.ndarray:
+    """Map control points of a degree-``n`` piece to those of its ``order``-th derivative.
+
+    Returns an (n + 1 - order, n + 1) matrix ``D`` with ``d = D @ c / h**order`` for a piece of
+    duration ``h``; it includes the factors ``n (n - 1) ...``.
+    """
+    mat = np.eye(n + 1)
+    for k in range(order):
+        m = n - k
+        step = np.zeros((m, m + 1))
+        step[np.arange(m), np.arange(m)] = -m
+        step[np.arange(m), np.arange(1, m + 1)] = m
+        mat = step @ mat
+    mat.setflags(write=False)
+    return mat
+
+
+@lru_cache(maxsize=64)
+def elevation_matrix(n: int, m: int) -> np.ndarray:
+    """(m + 1, n + 1) matrix raising a degree-``n`` Bezier curve to degree ``m >= n`` exactly."""
+    if m < n:
+        raise ValueError("cannot elevate to a lower degree")
+    mat = np.eye(n + 1)
+    for k in range(n, m):
+        step = np.zeros((k + 2, k + 1))
+        for i in range(k + 2):
+            if i <= k:
+                step[i, i] += 1.0 - i / (k + 1)
+            if i >= 1:
+                step[i, i - 1] += i / (k + 1)
+        mat = step @ mat
+    mat.setflags(write=False)
+    return mat
+
+
+@lru_cache(maxsize=64)
+def bernstein_gram(n: int) -> np.ndarray:
+    """Exact Gram matrix ``G[i, j] = int_0^1 B_{i,n} B_{j,n} dtau`` of the degree-``n`` basis."""
+    i = np.arange(n + 1)
+    ci = np.array([comb(n, k) for k in i], dtype=float)
+    c2 = np.array([[comb(2 * n, a + b) for b in i] for a in i], dtype=float)
+    mat = np.outer(ci, ci) / ((2 * n + 1) * c2)
+    mat.setflags(write=False)
+    return mat
+
+
+@lru_cache(maxsize=64)
+def jerk_cost_matrix(n: int) -> np.ndarray:
+    """(n + 1, n + 1) matrix ``H`` with ``int_0^h |p'''|^2 dt = c^T H c / h**5`` per axis."""
+    if n < 3:
+        raise ValueError("jerk needs degree >= 3")
+    d3 = derivative_matrix(n, 3)
+    mat = d3.T @ bernstein_gram(n - 3) @ d3
+    mat.setflags(write=False)
+    return mat
+
+
+@dataclass(frozen=True)
+class BezierTrajectory:
+    """A piecewise Bezier curve in the plane.
+
+    Attributes
+    ----------
+    breaks:
+        (K + 1,) increasing piece boundaries [s], absolute time.
+    control_points:
+        (K, n + 1, 2) control points [m], world frame; degree ``n`` is the same for all pieces.
+    """
+
+    breaks: np.ndarray
+    control_points: np.ndarray
+
+    @property
+    def degree(self) -> int:
+        return int(self.control_points.shape[1] - 1)
+
+    @property
+    def n_pieces(self) -> int:
+        return int(self.control_points.shape[0])
+
+    @property
+    def duration(self) -> float:
+        return float(self.breaks[-1] - self.breaks[0])
+
+    def derivative_control_points(self, order: int = 1) -> np.ndarray:
+        """(K, n + 1 - order, 2) control points [m/s^order] of the ``order``-th derivative."""
+        h = np.diff(self.breaks)[:, None, None]
+        d = derivative_matrix(self.degree, order)
+        return np.einsum("ij,kjd->kid", d, self.control_points) / h**order
+
+    def piece_index(self, t: np.ndarray) -> np.ndarray:
+        """Index of the piece containing each time in ``t`` (clamped to the curve's span)."""
+        k = np.searchsorted(self.breaks, np.asarray(t, dtype=float), side="right") - 1
+        return np.clip(k, 0, self.n_pieces - 1)
+
+    def evaluate(self, t: np.ndarray | float, order: int = 0) -> np.ndarray:
+        """Position (``order=0``) or its ``order``-th derivative at times ``t``: (len(t), 2).
+
+        Times outside the span are clamped: before the start the curve is at its start, after
+        the end at its end (drones are at rest there).
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        t = np.clip(t, self.breaks[0], self.breaks[-1])
+        k = self.piece_index(t)
+        h = np.diff(self.breaks)[k]
+        tau = (t - self.breaks[k]) / h
+        cps = self.control_points if order == 0 else self.derivative_control_points(order)
+        m = cps.shape[1] - 1
+        basis = bernstein(m, tau)  # (T, m + 1)
+        return np.einsum("tj,tjd->td", basis, cps[k])

@@ -1,0 +1,130 @@
+"""Exact planar geometry on circles and segments, vectorised over many of each.
+
+Clearance of a segment against circular keep-out zones is computed exactly (closest point of
+the segment to each centre), never by sampling.  A KD-tree over the zone centres limits the
+zones checked per segment when there are many.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["ZoneSet", "point_segment_distance", "segment_clearance"]
+
+
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance [m] from points ``p`` to segments ``a``-``b``; broadcasting (..., 2) arrays."""
+    ab = b - a
+    denom = np.einsum("...i,...i->...", ab, ab)
+    t = np.einsum("...i,...i->...", p - a, ab) / np.where(denom > 0, denom, 1.0)
+    t = np.clip(t, 0.0, 1.0)
+    closest = a + t[..., None] * ab
+    return np.linalg.norm(p - closest, axis=-1)
+
+
+def segment_clearance(
+    a: np.ndarray, b: np.ndarray, centers: np.ndarray, radii: np.ndarray
+) -> np.ndarray:
+    """Signed clearance [m] of segments ``a[k]``-``b[k]`` from a set of circles.
+
+    Parameters
+    ----------
+    a, b:
+        (S, 2) segment end points [m].
+    centers, radii:
+        (Z, 2) and (Z,) circles [m].
+
+    Returns
+    -------
+    (S,) array: min over circles of (distance from segment to centre - radius); ``inf`` with no
+    circles.  Negative means the segment cuts a circle.
+    """
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    if len(centers) == 0:
+        return np.full(len(a), np.inf)
+    d = point_segment_distance(centers[None, :, :], a[:, None, :], b[:, None, :])
+    return np.min(d - radii[None, :], axis=1)
+
+
+@dataclass(frozen=True)
+class ZoneSet:
+    """Keep-out zones inflated by a margin, with a KD-tree for many-zone queries.
+
+    Attributes
+    ----------
+    centers:
+        (Z, 2) zone centres [m].
+    radii:
+        (Z,) inflated radii [m] (zone radius + drone radius + planning margin).
+    """
+
+    centers: np.ndarray
+    radii: np.ndarray
+
+    @classmethod
+    def inflated(cls, centers: np.ndarray, radii: np.ndarray, by: float) -> ZoneSet:
+        return cls(np.asarray(centers, float).reshape(-1, 2), np.asarray(radii, float) + by)
+
+    def __len__(self) -> int:
+        return len(self.radii)
+
+    def _tree(self) -> cKDTree:
+        tree = self.__dict__.get("_kdtree")
+        if tree is None:
+            tree = cKDTree(self.centers)
+            object.__setattr__(self, "_kdtree", tree)
+        return tree
+
+    def point_clearance(self, p: np.ndarray) -> np.ndarray:
+        """(P,) signed clearance [m] of points ``p`` (P, 2) from the inflated zones."""
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        if len(self) == 0:
+            return np.full(len(p), np.inf)
+        d = np.linalg.norm(p[:, None, :] - self.centers[None], axis=-1) - self.radii[None]
+        return d.min(axis=1)
+
+    def nearest_zones(self, p: np.ndarray, k: int = 1) -> np.ndarray:
+        """Indices (P, k) of the zones whose inflated edge is nearest to each point."""
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        d = np.linalg.norm(p[:, None, :] - self.centers[None], axis=-1) - self.radii[None]
+        return np.argsort(d, axis=1)[:, :k]
+
+    def segment_clearance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(S,) signed clearance [m] of segments from the inflated zones (exact).
+
+        With many zones, only zones within reach of each segment's bounding circle are
+        tested (KD-tree ball query); the result is the same as the brute-force minimum
+        wherever it is below the segment's half length plus the largest radius.
+        """
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        n = len(a)
+        if len(self) == 0 or n == 0:
+            return np.full(n, np.inf)
+        if len(self) * n <= 200_000:
+            return segment_clearance(a, b, self.centers, self.radii)
+        mid = 0.5 * (a + b)
+        half = 0.5 * np.linalg.norm(b - a, axis=1)
+        rmax = float(self.radii.max())
+        out = np.full(n, np.inf)
+        tree = self._tree()
+        # Only zones whose inflated disc can touch the segment's bounding disc matter for
+        # the sign; farther ones give a clearance no smaller than the reach bound below.
+        reach = half + rmax + 1e-9
+        hits = tree.query_ball_point(mid, reach)
+        lens = np.fromiter((len(h) for h in hits), dtype=np.int64, count=n)
+        if lens.sum():
+            seg = np.repeat(np.arange(n), lens)
+            zone = np.concatenate([np.asarray(h, dtype=np.int64) for h in hits if h])
+            d = point_segment_distance(self.centers[zone], a[seg], b[seg]) - self.radii[zone]
+            np.minimum.at(out, seg, d)
+        # Segments with no nearby zone get a conservative lower bound of their clearance.
+        far = lens == 0
+        if far.any():
+            dist, _ = tree.query(mid[far])
+            out[far] = dist - half[far] - rmax
+        return out

@@ -1,0 +1,341 @@
+"""The orchestrator: ``plan(scenario, options) -> Plan`` chains the stages and times each one.
+
+It adds no algorithm of its own beyond the recovery ladder when the joint program is
+infeasible: (1) reverse the turning sense of the pairs the elastic diagnosis blames,
+(2) refine the time grid, (3) lengthen the common arrival time by ``time_stretch`` (reported in
+``stats["arrival_time_extended"]``, never silent).  Every plan is checked by the independent
+verifier before it is returned; a plan that fails it is never returned.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from swarmsync.assignment import Assignment, AssignmentOptions, assign_goals
+from swarmsync.bezier import BezierTrajectory
+from swarmsync.errors import InfeasiblePlanError
+from swarmsync.plan import DronePlan, Plan
+from swarmsync.relative_corridors import (
+    RelativeConstraints,
+    RsfcOptions,
+    build_relative_constraints,
+    corridor_boxes,
+)
+from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
+from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
+from swarmsync.scenario import Scenario
+from swarmsync.search import SearchOptions, extract_path, search_paths, shorten_path
+from swarmsync.solvers import SolverOptions
+from swarmsync.timing import TimeGrid, TimingOptions, build_time_grid
+from swarmsync.trajopt import (
+    TrajectoryProblem,
+    TrajectoryQP,
+    build_trajectory_qp,
+    jerk_cost,
+    solve_trajectory_qp,
+)
+from swarmsync.verify import VerifyOptions, VerifyReport, verify_plan
+
+__all__ = ["PlanResult", "PlannerOptions", "plan", "plan_detailed"]
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """All planner settings; each stage's options are documented with the stage.
+
+    Attributes
+    ----------
+    degree:
+        Bezier degree of every piece (7: room for corridor switches, C2 min-jerk, Crazyswarm).
+    relinearise:
+        Extra joint solves with normals rebuilt from the last solution (cost never rises).
+    limit_factor:
+        Fraction of the speed and acceleration limits the optimiser may use (numerical room).
+    time_stretch:
+        Factor applied to the arrival time at the last rung of the recovery ladder.
+    """
+
+    roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
+    search: SearchOptions = field(default_factory=SearchOptions)
+    assignment: AssignmentOptions = field(default_factory=AssignmentOptions)
+    corridors: CorridorOptions = field(default_factory=CorridorOptions)
+    timing: TimingOptions = field(default_factory=TimingOptions)
+    rsfc: RsfcOptions = field(default_factory=RsfcOptions)
+    solver: SolverOptions = field(default_factory=SolverOptions)
+    verify: VerifyOptions = field(default_factory=VerifyOptions)
+    degree: int = 7
+    relinearise: int = 0
+    limit_factor: float = 0.995
+    time_stretch: float = 1.2
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A plan with the intermediate results of every stage (for figures and debugging)."""
+
+    plan: Plan
+    roadmap: Roadmap
+    assignment: Assignment
+    paths: list[np.ndarray]
+    corridors: list[Corridors]
+    grid: TimeGrid
+    initial: np.ndarray
+    relative: RelativeConstraints
+    qp: TrajectoryQP
+    report: VerifyReport
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.seconds[name] = self.seconds.get(name, 0.0) + now - self._t
+        self._t = now
+
+
+def _arrival_points(sc: Scenario, rm: Roadmap, asg: Assignment) -> np.ndarray:
+    """(N, 2) arrival points: the goal for a lone drone, else on the ring along its approach."""
+    out = np.empty((len(sc.drones), 2))
+    for g, goal in enumerate(sc.goals):
+        members = asg.drones_at(g)
+        gp = np.asarray(goal.position)
+        for d in members:
+            if len(members) == 1:
+                out[d] = gp
+            else:
+                node = rm.nodes[rm.approach[g][asg.slot[d]]]
+                u = (node - gp) / np.linalg.norm(node - gp)
+                out[d] = gp + goal.arrival_radius * u
+    return out
+
+
+def _paths(sc: Scenario, rm: Roadmap, table: Any, asg: Assignment,
+           arrivals: np.ndarray) -> list[np.ndarray]:
+    paths = []
+    for d in range(len(sc.drones)):
+        g, a = int(asg.goal[d]), int(asg.slot[d])
+        nodes = extract_path(rm, table, d, g, a)
+        pts = rm.nodes[nodes].copy()
+        pts[-1] = arrivals[d]
+        shared = len(asg.drones_at(g)) > 1
+        pts = shorten_path(rm, pts, keep_last=1 if shared else 0)
+        keep = np.ones(len(pts), dtype=bool)
+        keep[1:] = np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6
+        pts = pts[keep]
+        if len(pts) == 1:
+            pts = np.vstack([pts, pts])
+        paths.append(pts)
+    return paths
+
+
+def _check_arrivals(sc: Scenario, arrivals: np.ndarray) -> None:
+    r = sc.drone_radii
+    n = len(arrivals)
+    for i in range(n):
+        d = np.linalg.norm(arrivals[i + 1 :] - arrivals[i], axis=1) - r[i] - r[i + 1 :]
+        for k in np.flatnonzero(d < 0):
+            j = i + 1 + int(k)
+            raise InfeasiblePlanError(
+                f"drones {sc.drones[i].id} and {sc.drones[j].id} would arrive "
+                f"{d[k] + r[i] + r[j]:.2f} m apart, closer than their radii allow; move their "
+                "goals apart",
+                stage="assignment",
+                constraint="separation",
+                drones=[sc.drones[i].id, sc.drones[j].id],
+            )
+
+
+def _solve(qp: TrajectoryQP, opt: PlannerOptions) -> np.ndarray | None:
+    sol = solve_trajectory_qp(qp, opt.solver)
+    return qp.control_points(sol.x) if sol.x is not None else None
+
+
+def _elastic_blame(prob: TrajectoryProblem, rel: RelativeConstraints,
+                   opt: PlannerOptions) -> list[int]:
+    """Indices of relative constraints that an elastic solve has to violate."""
+    qp = build_trajectory_qp(prob, rel, elastic=True)
+    sol = solve_trajectory_qp(qp, opt.solver)
+    if sol.x is None:
+        return []
+    slack = sol.x[-len(rel):] * qp.scale
+    return [int(m) for m in np.flatnonzero(slack > 1e-3)]
+
+
+def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanResult:
+    """Plan ``sc`` and return the plan with every intermediate result.
+
+    Raises
+    ------
+    NoPathError, InfeasiblePlanError
+        When no verified plan can be found; the message names the drones, goals, pairs or
+        zones and the stage.
+    """
+    opt = options or PlannerOptions()
+    clock = _Clock()
+    rm = build_roadmap(sc, opt.roadmap)
+    clock.lap("roadmap")
+    table = search_paths(rm, opt.search)
+    clock.lap("search")
+    asg = assign_goals(sc, rm, table, opt.assignment)
+    arrivals = _arrival_points(sc, rm, asg)
+    _check_arrivals(sc, arrivals)
+    clock.lap("assignment")
+    paths = _paths(sc, rm, table, asg, arrivals)
+    clock.lap("search")
+    margin = opt.roadmap.margin
+    corridors = build_corridors(paths, sc.drone_radii, sc.zone_centers, sc.zone_radii, sc.bounds,
+                                margin, opt.corridors)
+    clock.lap("corridors")
+    lim = sc.limits
+    stats: dict[str, Any] = {}
+    timing = opt.timing
+    arrival_time = sc.arrival_time
+    ids = sc.drone_ids
+    goal_ids = [sc.goals[g].id for g in asg.goal]
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    attempts: list[str] = []
+    for rung in range(4):
+        grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
+                               arrival_time, timing, ids, goal_ids)
+        prob = TrajectoryProblem(
+            starts=sc.starts, arrivals=arrivals, grid=grid, corridors=corridors,
+            degree=opt.degree, max_speed=lim.max_speed * opt.limit_factor,
+            max_acceleration=lim.max_acceleration * opt.limit_factor, bounds=sc.bounds,
+        )
+        clock.lap("timing")
+        qp0 = build_trajectory_qp(prob)
+        initial = _solve(qp0, opt)
+        clock.lap("initial")
+        if initial is None:
+            attempts.append(f"initial trajectories infeasible on {grid.n_pieces} pieces")
+            timing, arrival_time = _next_rung(rung, timing, grid, opt)
+            continue
+        corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
+        boxes = corridor_boxes(corners, sc.bounds)
+        flip: set[tuple[int, int]] = set()
+        for _ in range(3):
+            rel = build_relative_constraints(initial, sc.drone_radii, boxes, opt.rsfc,
+                                             frozenset(flip))
+            clock.lap("rsfc")
+            qp = build_trajectory_qp(prob, rel)
+            clock.lap("qp_build")
+            cps = _solve(qp, opt)
+            clock.lap("qp_solve")
+            if cps is not None:
+                break
+            blamed = _elastic_blame(prob, rel, opt)
+            clock.lap("diagnosis")
+            pairs = {(int(rel.i[m]), int(rel.j[m])) for m in blamed}
+            if not pairs or pairs <= flip:
+                last_blame = (rel, blamed)
+                break
+            flip ^= pairs
+            last_blame = (rel, blamed)
+        if cps is None:
+            rel_b, blamed = last_blame
+            attempts.append(_describe_blame(sc, grid, rel_b, blamed))
+            timing, arrival_time = _next_rung(rung, timing, grid, opt)
+            continue
+        for _ in range(opt.relinearise):
+            rel2 = build_relative_constraints(cps, sc.drone_radii, boxes, opt.rsfc, smooth=False)
+            qp2 = build_trajectory_qp(prob, rel2)
+            cps2 = _solve(qp2, opt)
+            clock.lap("qp_solve")
+            if cps2 is None:
+                break
+            cps, rel, qp = cps2, rel2, qp2
+        break
+    else:
+        raise InfeasiblePlanError(
+            "no feasible joint trajectory: " + "; ".join(attempts[-2:]),
+            stage="joint_qp",
+            constraint="separation" if "separated" in attempts[-1] else "corridors",
+        )
+    base_t = sc.arrival_time if sc.arrival_time is not None else \
+        max(float(s.sum()) for s in lengths) / lim.cruise_speed
+    if grid.arrival_time > base_t * (1 + 1e-9):
+        stats["arrival_time_extended"] = {"from": base_t, "to": grid.arrival_time}
+    stats["recovery"] = attempts
+    plan_obj = _make_plan(sc, asg, arrivals, paths, grid, cps, stats)
+    report = verify_plan(sc, plan_obj, opt.verify)
+    clock.lap("verify")
+    if not report.ok:
+        raise InfeasiblePlanError(
+            "the optimised plan failed independent verification (a planner bug, please report):"
+            + "; ".join(v.message for v in report.violations[:3]),
+            stage="verify",
+            constraint=report.violations[0].kind,
+        )
+    seconds = dict(clock.seconds)
+    seconds["total"] = float(sum(clock.seconds.values()))
+    pq = qp.problem
+    plan_obj.stats.update({
+        "stage_seconds": {k: round(v, 6) for k, v in seconds.items()},
+        "solver": {"name": "clarabel", "variables": pq.n_variables,
+                   "constraints": pq.n_constraints, "rows": qp.counts},
+        "rsfc": {"pairs": rel.n_pairs, "all_pairs": len(ids) * (len(ids) - 1) // 2,
+                 "constraints": len(rel)},
+        "pieces": grid.n_pieces,
+        "jerk_cost": jerk_cost(cps, grid.piece_duration),
+        "min_separation_ratio": report.min_separation_ratio,
+        "min_clearance": float(np.min(report.min_clearance)) if len(report.min_clearance) else None,
+    })
+    return PlanResult(plan=plan_obj, roadmap=rm, assignment=asg, paths=paths,
+                      corridors=corridors, grid=grid, initial=initial, relative=rel, qp=qp,
+                      report=report)
+
+
+def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid,
+               opt: PlannerOptions) -> tuple[TimingOptions, float | None]:
+    """Recovery ladder: finer grid, then finer still, then a longer arrival time."""
+    if rung < 2:
+        return replace(timing, piece_duration=timing.piece_duration / 2), grid.arrival_time
+    return timing, grid.arrival_time * opt.time_stretch
+
+
+def _describe_blame(sc: Scenario, grid: TimeGrid, rel: RelativeConstraints,
+                    blamed: list[int]) -> str:
+    if not blamed:
+        return "joint trajectory program infeasible (no single pair to blame)"
+    m = blamed[0]
+    i, j, k = int(rel.i[m]), int(rel.j[m]), int(rel.piece[m])
+    pk = [int(rel.piece[b]) for b in blamed
+          if int(rel.i[b]) == i and int(rel.j[b]) == j]
+    t0, t1 = grid.breaks[min(pk)], grid.breaks[max(pk) + 1]
+    return (f"drones {sc.drones[i].id} and {sc.drones[j].id} cannot be separated in piece {k} "
+            f"(t = {t0:.1f}-{t1:.1f} s)")
+
+
+def _make_plan(sc: Scenario, asg: Assignment, arrivals: np.ndarray, paths: list[np.ndarray],
+               grid: TimeGrid, cps: np.ndarray, stats: dict[str, Any]) -> Plan:
+    drones = []
+    for d, dr in enumerate(sc.drones):
+        c = cps[d].copy()
+        # Pin the boundary states exactly (the solver meets them to its tolerance).
+        c[0, :3] = sc.starts[d]
+        c[-1, -3:] = arrivals[d]
+        drones.append(DronePlan(
+            id=dr.id, goal=sc.goals[int(asg.goal[d])].id, radius=float(dr.radius),
+            arrival_point=arrivals[d].copy(), path=paths[d],
+            trajectory=BezierTrajectory(breaks=grid.breaks.copy(), control_points=c),
+        ))
+    return Plan(scenario=sc.name, arrival_time=float(grid.arrival_time), drones=tuple(drones),
+                stats=stats)
+
+
+def plan(sc: Scenario, options: PlannerOptions | None = None) -> Plan:
+    """Plan scenario ``sc``: a verified, simultaneous-arrival plan for every drone.
+
+    Raises
+    ------
+    NoPathError, InfeasiblePlanError
+        When no verified plan exists; the error names the cause.
+    """
+    return plan_detailed(sc, options).plan

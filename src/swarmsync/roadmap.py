@@ -1,0 +1,341 @@
+"""Stage 1: the Delaunay roadmap [paper: Delaunay map].
+
+Qhull triangulates the zone centres together with points on the world boundary (the paper's
+super-triangle becomes the boundary).  Path nodes sit on triangle edges, at the centre of the
+free gap between the two circles (the paper's edge midpoint for equal radii, safer otherwise);
+an edge whose gap is narrower than the drone's diameter gets no node.  Every triangle also gets
+a node at its centroid when that point is free, which keeps triangles with one blocked edge
+connected.  Nodes of one triangle connect to each other where the straight connection clears
+every inflated zone (exact segment-circle distance).
+
+Beyond the paper, each goal gets a ring of *approach nodes* (``approach_bearings`` directions at
+``approach_distance`` from it) in addition to its nearest visible roadmap nodes: these are the
+approach directions that drones sharing a goal choose from.  Starts connect to the visible nodes
+of their triangle and to their nearest visible nodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import Delaunay, QhullError, cKDTree
+
+from swarmsync.geometry import ZoneSet
+from swarmsync.scenario import Scenario
+
+__all__ = ["NodeKind", "Roadmap", "RoadmapOptions", "build_roadmap"]
+
+
+class NodeKind:
+    """Integer tags of :attr:`Roadmap.kind`."""
+
+    GAP = 0
+    CENTROID = 1
+    APPROACH = 2
+    START = 3
+    GOAL = 4
+
+
+@dataclass(frozen=True)
+class RoadmapOptions:
+    """Settings of the roadmap.
+
+    Attributes
+    ----------
+    margin:
+        Planning margin [m] added to every zone's inflation (zone radius + drone radius).
+    goal_neighbours:
+        Nearest visible roadmap nodes each goal connects to (paper: 3).
+    start_neighbours:
+        Nearest visible nodes each start connects to, besides its triangle's nodes.
+    approach_bearings:
+        Number of evenly spaced approach directions tried around every goal.
+    approach_distance:
+        Distance [m] of the ring approach nodes from the goal, as a multiple of its
+        ``arrival_radius`` (at least 20 m).
+    """
+
+    margin: float = 0.25
+    goal_neighbours: int = 3
+    start_neighbours: int = 4
+    approach_bearings: int = 12
+    approach_distance: float = 4.0
+
+
+@dataclass(frozen=True)
+class Roadmap:
+    """The search graph.
+
+    Attributes
+    ----------
+    nodes:
+        (V, 2) node positions [m].
+    kind:
+        (V,) :class:`NodeKind` tags.
+    edges:
+        (E, 2) node index pairs, undirected, ``edges[:, 0] < edges[:, 1]``.
+    length:
+        (E,) edge lengths [m].
+    clearance:
+        (E,) clearance [m] of each edge from the inflated zones (>= 0).
+    start_nodes, goal_nodes:
+        (N,) and (G,) node indices of drone starts and goals.
+    approach:
+        Per goal, the node indices adjacent to it (the approach directions).
+    zones:
+        The inflated keep-out zones used (radius + max drone radius + margin).
+    points, triangles:
+        The triangulated points (P, 2) and triangles (T, 3), for figures.
+    """
+
+    nodes: np.ndarray
+    kind: np.ndarray
+    edges: np.ndarray
+    length: np.ndarray
+    clearance: np.ndarray
+    start_nodes: np.ndarray
+    goal_nodes: np.ndarray
+    approach: tuple[np.ndarray, ...]
+    zones: ZoneSet
+    points: np.ndarray
+    triangles: np.ndarray
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.nodes)
+
+
+def _boundary_points(bounds: tuple[float, float, float, float], spacing: float) -> np.ndarray:
+    xmin, ymin, xmax, ymax = bounds
+    pts = []
+    for (x0, y0), (x1, y1) in (
+        ((xmin, ymin), (xmax, ymin)),
+        ((xmax, ymin), (xmax, ymax)),
+        ((xmax, ymax), (xmin, ymax)),
+        ((xmin, ymax), (xmin, ymin)),
+    ):
+        n = max(1, int(np.ceil(np.hypot(x1 - x0, y1 - y0) / spacing)))
+        s = np.arange(n) / n
+        pts.append(np.column_stack([x0 + s * (x1 - x0), y0 + s * (y1 - y0)]))
+    return np.vstack(pts)
+
+
+def _side_code(p: np.ndarray, bounds: tuple[float, float, float, float]) -> np.ndarray:
+    """Bit mask of the boundary sides each point lies on (0 for interior points)."""
+    xmin, ymin, xmax, ymax = bounds
+    tol = 1e-9 * max(xmax - xmin, ymax - ymin)
+    return (
+        (np.abs(p[:, 0] - xmin) < tol) * 1
+        | (np.abs(p[:, 0] - xmax) < tol) * 2
+        | (np.abs(p[:, 1] - ymin) < tol) * 4
+        | (np.abs(p[:, 1] - ymax) < tol) * 8
+    )
+
+
+def _inside(p: np.ndarray, bounds: tuple[float, float, float, float]) -> np.ndarray:
+    xmin, ymin, xmax, ymax = bounds
+    return (p[:, 0] >= xmin) & (p[:, 0] <= xmax) & (p[:, 1] >= ymin) & (p[:, 1] <= ymax)
+
+
+def _visible_pairs(
+    zones: ZoneSet, nodes: np.ndarray, src: np.ndarray, dst: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Keep the (src, dst) node pairs whose segment clears the zones; returns pairs and clearance."""
+    if len(src) == 0:
+        return src, dst, np.zeros(0)
+    clr = zones.segment_clearance(nodes[src], nodes[dst])
+    ok = clr >= 0.0
+    return src[ok], dst[ok], clr[ok]
+
+
+def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadmap:
+    """Build the roadmap of scenario ``sc`` (stage 1).
+
+    The zones are inflated by the largest drone radius plus ``options.margin`` so that one
+    roadmap serves the whole fleet.
+    """
+    opt = options or RoadmapOptions()
+    bounds = sc.bounds
+    r_drone = float(sc.drone_radii.max())
+    zones = ZoneSet.inflated(sc.zone_centers, sc.zone_radii, r_drone + opt.margin)
+    width, height = bounds[2] - bounds[0], bounds[3] - bounds[1]
+    spacing = np.sqrt(width * height / max(len(zones), 4))
+
+    # -- triangulation -------------------------------------------------------------------
+    bpts = _boundary_points(bounds, spacing)
+    centers = zones.centers
+    radii = zones.radii
+    keep = _inside(centers, bounds) if len(centers) else np.zeros(0, bool)
+    points = np.vstack([centers[keep], bpts]) if keep.any() else bpts
+    prad = np.concatenate([radii[keep], np.zeros(len(bpts))])
+    # Duplicate centres (concentric zones) would make Qhull drop points: keep the largest.
+    _, first = np.unique(np.round(points, 9), axis=0, return_index=True)
+    order = np.lexsort((-prad, points[:, 1], points[:, 0]))
+    points, prad = points[order], prad[order]
+    _, first = np.unique(np.round(points, 9), axis=0, return_index=True)
+    points, prad = points[np.sort(first)], prad[np.sort(first)]
+    try:
+        tri = Delaunay(points)
+    except QhullError:  # pragma: no cover - the boundary corners make this non-degenerate
+        tri = Delaunay(points, qhull_options="QJ")
+    simplices = tri.simplices
+
+    # -- gap nodes on triangle edges ------------------------------------------------------
+    e = np.sort(np.vstack([simplices[:, [0, 1]], simplices[:, [1, 2]], simplices[:, [0, 2]]]),
+                axis=1)
+    uniq, inv = np.unique(e, axis=0, return_inverse=True)
+    inv = inv.reshape(3, -1).T  # (T, 3) edge ids of each triangle
+    pa, pb = points[uniq[:, 0]], points[uniq[:, 1]]
+    ra, rb = prad[uniq[:, 0]], prad[uniq[:, 1]]
+    d = np.linalg.norm(pb - pa, axis=1)
+    gap = d - ra - rb
+    u = (pb - pa) / np.maximum(d, 1e-12)[:, None]
+    gap_pt = pa + u * (ra + 0.5 * gap)[:, None]
+    side = _side_code(pa, bounds) & _side_code(pb, bounds)
+    has_node = (gap > 0) & (side == 0)
+    has_node &= _inside(gap_pt, bounds)
+    has_node &= zones.point_clearance(gap_pt) >= 0 if len(zones) else True
+    edge_node = np.full(len(uniq), -1)
+    edge_node[has_node] = np.arange(has_node.sum())
+    nodes = [gap_pt[has_node]]
+    kinds = [np.full(int(has_node.sum()), NodeKind.GAP, dtype=np.int8)]
+    n_v = int(has_node.sum())
+
+    # -- centroid nodes -----------------------------------------------------------------
+    cen = points[simplices].mean(axis=1)
+    cen_ok = zones.point_clearance(cen) >= 0 if len(zones) else np.ones(len(cen), bool)
+    cen_node = np.full(len(simplices), -1)
+    cen_node[cen_ok] = n_v + np.arange(cen_ok.sum())
+    nodes.append(cen[cen_ok])
+    kinds.append(np.full(int(cen_ok.sum()), NodeKind.CENTROID, dtype=np.int8))
+    n_v += int(cen_ok.sum())
+
+    # Candidate connections: all pairs of the (up to four) nodes of each triangle.
+    tri_nodes = np.column_stack([edge_node[inv], cen_node])  # (T, 4)
+    src_l, dst_l = [], []
+    for a in range(4):
+        for b in range(a + 1, 4):
+            ok = (tri_nodes[:, a] >= 0) & (tri_nodes[:, b] >= 0)
+            src_l.append(tri_nodes[ok, a])
+            dst_l.append(tri_nodes[ok, b])
+    core = np.vstack(nodes)
+    cand = np.sort(np.column_stack([np.concatenate(src_l), np.concatenate(dst_l)]), axis=1)
+    cand = np.unique(cand, axis=0) if len(cand) else cand.reshape(0, 2)
+    s, t, clr = _visible_pairs(zones, core, cand[:, 0], cand[:, 1])
+    edge_src, edge_dst, edge_clr = [s], [t], [clr]
+
+    # -- approach rings around goals ------------------------------------------------------
+    goals = sc.goal_positions
+    all_nodes = [core]
+    all_kinds = list(kinds)
+    ring_of_goal: list[np.ndarray] = []
+    for gi, g in enumerate(sc.goals):
+        dist = max(opt.approach_distance * g.arrival_radius, 20.0)
+        ang = 2 * np.pi * np.arange(opt.approach_bearings) / opt.approach_bearings
+        ring = goals[gi] + dist * np.column_stack([np.cos(ang), np.sin(ang)])
+        ok = _inside(ring, bounds)
+        if len(zones):
+            ok &= zones.point_clearance(ring) >= 0
+            ok &= zones.segment_clearance(np.repeat(goals[gi][None], len(ring), 0), ring) >= 0
+        idx = n_v + np.arange(ok.sum())
+        all_nodes.append(ring[ok])
+        all_kinds.append(np.full(int(ok.sum()), NodeKind.APPROACH, dtype=np.int8))
+        ring_of_goal.append(idx)
+        n_v += int(ok.sum())
+    nodes_arr = np.vstack(all_nodes)
+    tree = cKDTree(nodes_arr[: len(core)]) if len(core) else None
+
+    def nearest_visible(p: np.ndarray, k: int, pool: int) -> tuple[np.ndarray, np.ndarray]:
+        """Up to ``k`` nearest core nodes visible from ``p`` (searching ``pool`` nearest)."""
+        if tree is None:
+            return np.zeros(0, np.int64), np.zeros(0)
+        kk = min(pool, len(core))
+        _, idx = tree.query(p, k=kk)
+        idx = np.atleast_1d(idx)
+        clr = zones.segment_clearance(np.repeat(p[None], len(idx), 0), nodes_arr[idx])
+        ok = clr >= 0
+        return idx[ok][:k], clr[ok][:k]
+
+    # Ring nodes link to their neighbours on the ring and to nearby visible roadmap nodes.
+    for idx in ring_of_goal:
+        if len(idx) > 1:
+            a, b = idx, np.roll(idx, -1)
+            s, t, clr = _visible_pairs(zones, nodes_arr, a, b)
+            edge_src.append(s)
+            edge_dst.append(t)
+            edge_clr.append(clr)
+        for v in idx:
+            nb, clr = nearest_visible(nodes_arr[v], opt.start_neighbours, 24)
+            edge_src.append(np.full(len(nb), v))
+            edge_dst.append(nb)
+            edge_clr.append(clr)
+
+    # -- goals: ring nodes plus nearest visible roadmap nodes ---------------------------------
+    goal_nodes = n_v + np.arange(len(goals))
+    n_v += len(goals)
+    approach = []
+    for gi in range(len(goals)):
+        nb, clr = nearest_visible(goals[gi], opt.goal_neighbours, 24)
+        ring = ring_of_goal[gi]
+        rclr = (
+            zones.segment_clearance(np.repeat(goals[gi][None], len(ring), 0), nodes_arr[ring])
+            if len(ring)
+            else np.zeros(0)
+        )
+        adj = np.concatenate([ring, nb])
+        approach.append(adj)
+        edge_src.append(np.full(len(adj), goal_nodes[gi]))
+        edge_dst.append(adj)
+        edge_clr.append(np.concatenate([rclr, clr]))
+
+    # -- starts: their triangle's nodes and their nearest visible nodes ------------------------
+    starts = sc.starts
+    start_nodes = n_v + np.arange(len(starts))
+    n_v += len(starts)
+    simplex = tri.find_simplex(starts)
+    all_ring = np.concatenate(ring_of_goal) if ring_of_goal else np.zeros(0, np.int64)
+    for i in range(len(starts)):
+        cand_l = [nearest_visible(starts[i], opt.start_neighbours, 16)[0]]
+        if simplex[i] >= 0:
+            tn = tri_nodes[simplex[i]]
+            cand_l.append(tn[tn >= 0])
+        if len(all_ring):
+            near = all_ring[np.linalg.norm(nodes_arr[all_ring] - starts[i], axis=1) < spacing]
+            cand_l.append(near)
+        c = np.unique(np.concatenate(cand_l).astype(np.int64))
+        s, t, clr = _visible_pairs(
+            zones, np.vstack([nodes_arr, starts[i][None]]), np.full(len(c), len(nodes_arr)), c
+        )
+        if len(t) == 0:  # nothing near is visible: look farther
+            t, clr = nearest_visible(starts[i], opt.start_neighbours, 64)
+        edge_src.append(np.full(len(t), start_nodes[i]))
+        edge_dst.append(t)
+        edge_clr.append(clr)
+
+    nodes_all = np.vstack([nodes_arr, goals, starts])
+    kind_all = np.concatenate(
+        [*all_kinds, np.full(len(goals), NodeKind.GOAL, np.int8),
+         np.full(len(starts), NodeKind.START, np.int8)]
+    )
+    edges = np.column_stack([np.concatenate(edge_src), np.concatenate(edge_dst)]).astype(np.int64)
+    clr_all = np.concatenate(edge_clr)
+    edges = np.sort(edges, axis=1)
+    edges, first = np.unique(edges, axis=0, return_index=True)
+    clr_all = clr_all[first]
+    valid = edges[:, 0] != edges[:, 1]
+    edges, clr_all = edges[valid], clr_all[valid]
+    length = np.linalg.norm(nodes_all[edges[:, 1]] - nodes_all[edges[:, 0]], axis=1)
+    return Roadmap(
+        nodes=nodes_all,
+        kind=kind_all,
+        edges=edges,
+        length=length,
+        clearance=clr_all,
+        start_nodes=start_nodes,
+        goal_nodes=goal_nodes,
+        approach=tuple(approach),
+        zones=zones,
+        points=points,
+        triangles=simplices,
+    )

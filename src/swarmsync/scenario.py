@@ -1,0 +1,433 @@
+"""Scenario files (``swarmsync.scenario/1``): parsing and validation at the edge.
+
+A scenario is read once, validated once, and from then on every stage trusts it.  The pydantic
+models below are the single source of truth for the format; ``swarmsync schema`` prints the
+JSON Schema generated from them.  Every problem is reported as a :class:`ScenarioError` naming
+the file, the field (``drones[2].start``) and what would fix it.
+
+Units are metres and seconds, positions are in the local ENU world frame.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import yaml
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from swarmsync.errors import ScenarioError
+
+__all__ = [
+    "Drone",
+    "Goal",
+    "Limits",
+    "Origin",
+    "Scenario",
+    "Zone",
+    "load_scenario",
+    "packaged_scenario",
+    "packaged_scenarios",
+    "parse_scenario",
+]
+
+MAX_DRONES = 2000
+MAX_GOALS = 1000
+MAX_ZONES = 5000
+MAX_EXTENT = 1.0e6  # [m]; beyond this the local flat-earth frame stops making sense
+
+
+def _not_bool(value: Any) -> Any:
+    # pydantic's lax mode reads true as 1.0: a YAML ``radius: yes`` must not become 1 m.
+    # (Strings stay allowed: PyYAML reads ``1e3``, without a dot, as the string "1e3".)
+    if isinstance(value, bool):
+        raise ValueError(f"{str(value).lower()} is not a number; use a number")
+    return value
+
+
+Number = Annotated[float, BeforeValidator(_not_bool)]
+Finite = Annotated[Number, Field(allow_inf_nan=False)]
+Positive = Annotated[Number, Field(gt=0.0, allow_inf_nan=False)]
+Point = tuple[Finite, Finite]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+class Zone(_Model):
+    """A circular keep-out zone: no drone's centre may come within ``radius + r_i``."""
+
+    center: Point = Field(description="Centre [x, y] of the zone [m], world frame.")
+    radius: Positive = Field(description="Radius of the zone [m].")
+
+
+class Drone(_Model):
+    """A drone: its id, start position (at rest at t = 0) and safety radius r_i."""
+
+    id: Annotated[str, Field(min_length=1, max_length=64)]
+    start: Point = Field(description="Start position [x, y] [m].")
+    radius: Positive = Field(3.0, description="Safety radius r_i [m].")
+
+
+class Goal(_Model):
+    """A goal site; drones sharing it arrive within ``arrival_radius`` of it."""
+
+    id: Annotated[str, Field(min_length=1, max_length=64)]
+    position: Point = Field(description="Goal position [x, y] [m].")
+    arrival_radius: Positive = Field(
+        10.0, description="Radius [m] of the ring on which drones sharing this goal arrive."
+    )
+
+
+class Limits(_Model):
+    """Speed and acceleration limits shared by the fleet."""
+
+    cruise_speed: Positive = Field(10.0, description="Mean speed [m/s] that sets arrival time.")
+    max_speed: Positive = Field(15.0, description="Hard bound on |v| [m/s].")
+    max_acceleration: Positive = Field(4.0, description="Hard bound on |a| [m/s^2].")
+
+    @model_validator(mode="after")
+    def _cruise_below_max(self) -> Limits:
+        if self.cruise_speed >= self.max_speed:
+            raise ValueError(
+                f"cruise_speed ({self.cruise_speed}) must be below max_speed ({self.max_speed}): "
+                "a drone that starts and stops at rest cannot average its top speed; "
+                "lower cruise_speed or raise max_speed"
+            )
+        return self
+
+
+class Origin(_Model):
+    """Geodetic origin of the local ENU frame (for GeoJSON and QGroundControl exports)."""
+
+    lat: Annotated[Number, Field(ge=-90.0, le=90.0, allow_inf_nan=False)]
+    lon: Annotated[Number, Field(ge=-180.0, le=180.0, allow_inf_nan=False)]
+    alt: Finite = 0.0
+
+
+class Scenario(_Model):
+    """A planning problem: world bounds, keep-out zones, drones, goals and limits."""
+
+    name: Annotated[str, Field(min_length=1, max_length=128)] = "scenario"
+    bounds: tuple[Finite, Finite, Finite, Finite] = Field(
+        description="xmin, ymin, xmax, ymax of the flyable world [m]."
+    )
+    zones: tuple[Zone, ...] = ()
+    drones: Annotated[tuple[Drone, ...], Field(min_length=1, max_length=MAX_DRONES)]
+    goals: Annotated[tuple[Goal, ...], Field(min_length=1, max_length=MAX_GOALS)]
+    limits: Limits = Limits()
+    arrival_time: Positive | None = Field(None, description="Force the common arrival time [s].")
+    altitude: Positive = Field(30.0, description="Flight altitude for 3-D exports [m].")
+    origin: Origin | None = None
+
+    @field_validator("zones")
+    @classmethod
+    def _few_enough_zones(cls, zones: tuple[Zone, ...]) -> tuple[Zone, ...]:
+        if len(zones) > MAX_ZONES:
+            raise ValueError(
+                f"{len(zones)} zones is more than the {MAX_ZONES} supported; merge or drop some"
+            )
+        return zones
+
+    @field_validator("bounds")
+    @classmethod
+    def _bounds_ordered(cls, b: tuple[float, float, float, float]) -> tuple[float, ...]:
+        if not (b[0] < b[2] and b[1] < b[3]):
+            raise ValueError(
+                "bounds must be [xmin, ymin, xmax, ymax] with xmin < xmax, ymin < ymax; "
+                "swap the reversed pair"
+            )
+        if max(b[2] - b[0], b[3] - b[1]) > MAX_EXTENT:
+            raise ValueError(f"the world may span at most {MAX_EXTENT:g} m; shrink the bounds")
+        return b
+
+    def __eq__(self, other: object) -> bool:
+        # pydantic compares __dict__ first, where the cached numpy views below make `==` raise
+        # "truth value of an array is ambiguous"; compare the fields only
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return all(getattr(self, k) == getattr(other, k) for k in type(self).model_fields)
+
+    # -- numpy views (computed once; the model is frozen) -----------------------------------
+    @cached_property
+    def zone_centers(self) -> np.ndarray:
+        """(Z, 2) array [m] of zone centres."""
+        return np.array([z.center for z in self.zones], dtype=float).reshape(-1, 2)
+
+    @cached_property
+    def zone_radii(self) -> np.ndarray:
+        """(Z,) array [m] of zone radii."""
+        return np.array([z.radius for z in self.zones], dtype=float)
+
+    @cached_property
+    def starts(self) -> np.ndarray:
+        """(N, 2) array [m] of drone start positions."""
+        return np.array([d.start for d in self.drones], dtype=float)
+
+    @cached_property
+    def drone_radii(self) -> np.ndarray:
+        """(N,) array [m] of drone safety radii."""
+        return np.array([d.radius for d in self.drones], dtype=float)
+
+    @cached_property
+    def goal_positions(self) -> np.ndarray:
+        """(G, 2) array [m] of goal positions."""
+        return np.array([g.position for g in self.goals], dtype=float)
+
+    @property
+    def drone_ids(self) -> list[str]:
+        return [d.id for d in self.drones]
+
+    @property
+    def goal_ids(self) -> list[str]:
+        return [g.id for g in self.goals]
+
+    def zone_id(self, index: int) -> str:
+        """Human name of zone ``index`` in messages: ``Z1`` is the first zone of the file."""
+        return f"Z{index + 1}"
+
+
+# -- loading ---------------------------------------------------------------------------------
+
+_FIX_HINTS = {
+    "missing": "add it",
+    "extra_forbidden": "remove it (or check its spelling)",
+    "finite_number": "use a finite number",
+    "greater_than": "use a positive number",
+    "too_short": "give at least one",
+    "float_parsing": "use a number",
+    "float_type": "use a number",
+    "string_type": "use a string",
+    "tuple_type": "use a list",
+    "too_long": "give fewer entries",
+    "less_than_equal": "use a smaller number",
+    "greater_than_equal": "use a larger number",
+    "string_too_short": "give a non-empty string",
+    "string_too_long": "use a shorter string",
+    "model_type": "use a mapping of field: value",
+    "dict_type": "use a mapping of field: value",
+    "invalid_key": "use text keys",
+}
+
+
+def _field_path(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def _from_validation_error(err: ValidationError, source: str) -> ScenarioError:
+    first = err.errors(include_url=False)[0]
+    path = _field_path(tuple(first["loc"]))
+    msg = first["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    hint = _FIX_HINTS.get(first["type"])
+    if first["type"] == "missing":
+        msg = "required field is missing"
+    elif first["type"] == "extra_forbidden":
+        msg = "unknown field"
+    more = len(err.errors()) - 1
+    text = msg + (f"; {hint}" if hint else "") + (f" ({more} more problem(s))" if more else "")
+    return ScenarioError(text, source=source, field=path)
+
+
+def _check_geometry(sc: Scenario, source: str) -> None:
+    """Semantic checks that need the whole scenario (ids, bounds, zones, overlaps)."""
+    xmin, ymin, xmax, ymax = sc.bounds
+
+    def inside(p: tuple[float, float]) -> bool:
+        return xmin <= p[0] <= xmax and ymin <= p[1] <= ymax
+
+    for kind, items in (("drones", sc.drones), ("goals", sc.goals)):
+        seen: dict[str, int] = {}
+        for i, it in enumerate(items):
+            if it.id in seen:
+                raise ScenarioError(
+                    f"duplicate id {it.id!r} (also {kind}[{seen[it.id]}]); give each a unique id",
+                    source=source,
+                    field=f"{kind}[{i}].id",
+                )
+            seen[it.id] = i
+    centers, radii = sc.zone_centers, sc.zone_radii
+    for i, d in enumerate(sc.drones):
+        if not inside(d.start):
+            raise ScenarioError(
+                f"start {list(d.start)} is outside bounds {list(sc.bounds)}; move it inside",
+                source=source,
+                field=f"drones[{i}].start",
+            )
+        if len(centers):
+            gap = np.hypot(*(np.asarray(d.start) - centers).T) - radii - d.radius
+            k = int(np.argmin(gap))
+            if gap[k] < 0:
+                raise ScenarioError(
+                    f"start is inside keep-out zone {sc.zone_id(k)} (zones[{k}]) inflated by "
+                    f"the drone radius {d.radius} m; move it {-gap[k]:.2f} m further out",
+                    source=source,
+                    field=f"drones[{i}].start",
+                )
+    starts, rd = sc.starts, sc.drone_radii
+    if len(starts) > 1:
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(starts)
+        for i, j in sorted(tree.query_pairs(2.0 * float(rd.max()))):
+            dist = float(np.hypot(*(starts[i] - starts[j])))
+            if dist < rd[i] + rd[j]:
+                raise ScenarioError(
+                    f"drones {sc.drones[i].id} and {sc.drones[j].id} start {dist:.2f} m apart, "
+                    f"closer than their radii allow ({rd[i] + rd[j]:.2f} m); move them apart",
+                    source=source,
+                    field=f"drones[{j}].start",
+                )
+    r_min = float(rd.min())
+    for i, g in enumerate(sc.goals):
+        if not inside(g.position):
+            raise ScenarioError(
+                f"position {list(g.position)} is outside bounds {list(sc.bounds)}; move it inside",
+                source=source,
+                field=f"goals[{i}].position",
+            )
+        if len(centers):
+            gap = np.hypot(*(np.asarray(g.position) - centers).T) - radii - r_min
+            k = int(np.argmin(gap))
+            if gap[k] < 0:
+                raise ScenarioError(
+                    f"goal lies inside keep-out zone {sc.zone_id(k)} (zones[{k}]) inflated by "
+                    f"the drone radius; move it {-gap[k]:.2f} m further out",
+                    source=source,
+                    field=f"goals[{i}].position",
+                )
+
+
+def parse_scenario(data: Any, *, source: str = "<scenario>", name: str | None = None) -> Scenario:
+    """Validate already-decoded scenario data (a mapping) and return a :class:`Scenario`.
+
+    Parameters
+    ----------
+    data:
+        The decoded YAML/JSON document.
+    source:
+        Where it came from, used in error messages.
+    name:
+        Default scenario name when the document has none.
+    """
+    if not isinstance(data, dict):
+        kind = type(data).__name__ if data is not None else "nothing"
+        raise ScenarioError(
+            f"expected a mapping with bounds, drones and goals at the top level, found {kind}; "
+            "write the scenario as a mapping (see swarmsync.scenario/1)",
+            source=source,
+        )
+    data = dict(data)
+    if data.get("format") == "swarmsync.scenario/1":
+        del data["format"]
+    if "format" in data:
+        raise ScenarioError(
+            f"unknown format {data['format']!r}; use 'swarmsync.scenario/1' or leave it out",
+            source=source,
+            field="format",
+        )
+    if name is not None and "name" not in data:
+        data["name"] = name
+    try:
+        sc = Scenario.model_validate(data)
+    except ValidationError as e:
+        raise _from_validation_error(e, source) from None
+    _check_geometry(sc, source)
+    return sc
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (``.yaml``, ``.yml`` or ``.json``).
+
+    Raises
+    ------
+    ScenarioError
+        On any problem, naming the file and the field.
+    """
+    p = Path(path)
+    source = str(path)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise ScenarioError("file not found; check the path", source=source) from None
+    except IsADirectoryError:
+        raise ScenarioError("is a directory, not a scenario file", source=source) from None
+    except OSError as e:
+        raise ScenarioError(f"cannot read file ({e.strerror})", source=source) from None
+    if not raw.strip():
+        raise ScenarioError("file is empty; write bounds, drones and goals into it", source=source)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError(
+            "is not a text file (not UTF-8); give a YAML or JSON scenario", source=source
+        ) from None
+    if "\x00" in text:
+        raise ScenarioError("is a binary file; give a YAML or JSON scenario", source=source)
+    try:
+        if p.suffix.lower() == ".json":
+            data = json.loads(text, parse_constant=_reject_constant)
+        else:
+            data = yaml.safe_load(text)
+    except json.JSONDecodeError as e:
+        raise ScenarioError(
+            f"malformed JSON at line {e.lineno}, column {e.colno}: {e.msg}; fix the syntax there",
+            source=source,
+        ) from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(e, "problem", None) or "syntax error"
+        fix = "indent with spaces, not tabs" if "\\t" in problem else "fix the syntax there"
+        raise ScenarioError(f"malformed YAML{at}: {problem}; {fix}", source=source) from None
+    except RecursionError:
+        # both decoders recurse per nesting level; a hostile file must not escape as a crash
+        raise ScenarioError(
+            "is nested too deeply to be a scenario; flatten it", source=source
+        ) from None
+    except ValueError as e:
+        raise ScenarioError(str(e), source=source) from None
+    return parse_scenario(data, source=source, name=p.stem)
+
+
+def _reject_constant(token: str) -> float:
+    raise ValueError(f"{token} is not a valid number in a scenario; use a finite number")
+
+
+def packaged_scenarios() -> list[str]:
+    """Names of the scenarios shipped with swarmsync (``paper``, ...)."""
+    root = resources.files("swarmsync") / "scenarios"
+    return sorted(p.name.rsplit(".", 1)[0] for p in root.iterdir() if p.name.endswith(".yaml"))
+
+
+def packaged_scenario(name: str) -> Scenario:
+    """Load a packaged scenario by name (see :func:`packaged_scenarios`)."""
+    root = resources.files("swarmsync") / "scenarios"
+    res = root / f"{name}.yaml"
+    if not res.is_file():
+        raise ScenarioError(
+            f"no packaged scenario {name!r}; choose one of {packaged_scenarios()}",
+            source=f"<packaged:{name}>",
+        )
+    with resources.as_file(res) as path:
+        return load_scenario(path)

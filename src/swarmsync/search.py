@@ -1,0 +1,219 @@
+"""Stage 2: shortest paths on the roadmap [paper: A*, Eq. 4-6].
+
+Edge cost is ``length * (1 + weight * max(0, 1 - clearance / reference))``: the paper's
+relative-safety term, which makes edges that graze an inflated zone dearer and is zero for
+edges with at least ``reference`` metres of clearance.  Costs are never below length, so the
+Euclidean distance is an admissible heuristic for :func:`astar`.
+
+The assignment needs the cost of every (drone, goal, approach node) triple.  Instead of one A*
+per triple, one Dijkstra per approach node over the core graph (without starts and goals, so
+no path runs through another drone's start or another goal) gives the cost to every start at
+once; :func:`astar` answers single queries and is checked against Dijkstra in the tests.
+Chosen paths are then shortened by string pulling (a node is dropped when the straight segment
+that replaces it is still clear), keeping the last approach leg so the approach direction stays.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+from itertools import count
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from swarmsync.roadmap import NodeKind, Roadmap
+
+__all__ = [
+    "PathTable",
+    "SearchOptions",
+    "astar",
+    "edge_costs",
+    "extract_path",
+    "search_paths",
+    "shorten_path",
+]
+
+
+@dataclass(frozen=True)
+class SearchOptions:
+    """Settings of the search.
+
+    Attributes
+    ----------
+    clearance_weight:
+        Weight of the clearance penalty (0 gives pure shortest paths).
+    clearance_reference:
+        Clearance [m] beyond which an edge has no penalty.
+    """
+
+    clearance_weight: float = 0.5
+    clearance_reference: float = 20.0
+
+
+def edge_costs(rm: Roadmap, options: SearchOptions | None = None) -> np.ndarray:
+    """(E,) search cost of every roadmap edge, >= its length."""
+    opt = options or SearchOptions()
+    penalty = np.clip(1.0 - rm.clearance / opt.clearance_reference, 0.0, 1.0)
+    return rm.length * (1.0 + opt.clearance_weight * penalty)
+
+
+def _adjacency(n: int, edges: np.ndarray, cost: np.ndarray) -> csr_matrix:
+    rows = np.concatenate([edges[:, 0], edges[:, 1]])
+    cols = np.concatenate([edges[:, 1], edges[:, 0]])
+    return csr_matrix((np.concatenate([cost, cost]), (rows, cols)), shape=(n, n))
+
+
+def astar(
+    nodes: np.ndarray, adjacency: csr_matrix, source: int, target: int
+) -> tuple[list[int], float]:
+    """A* from ``source`` to ``target`` with the Euclidean heuristic.
+
+    Parameters
+    ----------
+    nodes:
+        (V, 2) node positions [m]; edge costs must be at least the Euclidean length.
+    adjacency:
+        (V, V) symmetric CSR matrix of edge costs.
+
+    Returns
+    -------
+    The node sequence and its cost; ``([], inf)`` when the target is unreachable.
+    """
+    indptr, indices, data = adjacency.indptr, adjacency.indices, adjacency.data
+    goal = nodes[target]
+    g = {source: 0.0}
+    parent: dict[int, int] = {}
+    closed: set[int] = set()
+    # A counter breaks ties so the heap never compares node ids of equal priority unstably.
+    tie = count()
+    heap = [(float(np.hypot(*(nodes[source] - goal))), next(tie), source)]
+    while heap:
+        _, _, v = heapq.heappop(heap)
+        if v in closed:
+            continue
+        if v == target:
+            path = [v]
+            while path[-1] != source:
+                path.append(parent[path[-1]])
+            return path[::-1], g[v]
+        closed.add(v)
+        gv = g[v]
+        lo, hi = indptr[v], indptr[v + 1]
+        nbr = indices[lo:hi]
+        cand = gv + data[lo:hi]
+        h = np.hypot(nodes[nbr, 0] - goal[0], nodes[nbr, 1] - goal[1])
+        for w, cw, hw in zip(nbr.tolist(), cand.tolist(), h.tolist(), strict=True):
+            if w in closed or cw >= g.get(w, np.inf):
+                continue
+            g[w] = cw
+            parent[w] = v
+            heapq.heappush(heap, (cw + hw, next(tie), w))
+    return [], float("inf")
+
+
+@dataclass(frozen=True)
+class PathTable:
+    """Costs and paths from every drone to every approach node of every goal.
+
+    Attributes
+    ----------
+    cost:
+        Per goal, an (N, A_g) array of path costs (inf where unreachable), from drone start
+        through approach node ``approach[g][a]`` to the goal.
+    first_hop:
+        Per goal, (N, A_g) index of the core node the drone's start connects to first.
+    predecessors:
+        Per goal, (A_g, V) Dijkstra predecessor arrays over the core graph.
+    """
+
+    cost: tuple[np.ndarray, ...]
+    first_hop: tuple[np.ndarray, ...]
+    predecessors: tuple[np.ndarray, ...]
+
+
+def search_paths(rm: Roadmap, options: SearchOptions | None = None) -> PathTable:
+    """Costs of all (drone, goal, approach) triples by one Dijkstra per approach node."""
+    cost = edge_costs(rm, options)
+    kind = rm.kind
+    core_edge = (kind[rm.edges[:, 0]] < NodeKind.START) & (kind[rm.edges[:, 1]] < NodeKind.START)
+    core_edge &= (kind[rm.edges[:, 0]] != NodeKind.GOAL) & (kind[rm.edges[:, 1]] != NodeKind.GOAL)
+    adj = _adjacency(rm.n_nodes, rm.edges[core_edge], cost[core_edge])
+    # Start legs: start node -> first core node.
+    n = len(rm.start_nodes)
+    s_mask = kind[rm.edges[:, 1]] == NodeKind.START
+    s_edges, s_cost = rm.edges[s_mask], cost[s_mask]
+    start_of = np.searchsorted(rm.start_nodes, s_edges[:, 1])
+    # Pad the start legs into an (N, max degree) table so the best first hop is one argmin.
+    order = np.lexsort((s_edges[:, 0], start_of))
+    s_edges, s_cost, start_of = s_edges[order], s_cost[order], start_of[order]
+    first = np.searchsorted(start_of, np.arange(n))
+    slot = np.arange(len(start_of)) - first[start_of]
+    width = int(slot.max()) + 1 if len(slot) else 1
+    hop_tab = np.full((n, width), -1, dtype=np.int64)
+    hop_tab[start_of, slot] = s_edges[:, 0]
+    leg_tab = np.full((n, width), np.inf)
+    leg_tab[start_of, slot] = s_cost
+    out_cost, out_hop, out_pred = [], [], []
+    for gi, app in enumerate(rm.approach):
+        if len(app) == 0:
+            out_cost.append(np.full((n, 0), np.inf))
+            out_hop.append(np.zeros((n, 0), np.int64))
+            out_pred.append(np.zeros((0, rm.n_nodes), np.int64))
+            continue
+        dist, pred = dijkstra(adj, directed=False, indices=app, return_predecessors=True)
+        goal_leg = np.linalg.norm(rm.nodes[app] - rm.nodes[rm.goal_nodes[gi]], axis=1)
+        # total = start leg + dist(first hop, approach) + approach -> goal
+        via = np.where(hop_tab[None] >= 0, dist[:, np.maximum(hop_tab, 0)], np.inf)
+        tot = leg_tab[None] + via  # (A, N, width)
+        best = np.argmin(tot, axis=2)  # (A, N)
+        gc = np.take_along_axis(tot, best[..., None], axis=2)[..., 0].T + goal_leg[None, :]
+        hop = np.take_along_axis(np.broadcast_to(hop_tab, tot.shape), best[..., None],
+                                 axis=2)[..., 0].T
+        hop = np.where(np.isfinite(gc), hop, -1)
+        out_cost.append(gc)
+        out_hop.append(hop)
+        out_pred.append(pred)
+    return PathTable(tuple(out_cost), tuple(out_hop), tuple(out_pred))
+
+
+def extract_path(rm: Roadmap, table: PathTable, drone: int, goal: int, a: int) -> np.ndarray:
+    """Node indices of the path of ``drone`` through approach ``a`` of ``goal``, start to goal."""
+    pred = table.predecessors[goal][a]
+    v = int(table.first_hop[goal][drone, a])
+    if v < 0:
+        return np.zeros(0, np.int64)
+    seq = [int(rm.start_nodes[drone])]
+    while v >= 0:
+        seq.append(v)
+        v = int(pred[v])
+    seq.append(int(rm.goal_nodes[goal]))
+    return np.asarray(seq, dtype=np.int64)
+
+
+def shorten_path(rm: Roadmap, points: np.ndarray, keep_last: int = 1) -> np.ndarray:
+    """String-pull a polyline: drop interior points while the shortcut stays clear.
+
+    Parameters
+    ----------
+    points:
+        (P, 2) polyline [m] from start to its end.
+    keep_last:
+        Number of final segments left as they are (the approach leg).
+    """
+    pts = np.asarray(points, dtype=float)
+    last = len(pts) - 1 - keep_last
+    if last <= 1:
+        return pts
+    out = [0]
+    i = 0
+    while i < last:
+        # Farthest j reachable in a straight line from i (vectorised over candidates).
+        cand = np.arange(last, i, -1)
+        clr = rm.zones.segment_clearance(np.repeat(pts[i][None], len(cand), 0), pts[cand])
+        j = int(cand[np.argmax(clr >= 0)]) if np.any(clr >= 0) else i + 1
+        out.append(j)
+        i = j
+    out.extend(range(last + 1, len(pts)))
+    return pts[np.asarray(out)]

@@ -1,0 +1,114 @@
+"""The conic solver adapter: one place that knows Clarabel's API.
+
+Problems are stated in Clarabel's form: minimise ``1/2 x'Px + q'x`` subject to
+``A x + s = b``, ``s`` in a product of cones listed in row order (zero cone for equalities,
+non-negative orthant for ``A x <= b`` rows, second-order cones of dimension 3 for norm bounds).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["ConeProblem", "ConeSolution", "SolverOptions", "solve_cone_problem"]
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Clarabel settings used by swarmsync (the defaults favour accuracy, then speed)."""
+
+    tol_gap_abs: float = 1e-7
+    tol_gap_rel: float = 1e-7
+    tol_feas: float = 1e-8
+    max_iter: int = 200
+    time_limit: float = 60.0
+    verbose: bool = False
+
+
+@dataclass(frozen=True)
+class ConeProblem:
+    """A conic problem in Clarabel's standard form.
+
+    Attributes
+    ----------
+    P:
+        (n, n) upper-triangular CSC cost matrix.
+    q:
+        (n,) linear cost.
+    A, b:
+        (m, n) CSC constraint matrix and (m,) right-hand side.
+    n_zero, n_nonneg, n_soc3:
+        Row counts: ``n_zero`` equality rows, then ``n_nonneg`` inequality rows, then
+        ``n_soc3`` second-order cones of dimension 3.
+    """
+
+    P: sp.csc_matrix
+    q: np.ndarray
+    A: sp.csc_matrix
+    b: np.ndarray
+    n_zero: int
+    n_nonneg: int
+    n_soc3: int
+
+    @property
+    def n_variables(self) -> int:
+        return int(self.P.shape[0])
+
+    @property
+    def n_constraints(self) -> int:
+        return int(self.A.shape[0])
+
+
+@dataclass(frozen=True)
+class ConeSolution:
+    """A solver result: ``x`` is ``None`` unless ``status`` is ``"solved"``."""
+
+    status: str
+    x: np.ndarray | None
+    objective: float
+    iterations: int
+    seconds: float
+    raw_status: str
+
+
+def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None) -> ConeSolution:
+    """Solve ``prob`` with Clarabel; ``status`` is ``solved``, ``infeasible`` or ``failed``."""
+    import clarabel
+
+    opt = options or SolverOptions()
+    settings = clarabel.DefaultSettings()
+    settings.verbose = opt.verbose
+    settings.tol_gap_abs = opt.tol_gap_abs
+    settings.tol_gap_rel = opt.tol_gap_rel
+    settings.tol_feas = opt.tol_feas
+    settings.max_iter = opt.max_iter
+    settings.time_limit = opt.time_limit
+    cones = []
+    if prob.n_zero:
+        cones.append(clarabel.ZeroConeT(prob.n_zero))
+    if prob.n_nonneg:
+        cones.append(clarabel.NonnegativeConeT(prob.n_nonneg))
+    cones.extend(clarabel.SecondOrderConeT(3) for _ in range(prob.n_soc3))
+    t0 = time.perf_counter()
+    solver = clarabel.DefaultSolver(prob.P, prob.q, prob.A, prob.b, cones, settings)
+    sol = solver.solve()
+    seconds = time.perf_counter() - t0
+    raw = str(sol.status)
+    if raw in ("Solved", "AlmostSolved"):
+        status = "solved"
+    elif "Infeasible" in raw:
+        status = "infeasible"
+    else:
+        status = "failed"
+    x = np.asarray(sol.x, dtype=float) if status == "solved" else None
+    return ConeSolution(
+        status=status,
+        x=x,
+        objective=float(sol.obj_val),
+        iterations=int(sol.iterations),
+        seconds=seconds,
+        raw_status=raw,
+    )

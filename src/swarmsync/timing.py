@@ -1,0 +1,150 @@
+"""Stage 5: the common arrival time and the shared time grid [paper: Eq. 13, Algorithm 2].
+
+The common arrival time is ``T = longest path / cruise_speed`` unless the scenario forces one.
+All drones share one uniform grid of ``K`` pieces on ``[0, T]``: any two drones' pieces then
+cover the same intervals, so every pair's relative trajectory is itself a Bezier curve per
+piece (the paper merges each interacting pair's breakpoints to the same end; a uniform grid
+does it for the whole fleet at once and never multiplies breakpoints).  Each drone's pieces are
+spread over its path segments in proportion to their lengths (largest-remainder rounding, at
+least one piece per segment), so corridor switches fall on grid points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarmsync.errors import InfeasiblePlanError
+
+__all__ = ["TimeGrid", "TimingOptions", "allocate_pieces", "build_time_grid", "peak_speed_needed"]
+
+
+@dataclass(frozen=True)
+class TimingOptions:
+    """Settings of the time grid.
+
+    Attributes
+    ----------
+    piece_duration:
+        Target duration [s] of a piece; the grid has ``ceil(T / piece_duration)`` pieces or
+        more (never fewer than the longest path's segment count plus two).
+    min_pieces:
+        Least number of pieces.
+    """
+
+    piece_duration: float = 4.0
+    min_pieces: int = 4
+
+
+@dataclass(frozen=True)
+class TimeGrid:
+    """The shared time grid.
+
+    Attributes
+    ----------
+    arrival_time:
+        Common arrival time T [s].
+    breaks:
+        (K + 1,) piece boundaries [s], uniform on [0, T].
+    segment:
+        (N, K) index of the path segment (corridor) each drone's piece belongs to.
+    """
+
+    arrival_time: float
+    breaks: np.ndarray
+    segment: np.ndarray
+
+    @property
+    def n_pieces(self) -> int:
+        return len(self.breaks) - 1
+
+    @property
+    def piece_duration(self) -> float:
+        return float(self.breaks[1] - self.breaks[0])
+
+
+def peak_speed_needed(length: float, duration: float, max_acceleration: float) -> float:
+    """Least peak speed [m/s] that covers ``length`` rest to rest in ``duration``.
+
+    With a trapezoidal speed profile at acceleration ``a``: ``L = v (T - v / a)``, so
+    ``v = (a T - sqrt(a^2 T^2 - 4 a L)) / 2``; ``inf`` when no speed suffices.
+    """
+    a, t = max_acceleration, duration
+    disc = a * a * t * t - 4.0 * a * length
+    if disc < 0:
+        return float("inf")
+    return 0.5 * (a * t - np.sqrt(disc))
+
+
+def allocate_pieces(lengths: np.ndarray, n_pieces: int) -> np.ndarray:
+    """Spread ``n_pieces`` over segments in proportion to ``lengths``, at least one each.
+
+    Returns the (n_pieces,) segment index of every piece, non-decreasing.
+    """
+    lengths = np.asarray(lengths, dtype=float)
+    m = len(lengths)
+    if m > n_pieces:
+        raise ValueError("more segments than pieces")
+    total = lengths.sum()
+    share = (
+        lengths / total * (n_pieces - m) if total > 0 else np.full(m, (n_pieces - m) / m)
+    )
+    count = 1 + np.floor(share).astype(int)
+    rest = n_pieces - count.sum()
+    # Largest remainders first; ties broken by segment order for determinism.
+    order = np.lexsort((np.arange(m), -(share - np.floor(share))))
+    count[order[:rest]] += 1
+    return np.repeat(np.arange(m), count)
+
+
+def build_time_grid(
+    path_lengths: list[np.ndarray],
+    cruise_speed: float,
+    max_speed: float,
+    max_acceleration: float,
+    arrival_time: float | None = None,
+    options: TimingOptions | None = None,
+    drone_ids: list[str] | None = None,
+    goal_ids: list[str] | None = None,
+) -> TimeGrid:
+    """The common arrival time and the shared grid (stage 5).
+
+    Parameters
+    ----------
+    path_lengths:
+        Per drone, the (S_i,) lengths [m] of its path segments.
+    cruise_speed, max_speed, max_acceleration:
+        Fleet limits [m/s], [m/s], [m/s^2].
+    arrival_time:
+        Forced common arrival time [s], or ``None`` for longest path / cruise speed.
+
+    Raises
+    ------
+    InfeasiblePlanError
+        When a forced arrival time cannot be met within the limits; the message names the
+        drone and the speed it would need.
+    """
+    opt = options or TimingOptions()
+    totals = np.array([float(np.sum(s)) for s in path_lengths])
+    t_arr = float(arrival_time) if arrival_time is not None else float(totals.max() / cruise_speed)
+    t_arr = max(t_arr, 1e-3)
+    for i, length in enumerate(totals):
+        need = peak_speed_needed(float(length), t_arr, max_acceleration)
+        if need > max_speed:
+            who = drone_ids[i] if drone_ids else f"drone {i}"
+            goal = f" reach {goal_ids[i]}" if goal_ids else " arrive"
+            shown = "no finite speed suffices" if not np.isfinite(need) else f"needs {need:.1f} m/s"
+            raise InfeasiblePlanError(
+                f"max_speed {max_speed:g} m/s cannot let {who}{goal} by arrival_time "
+                f"{t_arr:g} s along its {length:.0f} m path ({shown} with max_acceleration "
+                f"{max_acceleration:g} m/s^2); raise arrival_time or the limits",
+                stage="timing",
+                constraint="limits",
+                drones=[who],
+            )
+    n_seg = max(len(s) for s in path_lengths)
+    k = max(opt.min_pieces, int(np.ceil(t_arr / opt.piece_duration)), n_seg + 2)
+    breaks = np.linspace(0.0, t_arr, k + 1)
+    segment = np.stack([allocate_pieces(s, k) for s in path_lengths])
+    return TimeGrid(arrival_time=t_arr, breaks=breaks, segment=segment)

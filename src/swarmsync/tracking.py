@@ -1,0 +1,1274 @@
+"""Closed-loop tracking of a plan by model predictive control (design stage 10).
+
+Each drone is tracked by its own MPC (paper Eq. 20–24).  The prediction model is the planar
+triple integrator with state ``x = [p_x, p_y, v_x, v_y, a_x, a_y]`` (position [m], velocity
+[m/s], acceleration [m/s^2]) and input jerk ``u`` [m/s^3], discretised exactly (zero-order hold
+on the jerk) at the control period ``dt = 1 / rate``.  Over a horizon of ``P = M`` steps the MPC
+minimises
+
+    sum_{k=1..P} w1 |p_k - p_ref,k|^2 + w2 |v_k - v_ref,k|^2  +  sum_{k=0..P-1} w3 |u_k - u_ref,k|^2
+
+subject to the dynamics, the measured initial state, speed and acceleration bounds on the
+predicted states ``x_1 .. x_P`` and jerk bounds on the inputs.  ``u_ref`` is the reference's
+mean jerk over each period (jerk feed-forward); with ``jerk_feedforward=False`` the input term
+is ``w3 |u_k|^2`` as in the paper.
+
+Formulation choices, and why:
+
+- The QP is written in *deviation* coordinates ``dx = x - x_ref``, ``du = u - u_ref``.  The
+  numbers the solver sees are tracking errors (centimetres), not map coordinates (hundreds of
+  metres), so OSQP's absolute and relative tolerances mean the same thing everywhere on the map.
+  The reference's own one-step model residual ``A x_ref,k + B u_ref,k - x_ref,k+1`` enters the
+  equality right-hand side, so the model stays exact.
+- The QP is sparse (states and inputs are both variables) and is set up once per drone by
+  :func:`build_mpc`; every control period :func:`solve_mpc` only updates ``l`` and ``u`` (and
+  ``q`` without feed-forward) and warm-starts from the previous solution shifted by one step.
+- Speed and acceleration bounds are the octagon circumscribing the disc of radius
+  ``bound_scale * limit``: ``|v_x|, |v_y| <= V`` and ``|v_x +- v_y| <= sqrt(2) V`` (same for
+  ``a``).  Every state with ``|v| <= V`` satisfies it, so a plan that meets the scenario limits
+  is always a feasible reference, and the tracked speed is at most ``V / cos(pi / 8)``
+  (``1.082 V``).  Set ``bound_scale = cos(pi / 8)`` to guarantee ``|v| <= V`` at the price of
+  clipping a plan that flies at the limit.  Jerk bounds are a box per axis.
+- The bounds only constrain predicted states, never the measured one; if noise or a gust puts
+  the state where no admissible jerk can restore the bounds in time, the step is re-solved with
+  the state bounds lifted (jerk bounds kept; always feasible) and counted in
+  :attr:`TrackResult.n_relaxed`.
+
+Plants (``simulate(..., plant=...)``):
+
+- ``"integrator"``: the triple integrator itself, with a seeded disturbance model: a wind gust
+  acceleration that is a first-order Gauss–Markov (Ornstein–Uhlenbeck) process, white process
+  noise on the applied jerk, and white measurement noise on position, velocity and acceleration
+  (:class:`Disturbances`).
+- ``"rotorpy"``: RotorPy's nonlinear quadrotor (``rotorpy.vehicles.multirotor.Multirotor``,
+  rotor dynamics, aerodynamic drag on by default) flown by RotorPy's geometric controller
+  ``SE3Control`` at ``physics_rate``.  Over each control period the SE3 controller is fed the
+  MPC-predicted flat output (position, velocity, acceleration and jerk of the first predicted
+  interval, yaw 0) at the scenario altitude.  The disturbance is an Ornstein–Uhlenbeck wind
+  velocity plus the same position and velocity measurement noise.  RotorPy is an optional
+  dependency, imported only when this plant is asked for.
+
+All drones fly together: every control period each drone's MPC is solved and then the plant
+advances the whole fleet, so the tracked separation and clearance are real figures.  The
+simulation runs from ``t = 0`` to ``arrival_time + settle_time`` (default 2 s).
+
+A drone *arrives* when it first comes within ``arrival_tolerance`` (default 0.5 m) of its
+arrival point; the planned arrival applies the same rule to the planned trajectory.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+import numpy as np
+import osqp
+import scipy.linalg
+import scipy.sparse as sp
+
+from swarmsync.bezier import BezierTrajectory
+from swarmsync.errors import SwarmsyncError
+from swarmsync.plan import Plan
+from swarmsync.scenario import Scenario
+
+__all__ = [
+    "TRACKING_FORMAT",
+    "Disturbances",
+    "DroneTracking",
+    "MpcOptions",
+    "MpcProblem",
+    "MpcSolution",
+    "OptionalDependencyError",
+    "PlantName",
+    "RotorpyOptions",
+    "TrackResult",
+    "build_mpc",
+    "first_arrival",
+    "planned_arrival",
+    "simulate",
+    "solve_mpc",
+    "triple_integrator",
+    "write_tracking",
+]
+
+TRACKING_FORMAT = "swarmsync.tracking/1"
+
+PlantName = Literal["integrator", "rotorpy"]
+
+_N_STATE = 6
+_N_INPUT = 2
+_SQRT2 = math.sqrt(2.0)
+# Rows of the octagon bound: |v_x|, |v_y|, |v_x + v_y|, |v_x - v_y| (then the same for a).
+_OCTAGON = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, -1.0]])
+_OCTAGON_SCALE = np.array([1.0, 1.0, _SQRT2, _SQRT2])
+
+
+class OptionalDependencyError(SwarmsyncError, ImportError):
+    """An optional dependency needed by the requested feature is not installed.
+
+    Attributes
+    ----------
+    package:
+        The missing package (``"rotorpy"``).
+    extra:
+        The swarmsync extra that installs it (``pip install swarmsync[extra]``).
+    """
+
+    def __init__(self, package: str, extra: str, feature: str) -> None:
+        self.package = package
+        self.extra = extra
+        super().__init__(
+            f"{feature} needs the optional package {package!r}, which is not installed; "
+            f"pip install swarmsync[{extra}]",
+            name=package,
+        )
+
+
+# -- settings --------------------------------------------------------------------------------
+
+
+def _require_positive(owner: str, **values: float) -> None:
+    for name, val in values.items():
+        if not (math.isfinite(val) and val > 0.0):
+            raise ValueError(f"{owner}.{name} must be a positive finite number, got {val!r}")
+
+
+def _require_nonnegative(owner: str, **values: float) -> None:
+    for name, val in values.items():
+        if not (math.isfinite(val) and val >= 0.0):
+            raise ValueError(f"{owner}.{name} must be a finite number >= 0, got {val!r}")
+
+
+@dataclass(frozen=True)
+class Disturbances:
+    """The seeded disturbance model of the plants (used when ``simulate(disturbance=True)``).
+
+    Attributes
+    ----------
+    gust_std:
+        Stationary standard deviation [m/s^2] of the gust acceleration per axis (integrator
+        plant).  The gust is an Ornstein–Uhlenbeck process, sampled exactly at the control rate.
+    gust_tau:
+        Correlation time [s] of the gust.
+    jerk_noise_std:
+        Standard deviation [m/s^3] of white process noise added to the applied jerk per axis and
+        control period (integrator plant).
+    position_noise_std, velocity_noise_std, acceleration_noise_std:
+        Standard deviations of white measurement noise per axis: [m], [m/s], [m/s^2].  The
+        rotorpy plant measures position and velocity only (the MPC keeps its own acceleration).
+    wind_std:
+        Stationary standard deviation [m/s] of the horizontal wind velocity per axis (rotorpy
+        plant; RotorPy turns it into aerodynamic forces).  Ornstein–Uhlenbeck as the gust.
+    wind_tau:
+        Correlation time [s] of the wind.
+    """
+
+    gust_std: float = 0.05
+    gust_tau: float = 2.0
+    jerk_noise_std: float = 0.05
+    position_noise_std: float = 0.01
+    velocity_noise_std: float = 0.005
+    acceleration_noise_std: float = 0.01
+    wind_std: float = 0.5
+    wind_tau: float = 2.0
+
+    def __post_init__(self) -> None:
+        _require_positive("Disturbances", gust_tau=self.gust_tau, wind_tau=self.wind_tau)
+        _require_nonnegative(
+            "Disturbances",
+            gust_std=self.gust_std,
+            jerk_noise_std=self.jerk_noise_std,
+            position_noise_std=self.position_noise_std,
+            velocity_noise_std=self.velocity_noise_std,
+            acceleration_noise_std=self.acceleration_noise_std,
+            wind_std=self.wind_std,
+        )
+
+
+@dataclass(frozen=True)
+class RotorpyOptions:
+    """Settings of the RotorPy plant.
+
+    Attributes
+    ----------
+    vehicle:
+        RotorPy parameter set: ``"hummingbird"`` (AscTec Hummingbird, 0.5 kg, the default: it
+        can fly the scenario speeds) or ``"crazyflie"`` (30 g; only for slow plans).
+    physics_rate:
+        Rate [Hz] of the SE3 controller and of the vehicle integration; rounded so that each
+        control period holds a whole number of physics steps.
+    aero:
+        Whether RotorPy computes aerodynamic forces (parasitic and rotor drag, translational lift).
+    """
+
+    vehicle: Literal["hummingbird", "crazyflie"] = "hummingbird"
+    physics_rate: float = 200.0
+    aero: bool = True
+
+    def __post_init__(self) -> None:
+        if self.vehicle not in ("hummingbird", "crazyflie"):
+            raise ValueError(
+                f"RotorpyOptions.vehicle must be 'hummingbird' or 'crazyflie', got {self.vehicle!r}"
+            )
+        _require_positive("RotorpyOptions", physics_rate=self.physics_rate)
+
+
+@dataclass(frozen=True)
+class MpcOptions:
+    """Settings of the MPC tracker and of the closed-loop simulation.
+
+    Attributes
+    ----------
+    rate:
+        Control rate [Hz]; the model is discretised at ``dt = 1 / rate`` (default 20 Hz).
+    horizon:
+        Prediction and control horizon ``P = M`` [steps] (default 20, i.e. 1 s at 20 Hz).
+    position_weight, velocity_weight, input_weight:
+        Cost weights w1 (position error, [1/m^2]), w2 (velocity error) and w3 (jerk); the
+        paper's 5, 0.1 and 0.01.
+    jerk_feedforward:
+        Penalise the jerk's deviation from the reference jerk (default) instead of the jerk
+        itself (the paper's form, which biases tracking wherever the plan has jerk).
+    bound_scale:
+        Factor on the scenario's ``max_speed`` and ``max_acceleration`` to get the MPC bounds
+        (see the module notes on the octagon; 1.0 keeps every feasible plan feasible).
+    max_jerk:
+        Jerk bound [m/s^3] per axis (the scenario has no jerk limit).
+    eps_abs, eps_rel, max_iter, polish:
+        OSQP's absolute and relative tolerances, iteration cap and solution polishing.  The QP
+        is in deviation coordinates, so the tolerances are in metres and m/s of tracking error.
+    arrival_tolerance:
+        A drone has arrived once within this distance [m] of its arrival point (default 0.5).
+    settle_time:
+        Simulated time [s] after the plan's arrival time (default 2).
+    disturbances:
+        The disturbance model used when ``simulate(disturbance=True)``.
+    rotorpy:
+        Settings of the RotorPy plant.
+    """
+
+    rate: float = 20.0
+    horizon: int = 20
+    position_weight: float = 5.0
+    velocity_weight: float = 0.1
+    input_weight: float = 0.01
+    jerk_feedforward: bool = True
+    terminal_cost: Literal["lqr", "none"] = "lqr"
+    bound_scale: float = 1.0
+    max_jerk: float = 30.0
+    eps_abs: float = 1e-5
+    eps_rel: float = 1e-5
+    max_iter: int = 4000
+    polish: bool = False
+    osqp_settings: tuple[tuple[str, Any], ...] = ()
+    arrival_tolerance: float = 0.5
+    settle_time: float = 2.0
+    disturbances: Disturbances = field(default_factory=Disturbances)
+    rotorpy: RotorpyOptions = field(default_factory=RotorpyOptions)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.horizon, int) or isinstance(self.horizon, bool) or self.horizon < 1:
+            raise ValueError(f"MpcOptions.horizon must be a positive integer, got {self.horizon!r}")
+        if not isinstance(self.max_iter, int) or self.max_iter < 1:
+            raise ValueError(
+                f"MpcOptions.max_iter must be a positive integer, got {self.max_iter!r}"
+            )
+        _require_positive(
+            "MpcOptions",
+            rate=self.rate,
+            position_weight=self.position_weight,
+            input_weight=self.input_weight,
+            bound_scale=self.bound_scale,
+            max_jerk=self.max_jerk,
+            eps_abs=self.eps_abs,
+            arrival_tolerance=self.arrival_tolerance,
+        )
+        _require_nonnegative(
+            "MpcOptions",
+            velocity_weight=self.velocity_weight,
+            eps_rel=self.eps_rel,
+            settle_time=self.settle_time,
+        )
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.rate
+
+
+# -- the MPC ---------------------------------------------------------------------------------
+
+
+def triple_integrator(dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation of the planar triple integrator.
+
+    Parameters
+    ----------
+    dt:
+        Sampling period [s].
+
+    Returns
+    -------
+    a_d, b_d:
+        (6, 6) and (6, 2) matrices with ``x_{k+1} = a_d x_k + b_d u_k`` for the state
+        ``[p_x, p_y, v_x, v_y, a_x, a_y]`` and the jerk ``u`` held constant over the period.
+    """
+    axis_a = np.array([[1.0, dt, dt**2 / 2.0], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    axis_b = np.array([[dt**3 / 6.0], [dt**2 / 2.0], [dt]])
+    eye = np.eye(2)
+    return np.kron(axis_a, eye), np.kron(axis_b, eye)
+
+
+@dataclass(frozen=True)
+class MpcSolution:
+    """One control period's MPC result.
+
+    Attributes
+    ----------
+    jerk:
+        (2,) jerk [m/s^3] to apply over the next period.
+    states:
+        (P + 1, 6) predicted states ``[p, v, a]`` from the measured one, [m], [m/s], [m/s^2].
+    inputs:
+        (P, 2) predicted jerks [m/s^3].
+    status:
+        OSQP's status string of the (last) solve.
+    relaxed:
+        True when the state bounds had to be lifted for this step (see the module notes).
+    iterations:
+        ADMM iterations of the (last) solve.
+    solve_time:
+        Wall time [s] of the whole step: vector updates, warm start and solve(s).
+    """
+
+    jerk: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    status: str
+    relaxed: bool
+    iterations: int
+    solve_time: float
+
+
+@dataclass(frozen=True)
+class MpcProblem:
+    """A drone's MPC QP, set up once on OSQP and then only updated.
+
+    Variables ``z = [dx_0, ..., dx_P, du_0, ..., du_{P-1}]`` (deviations from the reference),
+    ``n = 6 (P + 1) + 2 P``.  Constraint rows: ``6 (P + 1)`` dynamics and initial-state
+    equalities, ``8 P`` octagon rows on the predicted velocity and acceleration, ``2 P`` jerk
+    boxes.  OSQP minimises ``1/2 z^T P z + q^T z`` s.t. ``l <= A z <= u``.
+
+    Attributes
+    ----------
+    options:
+        The settings it was built with.
+    max_speed, max_acceleration, max_jerk:
+        The bounds in force [m/s], [m/s^2], [m/s^3] (after ``bound_scale``).
+    a_d, b_d:
+        (6, 6) and (6, 2) prediction model (:func:`triple_integrator`).
+    cost:
+        (n, n) sparse CSC Hessian ``P`` (diagonal).
+    constraints:
+        (m, n) sparse CSC constraint matrix ``A``.
+    solver:
+        The set-up ``osqp.OSQP`` object.
+    """
+
+    options: MpcOptions
+    max_speed: float
+    max_acceleration: float
+    max_jerk: float
+    a_d: np.ndarray
+    b_d: np.ndarray
+    cost: sp.csc_matrix
+    constraints: sp.csc_matrix
+    solver: Any = field(repr=False, compare=False)
+    # Working buffers, reused every step: the warm start and the bound vectors.
+    _warm: np.ndarray = field(repr=False, compare=False)
+    _lower: np.ndarray = field(repr=False, compare=False)
+    _upper: np.ndarray = field(repr=False, compare=False)
+    _linear: np.ndarray = field(repr=False, compare=False)
+    _state_limits: np.ndarray = field(repr=False, compare=False)
+    _selector: np.ndarray = field(repr=False, compare=False)
+
+    @property
+    def horizon(self) -> int:
+        return self.options.horizon
+
+    @property
+    def n_variables(self) -> int:
+        return _N_STATE * (self.horizon + 1) + _N_INPUT * self.horizon
+
+    @property
+    def n_constraints(self) -> int:
+        return int(self.constraints.shape[0])
+
+
+def build_mpc(
+    max_speed: float, max_acceleration: float, options: MpcOptions | None = None
+) -> MpcProblem:
+    """Build one drone's MPC QP and set it up on OSQP (once; :func:`solve_mpc` only updates it).
+
+    Parameters
+    ----------
+    max_speed:
+        Speed limit [m/s] (the scenario's ``limits.max_speed``).
+    max_acceleration:
+        Acceleration limit [m/s^2] (the scenario's ``limits.max_acceleration``).
+    options:
+        MPC settings; defaults to ``MpcOptions()``.
+
+    Returns
+    -------
+    MpcProblem
+        The QP, its matrices and the set-up solver.
+    """
+    opts = options if options is not None else MpcOptions()
+    _require_positive("build_mpc", max_speed=max_speed, max_acceleration=max_acceleration)
+    horizon = opts.horizon
+    a_d, b_d = triple_integrator(opts.dt)
+    n_x = _N_STATE * (horizon + 1)
+    n_u = _N_INPUT * horizon
+
+    # Cost: 1/2 z^T P z with P = diag(w); x_0 is fixed by the measurement and not weighted.
+    w_state = np.array([opts.position_weight] * 2 + [opts.velocity_weight] * 2 + [0.0] * 2)
+    diag = np.concatenate(
+        [np.zeros(_N_STATE), np.tile(w_state, horizon), np.full(n_u, opts.input_weight)]
+    )
+    cost = sp.diags(diag, format="lil")
+    if opts.terminal_cost == "lqr":
+        # The infinite-horizon LQR cost-to-go of the unconstrained error dynamics as terminal
+        # cost: without it the 1 s horizon is myopic and large errors are closed with overshoot.
+        q_stage = np.diag(w_state)
+        r_stage = opts.input_weight * np.eye(_N_INPUT)
+        terminal = scipy.linalg.solve_discrete_are(a_d, b_d, q_stage, r_stage)
+        cost[n_x - _N_STATE : n_x, n_x - _N_STATE : n_x] = 0.5 * (terminal + terminal.T)
+    cost = sp.triu(cost, format="csc")
+
+    # Dynamics and initial state: dx_0 = given; dx_{k+1} - A dx_k - B du_k = residual_k.
+    eq_x = sp.kron(sp.eye(horizon + 1), sp.eye(_N_STATE)) - sp.kron(
+        sp.eye(horizon + 1, k=-1), sp.csr_matrix(a_d)
+    )
+    eq_u = sp.vstack(
+        [sp.csr_matrix((_N_STATE, n_u)), sp.kron(sp.eye(horizon), sp.csr_matrix(-b_d))]
+    )
+    # Octagon rows on v and a of the predicted states x_1 .. x_P.
+    selector = np.zeros((8, _N_STATE))
+    selector[:4, 2:4] = _OCTAGON
+    selector[4:, 4:6] = _OCTAGON
+    box_x = sp.hstack(
+        [
+            sp.csr_matrix((8 * horizon, _N_STATE)),
+            sp.kron(sp.eye(horizon), sp.csr_matrix(selector)),
+            sp.csr_matrix((8 * horizon, n_u)),
+        ]
+    )
+    box_u = sp.hstack([sp.csr_matrix((n_u, n_x)), sp.eye(n_u)])
+    constraints = sp.csc_matrix(sp.vstack([sp.hstack([eq_x, eq_u]), box_x, box_u]))
+
+    v_max = opts.bound_scale * float(max_speed)
+    a_max = opts.bound_scale * float(max_acceleration)
+    state_limits = np.concatenate([v_max * _OCTAGON_SCALE, a_max * _OCTAGON_SCALE])
+    n_con = constraints.shape[0]
+    lower = np.zeros(n_con)
+    upper = np.zeros(n_con)
+    m_eq = n_x
+    lower[m_eq : m_eq + 8 * horizon] = -np.tile(state_limits, horizon)
+    upper[m_eq : m_eq + 8 * horizon] = np.tile(state_limits, horizon)
+    lower[m_eq + 8 * horizon :] = -opts.max_jerk
+    upper[m_eq + 8 * horizon :] = opts.max_jerk
+    linear = np.zeros(n_x + n_u)
+
+    solver = osqp.OSQP()
+    solver.setup(
+        cost,
+        linear,
+        constraints,
+        lower,
+        upper,
+        verbose=False,
+        eps_abs=opts.eps_abs,
+        eps_rel=opts.eps_rel,
+        max_iter=opts.max_iter,
+        polishing=opts.polish,
+        warm_starting=True,
+        **dict(opts.osqp_settings),
+    )
+    return MpcProblem(
+        options=opts,
+        max_speed=v_max,
+        max_acceleration=a_max,
+        max_jerk=opts.max_jerk,
+        a_d=a_d,
+        b_d=b_d,
+        cost=cost,
+        constraints=constraints,
+        solver=solver,
+        _warm=np.zeros(n_x + n_u),
+        _lower=lower,
+        _upper=upper,
+        _linear=linear,
+        _state_limits=state_limits,
+        _selector=selector,
+    )
+
+
+_ACCEPTED = frozenset(
+    {
+        osqp.SolverStatus.OSQP_SOLVED,
+        osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+        osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
+    }
+)
+
+
+def solve_mpc(
+    problem: MpcProblem, state: np.ndarray, ref_states: np.ndarray, ref_inputs: np.ndarray
+) -> MpcSolution:
+    """Solve one control period's MPC: update the QP's vectors, warm-start, solve.
+
+    Parameters
+    ----------
+    problem:
+        The drone's QP from :func:`build_mpc`.
+    state:
+        (6,) measured state ``[p, v, a]`` [m], [m/s], [m/s^2], world frame.
+    ref_states:
+        (P + 1, 6) reference states at ``t, t + dt, ..., t + P dt``.
+    ref_inputs:
+        (P, 2) reference jerk [m/s^3] per period (the mean jerk ``(a_ref,k+1 - a_ref,k) / dt``
+        makes the reference's acceleration exact under the model).
+
+    Returns
+    -------
+    MpcSolution
+        The jerk to apply and the predicted trajectory.  If even the relaxed QP fails (it should
+        not: it is always feasible), the reference jerk clipped to the bounds is returned with
+        status ``"failed"``.
+    """
+    start = time.perf_counter()
+    horizon = problem.horizon
+    n_x = _N_STATE * (horizon + 1)
+    x_ref = np.asarray(ref_states, dtype=float)
+    u_ref = np.asarray(ref_inputs, dtype=float)
+    if x_ref.shape != (horizon + 1, _N_STATE) or u_ref.shape != (horizon, _N_INPUT):
+        raise ValueError(
+            f"reference must be ({horizon + 1}, 6) states and ({horizon}, 2) inputs, got "
+            f"{x_ref.shape} and {u_ref.shape}"
+        )
+    lower, upper = problem._lower, problem._upper
+    residual = x_ref[:-1] @ problem.a_d.T + u_ref @ problem.b_d.T - x_ref[1:]
+    lower[:_N_STATE] = np.asarray(state, dtype=float) - x_ref[0]
+    lower[_N_STATE:n_x] = residual.ravel()
+    upper[:n_x] = lower[:n_x]
+    box = slice(n_x, n_x + 8 * horizon)
+    shift = (x_ref[1:] @ problem._selector.T).ravel()
+    limits = np.tile(problem._state_limits, horizon)
+    lower[box] = -limits - shift
+    upper[box] = limits - shift
+    jerk_rows = slice(n_x + 8 * horizon, None)
+    lower[jerk_rows] = -problem.max_jerk - u_ref.ravel()
+    upper[jerk_rows] = problem.max_jerk - u_ref.ravel()
+    solver = problem.solver
+    if problem.options.jerk_feedforward:
+        solver.update(l=lower, u=upper)
+    else:
+        problem._linear[n_x:] = problem.options.input_weight * u_ref.ravel()
+        solver.update(q=problem._linear, l=lower, u=upper)
+    solver.warm_start(x=problem._warm)
+    res = solver.solve(raise_error=False)
+    relaxed = False
+    if res.info.status_val not in _ACCEPTED:
+        relaxed = True
+        lower[box] = -np.inf
+        upper[box] = np.inf
+        solver.update(l=lower, u=upper)
+        res = solver.solve(raise_error=False)
+    z = np.asarray(res.x, dtype=float)
+    if res.info.status_val in _ACCEPTED and np.all(np.isfinite(z)):
+        status = str(res.info.status)
+        warm = problem._warm
+        # Shift by one period for the next warm start; the last stage repeats.
+        warm[: n_x - _N_STATE] = z[_N_STATE:n_x]
+        warm[n_x - _N_STATE : n_x] = z[n_x - _N_STATE : n_x]
+        warm[n_x:-_N_INPUT] = z[n_x + _N_INPUT :]
+        warm[-_N_INPUT:] = z[-_N_INPUT:]
+        dx = z[:n_x].reshape(horizon + 1, _N_STATE)
+        du = z[n_x:].reshape(horizon, _N_INPUT)
+    else:
+        status = "failed"
+        problem._warm[:] = 0.0
+        du = np.clip(u_ref, -problem.max_jerk, problem.max_jerk) - u_ref
+        dx = np.zeros((horizon + 1, _N_STATE))
+        dx[0] = lower[:_N_STATE]
+        for k in range(horizon):
+            dx[k + 1] = problem.a_d @ dx[k] + problem.b_d @ du[k] + residual[k]
+    inputs = du + u_ref
+    return MpcSolution(
+        jerk=inputs[0].copy(),
+        states=dx + x_ref,
+        inputs=inputs,
+        status=status,
+        relaxed=relaxed,
+        iterations=int(res.info.iter),
+        solve_time=time.perf_counter() - start,
+    )
+
+
+# -- references and arrival ------------------------------------------------------------------
+
+
+def _reference_states(traj: BezierTrajectory, times: np.ndarray) -> np.ndarray:
+    """(T, 6) reference ``[p, v, a]`` at ``times`` [s]; derivatives above the degree are 0."""
+    out = np.zeros((len(times), _N_STATE))
+    for order in range(3):
+        if order <= traj.degree:
+            out[:, 2 * order : 2 * order + 2] = traj.evaluate(times, order)
+    return out
+
+
+def first_arrival(
+    times: np.ndarray, positions: np.ndarray, point: np.ndarray, tolerance: float
+) -> float | None:
+    """First time a sampled track comes within ``tolerance`` of ``point``.
+
+    Between samples the track is taken as straight, so the crossing time is exact for a
+    piecewise-linear track.
+
+    Parameters
+    ----------
+    times:
+        (T,) increasing sample times [s].
+    positions:
+        (T, 2) positions [m], world frame.
+    point:
+        (2,) arrival point [m].
+    tolerance:
+        Arrival distance [m].
+
+    Returns
+    -------
+    float or None
+        The arrival time [s], or None if the track never comes that close.
+    """
+    rel = np.asarray(positions, dtype=float) - np.asarray(point, dtype=float)
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    inside = np.flatnonzero(dist <= tolerance)
+    if inside.size == 0:
+        return None
+    k = int(inside[0])
+    if k == 0:
+        return float(times[0])
+    p0, step = rel[k - 1], rel[k] - rel[k - 1]
+    a = float(step @ step)
+    b = 2.0 * float(p0 @ step)
+    c = float(p0 @ p0) - tolerance**2
+    # c > 0 (outside at k - 1) and the quadratic is <= 0 at s = 1: the smaller root is the entry.
+    s = (-b - math.sqrt(max(b * b - 4.0 * a * c, 0.0))) / (2.0 * a)
+    s = min(max(s, 0.0), 1.0)
+    return float(times[k - 1] + s * (times[k] - times[k - 1]))
+
+
+def planned_arrival(
+    trajectory: BezierTrajectory, point: np.ndarray, tolerance: float, *, step: float = 0.01
+) -> float | None:
+    """First time a planned trajectory comes within ``tolerance`` of ``point``.
+
+    The curve is sampled every ``step`` seconds and the first crossing refined by bisection on
+    the exact curve (to 1e-9 s).
+
+    Parameters
+    ----------
+    trajectory:
+        The planned trajectory.
+    point:
+        (2,) arrival point [m].
+    tolerance:
+        Arrival distance [m].
+    step:
+        Sampling step [s] of the search; a dip into the tolerance disc shorter than this may be
+        missed.
+
+    Returns
+    -------
+    float or None
+        The arrival time [s], or None if the trajectory never comes that close.
+    """
+    target = np.asarray(point, dtype=float)
+    t0, t1 = float(trajectory.breaks[0]), float(trajectory.breaks[-1])
+    n = max(2, math.ceil((t1 - t0) / step) + 1)
+    ts = np.linspace(t0, t1, n)
+    rel = trajectory.evaluate(ts) - target
+    inside = np.flatnonzero(np.hypot(rel[:, 0], rel[:, 1]) <= tolerance)
+    if inside.size == 0:
+        return None
+    k = int(inside[0])
+    if k == 0:
+        return t0
+    lo, hi = float(ts[k - 1]), float(ts[k])
+    while hi - lo > 1e-9:
+        mid = 0.5 * (lo + hi)
+        d = trajectory.evaluate(mid)[0] - target
+        if math.hypot(d[0], d[1]) <= tolerance:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+# -- plants ----------------------------------------------------------------------------------
+
+
+class _Plant(Protocol):
+    """What the closed loop needs from a plant (all drones at once)."""
+
+    def measure(self) -> np.ndarray:
+        """(N, 6) state ``[p, v, a]`` as the MPC sees it."""
+        ...
+
+    def truth(self) -> np.ndarray:
+        """(N, 6) true ``[p, v, a]`` for logging."""
+        ...
+
+    def advance(self, initial: np.ndarray, jerk: np.ndarray) -> None:
+        """Fly one control period: ``initial`` (N, 6) MPC states, ``jerk`` (N, 2) [m/s^3]."""
+        ...
+
+
+def _ou_factor(dt: float, tau: float) -> tuple[float, float]:
+    """Exact one-step factors (decay, innovation scale per unit std) of an OU process."""
+    phi = math.exp(-dt / tau)
+    return phi, math.sqrt(1.0 - phi * phi)
+
+
+class _IntegratorPlant:
+    """The triple integrator with gusts, jerk noise and measurement noise."""
+
+    def __init__(
+        self, starts: np.ndarray, dt: float, noise: Disturbances | None, rng: np.random.Generator
+    ) -> None:
+        self._a_d, self._b_d = triple_integrator(dt)
+        # The gust is an extra acceleration held over the period: it moves p and v, not a.
+        self._g = np.kron(np.array([[dt**2 / 2.0], [dt], [0.0]]), np.eye(2))
+        self._x = np.zeros((len(starts), _N_STATE))
+        self._x[:, :2] = starts
+        self._noise = noise
+        self._rng = rng
+        self._gust = np.zeros((len(starts), 2))
+        if noise is not None:
+            self._phi, self._innov = _ou_factor(dt, noise.gust_tau)
+            self._gust = rng.normal(0.0, noise.gust_std, size=(len(starts), 2))
+            self._meas_std = np.repeat(
+                [noise.position_noise_std, noise.velocity_noise_std, noise.acceleration_noise_std],
+                2,
+            )
+
+    def measure(self) -> np.ndarray:
+        if self._noise is None:
+            return self._x.copy()
+        return self._x + self._rng.normal(0.0, 1.0, size=self._x.shape) * self._meas_std
+
+    def truth(self) -> np.ndarray:
+        return self._x.copy()
+
+    def advance(self, initial: np.ndarray, jerk: np.ndarray) -> None:
+        u = np.asarray(jerk, dtype=float)
+        if self._noise is not None:
+            u = u + self._rng.normal(0.0, self._noise.jerk_noise_std, size=u.shape)
+        self._x = self._x @ self._a_d.T + u @ self._b_d.T + self._gust @ self._g.T
+        if self._noise is not None:
+            self._gust = self._phi * self._gust + self._innov * self._rng.normal(
+                0.0, self._noise.gust_std, size=self._gust.shape
+            )
+
+
+class _RotorpyPlant:
+    """RotorPy multirotors flown by SE3Control along the MPC's first predicted interval."""
+
+    def __init__(
+        self,
+        starts: np.ndarray,
+        altitude: float,
+        dt: float,
+        settings: RotorpyOptions,
+        noise: Disturbances | None,
+        rng: np.random.Generator,
+    ) -> None:
+        try:
+            from rotorpy.controllers.quadrotor_control import SE3Control
+            from rotorpy.vehicles.multirotor import Multirotor
+
+            if settings.vehicle == "crazyflie":
+                from rotorpy.vehicles.crazyflie_params import quad_params
+            else:
+                from rotorpy.vehicles.hummingbird_params import quad_params
+        except ImportError as e:
+            raise OptionalDependencyError("rotorpy", "rotorpy", "the rotorpy plant") from e
+
+        params = dict(quad_params)
+        hover = math.sqrt(params["mass"] * 9.81 / (params["num_rotors"] * params["k_eta"]))
+        self._dt = dt
+        self._substeps = max(1, round(settings.physics_rate * dt))
+        self._altitude = float(altitude)
+        self._noise = noise
+        self._rng = rng
+        self._vehicles = []
+        self._controllers = []
+        self._states: list[dict[str, np.ndarray]] = []
+        for p in starts:
+            state = {
+                "x": np.array([p[0], p[1], self._altitude], dtype=float),
+                "v": np.zeros(3),
+                "q": np.array([0.0, 0.0, 0.0, 1.0]),
+                "w": np.zeros(3),
+                "wind": np.zeros(3),
+                "rotor_speeds": np.full(params["num_rotors"], hover),
+            }
+            self._vehicles.append(
+                Multirotor(
+                    params,
+                    initial_state={k: v.copy() for k, v in state.items()},
+                    control_abstraction="cmd_motor_speeds",
+                    aero=settings.aero,
+                )
+            )
+            self._controllers.append(SE3Control(params))
+            self._states.append(state)
+        self._accel = np.zeros((len(starts), 2))
+        self._wind = np.zeros((len(starts), 2))
+        self._t = 0.0
+        if noise is not None:
+            self._phi, self._innov = _ou_factor(dt, noise.wind_tau)
+            self._wind = rng.normal(0.0, noise.wind_std, size=(len(starts), 2))
+
+    def truth(self) -> np.ndarray:
+        out = np.zeros((len(self._states), _N_STATE))
+        for i, st in enumerate(self._states):
+            out[i, :2] = st["x"][:2]
+            out[i, 2:4] = st["v"][:2]
+        out[:, 4:] = self._accel
+        return out
+
+    def measure(self) -> np.ndarray:
+        out = self.truth()
+        if self._noise is not None:
+            n = self._noise
+            out[:, :2] += self._rng.normal(0.0, n.position_noise_std, size=(len(out), 2))
+            out[:, 2:4] += self._rng.normal(0.0, n.velocity_noise_std, size=(len(out), 2))
+        return out
+
+    def advance(self, initial: np.ndarray, jerk: np.ndarray) -> None:
+        h = self._dt / self._substeps
+        zero = np.zeros(3)
+        for i, (vehicle, ctrl) in enumerate(zip(self._vehicles, self._controllers, strict=True)):
+            st = self._states[i]
+            st["wind"] = np.array([self._wind[i, 0], self._wind[i, 1], 0.0])
+            p0, v0, a0, j0 = initial[i, :2], initial[i, 2:4], initial[i, 4:6], jerk[i]
+            for k in range(self._substeps):
+                s = k * h
+                flat = {
+                    "x": np.append(p0 + v0 * s + a0 * s**2 / 2.0 + j0 * s**3 / 6.0, self._altitude),
+                    "x_dot": np.append(v0 + a0 * s + j0 * s**2 / 2.0, 0.0),
+                    "x_ddot": np.append(a0 + j0 * s, 0.0),
+                    "x_dddot": np.append(j0, 0.0),
+                    "x_ddddot": zero,
+                    "yaw": 0.0,
+                    "yaw_dot": 0.0,
+                }
+                command = ctrl.update(self._t + s, st, flat)
+                st = vehicle.step(st, command, h)
+            self._states[i] = st
+        self._accel = initial[:, 4:6] + jerk * self._dt
+        self._t += self._dt
+        if self._noise is not None:
+            self._wind = self._phi * self._wind + self._innov * self._rng.normal(
+                0.0, self._noise.wind_std, size=self._wind.shape
+            )
+
+
+# -- results ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DroneTracking:
+    """One drone's tracking figures.
+
+    Attributes
+    ----------
+    id:
+        Drone id.
+    planned_arrival, tracked_arrival:
+        First time [s] the planned / tracked position is within ``arrival_tolerance`` of the
+        arrival point; None if never.
+    lag:
+        ``tracked_arrival - planned_arrival`` [s] (positive: late); None if either is None.
+    max_position_error, rms_position_error:
+        Max and RMS over the simulation of ``|p - p_ref|`` [m].
+    max_velocity_error:
+        Max over the simulation of ``|v - v_ref|`` [m/s].
+    """
+
+    id: str
+    planned_arrival: float | None
+    tracked_arrival: float | None
+    lag: float | None
+    max_position_error: float
+    rms_position_error: float
+    max_velocity_error: float
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """The outcome of a closed-loop simulation (:func:`simulate`).
+
+    Attributes
+    ----------
+    scenario:
+        Scenario name.
+    plant:
+        ``"integrator"`` or ``"rotorpy"``.
+    disturbance, seed:
+        Whether the disturbance model was on, and its seed.
+    options:
+        The MPC settings used.
+    drone_ids:
+        (N,) drone ids, in plan order; the first axis of every per-drone array.
+    times:
+        (T,) sample times [s], every ``dt`` from 0 to at least ``arrival_time + settle_time``.
+    positions, velocities:
+        (N, T, 2) true positions [m] and velocities [m/s], world frame.
+    accelerations:
+        (N, T, 2) acceleration [m/s^2] of the MPC model state: the integrator's own (true)
+        acceleration, or, for rotorpy, the acceleration the MPC commanded.
+    ref_positions, ref_velocities:
+        (N, T, 2) planned positions [m] and velocities [m/s] at ``times``.
+    inputs:
+        (N, T, 2) jerk [m/s^3] commanded over ``[t, t + dt]``.
+    solve_times:
+        (N, T) wall time [s] of each drone's MPC step (update, warm start, solve).
+    drones:
+        Per-drone figures (:class:`DroneTracking`), in plan order.
+    arrival_spread:
+        ``max - min`` of the tracked arrival times [s]; None if a drone never arrived.
+    min_separation_ratio:
+        Min over pairs and samples of ``|p_i - p_j| / (r_i + r_j)``; >= 1 means separated;
+        ``inf`` for a single drone.
+    min_clearance:
+        Min over drones, zones and samples of ``|p - c| - R - r_i`` [m]; >= 0 means clear;
+        ``inf`` without zones.
+    n_relaxed:
+        Number of MPC steps (over all drones) that had to lift the state bounds.
+    n_failed:
+        Number of MPC steps whose QP failed even relaxed (the reference jerk was applied).
+    """
+
+    scenario: str
+    plant: str
+    disturbance: bool
+    seed: int
+    options: MpcOptions
+    drone_ids: tuple[str, ...]
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    ref_positions: np.ndarray
+    ref_velocities: np.ndarray
+    inputs: np.ndarray
+    solve_times: np.ndarray
+    drones: tuple[DroneTracking, ...]
+    arrival_spread: float | None
+    min_separation_ratio: float
+    min_clearance: float
+    n_relaxed: int
+    n_failed: int
+
+    @property
+    def solve_time_median(self) -> float:
+        """Median MPC step time [s] over all drones and steps."""
+        return float(np.median(self.solve_times))
+
+    @property
+    def solve_time_p99(self) -> float:
+        """99th percentile of the MPC step time [s] over all drones and steps."""
+        return float(np.percentile(self.solve_times, 99.0))
+
+    def drone(self, drone_id: str) -> DroneTracking:
+        """The figures of one drone, by id."""
+        for d in self.drones:
+            if d.id == drone_id:
+                return d
+        raise KeyError(drone_id)
+
+
+def _min_separation_ratio(positions: np.ndarray, radii: np.ndarray) -> float:
+    best = math.inf
+    for i in range(len(positions) - 1):
+        rel = positions[i + 1 :] - positions[i]  # (N - i - 1, T, 2)
+        ratio = np.hypot(rel[..., 0], rel[..., 1]) / (radii[i] + radii[i + 1 :])[:, None]
+        best = min(best, float(ratio.min()))
+    return best
+
+
+def _min_clearance(
+    positions: np.ndarray, radii: np.ndarray, centers: np.ndarray, zone_radii: np.ndarray
+) -> float:
+    if len(centers) == 0:
+        return math.inf
+    best = math.inf
+    for i in range(len(positions)):
+        rel = positions[i][:, None, :] - centers[None, :, :]  # (T, Z, 2)
+        gap = np.hypot(rel[..., 0], rel[..., 1]) - zone_radii[None, :] - radii[i]
+        best = min(best, float(gap.min()))
+    return best
+
+
+# -- the closed loop -------------------------------------------------------------------------
+
+
+def simulate(
+    scenario: Scenario,
+    plan: Plan,
+    *,
+    plant: PlantName = "integrator",
+    options: MpcOptions | None = None,
+    disturbance: bool = True,
+    seed: int = 0,
+) -> TrackResult:
+    """Track ``plan`` with one MPC per drone, all drones flying together in closed loop.
+
+    Parameters
+    ----------
+    scenario:
+        The scenario the plan was made for: it gives the start positions (drones start at rest
+        there; a drone missing from it starts at its trajectory's start), the keep-out zones,
+        the speed and acceleration limits and the altitude (rotorpy).
+    plan:
+        The plan to track.
+    plant:
+        ``"integrator"`` (triple integrator) or ``"rotorpy"`` (RotorPy's nonlinear quadrotor;
+        needs ``pip install swarmsync[rotorpy]``).
+    options:
+        MPC and simulation settings; defaults to ``MpcOptions()``.
+    disturbance:
+        Switch the disturbance model (``options.disturbances``) on or off.
+    seed:
+        Seed of the disturbance model's random generator.
+
+    Returns
+    -------
+    TrackResult
+        Time series and figures, per drone and for the fleet.
+
+    Raises
+    ------
+    OptionalDependencyError
+        ``plant="rotorpy"`` and RotorPy is not installed.
+    ValueError
+        Unknown plant or a plan without drones.
+    """
+    opts = options if options is not None else MpcOptions()
+    if plant not in ("integrator", "rotorpy"):
+        raise ValueError(f"plant must be 'integrator' or 'rotorpy', got {plant!r}")
+    if not plan.drones:
+        raise ValueError("the plan has no drones to track")
+    dt, horizon = opts.dt, opts.horizon
+    n_drones = len(plan.drones)
+    # Enough samples to reach arrival_time + settle_time (the epsilon absorbs rounding).
+    n_steps = math.ceil((plan.arrival_time + opts.settle_time) / dt - 1e-9) + 1
+    times = np.arange(n_steps) * dt
+    grid = np.arange(n_steps + horizon) * dt
+
+    starts_by_id = {d.id: np.asarray(d.start, dtype=float) for d in scenario.drones}
+    starts = np.zeros((n_drones, 2))
+    ref_x = np.zeros((n_drones, len(grid), _N_STATE))
+    for i, d in enumerate(plan.drones):
+        ref_x[i] = _reference_states(d.trajectory, grid)
+        starts[i] = starts_by_id.get(d.id, ref_x[i, 0, :2])
+    ref_u = np.diff(ref_x[:, :, 4:6], axis=1) / dt  # (N, len(grid) - 1, 2)
+
+    limits = scenario.limits
+    problems = [build_mpc(limits.max_speed, limits.max_acceleration, opts) for _ in plan.drones]
+    rng = np.random.default_rng(seed)
+    noise = opts.disturbances if disturbance else None
+    sim: _Plant
+    if plant == "rotorpy":
+        sim = _RotorpyPlant(starts, scenario.altitude, dt, opts.rotorpy, noise, rng)
+    else:
+        sim = _IntegratorPlant(starts, dt, noise, rng)
+
+    truth = np.zeros((n_drones, n_steps, _N_STATE))
+    inputs = np.zeros((n_drones, n_steps, _N_INPUT))
+    solve_times = np.zeros((n_drones, n_steps))
+    initial = np.zeros((n_drones, _N_STATE))
+    n_relaxed = n_failed = 0
+    for step in range(n_steps):
+        truth[:, step] = sim.truth()
+        measured = sim.measure()
+        for i, problem in enumerate(problems):
+            sol = solve_mpc(
+                problem,
+                measured[i],
+                ref_x[i, step : step + horizon + 1],
+                ref_u[i, step : step + horizon],
+            )
+            inputs[i, step] = sol.jerk
+            initial[i] = sol.states[0]
+            solve_times[i, step] = sol.solve_time
+            n_relaxed += sol.relaxed
+            n_failed += sol.status == "failed"
+        sim.advance(initial, inputs[:, step])
+
+    positions, velocities = truth[:, :, :2], truth[:, :, 2:4]
+    ref_p, ref_v = ref_x[:, :n_steps, :2], ref_x[:, :n_steps, 2:4]
+    pos_err = np.linalg.norm(positions - ref_p, axis=2)
+    vel_err = np.linalg.norm(velocities - ref_v, axis=2)
+    tol = opts.arrival_tolerance
+    figures = []
+    for i, d in enumerate(plan.drones):
+        planned = planned_arrival(d.trajectory, d.arrival_point, tol)
+        tracked = first_arrival(times, positions[i], d.arrival_point, tol)
+        figures.append(
+            DroneTracking(
+                id=d.id,
+                planned_arrival=planned,
+                tracked_arrival=tracked,
+                lag=None if planned is None or tracked is None else tracked - planned,
+                max_position_error=float(pos_err[i].max()),
+                rms_position_error=float(np.sqrt(np.mean(pos_err[i] ** 2))),
+                max_velocity_error=float(vel_err[i].max()),
+            )
+        )
+    arrivals = [f.tracked_arrival for f in figures]
+    spread = None if any(a is None for a in arrivals) else float(
+        max(a for a in arrivals if a is not None) - min(a for a in arrivals if a is not None)
+    )
+    radii = np.array([d.radius for d in plan.drones], dtype=float)
+    return TrackResult(
+        scenario=plan.scenario,
+        plant=plant,
+        disturbance=disturbance,
+        seed=seed,
+        options=opts,
+        drone_ids=tuple(d.id for d in plan.drones),
+        times=times,
+        positions=positions.copy(),
+        velocities=velocities.copy(),
+        accelerations=truth[:, :, 4:6].copy(),
+        ref_positions=ref_p.copy(),
+        ref_velocities=ref_v.copy(),
+        inputs=inputs,
+        solve_times=solve_times,
+        drones=tuple(figures),
+        arrival_spread=spread,
+        min_separation_ratio=_min_separation_ratio(positions, radii),
+        min_clearance=_min_clearance(positions, radii, scenario.zone_centers, scenario.zone_radii),
+        n_relaxed=int(n_relaxed),
+        n_failed=int(n_failed),
+    )
+
+
+# -- files -----------------------------------------------------------------------------------
+
+
+def _finite_or_none(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _tracking_document(result: TrackResult) -> dict[str, Any]:
+    return {
+        "format": TRACKING_FORMAT,
+        "scenario": result.scenario,
+        "drones": [
+            {
+                "id": d.id,
+                "planned_arrival": _finite_or_none(d.planned_arrival),
+                "tracked_arrival": _finite_or_none(d.tracked_arrival),
+                "lag": _finite_or_none(d.lag),
+                "max_position_error": d.max_position_error,
+                "rms_position_error": d.rms_position_error,
+                "max_velocity_error": d.max_velocity_error,
+            }
+            for d in result.drones
+        ],
+        "fleet": {
+            "plant": result.plant,
+            "arrival_spread": _finite_or_none(result.arrival_spread),
+            "min_separation_ratio": _finite_or_none(result.min_separation_ratio),
+            "min_clearance": _finite_or_none(result.min_clearance),
+            "mpc_solve_time_median": result.solve_time_median,
+            "mpc_solve_time_p99": result.solve_time_p99,
+            "mpc_relaxed_steps": result.n_relaxed,
+            "mpc_failed_steps": result.n_failed,
+            "disturbance": result.disturbance,
+            "seed": result.seed,
+            "rate": result.options.rate,
+            "horizon": result.options.horizon,
+            "arrival_tolerance": result.options.arrival_tolerance,
+        },
+    }
+
+
+def write_tracking(result: TrackResult, out_dir: str | Path) -> list[Path]:
+    """Write ``tracking.json`` (figures) and ``tracking.csv`` (time series), atomically.
+
+    ``tracking.csv`` has one row per drone and sample with the columns ``t, drone, x, y, vx, vy,
+    x_ref, y_ref, vx_ref, vy_ref`` ([s], id, [m], [m/s]).  Non-finite figures (no arrival, a
+    single drone's separation, no zones) are written as JSON ``null``.
+
+    Parameters
+    ----------
+    result:
+        A :func:`simulate` result.
+    out_dir:
+        Folder to write into (created if missing).
+
+    Returns
+    -------
+    list of Path
+        The two files written.
+    """
+    out = Path(out_dir)
+    json_path = out / "tracking.json"
+    csv_path = out / "tracking.csv"
+    doc = _tracking_document(result)
+    _write_atomically(json_path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+
+    buf = io.StringIO()
+    buf.write("t,drone,x,y,vx,vy,x_ref,y_ref,vx_ref,vy_ref\n")
+    for i, drone_id in enumerate(result.drone_ids):
+        cols = np.column_stack(
+            [
+                result.positions[i],
+                result.velocities[i],
+                result.ref_positions[i],
+                result.ref_velocities[i],
+            ]
+        )
+        for t, row in zip(result.times, cols, strict=True):
+            buf.write(f"{t:.4f},{drone_id},")
+            buf.write(",".join(f"{v:.6f}" for v in row))
+            buf.write("\n")
+    _write_atomically(csv_path, buf.getvalue())
+    return [json_path, csv_path]

@@ -1,0 +1,316 @@
+"""Stages 6 and 8: the min-jerk trajectory program over all drones' Bezier control points
+[paper: Eq. 14-19].
+
+Variables are every control point of every drone, in a scaled frame ``X = (p - centre) / L``
+so that coordinates are of order one whatever the world size.  The cost is the exact integral
+of squared jerk (block diagonal: one Bernstein Gram block per piece).  Equalities pin the start
+and arrival states (position, zero velocity, zero acceleration) and make pieces meet with
+continuous position, velocity and acceleration.  Inequalities keep every piece's control points
+in its Safe Flight Corridor, keep the relative control points of constrained pairs on the safe
+side of their RSFC half-plane, and bound velocity and acceleration through their derivative
+control points with second-order cones (``|v_c| <= v_max``: exact per control point, hence
+sufficient for the whole curve by the convex-hull property, and tighter than the paper's
+per-axis boxes).  The initial trajectories (stage 6) are the same program without RSFC.
+
+:func:`build_trajectory_qp` returns an inspectable :class:`TrajectoryQP`; :func:`solve_trajectory_qp`
+solves it.  Assembly is vectorised: every constraint family is one block of COO triplets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from swarmsync.bezier import jerk_cost_matrix
+from swarmsync.relative_corridors import RelativeConstraints
+from swarmsync.safe_corridors import Corridors
+from swarmsync.solvers import ConeProblem, ConeSolution, SolverOptions, solve_cone_problem
+from swarmsync.timing import TimeGrid
+
+__all__ = [
+    "TrajectoryProblem",
+    "TrajectoryQP",
+    "build_trajectory_qp",
+    "jerk_cost",
+    "solve_trajectory_qp",
+]
+
+
+@dataclass(frozen=True)
+class TrajectoryProblem:
+    """Everything the trajectory program needs except the relative corridors.
+
+    Attributes
+    ----------
+    starts, arrivals:
+        (N, 2) start and arrival points [m].
+    grid:
+        The shared time grid.
+    corridors:
+        Per drone, its corridors; piece k of drone i lies in corridor ``grid.segment[i, k]``.
+    degree:
+        Bezier degree of every piece (>= 5 for C2 min-jerk).
+    max_speed, max_acceleration:
+        Bounds [m/s], [m/s^2] imposed on the derivative control points.
+    bounds:
+        World bounds [m], used for the scaling.
+    """
+
+    starts: np.ndarray
+    arrivals: np.ndarray
+    grid: TimeGrid
+    corridors: list[Corridors]
+    degree: int
+    max_speed: float
+    max_acceleration: float
+    bounds: tuple[float, float, float, float]
+
+    @property
+    def n_drones(self) -> int:
+        return len(self.starts)
+
+
+@dataclass(frozen=True)
+class TrajectoryQP:
+    """A built trajectory program and the maps back to control points.
+
+    Attributes
+    ----------
+    problem:
+        The conic problem in Clarabel form.
+    shape:
+        ``(N, K, n + 1, 2)``: drones, pieces, control points, axes.
+    centre, scale:
+        ``p = centre + scale * X``.
+    relative_rows:
+        (M,) first row (in ``problem.A``) of each relative constraint's ``n + 1`` rows.
+    counts:
+        Row counts per constraint family, for reports.
+    """
+
+    problem: ConeProblem
+    shape: tuple[int, int, int, int]
+    centre: np.ndarray
+    scale: float
+    relative_rows: np.ndarray
+    counts: dict[str, int]
+
+    def control_points(self, x: np.ndarray) -> np.ndarray:
+        """(N, K, n + 1, 2) control points [m] of a solution vector ``x``."""
+        return self.centre + self.scale * np.asarray(x).reshape(self.shape)
+
+    def to_x(self, cps: np.ndarray) -> np.ndarray:
+        """Solution vector of control points ``cps`` (N, K, n + 1, 2) [m]."""
+        return ((np.asarray(cps) - self.centre) / self.scale).ravel()
+
+
+class _Rows:
+    """Accumulates COO triplets of one constraint family."""
+
+    def __init__(self) -> None:
+        self.r: list[np.ndarray] = []
+        self.c: list[np.ndarray] = []
+        self.v: list[np.ndarray] = []
+        self.b: list[np.ndarray] = []
+        self.n = 0
+
+    def add(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> None:
+        """Add ``len(rhs)`` rows; ``rows`` are local (0-based within this call)."""
+        self.r.append(np.asarray(rows).ravel() + self.n)
+        self.c.append(np.asarray(cols).ravel())
+        self.v.append(np.asarray(vals, dtype=float).ravel())
+        self.b.append(np.asarray(rhs, dtype=float).ravel())
+        self.n += len(np.asarray(rhs).ravel())
+
+    def add_entries(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> None:
+        """Add coefficients to rows already added (``rows`` are absolute in this family)."""
+        self.r.append(np.asarray(rows).ravel())
+        self.c.append(np.asarray(cols).ravel())
+        self.v.append(np.asarray(vals, dtype=float).ravel())
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if not self.r:
+            e = np.zeros(0)
+            return e.astype(np.int64), e.astype(np.int64), e, e
+        return (np.concatenate(self.r), np.concatenate(self.c), np.concatenate(self.v),
+                np.concatenate(self.b))
+
+
+def build_trajectory_qp(
+    prob: TrajectoryProblem,
+    relative: RelativeConstraints | None = None,
+    elastic: bool = False,
+) -> TrajectoryQP:
+    """Assemble the program of stage 6 (``relative=None``) or stage 8.
+
+    With ``elastic=True`` every relative constraint gets a slack variable ``sigma_m >= 0``
+    (appended after the control points, in units of the scaled frame) with a large linear cost:
+    the solve then always succeeds when the corridors alone are feasible, and the constraints
+    with ``sigma_m > 0`` are the ones that cannot be met (the diagnosis of an infeasible
+    program).
+    """
+    n_dr = prob.n_drones
+    k_pc = prob.grid.n_pieces
+    deg = prob.degree
+    m = deg + 1
+    h = prob.grid.piece_duration
+    xmin, ymin, xmax, ymax = prob.bounds
+    centre = np.array([(xmin + xmax) / 2, (ymin + ymax) / 2])
+    scale = max(xmax - xmin, ymax - ymin) / 2
+    shape = (n_dr, k_pc, m, 2)
+    nv = n_dr * k_pc * m * 2
+    n_slack = len(relative) if (elastic and relative is not None) else 0
+    idx = np.arange(nv).reshape(shape)
+
+    # -- cost: exact squared jerk, the same block for every piece of the uniform grid ------------
+    hj = jerk_cost_matrix(deg)
+    hj = hj / np.abs(hj).max()
+    # variable order inside a piece is (c, axis): the per-axis block is spread with stride 2
+    blk = sp.csc_matrix(np.triu(np.kron(hj, np.eye(2))))
+    P = sp.kron(sp.identity(n_dr * k_pc, format="csc"), blk, format="csc")
+    q = np.zeros(nv)
+    if n_slack:
+        P = sp.block_diag([P, sp.csc_matrix((n_slack, n_slack))], format="csc")
+        q = np.concatenate([q, np.full(n_slack, 1e4)])
+
+    # -- equalities ---------------------------------------------------------------------------
+    eq = _Rows()
+    s_sc = (prob.starts - centre) / scale
+    a_sc = (prob.arrivals - centre) / scale
+    for c in range(3):
+        eq.add(np.arange(2 * n_dr), idx[:, 0, c, :], np.ones(2 * n_dr), s_sc)
+        eq.add(np.arange(2 * n_dr), idx[:, -1, deg - c, :], np.ones(2 * n_dr), a_sc)
+    if k_pc > 1:
+        left, right = idx[:, :-1], idx[:, 1:]
+        nr = n_dr * (k_pc - 1) * 2
+        r = np.arange(nr)
+        # position: X[k, n] - X[k+1, 0] = 0
+        eq.add(np.stack([r, r]), np.stack([left[:, :, deg].ravel(), right[:, :, 0].ravel()]),
+               np.stack([np.ones(nr), -np.ones(nr)]), np.zeros(nr))
+        # velocity (uniform h): X[k,n] - X[k,n-1] - X[k+1,1] + X[k+1,0] = 0
+        eq.add(
+            np.stack([r] * 4),
+            np.stack([left[:, :, deg].ravel(), left[:, :, deg - 1].ravel(),
+                      right[:, :, 1].ravel(), right[:, :, 0].ravel()]),
+            np.stack([np.ones(nr), -np.ones(nr), -np.ones(nr), np.ones(nr)]),
+            np.zeros(nr),
+        )
+        # acceleration: X[k,n] - 2X[k,n-1] + X[k,n-2] - X[k+1,2] + 2X[k+1,1] - X[k+1,0] = 0
+        eq.add(
+            np.stack([r] * 6),
+            np.stack([left[:, :, deg].ravel(), left[:, :, deg - 1].ravel(),
+                      left[:, :, deg - 2].ravel(), right[:, :, 2].ravel(),
+                      right[:, :, 1].ravel(), right[:, :, 0].ravel()]),
+            np.stack([np.ones(nr), -2 * np.ones(nr), np.ones(nr), -np.ones(nr),
+                      2 * np.ones(nr), -np.ones(nr)]),
+            np.zeros(nr),
+        )
+
+    # -- SFC: A_c X <= (b_c - A_c centre) / scale for every control point -------------------------
+    ineq = _Rows()
+    a_all, b_all = [], []
+    for i in range(n_dr):
+        cor = prob.corridors[i]
+        seg = prob.grid.segment[i]
+        a_all.append(cor.A[seg])
+        b_all.append(cor.b[seg])
+    a_pc = np.stack(a_all)  # (N, K, 8, 2)
+    b_pc = (np.stack(b_all) - np.einsum("nkrd,d->nkr", a_pc, centre)) / scale
+    # Bound rows that every corner of the rectangle already meets are redundant: drop them.
+    corners = np.stack([prob.corridors[i].corners[prob.grid.segment[i]] for i in range(n_dr)])
+    corners_sc = (corners - centre) / scale  # (N, K, 4, 2)
+    slack = b_pc[..., None] - np.einsum("nkrd,nkcd->nkrc", a_pc, corners_sc)
+    needed = np.ones(b_pc.shape, dtype=bool)
+    needed[..., 4:] = np.any(slack[..., 4:, :] < 0, axis=-1)
+    dn, dk, dr = np.nonzero(needed)
+    n_sfc = len(dn)
+    rows = np.repeat(np.arange(n_sfc * m), 2)
+    cols = idx[dn, dk].reshape(n_sfc, m * 2)  # (rows, m*2) variables of the piece
+    vals = np.repeat(a_pc[dn, dk, dr][:, None, :], m, axis=1).reshape(n_sfc, m * 2)
+    rhs = np.repeat(b_pc[dn, dk, dr], m)
+    ineq.add(rows, cols, vals, rhs)
+    counts = {"sfc": n_sfc * m}
+
+    # -- RSFC: -nrm . X_i + nrm . X_j <= -offset / scale for each control point ------------------
+    rel_first = np.zeros(0, dtype=np.int64)
+    if relative is not None and len(relative):
+        mm = len(relative)
+        base = ineq.n
+        ci = idx[relative.i, relative.piece]  # (M, m, 2)
+        cj = idx[relative.j, relative.piece]
+        nrm = relative.normal[:, None, :]
+        rr = np.arange(mm * m).reshape(mm, m)
+        ineq.add(
+            np.stack([rr, rr, rr, rr], axis=-1),
+            np.stack([ci[..., 0], ci[..., 1], cj[..., 0], cj[..., 1]], axis=-1),
+            np.stack([-nrm[..., 0].repeat(m, 1), -nrm[..., 1].repeat(m, 1),
+                      nrm[..., 0].repeat(m, 1), nrm[..., 1].repeat(m, 1)], axis=-1),
+            np.repeat(-relative.offset / scale, m),
+        )
+        rel_first = base + m * np.arange(mm)
+        counts["rsfc"] = mm * m
+        if n_slack:
+            sig = nv + np.arange(mm)
+            ineq.add_entries(base + rr, np.repeat(sig[:, None], m, axis=1), -np.ones((mm, m)))
+            ineq.add(np.arange(mm), sig, -np.ones(mm), np.zeros(mm))
+
+    # -- limits as second-order cones on derivative control points --------------------------------
+    soc = _Rows()
+    n_soc = 0
+    for order, bound, dmat in (
+        (1, prob.max_speed, np.array([-1.0, 1.0])),
+        (2, prob.max_acceleration, np.array([1.0, -2.0, 1.0])),
+    ):
+        factor = np.prod(np.arange(deg, deg - order, -1)) / h**order  # n(n-1)/h^2 ...
+        rhs_t = bound / (factor * scale)
+        nd = m - order
+        live = np.ones((k_pc, nd), dtype=bool)
+        # derivative control points pinned to zero by the rest conditions need no cone
+        live[0, : 3 - order] = False
+        live[-1, nd - (3 - order) :] = False
+        kk, cc = np.nonzero(live)
+        ii = np.repeat(np.arange(n_dr), len(kk))
+        kk, cc = np.tile(kk, n_dr), np.tile(cc, n_dr)
+        nc = len(ii)
+        # each cone: row 0 = t (no variables), rows 1, 2 = -(D X)_x, -(D X)_y
+        taps = len(dmat)
+        cone_base = 3 * np.arange(nc)
+        rows_l, cols_l, vals_l = [], [], []
+        for ax in range(2):
+            for tp in range(taps):
+                rows_l.append(cone_base + 1 + ax)
+                cols_l.append(idx[ii, kk, cc + tp, ax])
+                vals_l.append(np.full(nc, -dmat[tp]))
+        rhs = np.zeros((nc, 3))
+        rhs[:, 0] = rhs_t
+        soc.add(np.concatenate(rows_l), np.concatenate(cols_l), np.concatenate(vals_l), rhs)
+        n_soc += nc
+        counts["speed" if order == 1 else "acceleration"] = nc
+
+    er, ec, ev, eb = eq.arrays()
+    ir, ic, iv, ib = ineq.arrays()
+    sr, sc_, sv, sb = soc.arrays()
+    rows_all = np.concatenate([er, ir + eq.n, sr + eq.n + ineq.n])
+    A = sp.csc_matrix(
+        (np.concatenate([ev, iv, sv]), (rows_all, np.concatenate([ec, ic, sc_]))),
+        shape=(eq.n + ineq.n + soc.n, nv + n_slack),
+    )
+    counts["equalities"] = eq.n
+    cone = ConeProblem(P=P, q=q, A=A, b=np.concatenate([eb, ib, sb]), n_zero=eq.n,
+                       n_nonneg=ineq.n, n_soc3=n_soc)
+    return TrajectoryQP(problem=cone, shape=shape, centre=centre, scale=float(scale),
+                        relative_rows=rel_first + eq.n, counts=counts)
+
+
+def solve_trajectory_qp(qp: TrajectoryQP, options: SolverOptions | None = None) -> ConeSolution:
+    """Solve a built trajectory program (Clarabel)."""
+    return solve_cone_problem(qp.problem, options)
+
+
+def jerk_cost(control_points: np.ndarray, piece_duration: float) -> float:
+    """Integral of squared jerk [m^2/s^5] of (..., K, n + 1, 2) control points on a uniform grid."""
+    cps = np.asarray(control_points)
+    hj = jerk_cost_matrix(cps.shape[-2] - 1)
+    return float(np.einsum("...id,ij,...jd->...", cps, hj, cps).sum() / piece_duration**5)

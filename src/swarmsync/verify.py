@@ -1,0 +1,298 @@
+"""Stage 9: the independent verifier.
+
+It reads only the scenario and the plan (never the optimiser's corridors or constraints) and
+checks the contract of DESIGN.md at every instant:
+
+* timing: every drone starts at t = 0 and its last piece ends at the common ``arrival_time``;
+* boundary states: at rest at its start at t = 0 and at rest at its arrival point at T;
+* C2 continuity: position, velocity and acceleration agree at every piece junction;
+* clearance from every zone, separation of every pair, speed and acceleration limits, bounds;
+* goals: every goal has a drone (when drones >= goals); arrival points within
+  ``arrival_radius`` of the goal (a lone drone at the goal itself), drones sharing a goal from
+  distinct directions (bearings at least ``min_approach_angle`` apart).
+
+"Every instant" is made rigorous with Lipschitz bounds rather than hoped for by sampling: on a
+grid of spacing ``dt`` a distance can move by at most ``speed bound x dt / 2`` between samples,
+where the speed bound comes from the velocity control points (convex hull).  Samples whose
+margin is below that slack are re-checked on a grid 64 times finer around them, which leaves an
+unresolved slack of a few millimetres at most; that residual is what ``tolerance`` absorbs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarmsync.errors import Violation
+from swarmsync.plan import Plan
+from swarmsync.scenario import Scenario
+
+__all__ = ["VerifyOptions", "VerifyReport", "verify_plan"]
+
+
+@dataclass(frozen=True)
+class VerifyOptions:
+    """Settings of the verifier.
+
+    Attributes
+    ----------
+    dt:
+        Coarse sampling step [s].
+    refine:
+        Refinement factor of the fine grid around near-contacts.
+    tolerance:
+        Absolute tolerance [m] on distances, and relative tolerance on limits.
+    min_approach_angle:
+        Least angle [deg] between approach bearings of drones sharing a goal.
+    """
+
+    dt: float = 0.05
+    refine: int = 64
+    tolerance: float = 1e-3
+    min_approach_angle: float = 15.0
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    """Result of :func:`verify_plan`: the violations and the measured figures.
+
+    Attributes
+    ----------
+    violations:
+        Every failed check (empty when the plan passes).
+    min_separation:
+        (N,) per drone, least distance [m] to any other drone minus ``r_i + r_j`` over the flight.
+    min_clearance:
+        (N,) per drone, least ``|p - c| - R - r_i`` [m] over zones and time.
+    peak_speed, peak_acceleration:
+        (N,) per drone [m/s], [m/s^2].
+    path_length:
+        (N,) flown length [m] of each trajectory.
+    min_separation_ratio:
+        Least ``|p_i - p_j| / (r_i + r_j)`` over pairs and time.
+    """
+
+    violations: list[Violation] = field(default_factory=list)
+    min_separation: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    min_clearance: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    peak_speed: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    peak_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    path_length: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    min_separation_ratio: float = float("inf")
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+
+def _fine_times(t: np.ndarray, bad: np.ndarray, dt: float, refine: int, t_end: float) -> np.ndarray:
+    """Times on a grid ``refine`` times finer within ``dt`` of the flagged samples."""
+    centres = t[bad]
+    if len(centres) == 0:
+        return np.zeros(0)
+    offs = np.linspace(-dt, dt, 2 * refine + 1)
+    ft = (centres[:, None] + offs[None, :]).ravel()
+    return np.unique(np.clip(ft, 0.0, t_end))
+
+
+def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) -> VerifyReport:
+    """Check ``plan`` against scenario ``sc``; returns a report (never raises on violations)."""
+    opt = options or VerifyOptions()
+    tol = opt.tolerance
+    out: list[Violation] = []
+    drones = {d.id: d for d in sc.drones}
+    goals = {g.id: g for g in sc.goals}
+    T = float(plan.arrival_time)
+    # -- structure --------------------------------------------------------------------------
+    ids = [d.id for d in plan.drones]
+    if sorted(ids) != sorted(drones):
+        missing = sorted(set(drones) - set(ids))
+        extra = sorted(set(ids) - set(drones))
+        out.append(Violation("drones", f"plan drones differ from scenario (missing {missing}, "
+                                       f"unknown {extra})"))
+        return VerifyReport(violations=out)
+    for d in plan.drones:
+        tr = d.trajectory
+        if d.goal not in goals:
+            out.append(Violation("goal", f"{d.id} flies to unknown goal {d.goal!r}", (d.id,)))
+        if abs(tr.breaks[0]) > 1e-9 or abs(tr.breaks[-1] - T) > 1e-6:
+            out.append(Violation("timing", f"{d.id} flies [{tr.breaks[0]:g}, {tr.breaks[-1]:g}] s, "
+                                           f"not [0, {T:g}] s", (d.id,)))
+        if abs(d.radius - drones[d.id].radius) > 1e-12:
+            out.append(Violation("radius", f"{d.id} has radius {d.radius}, scenario says "
+                                           f"{drones[d.id].radius}", (d.id,)))
+    if out:
+        return VerifyReport(violations=out)
+
+    lim = sc.limits
+    n = len(plan.drones)
+    radii = np.array([drones[d.id].radius for d in plan.drones])
+    starts = np.array([drones[d.id].start for d in plan.drones])
+    # -- boundary states and continuity --------------------------------------------------------
+    for idx, d in enumerate(plan.drones):
+        tr = d.trajectory
+        p0, v0, a0 = (tr.evaluate(0.0, k)[0] for k in range(3))
+        p1, v1, a1 = (tr.evaluate(T, k)[0] for k in range(3))
+        if np.linalg.norm(p0 - starts[idx]) > tol:
+            out.append(Violation("start", f"{d.id} starts at {p0.round(3).tolist()}, not at its "
+                                          f"start {starts[idx].tolist()}", (d.id,), 0.0))
+        if np.linalg.norm(v0) > tol or np.linalg.norm(a0) > tol:
+            out.append(Violation("start", f"{d.id} is not at rest at t = 0", (d.id,), 0.0))
+        if np.linalg.norm(p1 - d.arrival_point) > tol:
+            out.append(Violation("arrival", f"{d.id} ends at {p1.round(3).tolist()}, not at its "
+                                            "arrival point", (d.id,), T))
+        if np.linalg.norm(v1) > tol or np.linalg.norm(a1) > tol:
+            out.append(Violation("arrival", f"{d.id} is not at rest at the arrival time", (d.id,),
+                                 T))
+        for order, name in ((0, "position"), (1, "velocity"), (2, "acceleration")):
+            cps = tr.control_points if order == 0 else tr.derivative_control_points(order)
+            jump = np.linalg.norm(cps[:-1, -1] - cps[1:, 0], axis=1)
+            scale = 1.0 if order == 0 else (lim.max_speed if order == 1 else lim.max_acceleration)
+            for k in np.flatnonzero(jump > tol * max(scale, 1.0)):
+                out.append(Violation("continuity", f"{d.id} {name} jumps by {jump[k]:.3g} at "
+                                     f"t = {tr.breaks[k + 1]:.2f} s", (d.id,),
+                                     float(tr.breaks[k + 1]), float(jump[k])))
+    # -- goals --------------------------------------------------------------------------------
+    by_goal: dict[str, list[int]] = {}
+    for idx, d in enumerate(plan.drones):
+        by_goal.setdefault(d.goal, []).append(idx)
+    if n >= len(goals):
+        for gid in goals:
+            if gid not in by_goal:
+                out.append(Violation("coverage", f"goal {gid} has no drone"))
+    for gid, members in by_goal.items():
+        g = goals[gid]
+        gp = np.asarray(g.position)
+        for idx in members:
+            dist = float(np.linalg.norm(plan.drones[idx].arrival_point - gp))
+            allowed = g.arrival_radius if len(members) > 1 else 0.0
+            if dist > allowed + tol:
+                out.append(Violation("arrival", f"{plan.drones[idx].id} arrives {dist:.2f} m from "
+                                     f"goal {gid} (allowed {allowed:g} m)", (plan.drones[idx].id,),
+                                     T, dist - allowed))
+        if len(members) > 1:
+            vec = np.array([plan.drones[i].arrival_point - gp for i in members])
+            bear = np.arctan2(vec[:, 1], vec[:, 0])
+            for a in range(len(members)):
+                for b in range(a + 1, len(members)):
+                    dth = np.degrees(abs((bear[a] - bear[b] + np.pi) % (2 * np.pi) - np.pi))
+                    if dth < opt.min_approach_angle:
+                        ia, ib = plan.drones[members[a]].id, plan.drones[members[b]].id
+                        out.append(Violation("approach", f"{ia} and {ib} approach goal {gid} only "
+                                             f"{dth:.1f} deg apart", (ia, ib), T))
+
+    # -- dense checks ---------------------------------------------------------------------------
+    vbound = np.array([np.linalg.norm(d.trajectory.derivative_control_points(1), axis=-1).max()
+                       for d in plan.drones])
+    t = np.arange(0.0, T + opt.dt, opt.dt)
+    t[-1] = min(t[-1], T)
+    t = np.unique(np.append(t, T))
+
+    def positions(times: np.ndarray) -> np.ndarray:
+        return np.stack([d.trajectory.evaluate(times) for d in plan.drones])  # (N, T, 2)
+
+    pos = positions(t)
+    flown = np.linalg.norm(np.diff(pos, axis=1), axis=-1).sum(axis=1)
+
+    # clearance (per drone, per zone)
+    min_clear = np.full(n, np.inf)
+    zc, zr = sc.zone_centers, sc.zone_radii
+    if len(zr):
+        for idx in range(n):
+            marg = np.linalg.norm(pos[idx][:, None, :] - zc[None], axis=-1) - zr[None] - radii[idx]
+            m_t = marg.min(axis=1)
+            slack = vbound[idx] * opt.dt / 2
+            flagged = m_t < slack
+            if flagged.any():
+                ft = _fine_times(t, flagged, opt.dt, opt.refine, T)
+                fp = plan.drones[idx].trajectory.evaluate(ft)
+                fm = (np.linalg.norm(fp[:, None, :] - zc[None], axis=-1) - zr[None] - radii[idx])
+                fmin = fm.min(axis=1)
+                worst = int(np.argmin(fmin))
+                m_all = min(float(m_t.min()), float(fmin[worst]))
+                if fmin[worst] < -tol:
+                    z = int(np.argmin(fm[worst]))
+                    out.append(Violation("clearance", f"{plan.drones[idx].id} enters zone "
+                                         f"{sc.zone_id(z)} by {-fmin[worst]:.3f} m at "
+                                         f"t = {ft[worst]:.2f} s", (plan.drones[idx].id,),
+                                         float(ft[worst]), float(-fmin[worst])))
+            else:
+                m_all = float(m_t.min())
+            min_clear[idx] = m_all
+
+    # separation (pairs)
+    min_sep = np.full(n, np.inf)
+    min_ratio = float("inf")
+    if n > 1:
+        ii, jj = np.triu_indices(n, 1)
+        chunk = max(1, 4_000_000 // len(t))
+        for s in range(0, len(ii), chunk):
+            a, b = ii[s : s + chunk], jj[s : s + chunk]
+            dist = np.linalg.norm(pos[a] - pos[b], axis=-1)  # (P, T)
+            need = (radii[a] + radii[b])[:, None]
+            marg = dist - need
+            slack = ((vbound[a] + vbound[b]) * opt.dt / 2)[:, None]
+            mins = marg.min(axis=1)
+            ratio = (dist / need).min(axis=1)
+            for p in np.flatnonzero((marg < slack).any(axis=1)):
+                ia, ib = int(a[p]), int(b[p])
+                ft = _fine_times(t, marg[p] < slack[p, 0], opt.dt, opt.refine, T)
+                fa = plan.drones[ia].trajectory.evaluate(ft)
+                fb = plan.drones[ib].trajectory.evaluate(ft)
+                fd = np.linalg.norm(fa - fb, axis=1)
+                fm = fd - need[p, 0]
+                w = int(np.argmin(fm))
+                mins[p] = min(mins[p], float(fm[w]))
+                ratio[p] = min(ratio[p], float(fd[w] / need[p, 0]))
+                if fm[w] < -tol:
+                    out.append(Violation("separation", f"{plan.drones[ia].id} and "
+                                         f"{plan.drones[ib].id} come {fd[w]:.3f} m apart (need "
+                                         f"{need[p, 0]:.2f} m) at t = {ft[w]:.2f} s",
+                                         (plan.drones[ia].id, plan.drones[ib].id), float(ft[w]),
+                                         float(-fm[w])))
+            np.minimum.at(min_sep, a, mins)
+            np.minimum.at(min_sep, b, mins)
+            min_ratio = min(min_ratio, float(ratio.min()))
+
+    # limits and bounds
+    peak_v = np.zeros(n)
+    peak_a = np.zeros(n)
+    xmin, ymin, xmax, ymax = sc.bounds
+    tf = np.linspace(0.0, T, max(len(t) * 4, 200))
+    for idx, d in enumerate(plan.drones):
+        tr = d.trajectory
+        sp_ = np.linalg.norm(tr.evaluate(tf, 1), axis=1)
+        ac_ = np.linalg.norm(tr.evaluate(tf, 2), axis=1)
+        # The control-point hulls bound |v| and |a| rigorously; where a hull exceeds a limit the
+        # fine samples decide, widened by the derivative's own hull times half the step.
+        half = (tf[1] - tf[0]) / 2 if len(tf) > 1 else 0.0
+        v_hull = float(vbound[idx])
+        a_hull = float(np.linalg.norm(tr.derivative_control_points(2), axis=-1).max())
+        j_hull = float(np.linalg.norm(tr.derivative_control_points(3), axis=-1).max())
+        peak_v[idx], peak_a[idx] = float(sp_.max()), float(ac_.max())
+        v_lim, a_lim = lim.max_speed * (1 + tol), lim.max_acceleration * (1 + tol)
+        if v_hull > v_lim and peak_v[idx] + a_hull * half > v_lim:
+            k = int(np.argmax(sp_))
+            out.append(Violation("speed", f"{d.id} reaches {peak_v[idx]:.2f} m/s (max "
+                                 f"{lim.max_speed:g}) at t = {tf[k]:.2f} s", (d.id,), float(tf[k]),
+                                 peak_v[idx] - lim.max_speed))
+        if a_hull > a_lim and peak_a[idx] + j_hull * half > a_lim:
+            k = int(np.argmax(ac_))
+            out.append(Violation("acceleration", f"{d.id} reaches {peak_a[idx]:.2f} m/s^2 (max "
+                                 f"{lim.max_acceleration:g}) at t = {tf[k]:.2f} s", (d.id,),
+                                 float(tf[k]), peak_a[idx] - lim.max_acceleration))
+        cps = tr.control_points.reshape(-1, 2)
+        lo_ok = np.all(cps >= [xmin - tol, ymin - tol])
+        hi_ok = np.all(cps <= [xmax + tol, ymax + tol])
+        if not (lo_ok and hi_ok):
+            p = tr.evaluate(tf)
+            outside = (p[:, 0] < xmin - tol) | (p[:, 0] > xmax + tol) | \
+                      (p[:, 1] < ymin - tol) | (p[:, 1] > ymax + tol)
+            if outside.any():
+                k = int(np.argmax(outside))
+                out.append(Violation("bounds", f"{d.id} leaves the bounds at t = {tf[k]:.2f} s",
+                                     (d.id,), float(tf[k])))
+    return VerifyReport(violations=out, min_separation=min_sep, min_clearance=min_clear,
+                        peak_speed=peak_v, peak_acceleration=peak_a, path_length=flown,
+                        min_separation_ratio=min_ratio)
