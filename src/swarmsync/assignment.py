@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import Bounds, LinearConstraint, milp
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from swarmsync.errors import InfeasiblePlanError, NoPathError
 from swarmsync.roadmap import Roadmap
@@ -250,23 +251,9 @@ def assign_goals(
     opt = options or AssignmentOptions()
     cost = list(table.cost)
     reach = np.stack([np.isfinite(c).any(axis=1) for c in cost], axis=1)  # (N, G)
-    for d in np.flatnonzero(~reach.any(axis=1)):
-        zones = _zones_around(sc, rm, sc.starts[d])
-        raise NoPathError(
-            f"drone {sc.drones[d].id} can reach no goal: its start is walled in by zones "
-            f"{', '.join(zones)} (gaps narrower than the drone's diameter)",
-            drone=sc.drones[d].id,
-            zones=zones,
-        )
-    if len(sc.drones) >= len(sc.goals):
-        for g in np.flatnonzero(~reach.any(axis=0)):
-            zones = _zones_around(sc, rm, sc.goal_positions[g])
-            raise NoPathError(
-                f"goal {sc.goals[g].id} is enclosed by zones {', '.join(zones)}: no drone can "
-                "reach it; move the goal or shrink those zones",
-                goal=sc.goals[g].id,
-                zones=zones,
-            )
+    if (~reach.any(axis=1)).any() or (len(sc.drones) >= len(sc.goals) and
+                                      (~reach.any(axis=0)).any()):
+        _raise_enclosure(sc, rm, reach)
     sep = 2.0 * float(sc.drone_radii.max()) + opt.separation_margin
     conflicts = []
     for g, goal in enumerate(sc.goals):
@@ -286,9 +273,53 @@ def assign_goals(
         ) from e
 
 
-def _zones_around(sc: Scenario, rm: Roadmap, p: np.ndarray, k: int = 4) -> list[str]:
-    """Ids of the (up to k) zones nearest to point ``p``."""
-    if len(rm.zones) == 0:
-        return []
-    idx = rm.zones.nearest_zones(np.asarray(p), k=min(k, len(rm.zones)))[0]
-    return [sc.zone_id(int(i)) for i in idx]
+def _raise_enclosure(sc: Scenario, rm: Roadmap, reach: np.ndarray) -> None:
+    """Name what is walled in: a goal or a start, and the zones of the wall.
+
+    The roadmap's connected components tell which: the largest component is the open world;
+    a start or goal outside it is enclosed.  The wall is every zone nearer to the enclosed
+    point than the nearest node of the open world.
+    """
+    n_nodes = rm.n_nodes
+    adj = csr_matrix((np.ones(len(rm.edges)), (rm.edges[:, 0], rm.edges[:, 1])),
+                     shape=(n_nodes, n_nodes))
+    _, label = connected_components(adj, directed=False)
+    main = np.bincount(label).argmax()
+
+    def wall(p: np.ndarray) -> list[str]:
+        if len(rm.zones) == 0:
+            return []
+        outside = rm.nodes[label == main]
+        reach_d = float(np.min(np.linalg.norm(outside - p, axis=1))) if len(outside) else np.inf
+        edge = np.linalg.norm(rm.zones.centers - p, axis=1) - rm.zones.radii
+        idx = np.flatnonzero(edge < reach_d)
+        idx = idx[np.argsort(edge[idx])][:10] if len(idx) else rm.zones.nearest_zones(p, 3)[0]
+        return [sc.zone_id(int(i)) for i in sorted(idx)]
+
+    for g in range(len(sc.goals)):
+        if label[rm.goal_nodes[g]] != main and not reach[:, g].any():
+            zones = wall(sc.goal_positions[g])
+            raise NoPathError(
+                f"goal {sc.goals[g].id} is enclosed by zones {', '.join(zones)}: no drone can "
+                "reach it through gaps wider than a drone; move the goal or shrink those zones",
+                goal=sc.goals[g].id,
+                zones=zones,
+            )
+    for d in range(len(sc.drones)):
+        if not reach[d].any():
+            zones = wall(sc.starts[d])
+            raise NoPathError(
+                f"drone {sc.drones[d].id} is walled in by zones {', '.join(zones)}: no gap "
+                "wider than the drone leads out; move its start or shrink those zones",
+                drone=sc.drones[d].id,
+                zones=zones,
+            )
+    for g in range(len(sc.goals)):
+        if not reach[:, g].any():
+            zones = wall(sc.goal_positions[g])
+            raise NoPathError(
+                f"goal {sc.goals[g].id} cannot be reached by any drone (zones near it: "
+                f"{', '.join(zones)}); move the goal or shrink those zones",
+                goal=sc.goals[g].id,
+                zones=zones,
+            )

@@ -13,8 +13,9 @@ Four families, each a different kind of difficulty:
     Drones evenly spaced on a ring, goals just inside the ring near antipodal points, so paths
     converge on the centre, where the zones are.
 ``dense``
-    A band of many small zones (radius 5-15 m) between west starts and east goals, packed with
-    gaps as narrow as two drone diameters.
+    A square field of many small zones (radius 5-15 m) in the middle, between west starts and
+    the goals straight behind it in the east, packed with gaps as narrow as two drone
+    diameters.
 
 The world is the square ``[0, L] x [0, L]`` with side [m]
 ``L = 800 * sqrt(max(1, drones / 16, goals / 12, zones / 60))`` unless ``size`` is given: 800 m
@@ -191,7 +192,7 @@ def _side_block(rng: np.random.Generator, n: int, side: float, east: bool) -> Ar
     height = side - 2.0 * _START_WALL
     pitch = max(1.5 * _START_SPACING, min(height / max(n, 1), 80.0))
     jitter = min(0.25 * pitch, 0.45 * (pitch - _START_SPACING))
-    per_col = min(n, int(height // pitch) + 1)
+    per_col = min(n, int((height - 2.0 * jitter) // pitch) + 1)  # jitter stays inside too
     pts = []
     for i in range(n):
         col, row = divmod(i, per_col)
@@ -297,19 +298,22 @@ def _layout_ring(
 def _layout_dense(
     rng: np.random.Generator, n: int, g: int, z: int, side: float, fam: _Family
 ) -> _Layout:
-    starts = _side_block(rng, n, side, east=False)
-    goals = _scatter(
-        rng, g, (0.82 * side, _GOAL_WALL, side - _GOAL_WALL, side - _GOAL_WALL), starts
-    )
-    # a north-south band between starts and goals, wide enough that its zones, with their
-    # gaps, fill ``coverage`` of it: every route east crosses the whole band
+    # a square field in the middle, sized so its zones with half their gaps around them cover
+    # ``coverage`` of it (E[(r + gap/2)^2] for r uniform in radius_range)
     lo, hi = fam.radius_range
     mean_eff = (lo**2 + lo * hi + hi**2) / 3.0 + fam.gap * (lo + hi) / 2.0 + fam.gap**2 / 4.0
-    height = side - 2.0 * fam.gap
-    width = z * np.pi * mean_eff / (fam.coverage * height)
-    width = float(np.clip(width, 2.0 * hi + 2.0 * fam.gap, 0.5 * side))
-    box = (0.5 * side - width / 2.0, 0.0, 0.5 * side + width / 2.0, side)
-    return _Layout(starts, goals, _box_sampler(box), width * side)
+    field = math.sqrt(z * np.pi * mean_eff / fam.coverage)
+    field = float(np.clip(field, 2.0 * hi + 2.0 * fam.gap, 0.6 * side))
+    c = side / 2.0
+    starts = _side_block(rng, n, side, east=False)
+    # goals straight behind the field, so the direct routes cross it; the goal box is taller
+    # than the field only when that many goals need the room
+    width = 0.18 * side - _GOAL_WALL
+    height = max(field, 3.0 * g * _GOAL_SPACING**2 / max(width, 1.0))
+    y0, y1 = max(_GOAL_WALL, c - height / 2.0), min(side - _GOAL_WALL, c + height / 2.0)
+    goals = _scatter(rng, g, (0.82 * side, y0, side - _GOAL_WALL, y1), starts)
+    box = (c - field / 2.0, c - field / 2.0, c + field / 2.0, c + field / 2.0)
+    return _Layout(starts, goals, _box_sampler(box), field * field)
 
 
 _LAYOUTS: dict[str, Callable[[np.random.Generator, int, int, int, float, _Family], _Layout]] = {

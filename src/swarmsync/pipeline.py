@@ -23,7 +23,6 @@ from swarmsync.relative_corridors import (
     RelativeConstraints,
     RsfcOptions,
     build_relative_constraints,
-    corridor_boxes,
 )
 from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
 from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
@@ -50,13 +49,16 @@ class PlannerOptions:
     Attributes
     ----------
     degree:
-        Bezier degree of every piece (7: room for corridor switches, C2 min-jerk, Crazyswarm).
+        Bezier degree of every piece (5: the least for C2 min-jerk, and the best conditioned;
+        7 gives more room at corridor switches at about four times the solve time).
     relinearise:
         Extra joint solves with normals rebuilt from the last solution (cost never rises).
     limit_factor:
         Fraction of the speed and acceleration limits the optimiser may use (numerical room).
     time_stretch:
-        Factor applied to the arrival time at the last rung of the recovery ladder.
+        Factor applied to the arrival time at each later rung of the recovery ladder.
+    recovery_rungs:
+        Attempts in all: as planned, on a twice finer grid, then with a longer arrival time.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
@@ -67,10 +69,11 @@ class PlannerOptions:
     rsfc: RsfcOptions = field(default_factory=RsfcOptions)
     solver: SolverOptions = field(default_factory=SolverOptions)
     verify: VerifyOptions = field(default_factory=VerifyOptions)
-    degree: int = 7
+    degree: int = 5
     relinearise: int = 0
     limit_factor: float = 0.995
-    time_stretch: float = 1.2
+    time_stretch: float = 1.25
+    recovery_rungs: int = 3
 
 
 @dataclass(frozen=True)
@@ -201,7 +204,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     goal_ids = [sc.goals[g].id for g in asg.goal]
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
     attempts: list[str] = []
-    for rung in range(4):
+    last_failure: tuple[TrajectoryProblem, RelativeConstraints | None, TimeGrid] | None = None
+    for rung in range(opt.recovery_rungs):
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
         prob = TrajectoryProblem(
@@ -214,37 +218,27 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         initial = _solve(qp0, opt)
         clock.lap("initial")
         if initial is None:
-            attempts.append(f"initial trajectories infeasible on {grid.n_pieces} pieces")
+            attempts.append(f"initial trajectories infeasible on {grid.n_pieces} pieces, T = "
+                            f"{grid.arrival_time:.1f} s")
+            last_failure = (prob, None, grid)
             timing, arrival_time = _next_rung(rung, timing, grid, opt)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
-        boxes = corridor_boxes(corners, sc.bounds)
-        flip: set[tuple[int, int]] = set()
-        for _ in range(3):
-            rel = build_relative_constraints(initial, sc.drone_radii, boxes, opt.rsfc,
-                                             frozenset(flip))
-            clock.lap("rsfc")
-            qp = build_trajectory_qp(prob, rel)
-            clock.lap("qp_build")
-            cps = _solve(qp, opt)
-            clock.lap("qp_solve")
-            if cps is not None:
-                break
-            blamed = _elastic_blame(prob, rel, opt)
-            clock.lap("diagnosis")
-            pairs = {(int(rel.i[m]), int(rel.j[m])) for m in blamed}
-            if not pairs or pairs <= flip:
-                last_blame = (rel, blamed)
-                break
-            flip ^= pairs
-            last_blame = (rel, blamed)
+        rel = build_relative_constraints(initial, sc.drone_radii, corners, sc.bounds, opt.rsfc)
+        clock.lap("rsfc")
+        qp = build_trajectory_qp(prob, rel)
+        clock.lap("qp_build")
+        cps = _solve(qp, opt)
+        clock.lap("qp_solve")
         if cps is None:
-            rel_b, blamed = last_blame
-            attempts.append(_describe_blame(sc, grid, rel_b, blamed))
+            last_failure = (prob, rel, grid)
+            attempts.append(f"joint program infeasible on {grid.n_pieces} pieces, T = "
+                            f"{grid.arrival_time:.1f} s")
             timing, arrival_time = _next_rung(rung, timing, grid, opt)
             continue
         for _ in range(opt.relinearise):
-            rel2 = build_relative_constraints(cps, sc.drone_radii, boxes, opt.rsfc, smooth=False)
+            rel2 = build_relative_constraints(cps, sc.drone_radii, corners, sc.bounds, opt.rsfc,
+                                              strategy="max-margin")
             qp2 = build_trajectory_qp(prob, rel2)
             cps2 = _solve(qp2, opt)
             clock.lap("qp_solve")
@@ -253,11 +247,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             cps, rel, qp = cps2, rel2, qp2
         break
     else:
-        raise InfeasiblePlanError(
-            "no feasible joint trajectory: " + "; ".join(attempts[-2:]),
-            stage="joint_qp",
-            constraint="separation" if "separated" in attempts[-1] else "corridors",
-        )
+        raise _infeasible(sc, attempts, last_failure, opt)
     base_t = sc.arrival_time if sc.arrival_time is not None else \
         max(float(s.sum()) for s in lengths) / lim.cruise_speed
     if grid.arrival_time > base_t * (1 + 1e-9):
@@ -294,23 +284,54 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
 
 def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid,
                opt: PlannerOptions) -> tuple[TimingOptions, float | None]:
-    """Recovery ladder: finer grid, then finer still, then a longer arrival time."""
-    if rung < 2:
-        return replace(timing, piece_duration=timing.piece_duration / 2), grid.arrival_time
+    """Recovery ladder: a grid twice as fine, then longer arrival times."""
+    if rung == 0:
+        return replace(timing, piece_duration=timing.piece_duration / 2,
+                       max_pieces=timing.max_pieces * 2), grid.arrival_time
     return timing, grid.arrival_time * opt.time_stretch
 
 
-def _describe_blame(sc: Scenario, grid: TimeGrid, rel: RelativeConstraints,
-                    blamed: list[int]) -> str:
+def _infeasible(sc: Scenario, attempts: list[str],
+                failure: tuple[TrajectoryProblem, RelativeConstraints | None, TimeGrid] | None,
+                opt: PlannerOptions) -> InfeasiblePlanError:
+    """The error for a scenario the ladder could not plan, naming the pair or drone to blame."""
+    tried = "; ".join(attempts)
+    if failure is None:
+        return InfeasiblePlanError(f"no feasible trajectory ({tried})", stage="joint_qp")
+    prob, rel, grid = failure
+    if rel is None:
+        bad = _lonely_failures(prob, opt)
+        names = [sc.drones[d].id for d in bad]
+        who = ", ".join(names) if names else "the fleet"
+        return InfeasiblePlanError(
+            f"{who} cannot follow its corridors within max_speed and max_acceleration by the "
+            f"arrival time (tight turns between keep-out zones); tried: {tried}",
+            stage="initial", constraint="limits", drones=names)
+    blamed = _elastic_blame(prob, rel, opt)
     if not blamed:
-        return "joint trajectory program infeasible (no single pair to blame)"
+        return InfeasiblePlanError(f"no feasible joint trajectory (tried: {tried})",
+                                   stage="joint_qp", constraint="separation")
     m = blamed[0]
-    i, j, k = int(rel.i[m]), int(rel.j[m]), int(rel.piece[m])
-    pk = [int(rel.piece[b]) for b in blamed
-          if int(rel.i[b]) == i and int(rel.j[b]) == j]
-    t0, t1 = grid.breaks[min(pk)], grid.breaks[max(pk) + 1]
-    return (f"drones {sc.drones[i].id} and {sc.drones[j].id} cannot be separated in piece {k} "
-            f"(t = {t0:.1f}-{t1:.1f} s)")
+    i, j = int(rel.i[m]), int(rel.j[m])
+    pk = sorted(int(rel.piece[b]) for b in blamed if int(rel.i[b]) == i and int(rel.j[b]) == j)
+    t0, t1 = grid.breaks[pk[0]], grid.breaks[pk[-1] + 1]
+    piece = f"piece {pk[0]}" if len(pk) == 1 else f"pieces {pk[0]}-{pk[-1]}"
+    return InfeasiblePlanError(
+        f"drones {sc.drones[i].id} and {sc.drones[j].id} cannot be separated in {piece} "
+        f"(t = {t0:.1f}-{t1:.1f} s): their corridors leave no room to pass; tried: {tried}",
+        stage="joint_qp", constraint="separation", drones=[sc.drones[i].id, sc.drones[j].id])
+
+
+def _lonely_failures(prob: TrajectoryProblem, opt: PlannerOptions) -> list[int]:
+    """Drones whose corridor-only program is infeasible on its own."""
+    bad = []
+    for d in range(prob.n_drones):
+        grid = TimeGrid(prob.grid.arrival_time, prob.grid.breaks, prob.grid.segment[d : d + 1])
+        one = replace(prob, starts=prob.starts[d : d + 1], arrivals=prob.arrivals[d : d + 1],
+                      grid=grid, corridors=[prob.corridors[d]])
+        if _solve(build_trajectory_qp(one), opt) is None:
+            bad.append(d)
+    return bad
 
 
 def _make_plan(sc: Scenario, asg: Assignment, arrivals: np.ndarray, paths: list[np.ndarray],

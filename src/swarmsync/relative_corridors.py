@@ -18,22 +18,24 @@ flips by up to 180 degrees within a few pieces; taking each piece's own best nor
 paper's axis choice or RBP's segment normal) then asks the junction control point, which
 belongs to two pieces, to lie on the safe side of two nearly opposite half-planes: infeasible.
 
-We instead make the normal *turn around the collision disc in steps*: over every run of pieces
-where the initial trajectories are too close, the normal is interpolated in angle from the
-last good piece before the run to the first good piece after it, turning in the sense in which
-the initial relative position actually swept around the origin (its winding angle; head-on
-encounters, which have none, turn counter-clockwise).  When that needs more than
-``max_turn`` degrees per piece, the run is widened into the good pieces around it, so the
-turn is spread over enough pieces for the optimiser to realise it.  Consecutive normals then
-differ by at most ``max_turn``, and the junction between two pieces always has a wide wedge of
-admissible relative positions.  Because corridor switches and normal steps are both on the
-grid but normal steps are small, the paper's collisions of SFC and RSFC switches do not
-make the program infeasible.  We measured the alternatives on the generated crossing
-families (see BENCHMARKS.md): per-piece best normals fail on most swaps, this scheme solves
-them; if the joint program is still infeasible the pipeline reverses the turning sense of the
-pairs its elastic diagnosis blames, then refines the grid.
+We instead make the normal *turn around the collision disc in steps*, and choose where it
+turns.  For every pair whose reference trajectories come too close somewhere, the normals of
+the whole chain of consecutive pieces are chosen together, on an angular grid, by a least-cost
+path (Viterbi): consecutive normals may differ by at most ``max_turn`` degrees, a direction is
+allowed only where the two corridors leave room for the pair to be that far apart along it
+(the support function of the relative corridor exceeds ``r_i + r_j``), and among those the
+sequence keeps as close as it can to directions the reference already satisfies.  The turning
+sense comes out of the costs: around the side where the reference passes, or where the
+corridors have room (two drones in one narrow lane stay in file; side by side where the lane
+is wide).  Consecutive normals then differ by small steps, so the junction control point shared
+by two pieces always has a wide wedge of admissible relative positions, and corridor switches
+falling on the same breakpoint as a normal step no longer make the program infeasible (the
+paper's delay heuristic becomes unnecessary).  We measured the alternatives (see
+``tests/test_relative_corridors.py`` and BENCHMARKS.md): normals along the reference relative
+position (RBP) make every head-on swap infeasible; per-piece max-margin normals solve simple
+swaps but not lanes; the stepped least-cost sequence solves both.
 
-After a solve, :func:`relinearise` rebuilds the normals from the solution itself: every piece is
+After a solve, the pipeline can re-linearise: normals rebuilt from the solution itself: every piece is
 then good, the previous solution stays feasible, and the cost can only go down.
 """
 
@@ -50,6 +52,8 @@ __all__ = [
     "build_relative_constraints",
     "candidate_pieces",
     "corridor_boxes",
+    "normal_scores",
+    "relative_support",
 ]
 
 
@@ -66,11 +70,15 @@ class RsfcOptions:
         Size of the angular grid for the max-margin normal.
     max_turn:
         Largest turn [deg] of a pair's normal from one piece to the next.
+    room:
+        Least room [m] the two corridors must leave beyond the offset along a normal for
+        that normal to be chosen.
     """
 
     margin: float = 0.1
     directions: int = 72
     max_turn: float = 45.0
+    room: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -143,103 +151,75 @@ def candidate_pieces(
     return i[order], j[order], k[order]
 
 
-def best_normals(rel: np.ndarray, directions: int) -> tuple[np.ndarray, np.ndarray]:
-    """Max-margin directions of relative control points.
+def _directions(count: int) -> tuple[np.ndarray, np.ndarray]:
+    th = 2 * np.pi * np.arange(count) / count
+    return th, np.column_stack([np.cos(th), np.sin(th)])
 
-    Parameters
-    ----------
-    rel:
-        (M, m, 2) relative control points [m].
 
-    Returns
-    -------
-    angle (M,) [rad] of the direction ``n`` maximising ``min_c n . rel_c`` on the grid, and
-    that margin (M,) [m].
+def normal_scores(rel: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """(M, D) margin ``min_c n_d . rel_c`` [m] of every direction for every piece.
+
+    ``rel`` is (M, m, 2): relative control points of M (pair, piece) cases.
     """
-    th = 2 * np.pi * np.arange(directions) / directions
-    dirs = np.column_stack([np.cos(th), np.sin(th)])
-    ang = np.empty(len(rel))
-    score = np.empty(len(rel))
-    chunk = max(1, 2_000_000 // (rel.shape[1] * directions + 1))
+    out = np.empty((len(rel), len(dirs)))
+    chunk = max(1, 2_000_000 // (rel.shape[1] * len(dirs) + 1))
     for s in range(0, len(rel), chunk):
-        sc = np.einsum("mcd,kd->mck", rel[s : s + chunk], dirs).min(axis=1)
-        best = np.argmax(sc, axis=1)
-        ang[s : s + chunk] = th[best]
-        score[s : s + chunk] = sc[np.arange(len(best)), best]
-    return ang, score
+        out[s : s + chunk] = np.einsum("mcd,kd->mck", rel[s : s + chunk], dirs).min(axis=1)
+    return out
 
 
-def _wrap(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
+def best_normals(rel: np.ndarray, directions: int) -> tuple[np.ndarray, np.ndarray]:
+    """Max-margin directions of relative control points ``rel`` (M, m, 2).
 
-
-def _winding(points: np.ndarray) -> float:
-    """Signed angle [rad] swept around the origin along a polyline (P, 2)."""
-    ang = np.arctan2(points[:, 1], points[:, 0])
-    return float(np.sum((np.diff(ang) + np.pi) % (2 * np.pi) - np.pi))
-
-
-def _turn(theta_a: float, theta_b: float, winding: float, flip: bool) -> float:
-    """The turn from ``theta_a`` to ``theta_b`` [rad] in the sense of ``winding``."""
-    d1 = _wrap(theta_b - theta_a)
-    d2 = d1 - 2 * np.pi if d1 > 0 else d1 + 2 * np.pi
-    if abs(abs(d1) - np.pi) < 1e-6 and abs(abs(winding) - np.pi) < 0.2:
-        pick = abs(d1)  # head-on: turn counter-clockwise
-    else:
-        pick = d1 if abs(d1 - winding) <= abs(d2 - winding) else d2
-    if flip:
-        pick = d2 if pick == d1 else d1
-    return pick
-
-
-def _smooth_pair(
-    rel: np.ndarray, ang: np.ndarray, good: np.ndarray, max_turn: float, flip: bool
-) -> np.ndarray:
-    """Normals (angles) of one contiguous chain of pieces of one pair.
-
-    ``rel`` (L, m, 2) relative control points, ``ang`` (L,) best angles, ``good`` (L,) whether
-    the best normal already holds the pair apart.
+    Returns the angle (M,) [rad] of the direction ``n`` maximising ``min_c n . rel_c`` on the
+    grid, and that margin (M,) [m].
     """
-    n = len(ang)
-    out = ang.copy()
-    k = 0
-    while k < n:
-        if good[k]:
-            k += 1
-            continue
-        a = k
-        while k < n and not good[k]:
-            k += 1
-        b = k - 1  # bad run [a, b]
-        prev, nxt = a - 1, b + 1
-        while True:
-            th_a = out[prev] if prev >= 0 else float(np.arctan2(*rel[0, 0][::-1]))
-            th_b = ang[nxt] if nxt < n else float(np.arctan2(*rel[-1, -1][::-1]))
-            lo, hi = max(prev, 0), min(nxt, n - 1)
-            wind = _winding(rel[lo : hi + 1].reshape(-1, 2))
-            turn = _turn(th_a, th_b, wind, flip)
-            steps = nxt - prev
-            if abs(turn) / steps <= np.radians(max_turn) or (prev < 0 and nxt >= n):
-                break
-            # Spread the turn over more pieces: widen into the good pieces around the run.
-            if prev >= 0 and (nxt >= n or (a - prev) <= (nxt - b)):
-                prev -= 1
-            else:
-                nxt += 1
-        for t in range(max(prev + 1, 0), min(nxt, n)):
-            frac = (t - prev) / steps
-            out[t] = th_a + turn * frac
-        k = max(k, min(nxt, n))
+    th, dirs = _directions(directions)
+    sc = normal_scores(rel, dirs)
+    best = np.argmax(sc, axis=1)
+    return th[best], sc[np.arange(len(best)), best]
+
+
+def relative_support(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """(M, D) support ``max n . (p_i - p_j)`` over the two drones' corridors [m].
+
+    ``corners_*`` are (M, 4, 2) corridor rectangles.  A half-plane ``n . d >= r`` can only be
+    met inside the corridors when the support in direction ``n`` is at least ``r``.
+    """
+    hi = np.einsum("mcd,kd->mck", corners_i, dirs).max(axis=1)
+    hj = np.einsum("mcd,kd->mck", corners_j, -dirs).max(axis=1)
+    return hi + hj
+
+
+def _viterbi(cost: np.ndarray, max_step: int) -> np.ndarray:
+    """Least-cost cyclic direction sequence: (L, D) costs, steps of at most ``max_step``.
+
+    Returns the (L,) direction indices minimising the summed cost subject to consecutive
+    directions differing by at most ``max_step`` grid steps (cyclically).
+    """
+    n_steps, n_dir = cost.shape
+    shifts = np.arange(-max_step, max_step + 1)
+    value = cost[0].copy()
+    back = np.zeros((n_steps, n_dir), dtype=np.int64)
+    for k in range(1, n_steps):
+        cand = np.stack([np.roll(value, s) for s in shifts])  # cand[a, d] = value[d - shift_a]
+        a = np.argmin(cand, axis=0)
+        back[k] = (np.arange(n_dir) - shifts[a]) % n_dir
+        value = cand[a, np.arange(n_dir)] + cost[k]
+    out = np.empty(n_steps, dtype=np.int64)
+    out[-1] = int(np.argmin(value))
+    for k in range(n_steps - 1, 0, -1):
+        out[k - 1] = back[k, out[k]]
     return out
 
 
 def build_relative_constraints(
     control_points: np.ndarray,
     radii: np.ndarray,
-    boxes: np.ndarray,
+    corners: np.ndarray,
+    bounds: tuple[float, float, float, float],
     options: RsfcOptions | None = None,
-    flip: frozenset[tuple[int, int]] = frozenset(),
-    smooth: bool = True,
+    strategy: str = "stepped",
 ) -> RelativeConstraints:
     """RSFC half-planes from a reference solution (stage 7).
 
@@ -250,28 +230,49 @@ def build_relative_constraints(
         solution when re-linearising).
     radii:
         (N,) drone safety radii [m].
-    boxes:
-        (N, K, 4) corridor boxes (:func:`corridor_boxes`) for pruning.
-    flip:
-        Pairs ``(i, j)`` whose crossing turns are to be taken in the other sense.
-    smooth:
-        Turn normals in steps through crossings (the default); ``False`` takes every piece's
-        own best normal (the naive choice, kept for comparison).
+    corners:
+        (N, K, 4, 2) corridor rectangle of every drone's piece (for pruning and for room).
+    bounds:
+        World bounds [m].
+    strategy:
+        ``"stepped"`` (the default): normals chosen per pair by a least-cost sequence over an
+        angular grid that turns by at most ``max_turn`` per piece, only through directions the
+        two corridors leave room for, and as close as it can to directions the reference
+        already meets.  ``"max-margin"``: every piece's own max-margin normal (used when
+        re-linearising about a feasible solution, where every piece is already good).
+        ``"relative-position"``: the direction of the reference relative position at the
+        piece's middle (RBP's choice; the paper's is its nearest axis), for comparison.
     """
+    if strategy not in ("stepped", "max-margin", "relative-position"):
+        raise ValueError(f"unknown RSFC strategy {strategy!r}")
     opt = options or RsfcOptions()
+    boxes = corridor_boxes(corners, bounds)
     i, j, k = candidate_pieces(boxes, radii)
     if len(i) == 0:
         z = np.zeros(0, dtype=np.int64)
         return RelativeConstraints(z, z, z, np.zeros((0, 2)), np.zeros(0))
     rel = control_points[i, k] - control_points[j, k]  # (M, m, 2)
-    ang, score = best_normals(rel, opt.directions)
+    th, dirs = _directions(opt.directions)
+    scores = normal_scores(rel, dirs)
+    best = np.argmax(scores, axis=1)
+    ang = th[best]
+    score = scores[np.arange(len(best)), best]
     d0 = np.linalg.norm(control_points[:, 0, 0][i] - control_points[:, 0, 0][j], axis=1)
     d1 = np.linalg.norm(control_points[:, -1, -1][i] - control_points[:, -1, -1][j], axis=1)
     base = radii[i] + radii[j]
     offset = base + np.clip(np.minimum(np.minimum(d0, d1) - base, opt.margin), 0.0, None)
     good = score >= offset
-    if smooth and not good.all():
-        # Chains: maximal runs of consecutive pieces of one pair.
+    if strategy == "relative-position":
+        mid = rel.mean(axis=1)
+        ang = np.arctan2(mid[:, 1], mid[:, 0])
+    elif strategy == "stepped" and not good.all():
+        support = relative_support(corners[i, k], corners[j, k], dirs)
+        deficit = np.maximum(0.0, offset[:, None] - scores)
+        no_room = support < offset[:, None] + opt.room
+        # Lexicographic in practice: room first, then how far the reference must move, then
+        # (tie-break) the largest margin at the reference.
+        cost = 1e6 * no_room + deficit - 1e-3 * scores
+        step = max(1, int(np.floor(opt.max_turn / (360.0 / opt.directions) + 1e-9)))
         new_chain = np.ones(len(i), dtype=bool)
         new_chain[1:] = (i[1:] != i[:-1]) | (j[1:] != j[:-1]) | (k[1:] != k[:-1] + 1)
         starts = np.flatnonzero(new_chain)
@@ -279,7 +280,6 @@ def build_relative_constraints(
         for s, e in zip(starts, ends, strict=True):
             if good[s:e].all():
                 continue
-            pair = (int(i[s]), int(j[s]))
-            ang[s:e] = _smooth_pair(rel[s:e], ang[s:e], good[s:e], opt.max_turn, pair in flip)
+            ang[s:e] = th[_viterbi(cost[s:e], step)]
     normal = np.column_stack([np.cos(ang), np.sin(ang)])
     return RelativeConstraints(i=i, j=j, piece=k, normal=normal, offset=offset)

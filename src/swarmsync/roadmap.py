@@ -276,7 +276,10 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
     n_v += len(goals)
     approach = []
     for gi in range(len(goals)):
-        nb, clr = nearest_visible(goals[gi], opt.goal_neighbours, 24)
+        nb, clr = nearest_visible(goals[gi], opt.goal_neighbours + 4, 24)
+        # A node almost on the goal gives no direction to approach from: leave it out.
+        far = np.linalg.norm(nodes_arr[nb] - goals[gi], axis=1) >= 2.0 * sc.goals[gi].arrival_radius
+        nb, clr = nb[far][: opt.goal_neighbours], clr[far][: opt.goal_neighbours]
         ring = ring_of_goal[gi]
         rclr = (
             zones.segment_clearance(np.repeat(goals[gi][None], len(ring), 0), nodes_arr[ring])

@@ -229,7 +229,9 @@ def _field_path(loc: tuple[Any, ...]) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
-            out += ("." if out else "") + str(part)
+            # a key typed by the user may hold a newline: quote it to keep messages on one line
+            text = str(part) if str(part).isprintable() and str(part) else repr(part)
+            out += ("." if out else "") + text
     return out
 
 
@@ -293,7 +295,7 @@ def _check_geometry(sc: Scenario, source: str) -> None:
             dist = float(np.hypot(*(starts[i] - starts[j])))
             if dist < rd[i] + rd[j]:
                 raise ScenarioError(
-                    f"drones {sc.drones[i].id} and {sc.drones[j].id} start {dist:.2f} m apart, "
+                    f"drones {sc.drones[i].id!r} and {sc.drones[j].id!r} start {dist:.2f} m apart, "
                     f"closer than their radii allow ({rd[i] + rd[j]:.2f} m); move them apart",
                     source=source,
                     field=f"drones[{j}].start",
@@ -398,7 +400,12 @@ def load_scenario(path: str | Path) -> Scenario:
         mark = getattr(e, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(e, "problem", None) or "syntax error"
-        fix = "indent with spaces, not tabs" if "\\t" in problem else "fix the syntax there"
+        if "\\t" in problem:
+            fix = "indent with spaces, not tabs"
+        elif "constructor for the tag" in problem:
+            fix = "remove the tag (only plain YAML data is read)"
+        else:
+            fix = "fix the syntax there"
         raise ScenarioError(f"malformed YAML{at}: {problem}; {fix}", source=source) from None
     except RecursionError:
         # both decoders recurse per nesting level; a hostile file must not escape as a crash

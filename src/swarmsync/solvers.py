@@ -24,6 +24,10 @@ class SolverOptions:
     tol_gap_rel: float = 1e-7
     tol_feas: float = 1e-8
     max_iter: int = 200
+    # Clarabel's Ruiz equilibration hurts here: the jerk Hessian is large and nearly singular
+    # next to unit-scale corridor rows, and equilibrating them together stalls the solver
+    # (InsufficientProgress on long flights); the program is already scaled by construction.
+    equilibrate: bool = False
     time_limit: float = 60.0
     verbose: bool = False
 
@@ -86,6 +90,7 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None) 
     settings.tol_feas = opt.tol_feas
     settings.max_iter = opt.max_iter
     settings.time_limit = opt.time_limit
+    settings.equilibrate_enable = opt.equilibrate
     cones = []
     if prob.n_zero:
         cones.append(clarabel.ZeroConeT(prob.n_zero))

@@ -17,7 +17,14 @@ import numpy as np
 
 from swarmsync.errors import InfeasiblePlanError
 
-__all__ = ["TimeGrid", "TimingOptions", "allocate_pieces", "build_time_grid", "peak_speed_needed"]
+__all__ = [
+    "TimeGrid",
+    "TimingOptions",
+    "allocate_pieces",
+    "build_time_grid",
+    "min_duration",
+    "peak_speed_needed",
+]
 
 
 @dataclass(frozen=True)
@@ -31,10 +38,18 @@ class TimingOptions:
         more (never fewer than the longest path's segment count plus two).
     min_pieces:
         Least number of pieces.
+    max_pieces:
+        Long flights get longer pieces rather than more than this many (unless the longest
+        path has more segments).
+    ramp:
+        How many times longer than a trapezoid's each speed-up and slow-down of a smooth flight
+        is taken to be, when acceleration rather than cruise speed sets the arrival time.
     """
 
     piece_duration: float = 4.0
     min_pieces: int = 4
+    max_pieces: int = 40
+    ramp: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -62,6 +77,21 @@ class TimeGrid:
     @property
     def piece_duration(self) -> float:
         return float(self.breaks[1] - self.breaks[0])
+
+
+def min_duration(
+    length: float, max_speed: float, max_acceleration: float, ramp: float = 1.0
+) -> float:
+    """Least time [s] to fly ``length`` [m] rest to rest.
+
+    With ``ramp = 1`` this is the trapezoidal profile (``L / v + v / a``, or ``2 sqrt(L / a)``
+    when top speed is never reached); ``ramp > 1`` gives each speed-up and slow-down ``ramp``
+    times longer, as a smooth (continuous-acceleration) flight needs.
+    """
+    v, a = max_speed, max_acceleration
+    if length >= v * v / a:
+        return length / v + ramp * v / a
+    return (1.0 + ramp) * float(np.sqrt(length / a))
 
 
 def peak_speed_needed(length: float, duration: float, max_acceleration: float) -> float:
@@ -127,8 +157,14 @@ def build_time_grid(
     """
     opt = options or TimingOptions()
     totals = np.array([float(np.sum(s)) for s in path_lengths])
-    t_arr = float(arrival_time) if arrival_time is not None else float(totals.max() / cruise_speed)
-    t_arr = max(t_arr, 1e-3)
+    if arrival_time is not None:
+        t_arr = float(arrival_time)
+    else:
+        # Short flights are bound by acceleration, not cruise speed: never plan a common time
+        # shorter than the limits allow the longest of them (the pipeline reports the change).
+        quickest = max(min_duration(float(x), max_speed, max_acceleration, opt.ramp)
+                       for x in totals)
+        t_arr = max(float(totals.max() / cruise_speed), quickest, 1e-3)
     for i, length in enumerate(totals):
         need = peak_speed_needed(float(length), t_arr, max_acceleration)
         if need > max_speed:
@@ -144,7 +180,8 @@ def build_time_grid(
                 drones=[who],
             )
     n_seg = max(len(s) for s in path_lengths)
-    k = max(opt.min_pieces, int(np.ceil(t_arr / opt.piece_duration)), n_seg + 2)
+    target = max(opt.piece_duration, t_arr / opt.max_pieces)
+    k = max(opt.min_pieces, int(np.ceil(t_arr / target - 1e-9)), n_seg + 2)
     breaks = np.linspace(0.0, t_arr, k + 1)
     segment = np.stack([allocate_pieces(s, k) for s in path_lengths])
     return TimeGrid(arrival_time=t_arr, breaks=breaks, segment=segment)

@@ -6,12 +6,16 @@ triple integrator with state ``x = [p_x, p_y, v_x, v_y, a_x, a_y]`` (position [m
 on the jerk) at the control period ``dt = 1 / rate``.  Over a horizon of ``P = M`` steps the MPC
 minimises
 
-    sum_{k=1..P} w1 |p_k - p_ref,k|^2 + w2 |v_k - v_ref,k|^2  +  sum_{k=0..P-1} w3 |u_k - u_ref,k|^2
+    sum_{k=1..P} (w1 |p_k - p_ref,k|^2 + w2 |v_k - v_ref,k|^2)
+        + sum_{k=0..P-1} w3 |u_k - u_ref,k|^2 + |x_P - x_ref,P|^2_Pf
 
 subject to the dynamics, the measured initial state, speed and acceleration bounds on the
 predicted states ``x_1 .. x_P`` and jerk bounds on the inputs.  ``u_ref`` is the reference's
 mean jerk over each period (jerk feed-forward); with ``jerk_feedforward=False`` the input term
-is ``w3 |u_k|^2`` as in the paper.
+is ``w3 |u_k|^2`` as in the paper.  ``Pf`` is the infinite-horizon LQR cost-to-go of the stage
+weights (``terminal_cost="lqr"``, the default; ``"none"`` is the paper's cost): the first move
+is then the LQR move whenever no bound is active, and large errors close without the overshoot
+of a myopic 1 s horizon.
 
 Formulation choices, and why:
 
@@ -29,6 +33,12 @@ Formulation choices, and why:
   is always a feasible reference, and the tracked speed is at most ``V / cos(pi / 8)``
   (``1.082 V``).  Set ``bound_scale = cos(pi / 8)`` to guarantee ``|v| <= V`` at the price of
   clipping a plan that flies at the limit.  Jerk bounds are a box per axis.
+- A disturbance observer makes the tracking offset-free: each period the velocity the model
+  predicted is compared with the measured one, and the innovation updates an estimate ``d`` of
+  the extra acceleration acting on the drone (drag, wind, gusts).  The MPC predicts with
+  ``p'' = a + d``; its state ``a`` is then the commanded part, the deviation is taken from
+  ``a_ref - d`` (so the terminal cost does not pull against the compensation), and the
+  acceleration bound applies to the net acceleration ``a + d``, which is what the plan bounds.
 - The bounds only constrain predicted states, never the measured one; if noise or a gust puts
   the state where no admissible jerk can restore the bounds in time, the step is re-solved with
   the state bounds lifted (jerk bounds kept; always feasible) and counted in
@@ -43,10 +53,13 @@ Plants (``simulate(..., plant=...)``):
 - ``"rotorpy"``: RotorPy's nonlinear quadrotor (``rotorpy.vehicles.multirotor.Multirotor``,
   rotor dynamics, aerodynamic drag on by default) flown by RotorPy's geometric controller
   ``SE3Control`` at ``physics_rate``.  Over each control period the SE3 controller is fed the
-  MPC-predicted flat output (position, velocity, acceleration and jerk of the first predicted
-  interval, yaw 0) at the scenario altitude.  The disturbance is an Ornstein–Uhlenbeck wind
-  velocity plus the same position and velocity measurement noise.  RotorPy is an optional
-  dependency, imported only when this plant is asked for.
+  MPC-predicted flat output of the first predicted interval at the scenario altitude, yaw 0:
+  position and velocity as predicted (with the estimated disturbance), acceleration and jerk
+  as commanded (the drag the vehicle meets supplies the rest).  The position and velocity the
+  MPC measures are RotorPy's, its acceleration state is its own last command.  The
+  disturbance is an Ornstein–Uhlenbeck wind velocity plus the same position and velocity
+  measurement noise.  RotorPy is an optional dependency, imported only when this plant is
+  asked for.
 
 All drones fly together: every control period each drone's MPC is solved and then the plant
 advances the whole fleet, so the tracked separation and clearance are real figures.  The
@@ -209,7 +222,7 @@ class RotorpyOptions:
     """
 
     vehicle: Literal["hummingbird", "crazyflie"] = "hummingbird"
-    physics_rate: float = 200.0
+    physics_rate: float = 100.0
     aero: bool = True
 
     def __post_init__(self) -> None:
@@ -236,14 +249,30 @@ class MpcOptions:
     jerk_feedforward:
         Penalise the jerk's deviation from the reference jerk (default) instead of the jerk
         itself (the paper's form, which biases tracking wherever the plan has jerk).
+    terminal_cost:
+        ``"lqr"`` (default) adds the infinite-horizon LQR cost-to-go of the stage weights on
+        the last predicted state, so the 1 s horizon does not close large errors with
+        overshoot; ``"none"`` is the paper's plain finite-horizon cost.
+    observer_gain:
+        Gain in [0, 1] of the disturbance observer: each period the estimated extra
+        acceleration ``d`` (drag, wind, gusts) moves by ``gain * (v_measured - v_predicted) /
+        dt`` and the MPC predicts with it (offset-free tracking).  0 turns it off; the estimate
+        is clipped to ``max_disturbance`` per axis.  With it the acceleration bound applies to
+        the net acceleration ``a + d`` (what the plan bounds), not to the commanded part ``a``.
+    max_disturbance:
+        Clip [m/s^2] of the disturbance estimate per axis.
     bound_scale:
         Factor on the scenario's ``max_speed`` and ``max_acceleration`` to get the MPC bounds
         (see the module notes on the octagon; 1.0 keeps every feasible plan feasible).
     max_jerk:
         Jerk bound [m/s^3] per axis (the scenario has no jerk limit).
-    eps_abs, eps_rel, max_iter, polish:
-        OSQP's absolute and relative tolerances, iteration cap and solution polishing.  The QP
-        is in deviation coordinates, so the tolerances are in metres and m/s of tracking error.
+    eps_abs, eps_rel, max_iter, check_termination, polish:
+        OSQP's absolute and relative tolerances, iteration cap, termination-check interval
+        [iterations] and solution polishing.  The QP is in deviation coordinates, so the
+        tolerances are in metres and m/s of tracking error.
+    osqp_settings:
+        Further OSQP settings as ``(name, value)`` pairs (e.g. ``(("rho", 0.1),)``); they
+        override the ones above.
     arrival_tolerance:
         A drone has arrived once within this distance [m] of its arrival point (default 0.5).
     settle_time:
@@ -261,11 +290,14 @@ class MpcOptions:
     input_weight: float = 0.01
     jerk_feedforward: bool = True
     terminal_cost: Literal["lqr", "none"] = "lqr"
+    observer_gain: float = 0.3
+    max_disturbance: float = 30.0
     bound_scale: float = 1.0
     max_jerk: float = 30.0
-    eps_abs: float = 1e-5
-    eps_rel: float = 1e-5
+    eps_abs: float = 1e-4
+    eps_rel: float = 1e-4
     max_iter: int = 4000
+    check_termination: int = 5
     polish: bool = False
     osqp_settings: tuple[tuple[str, Any], ...] = ()
     arrival_tolerance: float = 0.5
@@ -276,9 +308,13 @@ class MpcOptions:
     def __post_init__(self) -> None:
         if not isinstance(self.horizon, int) or isinstance(self.horizon, bool) or self.horizon < 1:
             raise ValueError(f"MpcOptions.horizon must be a positive integer, got {self.horizon!r}")
-        if not isinstance(self.max_iter, int) or self.max_iter < 1:
+        for name in ("max_iter", "check_termination"):
+            val = getattr(self, name)
+            if not isinstance(val, int) or isinstance(val, bool) or val < 1:
+                raise ValueError(f"MpcOptions.{name} must be a positive integer, got {val!r}")
+        if self.terminal_cost not in ("lqr", "none"):
             raise ValueError(
-                f"MpcOptions.max_iter must be a positive integer, got {self.max_iter!r}"
+                f"MpcOptions.terminal_cost must be 'lqr' or 'none', got {self.terminal_cost!r}"
             )
         _require_positive(
             "MpcOptions",
@@ -287,9 +323,14 @@ class MpcOptions:
             input_weight=self.input_weight,
             bound_scale=self.bound_scale,
             max_jerk=self.max_jerk,
+            max_disturbance=self.max_disturbance,
             eps_abs=self.eps_abs,
             arrival_tolerance=self.arrival_tolerance,
         )
+        if not 0.0 <= self.observer_gain <= 1.0:
+            raise ValueError(
+                f"MpcOptions.observer_gain must be in [0, 1], got {self.observer_gain!r}"
+            )
         _require_nonnegative(
             "MpcOptions",
             velocity_weight=self.velocity_weight,
@@ -326,6 +367,11 @@ def triple_integrator(dt: float) -> tuple[np.ndarray, np.ndarray]:
     return np.kron(axis_a, eye), np.kron(axis_b, eye)
 
 
+def _disturbance_input(dt: float) -> np.ndarray:
+    """(6, 2) effect of an acceleration held over ``dt`` on ``[p, v, a]``: it moves p and v."""
+    return np.kron(np.array([[dt**2 / 2.0], [dt], [0.0]]), np.eye(2))
+
+
 @dataclass(frozen=True)
 class MpcSolution:
     """One control period's MPC result.
@@ -335,7 +381,8 @@ class MpcSolution:
     jerk:
         (2,) jerk [m/s^3] to apply over the next period.
     states:
-        (P + 1, 6) predicted states ``[p, v, a]`` from the measured one, [m], [m/s], [m/s^2].
+        (P + 1, 6) predicted states ``[p, v, a]`` from the measured one, [m], [m/s], [m/s^2];
+        ``a`` is the commanded part of the acceleration (the drone's is ``a + disturbance``).
     inputs:
         (P, 2) predicted jerks [m/s^3].
     status:
@@ -374,8 +421,12 @@ class MpcProblem:
         The bounds in force [m/s], [m/s^2], [m/s^3] (after ``bound_scale``).
     a_d, b_d:
         (6, 6) and (6, 2) prediction model (:func:`triple_integrator`).
+    g_d:
+        (6, 2) effect on the state of a constant extra acceleration over one period (how the
+        estimated disturbance enters the prediction).
     cost:
-        (n, n) sparse CSC Hessian ``P`` (diagonal).
+        (n, n) sparse CSC Hessian ``P``, upper triangle: diagonal stage weights, plus the dense
+        6 x 6 LQR block on ``dx_P`` with ``terminal_cost="lqr"``.
     constraints:
         (m, n) sparse CSC constraint matrix ``A``.
     solver:
@@ -388,6 +439,7 @@ class MpcProblem:
     max_jerk: float
     a_d: np.ndarray
     b_d: np.ndarray
+    g_d: np.ndarray
     cost: sp.csc_matrix
     constraints: sp.csc_matrix
     solver: Any = field(repr=False, compare=False)
@@ -487,21 +539,18 @@ def build_mpc(
     upper[m_eq + 8 * horizon :] = opts.max_jerk
     linear = np.zeros(n_x + n_u)
 
+    settings: dict[str, Any] = {
+        "verbose": False,
+        "eps_abs": opts.eps_abs,
+        "eps_rel": opts.eps_rel,
+        "max_iter": opts.max_iter,
+        "check_termination": opts.check_termination,
+        "polishing": opts.polish,
+        "warm_starting": True,
+    }
+    settings.update(dict(opts.osqp_settings))
     solver = osqp.OSQP()
-    solver.setup(
-        cost,
-        linear,
-        constraints,
-        lower,
-        upper,
-        verbose=False,
-        eps_abs=opts.eps_abs,
-        eps_rel=opts.eps_rel,
-        max_iter=opts.max_iter,
-        polishing=opts.polish,
-        warm_starting=True,
-        **dict(opts.osqp_settings),
-    )
+    solver.setup(cost, linear, constraints, lower, upper, **settings)
     return MpcProblem(
         options=opts,
         max_speed=v_max,
@@ -509,6 +558,7 @@ def build_mpc(
         max_jerk=opts.max_jerk,
         a_d=a_d,
         b_d=b_d,
+        g_d=_disturbance_input(opts.dt),
         cost=cost,
         constraints=constraints,
         solver=solver,
@@ -531,7 +581,11 @@ _ACCEPTED = frozenset(
 
 
 def solve_mpc(
-    problem: MpcProblem, state: np.ndarray, ref_states: np.ndarray, ref_inputs: np.ndarray
+    problem: MpcProblem,
+    state: np.ndarray,
+    ref_states: np.ndarray,
+    ref_inputs: np.ndarray,
+    disturbance: np.ndarray | None = None,
 ) -> MpcSolution:
     """Solve one control period's MPC: update the QP's vectors, warm-start, solve.
 
@@ -546,6 +600,9 @@ def solve_mpc(
     ref_inputs:
         (P, 2) reference jerk [m/s^3] per period (the mean jerk ``(a_ref,k+1 - a_ref,k) / dt``
         makes the reference's acceleration exact under the model).
+    disturbance:
+        (2,) estimated extra acceleration [m/s^2] acting on the drone (drag, wind), assumed
+        constant over the horizon; None for none.
 
     Returns
     -------
@@ -566,7 +623,14 @@ def solve_mpc(
         )
     lower, upper = problem._lower, problem._upper
     residual = x_ref[:-1] @ problem.a_d.T + u_ref @ problem.b_d.T - x_ref[1:]
-    lower[:_N_STATE] = np.asarray(state, dtype=float) - x_ref[0]
+    # Under an extra acceleration d the model state a is the commanded part, and following the
+    # plan needs a = a_ref - d: measure the deviation from that.  The residual is unchanged (d
+    # cancels), and the bounds stay on the net acceleration a + d, which the plan bounds.
+    x_model = x_ref
+    if disturbance is not None:
+        x_model = x_ref.copy()
+        x_model[:, 4:6] -= np.asarray(disturbance, dtype=float)
+    lower[:_N_STATE] = np.asarray(state, dtype=float) - x_model[0]
     lower[_N_STATE:n_x] = residual.ravel()
     upper[:n_x] = lower[:n_x]
     box = slice(n_x, n_x + 8 * horizon)
@@ -614,7 +678,7 @@ def solve_mpc(
     inputs = du + u_ref
     return MpcSolution(
         jerk=inputs[0].copy(),
-        states=dx + x_ref,
+        states=dx + x_model,
         inputs=inputs,
         status=status,
         relaxed=relaxed,
@@ -702,6 +766,7 @@ def planned_arrival(
     float or None
         The arrival time [s], or None if the trajectory never comes that close.
     """
+    _require_positive("planned_arrival", step=step)
     target = np.asarray(point, dtype=float)
     t0, t1 = float(trajectory.breaks[0]), float(trajectory.breaks[-1])
     n = max(2, math.ceil((t1 - t0) / step) + 1)
@@ -738,8 +803,12 @@ class _Plant(Protocol):
         """(N, 6) true ``[p, v, a]`` for logging."""
         ...
 
-    def advance(self, initial: np.ndarray, jerk: np.ndarray) -> None:
-        """Fly one control period: ``initial`` (N, 6) MPC states, ``jerk`` (N, 2) [m/s^3]."""
+    def advance(self, initial: np.ndarray, jerk: np.ndarray, disturbance: np.ndarray) -> None:
+        """Fly one control period.
+
+        ``initial`` (N, 6) MPC initial states, ``jerk`` (N, 2) commanded jerk [m/s^3],
+        ``disturbance`` (N, 2) the controller's estimate of the extra acceleration [m/s^2].
+        """
         ...
 
 
@@ -757,7 +826,7 @@ class _IntegratorPlant:
     ) -> None:
         self._a_d, self._b_d = triple_integrator(dt)
         # The gust is an extra acceleration held over the period: it moves p and v, not a.
-        self._g = np.kron(np.array([[dt**2 / 2.0], [dt], [0.0]]), np.eye(2))
+        self._g = _disturbance_input(dt)
         self._x = np.zeros((len(starts), _N_STATE))
         self._x[:, :2] = starts
         self._noise = noise
@@ -779,7 +848,7 @@ class _IntegratorPlant:
     def truth(self) -> np.ndarray:
         return self._x.copy()
 
-    def advance(self, initial: np.ndarray, jerk: np.ndarray) -> None:
+    def advance(self, initial: np.ndarray, jerk: np.ndarray, disturbance: np.ndarray) -> None:
         u = np.asarray(jerk, dtype=float)
         if self._noise is not None:
             u = u + self._rng.normal(0.0, self._noise.jerk_noise_std, size=u.shape)
@@ -865,18 +934,22 @@ class _RotorpyPlant:
             out[:, 2:4] += self._rng.normal(0.0, n.velocity_noise_std, size=(len(out), 2))
         return out
 
-    def advance(self, initial: np.ndarray, jerk: np.ndarray) -> None:
+    def advance(self, initial: np.ndarray, jerk: np.ndarray, disturbance: np.ndarray) -> None:
         h = self._dt / self._substeps
         zero = np.zeros(3)
         for i, (vehicle, ctrl) in enumerate(zip(self._vehicles, self._controllers, strict=True)):
             st = self._states[i]
             st["wind"] = np.array([self._wind[i, 0], self._wind[i, 1], 0.0])
             p0, v0, a0, j0 = initial[i, :2], initial[i, 2:4], initial[i, 4:6], jerk[i]
+            # The MPC predicts the motion under thrust a0 + j0 s plus the estimated drag and
+            # wind d; SE3Control is asked for the thrust part only (drag adds the rest itself).
+            d = disturbance[i]
             for k in range(self._substeps):
                 s = k * h
+                p = p0 + v0 * s + (a0 + d) * s**2 / 2.0 + j0 * s**3 / 6.0
                 flat = {
-                    "x": np.append(p0 + v0 * s + a0 * s**2 / 2.0 + j0 * s**3 / 6.0, self._altitude),
-                    "x_dot": np.append(v0 + a0 * s + j0 * s**2 / 2.0, 0.0),
+                    "x": np.append(p, self._altitude),
+                    "x_dot": np.append(v0 + (a0 + d) * s + j0 * s**2 / 2.0, 0.0),
                     "x_ddot": np.append(a0 + j0 * s, 0.0),
                     "x_dddot": np.append(j0, 0.0),
                     "x_ddddot": zero,
@@ -946,18 +1019,25 @@ class TrackResult:
     positions, velocities:
         (N, T, 2) true positions [m] and velocities [m/s], world frame.
     accelerations:
-        (N, T, 2) acceleration [m/s^2] of the MPC model state: the integrator's own (true)
-        acceleration, or, for rotorpy, the acceleration the MPC commanded.
+        (N, T, 2) the model's acceleration state [m/s^2]: the integrator's actuator
+        acceleration (gusts act on top of it), or for rotorpy the commanded thrust acceleration
+        (drag and wind act on top of it).
     ref_positions, ref_velocities:
         (N, T, 2) planned positions [m] and velocities [m/s] at ``times``.
     inputs:
         (N, T, 2) jerk [m/s^3] commanded over ``[t, t + dt]``.
     solve_times:
         (N, T) wall time [s] of each drone's MPC step (update, warm start, solve).
+    iterations:
+        (N, T) OSQP iterations of each drone's MPC step.
+    disturbance_estimates:
+        (N, T, 2) the observer's estimate of the extra acceleration [m/s^2] used at each step.
     drones:
         Per-drone figures (:class:`DroneTracking`), in plan order.
     arrival_spread:
         ``max - min`` of the tracked arrival times [s]; None if a drone never arrived.
+    planned_arrival_spread:
+        The same rule applied to the planned trajectories [s] (the spread the plan itself has).
     min_separation_ratio:
         Min over pairs and samples of ``|p_i - p_j| / (r_i + r_j)``; >= 1 means separated;
         ``inf`` for a single drone.
@@ -984,8 +1064,11 @@ class TrackResult:
     ref_velocities: np.ndarray
     inputs: np.ndarray
     solve_times: np.ndarray
+    iterations: np.ndarray
+    disturbance_estimates: np.ndarray
     drones: tuple[DroneTracking, ...]
     arrival_spread: float | None
+    planned_arrival_spread: float | None
     min_separation_ratio: float
     min_clearance: float
     n_relaxed: int
@@ -1007,6 +1090,14 @@ class TrackResult:
             if d.id == drone_id:
                 return d
         raise KeyError(drone_id)
+
+
+def _spread(times: list[float | None]) -> float | None:
+    """``max - min`` of arrival times [s], or None if one is missing."""
+    known = [t for t in times if t is not None]
+    if not known or len(known) < len(times):
+        return None
+    return float(max(known) - min(known))
 
 
 def _min_separation_ratio(positions: np.ndarray, radii: np.ndarray) -> float:
@@ -1108,24 +1199,38 @@ def simulate(
     truth = np.zeros((n_drones, n_steps, _N_STATE))
     inputs = np.zeros((n_drones, n_steps, _N_INPUT))
     solve_times = np.zeros((n_drones, n_steps))
-    initial = np.zeros((n_drones, _N_STATE))
+    iterations = np.zeros((n_drones, n_steps), dtype=int)
+    estimates = np.zeros((n_drones, n_steps, _N_INPUT))
+    d_hat = np.zeros((n_drones, _N_INPUT))
+    d_max = opts.max_disturbance
+    a_d, b_d, g_d = problems[0].a_d, problems[0].b_d, problems[0].g_d
+    predicted: np.ndarray | None = None
     n_relaxed = n_failed = 0
     for step in range(n_steps):
         truth[:, step] = sim.truth()
         measured = sim.measure()
+        if predicted is not None and opts.observer_gain > 0.0:
+            innovation = (measured[:, 2:4] - predicted[:, 2:4]) / dt
+            d_hat = np.clip(d_hat + opts.observer_gain * innovation, -d_max, d_max)
+        estimates[:, step] = d_hat
         for i, problem in enumerate(problems):
             sol = solve_mpc(
                 problem,
                 measured[i],
                 ref_x[i, step : step + horizon + 1],
                 ref_u[i, step : step + horizon],
+                d_hat[i] if opts.observer_gain > 0.0 else None,
             )
             inputs[i, step] = sol.jerk
-            initial[i] = sol.states[0]
             solve_times[i, step] = sol.solve_time
+            iterations[i, step] = sol.iterations
             n_relaxed += sol.relaxed
             n_failed += sol.status == "failed"
-        sim.advance(initial, inputs[:, step])
+        # The model's one-step prediction, against which the next measurement is compared
+        # (from the measurement itself: the QP meets x_0 = measurement only to its tolerance).
+        initial = measured
+        predicted = initial @ a_d.T + inputs[:, step] @ b_d.T + d_hat @ g_d.T
+        sim.advance(initial, inputs[:, step], d_hat)
 
     positions, velocities = truth[:, :, :2], truth[:, :, 2:4]
     ref_p, ref_v = ref_x[:, :n_steps, :2], ref_x[:, :n_steps, 2:4]
@@ -1147,10 +1252,6 @@ def simulate(
                 max_velocity_error=float(vel_err[i].max()),
             )
         )
-    arrivals = [f.tracked_arrival for f in figures]
-    spread = None if any(a is None for a in arrivals) else float(
-        max(a for a in arrivals if a is not None) - min(a for a in arrivals if a is not None)
-    )
     radii = np.array([d.radius for d in plan.drones], dtype=float)
     return TrackResult(
         scenario=plan.scenario,
@@ -1167,8 +1268,11 @@ def simulate(
         ref_velocities=ref_v.copy(),
         inputs=inputs,
         solve_times=solve_times,
+        iterations=iterations,
+        disturbance_estimates=estimates,
         drones=tuple(figures),
-        arrival_spread=spread,
+        arrival_spread=_spread([f.tracked_arrival for f in figures]),
+        planned_arrival_spread=_spread([f.planned_arrival for f in figures]),
         min_separation_ratio=_min_separation_ratio(positions, radii),
         min_clearance=_min_clearance(positions, radii, scenario.zone_centers, scenario.zone_radii),
         n_relaxed=int(n_relaxed),
@@ -1215,6 +1319,7 @@ def _tracking_document(result: TrackResult) -> dict[str, Any]:
         "fleet": {
             "plant": result.plant,
             "arrival_spread": _finite_or_none(result.arrival_spread),
+            "planned_arrival_spread": _finite_or_none(result.planned_arrival_spread),
             "min_separation_ratio": _finite_or_none(result.min_separation_ratio),
             "min_clearance": _finite_or_none(result.min_clearance),
             "mpc_solve_time_median": result.solve_time_median,

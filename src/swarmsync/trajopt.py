@@ -166,7 +166,12 @@ def build_trajectory_qp(
 
     # -- cost: exact squared jerk, the same block for every piece of the uniform grid ------------
     hj = jerk_cost_matrix(deg)
-    hj = hj / np.abs(hj).max()
+    # Scale the cost so that straight rest-to-rest lines (jerk 720 L^2 / T^5 each) cost 1: the
+    # solver's absolute gap tolerance then means the same thing for any world and duration.
+    line = np.maximum(np.linalg.norm(prob.arrivals - prob.starts, axis=1), 1.0)
+    j_ref = float(np.sum(720.0 * line**2 / prob.grid.arrival_time**5))
+    cost_scale = 2.0 * scale**2 / (h**5 * j_ref)
+    hj = hj * cost_scale
     # variable order inside a piece is (c, axis): the per-axis block is spread with stride 2
     blk = sp.csc_matrix(np.triu(np.kron(hj, np.eye(2))))
     P = sp.kron(sp.identity(n_dr * k_pc, format="csc"), blk, format="csc")
@@ -226,12 +231,19 @@ def build_trajectory_qp(
     needed[..., 4:] = np.any(slack[..., 4:, :] < 0, axis=-1)
     dn, dk, dr = np.nonzero(needed)
     n_sfc = len(dn)
-    rows = np.repeat(np.arange(n_sfc * m), 2)
-    cols = idx[dn, dk].reshape(n_sfc, m * 2)  # (rows, m*2) variables of the piece
-    vals = np.repeat(a_pc[dn, dk, dr][:, None, :], m, axis=1).reshape(n_sfc, m * 2)
-    rhs = np.repeat(b_pc[dn, dk, dr], m)
-    ineq.add(rows, cols, vals, rhs)
-    counts = {"sfc": n_sfc * m}
+    # (corridor row, control point) pairs; the control points pinned by the rest conditions at
+    # start and arrival are constants (and free by validation), so they get no rows: a
+    # constant row on its bound would leave the interior-point method no strict interior.
+    live = np.ones((n_sfc, m), dtype=bool)
+    live[dk == 0, :3] = False
+    live[dk == k_pc - 1, m - 3 :] = False
+    rr, cc = np.nonzero(live)
+    n_rows = len(rr)
+    rows = np.repeat(np.arange(n_rows), 2)
+    cols = idx[dn[rr], dk[rr], cc].reshape(n_rows * 2)
+    vals = a_pc[dn[rr], dk[rr], dr[rr]].reshape(n_rows * 2)
+    ineq.add(rows, cols, vals, b_pc[dn[rr], dk[rr], dr[rr]])
+    counts = {"sfc": n_rows}
 
     # -- RSFC: -nrm . X_i + nrm . X_j <= -offset / scale for each control point ------------------
     rel_first = np.zeros(0, dtype=np.int64)

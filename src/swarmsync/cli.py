@@ -1,0 +1,235 @@
+"""The ``swarmsync`` command line: a thin Typer skin over the library.
+
+Exit codes (DESIGN.md): 0 ok, 1 verification failed, 2 invalid input, 3 no feasible plan.
+Errors are one line naming the file, the field and the fix; never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from swarmsync.errors import (
+    InfeasiblePlanError,
+    NoPathError,
+    PlanFileError,
+    ScenarioError,
+    SwarmsyncError,
+)
+
+app = typer.Typer(
+    name="swarmsync",
+    help="Cooperative multi-drone trajectory planning with simultaneous arrival.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+out = Console()
+err = Console(stderr=True)
+
+EXIT_OK, EXIT_VERIFY, EXIT_INPUT, EXIT_INFEASIBLE = 0, 1, 2, 3
+T = TypeVar("T")
+
+
+def _run(fn: Callable[[], T]) -> T:
+    """Call ``fn`` mapping swarmsync errors to one-line messages and exit codes."""
+    try:
+        return fn()
+    except (ScenarioError, PlanFileError) as e:
+        err.print(f"[bold red]error:[/] {e}", highlight=False)
+        raise typer.Exit(EXIT_INPUT) from None
+    except (NoPathError, InfeasiblePlanError) as e:
+        stage = f" [{e.stage}]" if isinstance(e, InfeasiblePlanError) else " [search]"
+        err.print(f"[bold red]no feasible plan{stage}:[/] {e}", highlight=False)
+        raise typer.Exit(EXIT_INFEASIBLE) from None
+    except SwarmsyncError as e:
+        err.print(f"[bold red]error:[/] {e}", highlight=False)
+        raise typer.Exit(EXIT_INFEASIBLE) from None
+
+
+def _summary(scenario: Any, plan: Any, report: Any) -> Table:
+    table = Table(title=f"{plan.scenario}: common arrival at {plan.arrival_time:.2f} s")
+    for col in ("drone", "goal", "path \\[m]", "arrival \\[s]", "min sep \\[m]", "min clear \\[m]",
+                "peak v \\[m/s]", "peak a \\[m/s²]"):
+        table.add_column(col, justify="left" if col in ("drone", "goal") else "right")
+    for i, d in enumerate(plan.drones):
+        table.add_row(
+            d.id, d.goal, f"{report.path_length[i]:.1f}", f"{d.trajectory.breaks[-1]:.2f}",
+            f"{report.min_separation[i]:+.2f}" if len(plan.drones) > 1 else "-",
+            f"{report.min_clearance[i]:+.2f}" if len(scenario.zones) else "-",
+            f"{report.peak_speed[i]:.2f}", f"{report.peak_acceleration[i]:.2f}",
+        )
+    return table
+
+
+def _stage_line(plan: Any) -> str:
+    secs = plan.stats.get("stage_seconds", {})
+    parts = [f"{k} {1000 * v:.1f}" for k, v in secs.items() if k != "total"]
+    return f"stage times \\[ms]: {', '.join(parts)}; total {1000 * secs.get('total', 0):.1f} ms"
+
+
+def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
+             packaged: str | None = None) -> tuple[Any, Any, Any]:
+    from swarmsync.pipeline import plan_detailed
+    from swarmsync.plan import save_plan
+    from swarmsync.scenario import load_scenario, packaged_scenario
+
+    def go() -> tuple[Any, Any, Any]:
+        sc = packaged_scenario(packaged) if packaged else load_scenario(scenario_path or "")
+        result = plan_detailed(sc)
+        save_plan(result.plan, out_dir / "plan.json")
+        return sc, result, result.report
+
+    sc, result, report = _run(go)
+    out.print(_summary(sc, result.plan, report))
+    out.print(_stage_line(result.plan), highlight=False)
+    out.print(f"min separation ratio {report.min_separation_ratio:.3f} (>= 1 is safe); "
+              f"plan verified; wrote {out_dir / 'plan.json'}", highlight=False)
+    if figures:
+        from swarmsync import plotting
+
+        paths = plotting.save_plan_figures(sc, result, out_dir)
+        out.print("figures: " + ", ".join(str(p) for p in paths), highlight=False)
+    return sc, result, report
+
+
+@app.command("plan")
+def plan_cmd(
+    scenario: Annotated[Path, typer.Argument(help="Scenario file (YAML or JSON).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path("out"),
+    figures: Annotated[bool, typer.Option(help="Write figures next to plan.json.")] = True,
+) -> None:
+    """Plan a scenario: write OUT/plan.json (verified) and figures, print a summary."""
+    _plan_to(scenario, output, figures)
+
+
+@app.command("verify")
+def verify_cmd(
+    scenario: Annotated[Path, typer.Argument(help="Scenario file.")],
+    plan: Annotated[Path, typer.Argument(help="Plan file (swarmsync.plan/1).")],
+) -> None:
+    """Check a plan against a scenario with the independent verifier (exit 1 on failure)."""
+    from swarmsync.plan import load_plan
+    from swarmsync.scenario import load_scenario
+    from swarmsync.verify import verify_plan
+
+    sc, pl = _run(lambda: (load_scenario(scenario), load_plan(plan)))
+    report = verify_plan(sc, pl)
+    if report.ok:
+        out.print(_summary(sc, pl, report))
+        out.print(f"[bold green]ok[/]: {plan} satisfies every check of {scenario}",
+                  highlight=False)
+        return
+    for v in report.violations:
+        err.print(f"[bold red]violation[/] {v.kind}: {v.message}", highlight=False)
+    err.print(f"{len(report.violations)} violation(s): {plan} fails verification",
+              highlight=False)
+    raise typer.Exit(EXIT_VERIFY)
+
+
+def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
+              figures: bool) -> None:
+    from swarmsync.tracking import simulate, write_tracking
+
+    res = _run(lambda: simulate(sc, pl, plant=plant, disturbance=disturbance))
+    files = write_tracking(res, out_dir)
+    table = Table(title=f"MPC tracking on the {plant} plant")
+    for col in ("drone", "planned arrival \\[s]", "tracked arrival \\[s]", "lag \\[s]",
+                "max pos err \\[m]", "rms pos err \\[m]", "max vel err \\[m/s]"):
+        table.add_column(col, justify="left" if col == "drone" else "right")
+    doc = json.loads((out_dir / "tracking.json").read_text())
+    for d in doc["drones"]:
+        def f(x: Any, fmt: str = ".3f") -> str:
+            return "-" if x is None else format(x, fmt)
+        table.add_row(d["id"], f(d["planned_arrival"], ".2f"), f(d["tracked_arrival"], ".2f"),
+                      f(d["lag"]), f(d["max_position_error"]), f(d["rms_position_error"]),
+                      f(d["max_velocity_error"]))
+    out.print(table)
+    fleet = doc["fleet"]
+    out.print(f"arrival spread {fleet.get('arrival_spread')} s, min separation ratio "
+              f"{fleet.get('min_separation_ratio')}, min clearance {fleet.get('min_clearance')} m",
+              highlight=False)
+    if figures:
+        from swarmsync import plotting
+
+        files += plotting.save_tracking_figures(sc, pl, res, out_dir)
+    out.print("wrote " + ", ".join(str(p) for p in files), highlight=False)
+
+
+@app.command("simulate")
+def simulate_cmd(
+    scenario: Annotated[Path, typer.Argument(help="Scenario file.")],
+    plan: Annotated[Path, typer.Argument(help="Plan file.")],
+    plant: Annotated[str, typer.Option(help="integrator or rotorpy.")] = "integrator",
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path("out"),
+    disturbance: Annotated[bool, typer.Option(help="Wind gusts and noise.")] = True,
+    figures: Annotated[bool, typer.Option(help="Write figures.")] = True,
+) -> None:
+    """Track a plan with MPC in closed loop; write tracking.json, tracking.csv and figures."""
+    from swarmsync.plan import load_plan
+    from swarmsync.scenario import load_scenario
+
+    if plant not in ("integrator", "rotorpy"):
+        err.print(f"[bold red]error:[/] --plant: unknown plant {plant!r}; use integrator or "
+                  "rotorpy", highlight=False)
+        raise typer.Exit(EXIT_INPUT)
+    sc, pl = _run(lambda: (load_scenario(scenario), load_plan(plan)))
+    _simulate(sc, pl, output, plant, disturbance, figures)
+
+
+@app.command("demo")
+def demo_cmd(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path(
+        "out/demo"),
+    simulate: Annotated[bool, typer.Option(help="Also track the plan with MPC.")] = True,
+) -> None:
+    """Plan the packaged paper scenario end to end, with figures and MPC tracking."""
+    sc, result, _ = _plan_to(None, output, True, packaged="paper")
+    if simulate:
+        _simulate(sc, result.plan, output, "integrator", True, True)
+
+
+@app.command("generate")
+def generate_cmd(
+    family: Annotated[str, typer.Option(help="open, swap, ring or dense.")] = "open",
+    drones: Annotated[int, typer.Option(help="Number of drones.")] = 5,
+    goals: Annotated[int, typer.Option(help="Number of goals.")] = 3,
+    zones: Annotated[int, typer.Option(help="Number of keep-out zones.")] = 14,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Scenario file to write.")] = Path(
+        "scenario.yaml"),
+) -> None:
+    """Write a seeded random scenario of one family."""
+    from swarmsync.generate import generate_scenario, write_scenario
+
+    def go() -> Any:
+        try:
+            sc = generate_scenario(family, drones=drones, goals=goals, zones=zones, seed=seed)
+        except ValueError as e:
+            if isinstance(e, ScenarioError):
+                raise
+            raise ScenarioError(str(e), source="<generate>") from None
+        write_scenario(sc, output)
+        return sc
+
+    sc = _run(go)
+    out.print(f"wrote {output}: {len(sc.drones)} drones, {len(sc.goals)} goals, "
+              f"{len(sc.zones)} zones", highlight=False)
+
+
+@app.command("schema")
+def schema_cmd() -> None:
+    """Print the JSON Schema of the scenario format."""
+    from swarmsync.scenario import Scenario
+
+    typer.echo(json.dumps(Scenario.model_json_schema(), indent=2))
+
+
+def main() -> None:  # pragma: no cover - console entry point
+    app()

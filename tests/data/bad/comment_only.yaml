@@ -1,0 +1,2 @@
+# corpus: only a comment: the document is null
+# nothing

@@ -1,0 +1,3 @@
+# corpus: a list at the top level
+- bounds: [0, 0, 400, 400]
+- drones: []

@@ -1,0 +1,2 @@
+# corpus: a bare scalar at the top level
+just some words

@@ -1,0 +1,75 @@
+"""Bezier identities: derivatives, degree elevation, exact jerk Gram matrix."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarmsync.bezier import (
+    BezierTrajectory,
+    bernstein,
+    bernstein_gram,
+    derivative_matrix,
+    elevation_matrix,
+    jerk_cost_matrix,
+)
+
+coords = st.floats(-100, 100, allow_nan=False)
+
+
+def _curve(cps: np.ndarray, h: float = 2.0) -> BezierTrajectory:
+    return BezierTrajectory(breaks=np.array([1.0, 1.0 + h]), control_points=cps[None])
+
+
+@given(st.lists(st.tuples(coords, coords), min_size=4, max_size=9))
+@settings(max_examples=50, deadline=None)
+def test_derivative_control_points_match_finite_differences(pts: list[tuple[float, float]]) -> None:
+    tr = _curve(np.array(pts, dtype=float), h=2.0)
+    t = np.linspace(1.05, 2.95, 17)
+    eps = 1e-5
+    fd = (tr.evaluate(t + eps) - tr.evaluate(t - eps)) / (2 * eps)
+    np.testing.assert_allclose(tr.evaluate(t, 1), fd, atol=1e-4 * (1 + np.abs(fd).max()))
+
+
+@given(st.lists(st.tuples(coords, coords), min_size=2, max_size=8), st.integers(0, 4))
+@settings(max_examples=50, deadline=None)
+def test_degree_elevation_keeps_the_curve(pts: list[tuple[float, float]], extra: int) -> None:
+    cps = np.array(pts, dtype=float)
+    n = len(cps) - 1
+    up = elevation_matrix(n, n + extra) @ cps
+    tau = np.linspace(0, 1, 23)
+    np.testing.assert_allclose(bernstein(n, tau) @ cps, bernstein(n + extra, tau) @ up,
+                               atol=1e-9 * (1 + np.abs(cps).max()))
+
+
+def test_bernstein_is_a_partition_of_unity() -> None:
+    tau = np.linspace(0, 1, 11)
+    for n in range(1, 10):
+        np.testing.assert_allclose(bernstein(n, tau).sum(axis=1), 1.0)
+
+
+def test_gram_matrix_integrates_products_exactly() -> None:
+    n = 6
+    x, w = np.polynomial.legendre.leggauss(20)
+    tau, w = (x + 1) / 2, w / 2
+    b = bernstein(n, tau)
+    np.testing.assert_allclose(bernstein_gram(n), (b * w[:, None]).T @ b, atol=1e-14)
+
+
+def test_third_derivative_matrix_includes_the_falling_factorial() -> None:
+    # d^3/dtau^3 of tau^7 (Bezier cps 0,...,0,1) is 210 tau^4
+    d3 = derivative_matrix(7, 3)
+    cps = np.zeros(8)
+    cps[-1] = 1.0
+    tau = np.array([0.3])
+    assert bernstein(4, tau) @ (d3 @ cps) == pytest.approx(210 * 0.3**4)
+
+
+def test_jerk_cost_of_the_minimum_jerk_line_is_720_L2_over_T5() -> None:
+    # rest-to-rest quintic from 0 to L in T: control points 0,0,0,L,L,L; cost = 720 L^2 / T^5
+    length, duration = 7.0, 3.0
+    cps = np.array([0, 0, 0, length, length, length], dtype=float)
+    cost = cps @ jerk_cost_matrix(5) @ cps / duration**5
+    assert cost == pytest.approx(720 * length**2 / duration**5, rel=1e-12)

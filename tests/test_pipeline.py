@@ -1,0 +1,108 @@
+"""End to end: verified simultaneous-arrival plans, packaged scenarios, seeded families."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import swarmsync as ss
+from swarmsync.errors import InfeasiblePlanError, NoPathError
+from swarmsync.generate import FAMILIES, generate_scenario
+from factories import open_field
+
+
+def _check(sc: ss.Scenario, plan: ss.Plan) -> None:
+    report = ss.verify_plan(sc, plan)
+    assert report.ok, [v.message for v in report.violations]
+    assert {d.trajectory.breaks[-1] for d in plan.drones} == {plan.arrival_time}
+    assert report.min_separation_ratio >= 1.0
+
+
+def test_paper_scenario_end_to_end(paper, paper_result) -> None:
+    plan = paper_result.plan
+    _check(paper, plan)
+    assert {d.goal for d in plan.drones} == {"TA1", "TA2", "TA3"}
+    longest = max(np.linalg.norm(np.diff(p, axis=0), axis=1).sum() for p in paper_result.paths)
+    assert plan.arrival_time == pytest.approx(longest / paper.limits.cruise_speed)
+    for name in ("roadmap", "search", "assignment", "corridors", "initial", "qp_solve", "verify"):
+        assert name in plan.stats["stage_seconds"]
+
+
+@pytest.mark.parametrize("name", ["crossing", "ring"])
+def test_packaged_crossing_scenarios(name: str) -> None:
+    sc = ss.packaged_scenario(name)
+    _check(sc, ss.plan(sc))
+
+
+def test_plan_file_round_trip(tmp_path, paper, paper_result) -> None:
+    path = ss.save_plan(paper_result.plan, tmp_path / "plan.json")
+    doc = json.loads(path.read_text())
+    assert doc["format"] == "swarmsync.plan/1"
+    back = ss.load_plan(path)
+    _check(paper, back)
+    for a, b in zip(back.drones, paper_result.plan.drones, strict=True):
+        np.testing.assert_array_equal(a.trajectory.control_points, b.trajectory.control_points)
+
+
+def test_head_on_swap_through_a_corridor_is_separated() -> None:
+    # two drones trade places along the same line: their initial trajectories collide head on
+    sc = open_field([(50, 200), (350, 200)], [(350, 210), (50, 190)])
+    plan = ss.plan(sc)
+    _check(sc, plan)
+
+
+def test_forced_arrival_time_is_met_or_refused() -> None:
+    sc = open_field([(50, 50)], [(350, 350)], arrival_time=60.0)
+    plan = ss.plan(sc)
+    assert plan.arrival_time == 60.0
+    too_soon = open_field([(50, 50)], [(350, 350)], arrival_time=20.0)
+    with pytest.raises(InfeasiblePlanError, match="needs .* m/s|no finite speed"):
+        ss.plan(too_soon)
+
+
+def test_enclosed_goal_names_the_zones() -> None:
+    ring = [(200 + 40 * np.cos(a), 200 + 40 * np.sin(a), 20.0)
+            for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)]
+    sc = open_field([(30, 30)], [(200, 200)], zones=ring)
+    with pytest.raises(NoPathError, match="enclosed by zones Z"):
+        ss.plan(sc)
+
+
+def test_several_drones_per_goal_arrive_apart_from_distinct_directions() -> None:
+    sc = open_field([(30, 30), (30, 370), (370, 30), (370, 370)], [(200, 200)])
+    plan = ss.plan(sc)
+    _check(sc, plan)
+    pts = np.array([d.arrival_point for d in plan.drones])
+    assert np.all(np.linalg.norm(pts - [200, 200], axis=1) <= 10.0 + 1e-9)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_generated_families_plan_and_verify(seed: int) -> None:
+    family = FAMILIES[seed % len(FAMILIES)]
+    rng = np.random.default_rng(seed)
+    sc = generate_scenario(family, drones=int(rng.integers(5, 12)), goals=int(rng.integers(3, 6)),
+                           zones=int(rng.integers(10, 30)), seed=seed)
+    _check(sc, ss.plan(sc))
+
+
+@pytest.mark.slow
+def test_campaign_success_rate() -> None:
+    """>= 95% of 120 random scenarios (5-16 drones, 3-6 goals, 10-40 zones) get a verified plan;
+    every failure is a named InfeasiblePlanError/NoPathError, never a bad plan."""
+    ok, failures = 0, []
+    for seed in range(120):
+        rng = np.random.default_rng(1000 + seed)
+        family = FAMILIES[seed % len(FAMILIES)]
+        sc = generate_scenario(family, drones=int(rng.integers(5, 17)),
+                               goals=int(rng.integers(3, 7)), zones=int(rng.integers(10, 41)),
+                               seed=1000 + seed)
+        try:
+            plan = ss.plan(sc)
+        except (InfeasiblePlanError, NoPathError) as e:
+            failures.append(str(e))
+            continue
+        _check(sc, plan)
+        ok += 1
+    assert ok >= 0.95 * 120, failures

@@ -1,0 +1,81 @@
+"""The joint program: known optimum, feasibility at a known point, constraint families."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swarmsync.bezier import bernstein, elevation_matrix
+from swarmsync.safe_corridors import build_corridors
+from swarmsync.timing import TimeGrid, allocate_pieces
+from swarmsync.trajopt import (
+    TrajectoryProblem,
+    build_trajectory_qp,
+    jerk_cost,
+    solve_trajectory_qp,
+)
+
+
+def _line_problem(length: float, duration: float, pieces: int) -> TrajectoryProblem:
+    a, b = np.array([0.0, 0.0]), np.array([length, 0.0])
+    path = [np.vstack([a, b])]
+    cor = build_corridors(path, np.array([1.0]), np.zeros((0, 2)), np.zeros(0),
+                          (-1000, -1000, 1000, 1000), 0.0)
+    grid = TimeGrid(duration, np.linspace(0, duration, pieces + 1),
+                    allocate_pieces(np.array([length]), pieces)[None])
+    return TrajectoryProblem(starts=a[None], arrivals=b[None], grid=grid, corridors=cor,
+                             degree=7, max_speed=50.0, max_acceleration=50.0,
+                             bounds=(-1000, -1000, 1000, 1000))
+
+
+def _quintic_control_points(length: float, duration: float, pieces: int) -> np.ndarray:
+    """The rest-to-rest minimum-jerk line, restricted to each piece and raised to degree 7."""
+    breaks = np.linspace(0, duration, pieces + 1)
+    cps = np.zeros((1, pieces, 8, 2))
+    for k in range(pieces):
+        tau = np.linspace(0, 1, 6)
+        s = (breaks[k] + tau * (breaks[k + 1] - breaks[k])) / duration
+        x = length * (10 * s**3 - 15 * s**4 + 6 * s**5)
+        c5 = np.linalg.solve(bernstein(5, tau), x)  # interpolate the quintic exactly
+        cps[0, k, :, 0] = elevation_matrix(5, 7) @ c5
+    return cps
+
+
+@pytest.mark.parametrize("pieces", [1, 3, 8])
+def test_min_jerk_line_cost_equals_closed_form(pieces: int) -> None:
+    length, duration = 100.0, 20.0
+    prob = _line_problem(length, duration, pieces)
+    qp = build_trajectory_qp(prob)
+    sol = solve_trajectory_qp(qp)
+    assert sol.status == "solved"
+    cps = qp.control_points(sol.x)
+    assert jerk_cost(cps, duration / pieces) == pytest.approx(720 * length**2 / duration**5,
+                                                               rel=1e-5)
+
+
+def test_built_program_is_feasible_at_a_known_point() -> None:
+    length, duration, pieces = 120.0, 30.0, 5
+    prob = _line_problem(length, duration, pieces)
+    qp = build_trajectory_qp(prob)
+    x = qp.to_x(_quintic_control_points(length, duration, pieces))
+    p = qp.problem
+    s = p.b - p.A @ x
+    nz, nn = p.n_zero, p.n_nonneg
+    assert np.abs(s[:nz]).max() < 1e-9  # equalities: start, arrival, C2 continuity
+    assert s[nz : nz + nn].min() > -1e-9  # corridor rows
+    cones = s[nz + nn :].reshape(-1, 3)
+    assert np.all(np.linalg.norm(cones[:, 1:], axis=1) <= cones[:, 0] + 1e-12)  # limits
+
+
+def test_speed_cone_binds_and_holds() -> None:
+    # the quintic peaks at 1.875 L / T = 7.5 m/s; with a 6 m/s limit the optimum must slow down
+    length, duration, pieces = 80.0, 20.0, 10
+    prob = _line_problem(length, duration, pieces)
+    prob = TrajectoryProblem(**{**prob.__dict__, "max_speed": 6.0})
+    qp = build_trajectory_qp(prob)
+    sol = solve_trajectory_qp(qp)
+    cps = qp.control_points(sol.x)
+    h = duration / pieces
+    vcp = 7 * np.diff(cps[0], axis=1) / h
+    assert np.linalg.norm(vcp, axis=-1).max() <= 6.0 * (1 + 1e-6)
+    assert jerk_cost(cps, h) > 720 * length**2 / duration**5

@@ -1,0 +1,140 @@
+"""The verifier accepts a planned scenario and catches planted violations of every kind."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import swarmsync as ss
+from swarmsync.bezier import BezierTrajectory
+from swarmsync.plan import DronePlan, Plan
+
+
+def _with_drone(plan: Plan, k: int, **changes) -> Plan:
+    drones = list(plan.drones)
+    drones[k] = replace(drones[k], **changes)
+    return replace(plan, drones=tuple(drones))
+
+
+def _with_cps(plan: Plan, k: int, cps: np.ndarray, breaks: np.ndarray | None = None) -> Plan:
+    tr = plan.drones[k].trajectory
+    return _with_drone(plan, k, trajectory=BezierTrajectory(
+        breaks=tr.breaks if breaks is None else breaks, control_points=cps))
+
+
+def _kinds(sc: ss.Scenario, plan: Plan) -> set[str]:
+    return {v.kind for v in ss.verify_plan(sc, plan).violations}
+
+
+def test_planned_paper_scenario_passes(paper, paper_result) -> None:
+    report = ss.verify_plan(paper, paper_result.plan)
+    assert report.ok, report.violations
+    assert report.min_separation_ratio >= 1.0
+    assert np.all(report.min_clearance >= 0)
+    assert np.all(report.peak_speed <= paper.limits.max_speed)
+    assert np.all(report.peak_acceleration <= paper.limits.max_acceleration)
+
+
+def test_catches_a_drone_inside_a_zone(paper, paper_result) -> None:
+    plan = paper_result.plan
+    cps = plan.drones[0].trajectory.control_points.copy()
+    k = cps.shape[0] // 2
+    cps[k, 1:7] = paper.zone_centers[0]  # pull the middle of one piece into zone Z1
+    assert "clearance" in _kinds(paper, _with_cps(plan, 0, cps))
+
+
+def test_catches_two_drones_too_close(paper, paper_result) -> None:
+    plan = paper_result.plan
+    other = plan.drones[1].trajectory.control_points.copy()
+    cps = other + np.array([2.0, 0.0])  # fly 2 m beside drone 1, closer than r1 + r2 = 6 m
+    kinds = _kinds(paper, _with_cps(plan, 0, cps))
+    assert "separation" in kinds
+
+
+def test_catches_speed_and_acceleration_beyond_limits(paper, paper_result) -> None:
+    plan = paper_result.plan
+    tr = plan.drones[0].trajectory
+    fast = replace(plan, arrival_time=plan.arrival_time / 3)
+    drones = [replace(d, trajectory=BezierTrajectory(d.trajectory.breaks / 3,
+                                                     d.trajectory.control_points))
+              for d in plan.drones]
+    kinds = _kinds(paper, replace(fast, drones=tuple(drones)))
+    assert {"speed", "acceleration"} <= kinds
+    assert tr.breaks[-1] == plan.arrival_time  # the original is untouched
+
+
+def test_catches_broken_continuity(paper, paper_result) -> None:
+    plan = paper_result.plan
+    cps = plan.drones[2].trajectory.control_points.copy()
+    cps[4, 0] += 0.5  # piece 4 starts half a metre from where piece 3 ends
+    assert "continuity" in _kinds(paper, _with_cps(plan, 2, cps))
+
+
+def test_catches_a_late_arrival(paper, paper_result) -> None:
+    plan = paper_result.plan
+    tr = plan.drones[0].trajectory
+    breaks = tr.breaks.copy()
+    breaks[-1] += 1.0
+    assert "timing" in _kinds(paper, _with_cps(plan, 0, tr.control_points, breaks))
+
+
+def test_catches_a_start_not_at_rest(paper, paper_result) -> None:
+    plan = paper_result.plan
+    cps = plan.drones[0].trajectory.control_points.copy()
+    cps[0, 1] += 1.0
+    assert "start" in _kinds(paper, _with_cps(plan, 0, cps))
+
+
+def test_catches_an_uncovered_goal(paper, paper_result) -> None:
+    plan = paper_result.plan
+    covered = {d.goal for d in plan.drones}
+    assert covered == {g.id for g in paper.goals}
+    lone = [d for d in plan.drones if sum(e.goal == d.goal for e in plan.drones) == 1]
+    others = [g.id for g in paper.goals if g.id != (lone[0].goal if lone else "")]
+    k = [d.id for d in plan.drones].index(lone[0].id) if lone else 0
+    assert "coverage" in _kinds(paper, _with_drone(plan, k, goal=others[0]))
+
+
+def test_catches_shared_goal_from_one_direction(paper, paper_result) -> None:
+    plan = paper_result.plan
+    by_goal: dict[str, list[int]] = {}
+    for k, d in enumerate(plan.drones):
+        by_goal.setdefault(d.goal, []).append(k)
+    shared = next(v for v in by_goal.values() if len(v) > 1)
+    a, b = shared[:2]
+    gid = plan.drones[a].goal
+    gp = np.asarray(next(g.position for g in paper.goals if g.id == gid))
+    ap = plan.drones[a].arrival_point
+    # move b's arrival point next to a's (same bearing), trajectory end included
+    new_ap = gp + 0.6 * (ap - gp)
+    cps = plan.drones[b].trajectory.control_points.copy()
+    cps[-1, -3:] = new_ap
+    bad = _with_drone(_with_cps(plan, b, cps), b, arrival_point=new_ap)
+    assert "approach" in _kinds(paper, bad)
+
+
+def test_catches_leaving_the_bounds(paper, paper_result) -> None:
+    plan = paper_result.plan
+    cps = plan.drones[0].trajectory.control_points.copy()
+    cps[1, 3:5] = [-50.0, 10.0]
+    assert "bounds" in _kinds(paper, _with_cps(plan, 0, cps))
+
+
+def test_unknown_drone_is_reported(paper, paper_result) -> None:
+    plan = paper_result.plan
+    d0: DronePlan = plan.drones[0]
+    assert "drones" in _kinds(paper, _with_drone(plan, 0, id=d0.id + "x"))
+
+
+@pytest.mark.parametrize("kind", ["clearance", "separation"])
+def test_violations_carry_time_and_amount(paper, paper_result, kind: str) -> None:
+    plan = paper_result.plan
+    cps = plan.drones[0].trajectory.control_points.copy()
+    if kind == "clearance":
+        cps[5, 1:7] = paper.zone_centers[3]
+    else:
+        cps = plan.drones[1].trajectory.control_points.copy()
+    v = [v for v in ss.verify_plan(paper, _with_cps(plan, 0, cps)).violations if v.kind == kind]
+    assert v and v[0].time is not None and v[0].amount > 0
