@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import swarmsync as ss
+from factories import open_field
 from swarmsync.errors import InfeasiblePlanError, NoPathError
 from swarmsync.generate import FAMILIES, generate_scenario
-from factories import open_field
 
 
 def _check(sc: ss.Scenario, plan: ss.Plan) -> None:
@@ -58,7 +58,7 @@ def test_forced_arrival_time_is_met_or_refused() -> None:
     plan = ss.plan(sc)
     assert plan.arrival_time == 60.0
     too_soon = open_field([(50, 50)], [(350, 350)], arrival_time=20.0)
-    with pytest.raises(InfeasiblePlanError, match="needs .* m/s|no finite speed"):
+    with pytest.raises(InfeasiblePlanError, match=r"needs .* m/s|no finite speed"):
         ss.plan(too_soon)
 
 

@@ -82,7 +82,7 @@ def test_near_miss_swaps_are_separated_on_the_side_they_pass(offset: float) -> N
 
 def test_corridors_far_apart_need_no_constraints() -> None:
     boxes = np.array([[[0, 0, 10, 10]], [[16.5, 0, 30, 10]], [[15, 0, 20, 5]]], dtype=float)
-    i, j, k = candidate_pieces(boxes, np.array([3.0, 3.0, 3.0]))
+    i, j, _k = candidate_pieces(boxes, np.array([3.0, 3.0, 3.0]))
     pairs = set(zip(i.tolist(), j.tolist(), strict=True))
     assert (0, 1) not in pairs  # 6.5 m apart along x: separated whatever the drones do
     assert (0, 2) in pairs and (1, 2) in pairs

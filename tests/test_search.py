@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy.sparse import csr_matrix
@@ -40,7 +42,7 @@ def test_astar_cost_equals_dijkstra(seed: int) -> None:
             continue
         assert cost == pytest.approx(dist[target], rel=1e-12)
         assert path[0] == 0 and path[-1] == target
-        walked = sum(adj[a, b] for a, b in zip(path[:-1], path[1:], strict=True))
+        walked = sum(adj[a, b] for a, b in itertools.pairwise(path))
         assert walked == pytest.approx(cost, rel=1e-12)
 
 
@@ -54,7 +56,7 @@ def test_path_table_costs_match_the_extracted_paths(paper) -> None:
             a = int(np.argmin(table.cost[g][d]))
             nodes = extract_path(rm, table, d, g, a)
             walked = sum(lookup[(min(u, v), max(u, v))] for u, v in
-                         zip(nodes[:-1], nodes[1:], strict=True))
+                         itertools.pairwise(nodes))
             assert walked == pytest.approx(table.cost[g][d, a], rel=1e-9)
 
 

@@ -24,6 +24,7 @@ from swarmsync.scenario import (
     packaged_scenarios,
     parse_scenario,
 )
+from swarmsync.tracking import MpcOptions, TrackResult, simulate, write_tracking
 from swarmsync.verify import VerifyOptions, VerifyReport, verify_plan
 
 __version__ = "0.1.0"
@@ -32,6 +33,7 @@ __all__ = [
     "BezierTrajectory",
     "DronePlan",
     "InfeasiblePlanError",
+    "MpcOptions",
     "NoPathError",
     "Plan",
     "PlanFileError",
@@ -40,6 +42,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "SwarmsyncError",
+    "TrackResult",
     "VerificationError",
     "VerifyOptions",
     "VerifyReport",
@@ -53,5 +56,7 @@ __all__ = [
     "plan",
     "plan_detailed",
     "save_plan",
+    "simulate",
     "verify_plan",
+    "write_tracking",
 ]

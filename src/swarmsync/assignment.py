@@ -160,11 +160,11 @@ def assign(
     # x variables over finite (d, g, a) only.
     xd, xg, xa, xc = [], [], [], []
     for g, c in enumerate(cost):
-        d, a = np.nonzero(np.isfinite(c))
-        xd.append(d)
-        xg.append(np.full(len(d), g))
-        xa.append(a)
-        xc.append(c[d, a])
+        dd, aa = np.nonzero(np.isfinite(c))
+        xd.append(dd)
+        xg.append(np.full(len(dd), g))
+        xa.append(aa)
+        xc.append(c[dd, aa])
     xd_a, xg_a, xa_a = np.concatenate(xd), np.concatenate(xg), np.concatenate(xa)
     xc_a = np.concatenate(xc)
     nx = len(xd_a)
@@ -193,16 +193,16 @@ def assign(
         sel = xi[xd_a == d]
         add(sel, np.ones(len(sel)), 1.0, 1.0)
     key = xg_a * max(c.shape[1] for c in cost) + xa_a
-    for k in np.unique(key):  # each slot at most one drone
-        sel = xi[key == k]
+    for slot_key in np.unique(key):  # each slot at most one drone
+        sel = xi[key == slot_key]
         add(sel, np.ones(len(sel)), -np.inf, 1.0)
     for g in range(n_goals):
         sel = xi[xg_a == g]
         ys = y_off[g] + np.arange(caps[g])
         add(np.concatenate([sel, ys]), np.concatenate([np.ones(len(sel)), -np.ones(len(ys))]),
             0.0, 0.0)
-        for m in range(caps[g] - 1):  # y[g, m] >= y[g, m + 1]
-            add(np.array([ys[m], ys[m + 1]]), np.array([1.0, -1.0]), 0.0, np.inf)
+        for level in range(caps[g] - 1):  # y[g, m] >= y[g, m + 1]
+            add(np.array([ys[level], ys[level + 1]]), np.array([1.0, -1.0]), 0.0, np.inf)
         if n >= n_goals and caps[g]:  # spread: every goal gets a drone
             add(np.array([ys[0]]), np.array([1.0]), 1.0, 1.0)
         for a, b in conflicts[g]:

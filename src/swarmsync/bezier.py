@@ -134,11 +134,10 @@ class BezierTrajectory:
         Times outside the span are clamped: before the start the curve is at its start, after
         the end at its end (drones are at rest there).
         """
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        t = np.clip(t, self.breaks[0], self.breaks[-1])
-        k = self.piece_index(t)
+        ts = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), self.breaks[0], self.breaks[-1])
+        k = self.piece_index(ts)
         h = np.diff(self.breaks)[k]
-        tau = (t - self.breaks[k]) / h
+        tau = (ts - self.breaks[k]) / h
         cps = self.control_points if order == 0 else self.derivative_control_points(order)
         m = cps.shape[1] - 1
         basis = bernstein(m, tau)  # (T, m + 1)

@@ -30,8 +30,8 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-out = Console()
-err = Console(stderr=True)
+out = Console(soft_wrap=True)
+err = Console(stderr=True, soft_wrap=True)
 
 EXIT_OK, EXIT_VERIFY, EXIT_INPUT, EXIT_INFEASIBLE = 0, 1, 2, 3
 T = TypeVar("T")
@@ -137,7 +137,7 @@ def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
               figures: bool) -> None:
     from swarmsync.tracking import simulate, write_tracking
 
-    res = _run(lambda: simulate(sc, pl, plant=plant, disturbance=disturbance))
+    res = _run(lambda: simulate(sc, pl, plant=plant, disturbance=disturbance))  # type: ignore[arg-type]
     files = write_tracking(res, out_dir)
     table = Table(title=f"MPC tracking on the {plant} plant")
     for col in ("drone", "planned arrival \\[s]", "tracked arrival \\[s]", "lag \\[s]",

@@ -55,6 +55,11 @@ class PlannerOptions:
         Extra joint solves with normals rebuilt from the last solution (cost never rises).
     limit_factor:
         Fraction of the speed and acceleration limits the optimiser may use (numerical room).
+    synchronise_arrival:
+        Give every drone the same last piece (a braking manoeuvre along its last leg) so that
+        all cross any arrival tolerance at the same instant, not only rest at the same time.
+    approach_speed:
+        Speed [m/s] at which drones enter that last piece (reduced where legs are short).
     time_stretch:
         Factor applied to the arrival time at each later rung of the recovery ladder.
     recovery_rungs:
@@ -72,6 +77,8 @@ class PlannerOptions:
     degree: int = 5
     relinearise: int = 0
     limit_factor: float = 0.995
+    synchronise_arrival: bool = True
+    approach_speed: float = 3.0
     time_stretch: float = 1.25
     recovery_rungs: int = 3
 
@@ -136,6 +143,36 @@ def _paths(sc: Scenario, rm: Roadmap, table: Any, asg: Assignment,
             pts = np.vstack([pts, pts])
         paths.append(pts)
     return paths
+
+
+def _arrival_manoeuvre(
+    paths: list[np.ndarray], arrivals: np.ndarray, grid: TimeGrid, opt: PlannerOptions,
+    max_acceleration: float, max_speed: float,
+) -> tuple[np.ndarray | None, dict[str, Any] | None]:
+    """The common last piece: every drone flies the same braking profile along its last leg.
+
+    Each drone's last piece is ``p(tau) = arrival - u D (1 - tau)^3``: it enters at speed
+    ``3 D / h`` and comes to rest with zero acceleration.  Since the profile is the same for
+    all, every drone crosses any arrival tolerance (``D (1 - tau)^3 = tol``) at the same
+    instant: the planned arrival spread is zero by construction.  ``D`` is the largest
+    distance that fits every last leg, ``opt.approach_speed`` and the limits; without room for
+    at least 1 m (``None``), only the arrival state is pinned.
+    """
+    if not opt.synchronise_arrival:
+        return None, None
+    h = grid.piece_duration
+    legs = np.array([np.linalg.norm(p[-1] - p[-2]) for p in paths])
+    dist = min(opt.approach_speed * h / 3.0, 0.9 * float(legs.min()),
+               0.5 * opt.limit_factor * max_acceleration * h * h / 6.0,
+               0.5 * max_speed * h / 3.0)
+    if dist < 1.0:
+        return None, None
+    from swarmsync.bezier import elevation_matrix
+
+    cubic = elevation_matrix(3, opt.degree) @ np.array([1.0, 0.0, 0.0, 0.0])  # (1 - tau)^3
+    u = np.stack([(p[-1] - p[-2]) / np.linalg.norm(p[-1] - p[-2]) for p in paths])
+    final = arrivals[:, None, :] - dist * cubic[None, :, None] * u[:, None, :]
+    return final, {"distance": dist, "duration": h, "entry_speed": 3.0 * dist / h}
 
 
 def _check_arrivals(sc: Scenario, arrivals: np.ndarray) -> None:
@@ -208,10 +245,13 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     for rung in range(opt.recovery_rungs):
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
+        final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
+                                              lim.max_speed)
         prob = TrajectoryProblem(
             starts=sc.starts, arrivals=arrivals, grid=grid, corridors=corridors,
             degree=opt.degree, max_speed=lim.max_speed * opt.limit_factor,
             max_acceleration=lim.max_acceleration * opt.limit_factor, bounds=sc.bounds,
+            final_piece=final,
         )
         clock.lap("timing")
         qp0 = build_trajectory_qp(prob)
@@ -253,6 +293,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     if grid.arrival_time > base_t * (1 + 1e-9):
         stats["arrival_time_extended"] = {"from": base_t, "to": grid.arrival_time}
     stats["recovery"] = attempts
+    stats["arrival_manoeuvre"] = manoeuvre
     plan_obj = _make_plan(sc, asg, arrivals, paths, grid, cps, stats)
     report = verify_plan(sc, plan_obj, opt.verify)
     clock.lap("verify")

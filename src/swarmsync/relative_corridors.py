@@ -35,8 +35,9 @@ paper's delay heuristic becomes unnecessary).  We measured the alternatives (see
 position (RBP) make every head-on swap infeasible; per-piece max-margin normals solve simple
 swaps but not lanes; the stepped least-cost sequence solves both.
 
-After a solve, the pipeline can re-linearise: normals rebuilt from the solution itself: every piece is
-then good, the previous solution stays feasible, and the cost can only go down.
+After a solve, the pipeline can re-linearise (``PlannerOptions.relinearise``): normals rebuilt
+from the solution itself make every piece good, the previous solution stays feasible, and the
+cost can only go down.
 """
 
 from __future__ import annotations
@@ -136,14 +137,14 @@ def candidate_pieces(
     ii, jj = np.triu_indices(n, 1)
     out_i, out_j, out_k = [], [], []
     need = radii[ii] + radii[jj]
-    for k in range(k_pc):
-        b = boxes[:, k]
+    for piece in range(k_pc):
+        b = boxes[:, piece]
         gx = np.maximum(b[jj, 0] - b[ii, 2], b[ii, 0] - b[jj, 2])
         gy = np.maximum(b[jj, 1] - b[ii, 3], b[ii, 1] - b[jj, 3])
         close = np.maximum(gx, gy) < need
         out_i.append(ii[close])
         out_j.append(jj[close])
-        out_k.append(np.full(int(close.sum()), k))
+        out_k.append(np.full(int(close.sum()), piece))
     i = np.concatenate(out_i)
     j = np.concatenate(out_j)
     k = np.concatenate(out_k)

@@ -141,7 +141,7 @@ def _inside(p: np.ndarray, bounds: tuple[float, float, float, float]) -> np.ndar
 def _visible_pairs(
     zones: ZoneSet, nodes: np.ndarray, src: np.ndarray, dst: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Keep the (src, dst) node pairs whose segment clears the zones; returns pairs and clearance."""
+    """The (src, dst) node pairs whose segment clears the zones, and their clearance."""
     if len(src) == 0:
         return src, dst, np.zeros(0)
     clr = zones.segment_clearance(nodes[src], nodes[dst])
@@ -250,18 +250,16 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
         """Up to ``k`` nearest core nodes visible from ``p`` (searching ``pool`` nearest)."""
         if tree is None:
             return np.zeros(0, np.int64), np.zeros(0)
-        kk = min(pool, len(core))
-        _, idx = tree.query(p, k=kk)
-        idx = np.atleast_1d(idx)
-        clr = zones.segment_clearance(np.repeat(p[None], len(idx), 0), nodes_arr[idx])
+        _, found = tree.query(p, k=min(pool, len(core)))
+        near = np.atleast_1d(found)
+        clr = zones.segment_clearance(np.repeat(p[None], len(near), 0), nodes_arr[near])
         ok = clr >= 0
-        return idx[ok][:k], clr[ok][:k]
+        return near[ok][:k], clr[ok][:k]
 
     # Ring nodes link to their neighbours on the ring and to nearby visible roadmap nodes.
     for idx in ring_of_goal:
         if len(idx) > 1:
-            a, b = idx, np.roll(idx, -1)
-            s, t, clr = _visible_pairs(zones, nodes_arr, a, b)
+            s, t, clr = _visible_pairs(zones, nodes_arr, idx, np.roll(idx, -1))
             edge_src.append(s)
             edge_dst.append(t)
             edge_clr.append(clr)

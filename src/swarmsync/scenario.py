@@ -128,7 +128,7 @@ class Scenario(_Model):
     zones: tuple[Zone, ...] = ()
     drones: Annotated[tuple[Drone, ...], Field(min_length=1, max_length=MAX_DRONES)]
     goals: Annotated[tuple[Goal, ...], Field(min_length=1, max_length=MAX_GOALS)]
-    limits: Limits = Limits()
+    limits: Limits = Field(default_factory=Limits)
     arrival_time: Positive | None = Field(None, description="Force the common arrival time [s].")
     altitude: Positive = Field(30.0, description="Flight altitude for 3-D exports [m].")
     origin: Origin | None = None
@@ -258,16 +258,16 @@ def _check_geometry(sc: Scenario, source: str) -> None:
     def inside(p: tuple[float, float]) -> bool:
         return xmin <= p[0] <= xmax and ymin <= p[1] <= ymax
 
-    for kind, items in (("drones", sc.drones), ("goals", sc.goals)):
+    for kind, ids in (("drones", sc.drone_ids), ("goals", sc.goal_ids)):
         seen: dict[str, int] = {}
-        for i, it in enumerate(items):
-            if it.id in seen:
+        for i, ident in enumerate(ids):
+            if ident in seen:
                 raise ScenarioError(
-                    f"duplicate id {it.id!r} (also {kind}[{seen[it.id]}]); give each a unique id",
+                    f"duplicate id {ident!r} (also {kind}[{seen[ident]}]); give each a unique id",
                     source=source,
                     field=f"{kind}[{i}].id",
                 )
-            seen[it.id] = i
+            seen[ident] = i
     centers, radii = sc.zone_centers, sc.zone_radii
     for i, d in enumerate(sc.drones):
         if not inside(d.start):

@@ -12,8 +12,9 @@ control points with second-order cones (``|v_c| <= v_max``: exact per control po
 sufficient for the whole curve by the convex-hull property, and tighter than the paper's
 per-axis boxes).  The initial trajectories (stage 6) are the same program without RSFC.
 
-:func:`build_trajectory_qp` returns an inspectable :class:`TrajectoryQP`; :func:`solve_trajectory_qp`
-solves it.  Assembly is vectorised: every constraint family is one block of COO triplets.
+:func:`build_trajectory_qp` returns an inspectable :class:`TrajectoryQP`;
+:func:`solve_trajectory_qp` solves it.  Assembly is vectorised: every constraint family is one
+block of COO triplets.
 """
 
 from __future__ import annotations
@@ -56,6 +57,9 @@ class TrajectoryProblem:
         Bounds [m/s], [m/s^2] imposed on the derivative control points.
     bounds:
         World bounds [m], used for the scaling.
+    final_piece:
+        Optional (N, n + 1, 2) control points [m] that fix every drone's last piece (the
+        common arrival manoeuvre); ``None`` pins only the arrival state.
     """
 
     starts: np.ndarray
@@ -66,6 +70,7 @@ class TrajectoryProblem:
     max_speed: float
     max_acceleration: float
     bounds: tuple[float, float, float, float]
+    final_piece: np.ndarray | None = None
 
     @property
     def n_drones(self) -> int:
@@ -186,7 +191,13 @@ def build_trajectory_qp(
     a_sc = (prob.arrivals - centre) / scale
     for c in range(3):
         eq.add(np.arange(2 * n_dr), idx[:, 0, c, :], np.ones(2 * n_dr), s_sc)
-        eq.add(np.arange(2 * n_dr), idx[:, -1, deg - c, :], np.ones(2 * n_dr), a_sc)
+    fixed_end = 3 if prob.final_piece is None else m  # control points pinned in the last piece
+    if prob.final_piece is None:
+        for c in range(3):
+            eq.add(np.arange(2 * n_dr), idx[:, -1, deg - c, :], np.ones(2 * n_dr), a_sc)
+    else:
+        f_sc = (np.asarray(prob.final_piece) - centre) / scale  # (N, m, 2)
+        eq.add(np.arange(2 * n_dr * m), idx[:, -1], np.ones(2 * n_dr * m), f_sc)
     if k_pc > 1:
         left, right = idx[:, :-1], idx[:, 1:]
         nr = n_dr * (k_pc - 1) * 2
@@ -236,7 +247,7 @@ def build_trajectory_qp(
     # constant row on its bound would leave the interior-point method no strict interior.
     live = np.ones((n_sfc, m), dtype=bool)
     live[dk == 0, :3] = False
-    live[dk == k_pc - 1, m - 3 :] = False
+    live[dk == k_pc - 1, m - fixed_end :] = False
     rr, cc = np.nonzero(live)
     n_rows = len(rr)
     rows = np.repeat(np.arange(n_rows), 2)
@@ -253,9 +264,9 @@ def build_trajectory_qp(
         ci = idx[relative.i, relative.piece]  # (M, m, 2)
         cj = idx[relative.j, relative.piece]
         nrm = relative.normal[:, None, :]
-        rr = np.arange(mm * m).reshape(mm, m)
+        rel_rows = np.arange(mm * m).reshape(mm, m)
         ineq.add(
-            np.stack([rr, rr, rr, rr], axis=-1),
+            np.stack([rel_rows] * 4, axis=-1),
             np.stack([ci[..., 0], ci[..., 1], cj[..., 0], cj[..., 1]], axis=-1),
             np.stack([-nrm[..., 0].repeat(m, 1), -nrm[..., 1].repeat(m, 1),
                       nrm[..., 0].repeat(m, 1), nrm[..., 1].repeat(m, 1)], axis=-1),
@@ -265,7 +276,7 @@ def build_trajectory_qp(
         counts["rsfc"] = mm * m
         if n_slack:
             sig = nv + np.arange(mm)
-            ineq.add_entries(base + rr, np.repeat(sig[:, None], m, axis=1), -np.ones((mm, m)))
+            ineq.add_entries(base + rel_rows, np.repeat(sig[:, None], m, axis=1), -np.ones((mm, m)))
             ineq.add(np.arange(mm), sig, -np.ones(mm), np.zeros(mm))
 
     # -- limits as second-order cones on derivative control points --------------------------------
@@ -281,7 +292,7 @@ def build_trajectory_qp(
         live = np.ones((k_pc, nd), dtype=bool)
         # derivative control points pinned to zero by the rest conditions need no cone
         live[0, : 3 - order] = False
-        live[-1, nd - (3 - order) :] = False
+        live[-1, max(nd - (fixed_end - order), 0) :] = False
         kk, cc = np.nonzero(live)
         ii = np.repeat(np.arange(n_dr), len(kk))
         kk, cc = np.tile(kk, n_dr), np.tile(cc, n_dr)
@@ -294,9 +305,11 @@ def build_trajectory_qp(
             for tp in range(taps):
                 rows_l.append(cone_base + 1 + ax)
                 cols_l.append(idx[ii, kk, cc + tp, ax])
-                vals_l.append(np.full(nc, -dmat[tp]))
+                vals_l.append(np.full(nc, -dmat[tp] / rhs_t))
+        # each cone is scaled by 1 / bound (which keeps it a cone) so that t = 1: rows of unit
+        # scale keep the solver's feasibility tolerance meaningful on the limits
         rhs = np.zeros((nc, 3))
-        rhs[:, 0] = rhs_t
+        rhs[:, 0] = 1.0
         soc.add(np.concatenate(rows_l), np.concatenate(cols_l), np.concatenate(vals_l), rhs)
         n_soc += nc
         counts["speed" if order == 1 else "acceleration"] = nc

@@ -178,9 +178,9 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
                 for b in range(a + 1, len(members)):
                     dth = np.degrees(abs((bear[a] - bear[b] + np.pi) % (2 * np.pi) - np.pi))
                     if dth < opt.min_approach_angle:
-                        ia, ib = plan.drones[members[a]].id, plan.drones[members[b]].id
-                        out.append(Violation("approach", f"{ia} and {ib} approach goal {gid} only "
-                                             f"{dth:.1f} deg apart", (ia, ib), T))
+                        na, nb = plan.drones[members[a]].id, plan.drones[members[b]].id
+                        out.append(Violation("approach", f"{na} and {nb} approach goal {gid} only "
+                                             f"{dth:.1f} deg apart", (na, nb), T))
 
     # -- dense checks ---------------------------------------------------------------------------
     vbound = np.array([np.linalg.norm(d.trajectory.derivative_control_points(1), axis=-1).max()
@@ -227,16 +227,16 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     if n > 1:
         ii, jj = np.triu_indices(n, 1)
         chunk = max(1, 4_000_000 // len(t))
-        for s in range(0, len(ii), chunk):
-            a, b = ii[s : s + chunk], jj[s : s + chunk]
-            dist = np.linalg.norm(pos[a] - pos[b], axis=-1)  # (P, T)
-            need = (radii[a] + radii[b])[:, None]
+        for first in range(0, len(ii), chunk):
+            pa, pb = ii[first : first + chunk], jj[first : first + chunk]
+            dist = np.linalg.norm(pos[pa] - pos[pb], axis=-1)  # (P, T)
+            need = (radii[pa] + radii[pb])[:, None]
             marg = dist - need
-            slack = ((vbound[a] + vbound[b]) * opt.dt / 2)[:, None]
+            slack = ((vbound[pa] + vbound[pb]) * opt.dt / 2)[:, None]
             mins = marg.min(axis=1)
             ratio = (dist / need).min(axis=1)
             for p in np.flatnonzero((marg < slack).any(axis=1)):
-                ia, ib = int(a[p]), int(b[p])
+                ia, ib = int(pa[p]), int(pb[p])
                 ft = _fine_times(t, marg[p] < slack[p, 0], opt.dt, opt.refine, T)
                 fa = plan.drones[ia].trajectory.evaluate(ft)
                 fb = plan.drones[ib].trajectory.evaluate(ft)
@@ -251,8 +251,8 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
                                          f"{need[p, 0]:.2f} m) at t = {ft[w]:.2f} s",
                                          (plan.drones[ia].id, plan.drones[ib].id), float(ft[w]),
                                          float(-fm[w])))
-            np.minimum.at(min_sep, a, mins)
-            np.minimum.at(min_sep, b, mins)
+            np.minimum.at(min_sep, pa, mins)
+            np.minimum.at(min_sep, pb, mins)
             min_ratio = min(min_ratio, float(ratio.min()))
 
     # limits and bounds
@@ -273,26 +273,27 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
         peak_v[idx], peak_a[idx] = float(sp_.max()), float(ac_.max())
         v_lim, a_lim = lim.max_speed * (1 + tol), lim.max_acceleration * (1 + tol)
         if v_hull > v_lim and peak_v[idx] + a_hull * half > v_lim:
-            k = int(np.argmax(sp_))
+            at = int(np.argmax(sp_))
             out.append(Violation("speed", f"{d.id} reaches {peak_v[idx]:.2f} m/s (max "
-                                 f"{lim.max_speed:g}) at t = {tf[k]:.2f} s", (d.id,), float(tf[k]),
+                                 f"{lim.max_speed:g}) at t = {tf[at]:.2f} s", (d.id,),
+                                 float(tf[at]),
                                  peak_v[idx] - lim.max_speed))
         if a_hull > a_lim and peak_a[idx] + j_hull * half > a_lim:
-            k = int(np.argmax(ac_))
+            at = int(np.argmax(ac_))
             out.append(Violation("acceleration", f"{d.id} reaches {peak_a[idx]:.2f} m/s^2 (max "
-                                 f"{lim.max_acceleration:g}) at t = {tf[k]:.2f} s", (d.id,),
-                                 float(tf[k]), peak_a[idx] - lim.max_acceleration))
+                                 f"{lim.max_acceleration:g}) at t = {tf[at]:.2f} s", (d.id,),
+                                 float(tf[at]), peak_a[idx] - lim.max_acceleration))
         cps = tr.control_points.reshape(-1, 2)
         lo_ok = np.all(cps >= [xmin - tol, ymin - tol])
         hi_ok = np.all(cps <= [xmax + tol, ymax + tol])
         if not (lo_ok and hi_ok):
-            p = tr.evaluate(tf)
-            outside = (p[:, 0] < xmin - tol) | (p[:, 0] > xmax + tol) | \
-                      (p[:, 1] < ymin - tol) | (p[:, 1] > ymax + tol)
+            pts = tr.evaluate(tf)
+            outside = (pts[:, 0] < xmin - tol) | (pts[:, 0] > xmax + tol) | \
+                      (pts[:, 1] < ymin - tol) | (pts[:, 1] > ymax + tol)
             if outside.any():
-                k = int(np.argmax(outside))
-                out.append(Violation("bounds", f"{d.id} leaves the bounds at t = {tf[k]:.2f} s",
-                                     (d.id,), float(tf[k])))
+                at = int(np.argmax(outside))
+                out.append(Violation("bounds", f"{d.id} leaves the bounds at t = {tf[at]:.2f} s",
+                                     (d.id,), float(tf[at])))
     return VerifyReport(violations=out, min_separation=min_sep, min_clearance=min_clear,
                         peak_speed=peak_v, peak_acceleration=peak_a, path_length=flown,
                         min_separation_ratio=min_ratio)
