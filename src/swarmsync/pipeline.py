@@ -64,6 +64,10 @@ class PlannerOptions:
         Factor applied to the arrival time at each later rung of the recovery ladder.
     recovery_rungs:
         Attempts in all: as planned, on a twice finer grid, then with a longer arrival time.
+    diagnosis_time_limit:
+        Time [s] the elastic solve that names the pair to blame may take.
+    lazy_rounds:
+        Solves in which far relative constraints may be added back before all are imposed.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
@@ -81,6 +85,8 @@ class PlannerOptions:
     approach_speed: float = 3.0
     time_stretch: float = 1.25
     recovery_rungs: int = 3
+    diagnosis_time_limit: float = 10.0
+    lazy_rounds: int = 3
 
 
 @dataclass(frozen=True)
@@ -197,15 +203,59 @@ def _solve(qp: TrajectoryQP, opt: PlannerOptions) -> np.ndarray | None:
     return qp.control_points(sol.x) if sol.x is not None else None
 
 
+def _solve_lazily(
+    prob: TrajectoryProblem, rel: RelativeConstraints, deferred: RelativeConstraints,
+    opt: PlannerOptions, clock: _Clock,
+) -> tuple[np.ndarray | None, RelativeConstraints, TrajectoryQP]:
+    """Solve with the near relative constraints, adding back deferred ones the solution nears.
+
+    A deferred piece comes back when the solution is within ``margin`` of its half-plane; after
+    ``lazy_rounds`` rounds every remaining one is imposed.
+    The verifier checks the final plan whatever happens here.
+    """
+    for _ in range(opt.lazy_rounds):
+        qp = build_trajectory_qp(prob, rel)
+        clock.lap("qp_build")
+        cps = _solve(qp, opt)
+        clock.lap("qp_solve")
+        if cps is None or len(deferred) == 0:
+            return cps, rel, qp
+        close = deferred.margins(cps) < opt.rsfc.margin
+        if not close.any():
+            return cps, rel, qp
+        rel = _concat(rel, deferred.select(close))
+        deferred = deferred.select(~close)
+    qp = build_trajectory_qp(prob, _concat(rel, deferred))
+    cps = _solve(qp, opt)
+    clock.lap("qp_solve")
+    return cps, _concat(rel, deferred), qp
+
+
+def _concat(a: RelativeConstraints, b: RelativeConstraints) -> RelativeConstraints:
+    rm = None
+    if a.reference_margin is not None and b.reference_margin is not None:
+        rm = np.concatenate([a.reference_margin, b.reference_margin])
+    return RelativeConstraints(np.concatenate([a.i, b.i]), np.concatenate([a.j, b.j]),
+                               np.concatenate([a.piece, b.piece]),
+                               np.vstack([a.normal, b.normal]),
+                               np.concatenate([a.offset, b.offset]), rm)
+
+
 def _elastic_blame(prob: TrajectoryProblem, rel: RelativeConstraints,
                    opt: PlannerOptions) -> list[int]:
-    """Indices of relative constraints that an elastic solve has to violate."""
+    """Indices of relative constraints an elastic solve has to violate, worst first.
+
+    The elastic program is always feasible when the corridors are; its last iterate is used
+    even when the solver stops early (the diagnosis only needs to know who is to blame).
+    """
     qp = build_trajectory_qp(prob, rel, elastic=True)
-    sol = solve_trajectory_qp(qp, opt.solver)
-    if sol.x is None:
+    sol = solve_trajectory_qp(qp, replace(opt.solver, time_limit=opt.diagnosis_time_limit))
+    x = sol.x if sol.x is not None else sol.last_iterate
+    if x is None:
         return []
-    slack = sol.x[-len(rel):] * qp.scale
-    return [int(m) for m in np.flatnonzero(slack > 1e-3)]
+    slack = x[-len(rel):] * qp.scale
+    worst = np.argsort(-slack)
+    return [int(m) for m in worst if slack[m] > 1e-3]
 
 
 def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanResult:
@@ -264,12 +314,11 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             timing, arrival_time = _next_rung(rung, timing, grid, opt)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
-        rel = build_relative_constraints(initial, sc.drone_radii, corners, sc.bounds, opt.rsfc)
+        rel_all = build_relative_constraints(initial, sc.drone_radii, corners, sc.bounds,
+                                             opt.rsfc)
+        rel, deferred = rel_all.split_far(opt.rsfc.reach)
         clock.lap("rsfc")
-        qp = build_trajectory_qp(prob, rel)
-        clock.lap("qp_build")
-        cps = _solve(qp, opt)
-        clock.lap("qp_solve")
+        cps, rel, qp = _solve_lazily(prob, rel, deferred, opt, clock)
         if cps is None:
             last_failure = (prob, rel, grid)
             attempts.append(f"joint program infeasible on {grid.n_pieces} pieces, T = "
@@ -312,7 +361,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         "solver": {"name": "clarabel", "variables": pq.n_variables,
                    "constraints": pq.n_constraints, "rows": qp.counts},
         "rsfc": {"pairs": rel.n_pairs, "all_pairs": len(ids) * (len(ids) - 1) // 2,
-                 "constraints": len(rel)},
+                 "constraints": len(rel), "candidates": len(rel_all)},
         "pieces": grid.n_pieces,
         "jerk_cost": jerk_cost(cps, grid.piece_duration),
         "min_separation_ratio": report.min_separation_ratio,

@@ -74,12 +74,16 @@ class RsfcOptions:
     room:
         Least room [m] the two corridors must leave beyond the offset along a normal for
         that normal to be chosen.
+    reach:
+        Pieces where the reference keeps a pair at least this much [m] beyond the offset are
+        left out of the program at first (lazily added back if the solution closes in).
     """
 
     margin: float = 0.1
     directions: int = 72
     max_turn: float = 45.0
     room: float = 0.5
+    reach: float = 15.0
 
 
 @dataclass(frozen=True)
@@ -94,6 +98,9 @@ class RelativeConstraints:
         (M, 2) unit normals.
     offset:
         (M,) required distance [m] along the normal.
+    reference_margin:
+        (M,) how far [m] the reference trajectories were from breaking the best half-plane of
+        each piece (negative where they collide), or ``None``.
     """
 
     i: np.ndarray
@@ -101,9 +108,32 @@ class RelativeConstraints:
     piece: np.ndarray
     normal: np.ndarray
     offset: np.ndarray
+    reference_margin: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.i)
+
+    def select(self, mask: np.ndarray) -> RelativeConstraints:
+        """The constraints where ``mask`` is true."""
+        rm = None if self.reference_margin is None else self.reference_margin[mask]
+        return RelativeConstraints(self.i[mask], self.j[mask], self.piece[mask],
+                                   self.normal[mask], self.offset[mask], rm)
+
+    def margins(self, control_points: np.ndarray) -> np.ndarray:
+        """(M,) least ``normal . (X_i - X_j) - offset`` [m] over each piece's control points."""
+        rel = control_points[self.i, self.piece] - control_points[self.j, self.piece]
+        return np.einsum("mcd,md->mc", rel, self.normal).min(axis=1) - self.offset
+
+    def split_far(self, reach: float) -> tuple[RelativeConstraints, RelativeConstraints]:
+        """(near, far): constraints whose reference margin is below / at least ``reach`` [m].
+
+        Far ones hold at the reference with room to spare; the pipeline leaves them out of
+        the program and adds back any that the solution comes close to breaking.
+        """
+        if self.reference_margin is None:
+            return self, self.select(np.zeros(len(self), dtype=bool))
+        far = self.reference_margin >= reach
+        return self.select(~far), self.select(far)
 
     @property
     def n_pairs(self) -> int:
@@ -283,4 +313,5 @@ def build_relative_constraints(
                 continue
             ang[s:e] = th[_viterbi(cost[s:e], step)]
     normal = np.column_stack([np.cos(ang), np.sin(ang)])
-    return RelativeConstraints(i=i, j=j, piece=k, normal=normal, offset=offset)
+    return RelativeConstraints(i=i, j=j, piece=k, normal=normal, offset=offset,
+                               reference_margin=score - offset)

@@ -28,7 +28,7 @@ class SolverOptions:
     # next to unit-scale corridor rows, and equilibrating them together stalls the solver
     # (InsufficientProgress on long flights); the program is already scaled by construction.
     equilibrate: bool = False
-    time_limit: float = 60.0
+    time_limit: float = 30.0
     verbose: bool = False
 
 
@@ -68,7 +68,10 @@ class ConeProblem:
 
 @dataclass(frozen=True)
 class ConeSolution:
-    """A solver result: ``x`` is ``None`` unless ``status`` is ``"solved"``."""
+    """A solver result: ``x`` is ``None`` unless ``status`` is ``"solved"``.
+
+    ``last_iterate`` is the solver's last point whatever the status (for diagnosis only).
+    """
 
     status: str
     x: np.ndarray | None
@@ -76,6 +79,7 @@ class ConeSolution:
     iterations: int
     seconds: float
     raw_status: str
+    last_iterate: np.ndarray | None = None
 
 
 def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None) -> ConeSolution:
@@ -116,4 +120,5 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None) 
         iterations=int(sol.iterations),
         seconds=seconds,
         raw_status=raw,
+        last_iterate=np.asarray(sol.x, dtype=float) if len(sol.x) else None,
     )
