@@ -106,3 +106,38 @@ def test_campaign_success_rate() -> None:
         _check(sc, plan)
         ok += 1
     assert ok >= 0.95 * 120, failures
+
+
+@pytest.mark.slow
+def test_feasibility_campaign_of_500() -> None:
+    """The reliability campaign: 500 seeded scenarios over the four families, 5-16 drones.
+
+    Records the success rate, every failure's reason, and the worst verified separation and
+    clearance; every returned plan passes the verifier (plan() itself refuses otherwise, and
+    this checks again).  The bar asserted is the planner issue's 95 %; the measured rate is
+    reported in BENCHMARKS.md.
+    """
+    ok, failures, worst_ratio, worst_clear = 0, [], np.inf, np.inf
+    for seed in range(500):
+        rng = np.random.default_rng(5000 + seed)
+        family = FAMILIES[seed % len(FAMILIES)]
+        sc = generate_scenario(family, drones=int(rng.integers(5, 17)),
+                               goals=int(rng.integers(3, 7)), zones=int(rng.integers(10, 41)),
+                               seed=5000 + seed)
+        try:
+            plan = ss.plan(sc)
+        except (InfeasiblePlanError, NoPathError) as e:
+            assert str(e)
+            failures.append((family, seed, str(e)))
+            continue
+        report = ss.verify_plan(sc, plan)
+        assert report.ok
+        worst_ratio = min(worst_ratio, report.min_separation_ratio)
+        worst_clear = min(worst_clear, float(report.min_clearance.min()))
+        ok += 1
+    print(f"\ncampaign: {ok}/500 verified, worst separation ratio {worst_ratio:.3f}, "
+          f"worst clearance {worst_clear:.3f} m")
+    for f in failures:
+        print("  failed:", f)
+    assert worst_ratio >= 1.0 and worst_clear >= 0.0
+    assert ok >= 0.95 * 500

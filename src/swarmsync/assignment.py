@@ -189,26 +189,39 @@ def assign(
         r += 1
 
     xi = np.arange(nx)
+    order = np.argsort(xd_a, kind="stable")
+    bounds_d = np.searchsorted(xd_a[order], np.arange(n + 1))
     for d in range(n):  # each drone exactly one slot
-        sel = xi[xd_a == d]
+        sel = order[bounds_d[d] : bounds_d[d + 1]]
         add(sel, np.ones(len(sel)), 1.0, 1.0)
-    key = xg_a * max(c.shape[1] for c in cost) + xa_a
-    for slot_key in np.unique(key):  # each slot at most one drone
-        sel = xi[key == slot_key]
-        add(sel, np.ones(len(sel)), -np.inf, 1.0)
+    # Slot use u[g, a] = sum_d x[d, g, a] in [0, 1]: each slot holds at most one drone, and
+    # the count and conflict rows then read u, not every drone's x (far fewer non-zeros).
+    max_a = max(c.shape[1] for c in cost)
+    key = xg_a * max_a + xa_a
+    slot_keys, slot_of = np.unique(key, return_inverse=True)
+    u_off = nv
+    nv += len(slot_keys)
+    obj = np.concatenate([obj, np.zeros(len(slot_keys))])
+    by_slot = np.argsort(slot_of, kind="stable")
+    bounds_s = np.searchsorted(slot_of[by_slot], np.arange(len(slot_keys) + 1))
+    for s_i in range(len(slot_keys)):
+        sel = by_slot[bounds_s[s_i] : bounds_s[s_i + 1]]
+        add(np.append(sel, u_off + s_i), np.append(np.ones(len(sel)), -1.0), 0.0, 0.0)
+    u_index = {int(k): u_off + i for i, k in enumerate(slot_keys)}
     for g in range(n_goals):
-        sel = xi[xg_a == g]
+        us = np.array([u_index[k] for k in (g * max_a + np.arange(cost[g].shape[1]))
+                       if k in u_index], dtype=np.int64)
         ys = y_off[g] + np.arange(caps[g])
-        add(np.concatenate([sel, ys]), np.concatenate([np.ones(len(sel)), -np.ones(len(ys))]),
+        add(np.concatenate([us, ys]), np.concatenate([np.ones(len(us)), -np.ones(len(ys))]),
             0.0, 0.0)
         for level in range(caps[g] - 1):  # y[g, m] >= y[g, m + 1]
             add(np.array([ys[level], ys[level + 1]]), np.array([1.0, -1.0]), 0.0, np.inf)
         if n >= n_goals and caps[g]:  # spread: every goal gets a drone
             add(np.array([ys[0]]), np.array([1.0]), 1.0, 1.0)
         for a, b in conflicts[g]:
-            sel2 = xi[(xg_a == g) & ((xa_a == a) | (xa_a == b))]
-            if len(sel2) > 1:
-                add(sel2, np.ones(len(sel2)), -np.inf, 1.0)
+            ka, kb = g * max_a + a, g * max_a + b
+            if ka in u_index and kb in u_index:
+                add(np.array([u_index[ka], u_index[kb]]), np.ones(2), -np.inf, 1.0)
     for g in range(n_goals):
         if n >= n_goals and caps[g] == 0:
             raise NoPathError(f"goal index {g} has no approach", goal=str(g))

@@ -75,7 +75,7 @@ def _stage_line(plan: Any) -> str:
 
 
 def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
-             packaged: str | None = None) -> tuple[Any, Any, Any]:
+             packaged: str | None = None, reproducible: bool = False) -> tuple[Any, Any, Any]:
     from swarmsync.pipeline import plan_detailed
     from swarmsync.plan import save_plan
     from swarmsync.scenario import load_scenario, packaged_scenario
@@ -83,7 +83,7 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
     def go() -> tuple[Any, Any, Any]:
         sc = packaged_scenario(packaged) if packaged else load_scenario(scenario_path or "")
         result = plan_detailed(sc)
-        save_plan(result.plan, out_dir / "plan.json")
+        save_plan(result.plan, out_dir / "plan.json", reproducible=reproducible)
         return sc, result, result.report
 
     sc, result, report = _run(go)
@@ -104,9 +104,11 @@ def plan_cmd(
     scenario: Annotated[Path, typer.Argument(help="Scenario file (YAML or JSON).")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path("out"),
     figures: Annotated[bool, typer.Option(help="Write figures next to plan.json.")] = True,
+    reproducible: Annotated[bool, typer.Option(
+        help="Leave wall-clock timings out of plan.json: byte-identical on every run.")] = False,
 ) -> None:
     """Plan a scenario: write OUT/plan.json (verified) and figures, print a summary."""
-    _plan_to(scenario, output, figures)
+    _plan_to(scenario, output, figures, reproducible=reproducible)
 
 
 @app.command("verify")
@@ -221,6 +223,87 @@ def generate_cmd(
     sc = _run(go)
     out.print(f"wrote {output}: {len(sc.drones)} drones, {len(sc.goals)} goals, "
               f"{len(sc.zones)} zones", highlight=False)
+
+
+def _input_error(message: str) -> typer.Exit:
+    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    return typer.Exit(EXIT_INPUT)
+
+
+@app.command("export")
+def export_cmd(
+    plan: Annotated[Path, typer.Argument(help="Plan file (swarmsync.plan/1).")],
+    fmt: Annotated[str, typer.Option("--format", "-f",
+                                     help="crazyswarm, qgc, geojson or csv.")],
+    scenario: Annotated[Path | None, typer.Option(
+        help="Scenario file: origin, altitude and zones (qgc and geojson need it).")] = None,
+    rate: Annotated[float | None, typer.Option(
+        help="Samples per second [Hz]: csv rows (10), geojson vertices (1), qgc waypoints "
+             "(0.5).")] = None,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path("out"),
+) -> None:
+    """Write a plan as Crazyswarm CSVs, QGroundControl missions, GeoJSON or sampled CSV."""
+    from swarmsync.export import FORMATS, GEODETIC_FORMATS, ExportError, export
+    from swarmsync.plan import load_plan
+    from swarmsync.scenario import load_scenario
+
+    if fmt not in FORMATS:
+        raise _input_error(f"--format: unknown format {fmt!r}; use {', '.join(FORMATS)}")
+    if fmt in GEODETIC_FORMATS and scenario is None:
+        raise _input_error(f"--format {fmt} needs --scenario SCENARIO: its origin anchors the "
+                           "geodetic coordinates")
+    if rate is not None and not rate > 0:
+        raise _input_error(f"--rate: must be a positive number of samples per second, got {rate}")
+
+    def go() -> list[Path]:
+        pl = load_plan(plan)
+        sc = load_scenario(scenario) if scenario is not None else None
+        if fmt in GEODETIC_FORMATS and sc is not None and sc.origin is None:
+            raise ScenarioError(f"--format {fmt} needs the geodetic origin of the local frame; "
+                                "add 'origin: {lat: ..., lon: ..., alt: ...}'",
+                                source=str(scenario), field="origin")
+        try:
+            return export(pl, output, fmt, scenario=sc, rate=rate)
+        except ExportError as e:  # the plan does not fit the format: invalid input, not exit 3
+            raise _input_error(str(e)) from None
+
+    files = _run(go)
+    if fmt == "crazyswarm" and rate is not None:
+        out.print("note: --rate is ignored by crazyswarm (its polynomials are exact)",
+                  highlight=False)
+    out.print(f"wrote {len(files)} file(s): " + ", ".join(str(p) for p in files),
+              highlight=False)
+
+
+@app.command("animate")
+def animate_cmd(
+    scenario: Annotated[Path, typer.Argument(help="Scenario file.")],
+    plan: Annotated[Path, typer.Argument(help="Plan file.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Animation file: .gif or .mp4.")
+                      ] = Path("out/animation.gif"),
+    tracking: Annotated[Path | None, typer.Option(
+        help="tracking.csv of swarmsync simulate (or the tracking.json beside it): also draw "
+             "the tracked positions.")] = None,
+    fps: Annotated[int, typer.Option(help="Frames per second.")] = 10,
+    duration: Annotated[float | None, typer.Option(
+        help="Video length [s]; default 150 frames.")] = None,
+) -> None:
+    """Animate a plan (and its tracked flight) over the map as a GIF or MP4."""
+    from swarmsync.animation import TrackingFileError, animate, load_tracked_paths
+    from swarmsync.plan import load_plan
+    from swarmsync.scenario import load_scenario
+
+    if output.suffix.lower() not in (".gif", ".mp4"):
+        raise _input_error(f"-o: {output} is neither .gif nor .mp4; name the file so")
+    if fps <= 0 or (duration is not None and not duration > 0):
+        raise _input_error("--fps and --duration must be positive")
+    sc, pl = _run(lambda: (load_scenario(scenario), load_plan(plan)))
+    try:
+        tracked = load_tracked_paths(tracking) if tracking is not None else None
+    except TrackingFileError as e:
+        raise _input_error(str(e)) from None
+    path = _run(lambda: animate(sc, pl, output, tracking=tracked, fps=fps, duration=duration))
+    out.print(f"wrote {path}", highlight=False)
 
 
 @app.command("schema")

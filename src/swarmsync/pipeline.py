@@ -200,6 +200,9 @@ def _check_arrivals(sc: Scenario, arrivals: np.ndarray) -> None:
 
 def _solve(qp: TrajectoryQP, opt: PlannerOptions) -> np.ndarray | None:
     sol = solve_trajectory_qp(qp, opt.solver)
+    if sol.status == "failed" and sol.raw_status != "MaxTime":
+        # a numerical stall (not a proof of infeasibility): retry once with equilibration
+        sol = solve_trajectory_qp(qp, replace(opt.solver, equilibrate=not opt.solver.equilibrate))
     return qp.control_points(sol.x) if sol.x is not None else None
 
 
@@ -417,8 +420,9 @@ def _lonely_failures(prob: TrajectoryProblem, opt: PlannerOptions) -> list[int]:
     bad = []
     for d in range(prob.n_drones):
         grid = TimeGrid(prob.grid.arrival_time, prob.grid.breaks, prob.grid.segment[d : d + 1])
+        final = None if prob.final_piece is None else prob.final_piece[d : d + 1]
         one = replace(prob, starts=prob.starts[d : d + 1], arrivals=prob.arrivals[d : d + 1],
-                      grid=grid, corridors=[prob.corridors[d]])
+                      grid=grid, corridors=[prob.corridors[d]], final_piece=final)
         if _solve(build_trajectory_qp(one), opt) is None:
             bad.append(d)
     return bad

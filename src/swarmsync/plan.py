@@ -106,10 +106,21 @@ def _atomic_write(path: Path, text: str) -> None:
         raise
 
 
-def save_plan(plan: Plan, path: str | Path) -> Path:
-    """Write ``plan`` as ``swarmsync.plan/1`` JSON, atomically. Returns the path."""
+TIMING_KEYS = ("stage_seconds",)
+"""Statistics that measure the machine rather than the plan (left out of reproducible files)."""
+
+
+def save_plan(plan: Plan, path: str | Path, *, reproducible: bool = False) -> Path:
+    """Write ``plan`` as ``swarmsync.plan/1`` JSON, atomically. Returns the path.
+
+    With ``reproducible=True`` the wall-clock timings (``stats.stage_seconds``) are left
+    out, so the same scenario gives a byte-identical file on every run and in every process.
+    """
+    doc = plan.to_dict()
+    if reproducible:
+        doc["stats"] = {k: v for k, v in doc["stats"].items() if k not in TIMING_KEYS}
     p = Path(path)
-    _atomic_write(p, json.dumps(plan.to_dict(), indent=1, sort_keys=False, allow_nan=False) + "\n")
+    _atomic_write(p, json.dumps(doc, indent=1, sort_keys=False, allow_nan=False) + "\n")
     return p
 
 

@@ -77,6 +77,8 @@ class RsfcOptions:
     reach:
         Pieces where the reference keeps a pair at least this much [m] beyond the offset are
         left out of the program at first (lazily added back if the solution closes in).
+    strategy:
+        How normals are chosen (see :func:`build_relative_constraints`).
     """
 
     margin: float = 0.1
@@ -84,6 +86,7 @@ class RsfcOptions:
     max_turn: float = 45.0
     room: float = 0.5
     reach: float = 15.0
+    strategy: str = "stepped"
 
 
 @dataclass(frozen=True)
@@ -250,7 +253,7 @@ def build_relative_constraints(
     corners: np.ndarray,
     bounds: tuple[float, float, float, float],
     options: RsfcOptions | None = None,
-    strategy: str = "stepped",
+    strategy: str | None = None,
 ) -> RelativeConstraints:
     """RSFC half-planes from a reference solution (stage 7).
 
@@ -266,7 +269,7 @@ def build_relative_constraints(
     bounds:
         World bounds [m].
     strategy:
-        ``"stepped"`` (the default): normals chosen per pair by a least-cost sequence over an
+        ``None`` takes ``options.strategy``.  ``"stepped"`` (the default): normals chosen per pair by a least-cost sequence over an
         angular grid that turns by at most ``max_turn`` per piece, only through directions the
         two corridors leave room for, and as close as it can to directions the reference
         already meets.  ``"max-margin"``: every piece's own max-margin normal (used when
@@ -274,9 +277,10 @@ def build_relative_constraints(
         ``"relative-position"``: the direction of the reference relative position at the
         piece's middle (RBP's choice; the paper's is its nearest axis), for comparison.
     """
+    opt = options or RsfcOptions()
+    strategy = strategy or opt.strategy
     if strategy not in ("stepped", "max-margin", "relative-position"):
         raise ValueError(f"unknown RSFC strategy {strategy!r}")
-    opt = options or RsfcOptions()
     boxes = corridor_boxes(corners, bounds)
     i, j, k = candidate_pieces(boxes, radii)
     if len(i) == 0:

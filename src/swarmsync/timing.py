@@ -107,20 +107,23 @@ def peak_speed_needed(length: float, duration: float, max_acceleration: float) -
     return 0.5 * (a * t - np.sqrt(disc))
 
 
-def allocate_pieces(lengths: np.ndarray, n_pieces: int) -> np.ndarray:
+def allocate_pieces(lengths: np.ndarray, n_pieces: int, last: int = 1) -> np.ndarray:
     """Spread ``n_pieces`` over segments in proportion to ``lengths``, at least one each.
 
-    Returns the (n_pieces,) segment index of every piece, non-decreasing.
+    The last segment gets at least ``last`` pieces (two leave the piece before a fixed
+    arrival manoeuvre in the same corridor as the manoeuvre).  Returns the (n_pieces,)
+    segment index of every piece, non-decreasing.
     """
     lengths = np.asarray(lengths, dtype=float)
     m = len(lengths)
-    if m > n_pieces:
+    floor = np.ones(m, dtype=int)
+    floor[-1] = max(1, last)
+    if floor.sum() > n_pieces:
         raise ValueError("more segments than pieces")
     total = lengths.sum()
-    share = (
-        lengths / total * (n_pieces - m) if total > 0 else np.full(m, (n_pieces - m) / m)
-    )
-    count = 1 + np.floor(share).astype(int)
+    spare = n_pieces - int(floor.sum())
+    share = lengths / total * spare if total > 0 else np.full(m, spare / m)
+    count = floor + np.floor(share).astype(int)
     rest = n_pieces - count.sum()
     # Largest remainders first; ties broken by segment order for determinism.
     order = np.lexsort((np.arange(m), -(share - np.floor(share))))
@@ -183,5 +186,5 @@ def build_time_grid(
     target = max(opt.piece_duration, t_arr / opt.max_pieces)
     k = max(opt.min_pieces, int(np.ceil(t_arr / target - 1e-9)), n_seg + 2)
     breaks = np.linspace(0.0, t_arr, k + 1)
-    segment = np.stack([allocate_pieces(s, k) for s in path_lengths])
+    segment = np.stack([allocate_pieces(s, k, last=2) for s in path_lengths])
     return TimeGrid(arrival_time=t_arr, breaks=breaks, segment=segment)
