@@ -149,6 +149,25 @@ def _visible_pairs(
     return src[ok], dst[ok], clr[ok]
 
 
+def _containing_triangle(points: np.ndarray, triangles: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(P,) index of a triangle containing each point (-1 if none), by barycentric signs.
+
+    (Qhull's ``find_simplex`` first builds every triangle's barycentric transform through
+    LAPACK, which costs far more than this test for the few points asked here.)
+    """
+    a, b, c = (points[triangles[:, k]] for k in range(3))
+
+    def cross(o: np.ndarray, u: np.ndarray, q: np.ndarray) -> np.ndarray:
+        return (u[:, 0] - o[:, 0]) * (q[:, None, 1] - o[:, 1]) - \
+               (u[:, 1] - o[:, 1]) * (q[:, None, 0] - o[:, 0])
+
+    d1, d2, d3 = cross(a, b, p), cross(b, c, p), cross(c, a, p)  # (P, T)
+    tol = -1e-9 * float(np.abs(points).max() + 1.0) ** 2
+    inside = ((d1 >= tol) & (d2 >= tol) & (d3 >= tol)) | ((d1 <= -tol) & (d2 <= -tol) &
+                                                         (d3 <= -tol))
+    return np.where(inside.any(axis=1), np.argmax(inside, axis=1), -1)
+
+
 def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadmap:
     """Build the roadmap of scenario ``sc`` (stage 1).
 
@@ -294,7 +313,7 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
     starts = sc.starts
     start_nodes = n_v + np.arange(len(starts))
     n_v += len(starts)
-    simplex = tri.find_simplex(starts)
+    simplex = _containing_triangle(points, simplices, starts)
     all_ring = np.concatenate(ring_of_goal) if ring_of_goal else np.zeros(0, np.int64)
     for i in range(len(starts)):
         cand_l = [nearest_visible(starts[i], opt.start_neighbours, 16)[0]]
