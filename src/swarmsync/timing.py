@@ -46,9 +46,9 @@ class TimingOptions:
         is taken to be, when acceleration rather than cruise speed sets the arrival time.
     """
 
-    piece_duration: float = 4.0
+    piece_duration: float = 2.0
     min_pieces: int = 4
-    max_pieces: int = 40
+    max_pieces: int = 80
     ramp: float = 2.0
 
 
