@@ -188,7 +188,6 @@ def assign(
         hi.append(ub)
         r += 1
 
-    xi = np.arange(nx)
     order = np.argsort(xd_a, kind="stable")
     bounds_d = np.searchsorted(xd_a[order], np.arange(n + 1))
     for d in range(n):  # each drone exactly one slot

@@ -30,10 +30,14 @@ corridors have room (two drones in one narrow lane stay in file; side by side wh
 is wide).  Consecutive normals then differ by small steps, so the junction control point shared
 by two pieces always has a wide wedge of admissible relative positions, and corridor switches
 falling on the same breakpoint as a normal step no longer make the program infeasible (the
-paper's delay heuristic becomes unnecessary).  We measured the alternatives (see
-``tests/test_relative_corridors.py`` and BENCHMARKS.md): normals along the reference relative
-position (RBP) make every head-on swap infeasible; per-piece max-margin normals solve simple
-swaps but not lanes; the stepped least-cost sequence solves both.
+paper's delay heuristic becomes unnecessary).  We measured the alternatives
+(``benchmarks/rsfc_strategies.py``: 24 generated swap, ring and dense scenarios, first attempt
+only, no recovery ladder): normals along the reference relative position (RBP's choice)
+verified 21, per-piece max-margin normals 22, the stepped least-cost sequence 23, and it was
+the fastest (failed attempts cost the most).  On a head-on swap along one line the relative-
+position normals are infeasible outright and the stepped ones are not
+(``tests/test_relative_corridors.py``).  The time grid matters as much as the normals: with
+4 s pieces instead of 2 s the same three verified 14, 16 and 16 of 24.
 
 After a solve, the pipeline can re-linearise (``PlannerOptions.relinearise``): normals rebuilt
 from the solution itself make every piece good, the previous solution stays feasible, and the
@@ -269,11 +273,12 @@ def build_relative_constraints(
     bounds:
         World bounds [m].
     strategy:
-        ``None`` takes ``options.strategy``.  ``"stepped"`` (the default): normals chosen per pair by a least-cost sequence over an
-        angular grid that turns by at most ``max_turn`` per piece, only through directions the
-        two corridors leave room for, and as close as it can to directions the reference
-        already meets.  ``"max-margin"``: every piece's own max-margin normal (used when
-        re-linearising about a feasible solution, where every piece is already good).
+        ``None`` takes ``options.strategy``.  ``"stepped"`` (the default): normals chosen per
+        pair by a least-cost sequence over an angular grid that turns by at most ``max_turn``
+        per piece, only through directions the two corridors leave room for, and as close as
+        it can to directions the reference already meets.  ``"max-margin"``: every piece's
+        own max-margin normal (used when re-linearising about a feasible solution, where
+        every piece is already good).
         ``"relative-position"``: the direction of the reference relative position at the
         piece's middle (RBP's choice; the paper's is its nearest axis), for comparison.
     """
