@@ -13,6 +13,7 @@ from typing import Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from swarmsync.errors import (
@@ -42,14 +43,15 @@ def _run(fn: Callable[[], T]) -> T:
     try:
         return fn()
     except (ScenarioError, PlanFileError) as e:
-        err.print(f"[bold red]error:[/] {e}", highlight=False)
+        err.print(f"[bold red]error:[/] {escape(str(e))}", highlight=False)
         raise typer.Exit(EXIT_INPUT) from None
     except (NoPathError, InfeasiblePlanError) as e:
         stage = f" [{e.stage}]" if isinstance(e, InfeasiblePlanError) else " [search]"
-        err.print(f"[bold red]no feasible plan{stage}:[/] {e}", highlight=False)
+        err.print(f"[bold red]no feasible plan{escape(stage)}:[/] {escape(str(e))}",
+                  highlight=False)
         raise typer.Exit(EXIT_INFEASIBLE) from None
     except SwarmsyncError as e:
-        err.print(f"[bold red]error:[/] {e}", highlight=False)
+        err.print(f"[bold red]error:[/] {escape(str(e))}", highlight=False)
         raise typer.Exit(EXIT_INFEASIBLE) from None
 
 
@@ -304,6 +306,104 @@ def animate_cmd(
         raise _input_error(str(e)) from None
     path = _run(lambda: animate(sc, pl, output, tracking=tracked, fps=fps, duration=duration))
     out.print(f"wrote {path}", highlight=False)
+
+
+@app.command("batch")
+def batch_cmd(
+    scenarios: Annotated[list[Path] | None, typer.Argument(
+        help="Scenario files (YAML or JSON).", show_default=False)] = None,
+    generate: Annotated[list[str] | None, typer.Option(
+        "--generate", help="Generated scenarios family:N[:drones:goals:zones], seeds 0 to N-1 "
+        "(repeatable; counts default to 5:3:14).", show_default=False)] = None,
+    executor: Annotated[str, typer.Option(
+        help="local, dask, dask://HOST:PORT, ray or ray://ADDR.")] = "local",
+    workers: Annotated[int | None, typer.Option(
+        min=1, help="Worker processes of a local executor (local, dask, ray); default: the "
+        "number of CPUs.", show_default=False)] = None,
+    simulate: Annotated[bool, typer.Option(
+        "--simulate", help="Also track every plan with MPC (arrival spread, tracking error).")
+                        ] = False,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Results CSV to write.")] = Path(
+        "results.csv"),
+) -> None:
+    """Plan and verify many scenarios in parallel; write one CSV row per scenario.
+
+    A scenario that fails is a row (stage and reason), so the exit code is 0 whenever the batch
+    ran; 2 for bad arguments.
+    """
+    import os
+
+    from rich.markup import escape
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+    from rich.text import Text
+
+    from swarmsync import batch as bt
+
+    def prepare() -> tuple[list[bt.BatchTask], bt.ExecutorSpec]:
+        for p in scenarios or []:
+            if not p.is_file():
+                raise ScenarioError("file not found; check the path", source=str(p))
+        tasks = bt.file_tasks(scenarios or [], simulate=simulate)
+        for spec in generate or []:
+            tasks += bt.generator_tasks(spec, simulate=simulate)
+        if not tasks:
+            raise bt.BatchSpecError("nothing to run; give scenario files or --generate "
+                                    "family:N", source="batch")
+        return tasks, bt.parse_executor_spec(executor)
+
+    tasks, spec = _run(prepare)
+
+    def go() -> list[bt.BatchResult]:
+        failed = 0
+        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("{task.fields[failed]} failed"), TimeElapsedColumn(),
+                      console=err) as bar:
+            job = bar.add_task(f"starting {executor}", total=len(tasks), failed=0)
+
+            def tick(done: int, total: int, result: bt.BatchResult) -> None:
+                nonlocal failed
+                failed += not result.success
+                bar.update(job, completed=done, failed=failed)
+
+            with bt.make_executor(spec, min(workers or os.cpu_count() or 1, len(tasks))) as ex:
+                bar.update(job, description="planning")
+                results = bt.run_batch(tasks, ex, progress=tick)
+        bt.write_results_csv(results, output, simulate=simulate)
+        return results
+
+    results = bt.sort_results(_run(go))
+    table = Table(title=f"{len(results)} scenario(s) on {executor}")
+    heads = ["scenario", "ok", "stage", "arrival \\[s]", "sep ratio", "clear \\[m]", "plan \\[s]"]
+    heads += ["spread \\[s]", "max err \\[m]"] if simulate else []
+    shown = results[:20]
+    table.add_column(heads[0], no_wrap=True)
+    for col in heads[1:]:
+        table.add_column(col, justify="left" if col in ("ok", "stage") else "right",
+                         no_wrap=True)
+    # The only column rich may narrow; each reason stays on one line (in full in the CSV).
+    table.add_column("reason")
+
+    def f(x: float | None, fmt: str) -> str:
+        return "-" if x is None else format(x, fmt)
+
+    for r in shown:
+        cells = [escape(r.scenario), "yes" if r.success else "[red]no[/]", r.stage,
+                 f(r.arrival_time, ".2f"), f(r.min_separation_ratio, ".3f"),
+                 f(r.min_clearance, ".2f"), f(r.plan_seconds, ".2f")]
+        cells += [f(r.arrival_spread, ".3f"), f(r.max_position_error, ".3f")] if simulate else []
+        table.add_row(*cells, Text(r.reason, no_wrap=True, overflow="ellipsis"))
+    if len(results) > 20:
+        table.caption = f"first 20 of {len(results)} rows; all in {output}"
+    out.print(table)
+    for line in bt.summarise(results).lines():
+        out.print(line, highlight=False, markup=False)
+    out.print(f"wrote {output}", highlight=False)
 
 
 @app.command("schema")

@@ -203,7 +203,29 @@ def _solve(qp: TrajectoryQP, opt: PlannerOptions) -> np.ndarray | None:
     if sol.status == "failed" and sol.raw_status != "MaxTime":
         # a numerical stall (not a proof of infeasibility): retry once with equilibration
         sol = solve_trajectory_qp(qp, replace(opt.solver, equilibrate=not opt.solver.equilibrate))
-    return qp.control_points(sol.x) if sol.x is not None else None
+    if sol.x is None:
+        return None
+    return qp.control_points(_meet_equalities(qp, sol.x))
+
+
+def _meet_equalities(qp: TrajectoryQP, x: np.ndarray) -> np.ndarray:
+    """Project ``x`` onto the equality constraints (boundary states, C2 continuity).
+
+    Interior-point solutions meet equalities only to the solver's tolerance (looser still for
+    an "almost solved" status); the least-norm correction ``A' (A A')^-1 (b - A x)`` makes
+    continuity exact while moving control points by far less than the planning margins.
+    """
+    from scipy.sparse.linalg import splu
+
+    p = qp.problem
+    nv = qp.shape[0] * qp.shape[1] * qp.shape[2] * qp.shape[3]
+    a_eq = p.A[: p.n_zero, :nv].tocsc()
+    resid = p.b[: p.n_zero] - a_eq @ x[:nv]
+    if np.abs(resid).max(initial=0.0) < 1e-13:
+        return x[:nv]
+    gram = (a_eq @ a_eq.T).tocsc()
+    step = a_eq.T @ splu(gram).solve(resid)
+    return x[:nv] + step
 
 
 def _solve_lazily(
@@ -351,7 +373,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     clock.lap("verify")
     if not report.ok:
         raise InfeasiblePlanError(
-            "the optimised plan failed independent verification (a planner bug, please report):"
+            "the optimised plan failed independent verification (a planner bug, please report): "
             + "; ".join(v.message for v in report.violations[:3]),
             stage="verify",
             constraint=report.violations[0].kind,
