@@ -1,10 +1,11 @@
 """The orchestrator: ``plan(scenario, options) -> Plan`` chains the stages and times each one.
 
 It adds no algorithm of its own beyond the recovery ladder when the joint program is
-infeasible: (1) reverse the turning sense of the pairs the elastic diagnosis blames,
-(2) refine the time grid, (3) lengthen the common arrival time by ``time_stretch`` (reported in
-``stats["arrival_time_extended"]``, never silent).  Every plan is checked by the independent
-verifier before it is returned; a plan that fails it is never returned.
+infeasible: (1) lengthen the common arrival time by ``time_stretch`` (reported in
+``stats["arrival_time_extended"]``, never silent), (2) also refine the time grid.  When all
+fail, an elastic solve names the pair (and pieces) that cannot be separated.  Every plan is
+checked by the independent verifier before it is returned; a plan that fails it is never
+returned.
 """
 
 from __future__ import annotations
@@ -63,7 +64,8 @@ class PlannerOptions:
     time_stretch:
         Factor applied to the arrival time at each later rung of the recovery ladder.
     recovery_rungs:
-        Attempts in all: as planned, on a twice finer grid, then with a longer arrival time.
+        Attempts in all: as planned, with a longer arrival time, then also on a twice finer
+        grid.
     diagnosis_time_limit:
         Time [s] the elastic solve that names the pair to blame may take.
     lazy_rounds:
@@ -399,11 +401,11 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
 
 def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid,
                opt: PlannerOptions) -> tuple[TimingOptions, float | None]:
-    """Recovery ladder: a grid twice as fine, then longer arrival times."""
+    """Recovery ladder: a longer arrival time, then a grid twice as fine as well."""
     if rung == 0:
-        return replace(timing, piece_duration=timing.piece_duration / 2,
-                       max_pieces=timing.max_pieces * 2), grid.arrival_time
-    return timing, grid.arrival_time * opt.time_stretch
+        return timing, grid.arrival_time * opt.time_stretch
+    return replace(timing, piece_duration=timing.piece_duration / 2,
+                   max_pieces=timing.max_pieces * 2), grid.arrival_time
 
 
 def _infeasible(sc: Scenario, attempts: list[str],

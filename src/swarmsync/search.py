@@ -15,9 +15,10 @@ that replaces it is still clear), keeping the last approach leg so the approach 
 
 from __future__ import annotations
 
-import heapq
 from dataclasses import dataclass
+from heapq import heappop, heappush
 from itertools import count
+from math import hypot, inf
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -81,16 +82,24 @@ def astar(
     -------
     The node sequence and its cost; ``([], inf)`` when the target is unreachable.
     """
-    indptr, indices, data = adjacency.indptr, adjacency.indices, adjacency.data
-    goal = nodes[target]
+    lists = getattr(adjacency, "_swarmsync_lists", None)
+    if lists is None or lists[0] is not nodes:
+        # Plain Python lists make the inner loop several times faster than numpy slicing per
+        # node; they are built once per graph and kept on the matrix for later queries.
+        xy = np.asarray(nodes, dtype=float)
+        lists = (nodes, adjacency.indptr.tolist(), adjacency.indices.tolist(),
+                 adjacency.data.tolist(), xy[:, 0].tolist(), xy[:, 1].tolist())
+        adjacency._swarmsync_lists = lists
+    _, indptr, indices, data, xs, ys = lists
+    gx, gy = xs[target], ys[target]
     g = {source: 0.0}
     parent: dict[int, int] = {}
     closed: set[int] = set()
     # A counter breaks ties so the heap never compares node ids of equal priority unstably.
     tie = count()
-    heap = [(float(np.hypot(*(nodes[source] - goal))), next(tie), source)]
+    heap = [(hypot(xs[source] - gx, ys[source] - gy), next(tie), source)]
     while heap:
-        _, _, v = heapq.heappop(heap)
+        _, _, v = heappop(heap)
         if v in closed:
             continue
         if v == target:
@@ -100,16 +109,16 @@ def astar(
             return path[::-1], g[v]
         closed.add(v)
         gv = g[v]
-        lo, hi = indptr[v], indptr[v + 1]
-        nbr = indices[lo:hi]
-        cand = gv + data[lo:hi]
-        h = np.hypot(nodes[nbr, 0] - goal[0], nodes[nbr, 1] - goal[1])
-        for w, cw, hw in zip(nbr.tolist(), cand.tolist(), h.tolist(), strict=True):
-            if w in closed or cw >= g.get(w, np.inf):
+        for e in range(indptr[v], indptr[v + 1]):
+            w = indices[e]
+            if w in closed:
+                continue
+            cw = gv + data[e]
+            if cw >= g.get(w, inf):
                 continue
             g[w] = cw
             parent[w] = v
-            heapq.heappush(heap, (cw + hw, next(tie), w))
+            heappush(heap, (cw + hypot(xs[w] - gx, ys[w] - gy), next(tie), w))
     return [], float("inf")
 
 
