@@ -337,7 +337,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         if initial is None:
             attempts.append(f"initial trajectories infeasible on {grid.n_pieces} pieces, T = "
                             f"{grid.arrival_time:.1f} s")
-            last_failure = (prob, None, grid)
+            if last_failure is None or last_failure[1] is None:
+                last_failure = (prob, None, grid)  # a pair to blame, once found, is kept
             timing, arrival_time = _next_rung(rung, timing, grid, opt)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
@@ -421,7 +422,8 @@ def _infeasible(sc: Scenario, attempts: list[str],
         names = [sc.drones[d].id for d in bad]
         who = ", ".join(names) if names else "the fleet"
         return InfeasiblePlanError(
-            f"{who} cannot follow its corridors within max_speed and max_acceleration by the "
+            f"{who} cannot follow {'its' if len(names) == 1 else 'their'} corridors within "
+            "max_speed and max_acceleration by the "
             f"arrival time (tight turns between keep-out zones); tried: {tried}",
             stage="initial", constraint="limits", drones=names)
     blamed = _elastic_blame(prob, rel, opt)
