@@ -338,3 +338,33 @@ def test_rotorpy_quadrotor_tracks_a_gentle_trajectory() -> None:
     assert d.max_position_error < 1.0
     assert d.tracked_arrival is not None and d.lag is not None and abs(d.lag) < 0.5
     assert result.n_failed == 0
+
+
+def test_paper_plan_on_the_disturbed_integrator_meets_the_tracking_targets(
+    paper, paper_result
+) -> None:
+    """Issue targets: max position error < 0.3 m, velocity error < 0.1 m/s, |lag| < 0.05 s,
+    separation ratio >= 1 and clearance >= 0 on the flown tracks."""
+    res = simulate(paper, paper_result.plan)
+    for d in res.drones:
+        assert d.max_position_error < 0.3
+        assert d.max_velocity_error < 0.1
+        assert abs(d.lag) < 0.05
+    assert res.min_separation_ratio >= 1.0
+    assert res.min_clearance >= 0.0
+    assert res.planned_arrival_spread < 1e-6  # the common arrival manoeuvre
+
+
+@pytest.mark.slow
+def test_paper_plan_on_rotorpy_with_aerodynamics(paper, paper_result) -> None:
+    """Issue targets on RotorPy (aero on): position error < 1.0 m, |lag| < 0.2 s, separation
+    and clearance held.  (The velocity target, 0.3 m/s, is reported, not asserted: see the
+    tracking issue's note.)"""
+    pytest.importorskip("rotorpy")
+    res = simulate(paper, paper_result.plan, plant="rotorpy")
+    for d in res.drones:
+        assert d.max_position_error < 1.0
+        assert abs(d.lag) < 0.2
+    assert res.min_separation_ratio >= 1.0
+    assert res.min_clearance >= 0.0
+    print("rotorpy max velocity errors:", [round(d.max_velocity_error, 3) for d in res.drones])
