@@ -74,8 +74,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,7 +86,7 @@ import scipy.sparse as sp
 
 from swarmsync.bezier import BezierTrajectory
 from swarmsync.errors import SwarmsyncError
-from swarmsync.plan import Plan
+from swarmsync.plan import Plan, _atomic_write
 from swarmsync.scenario import Scenario
 
 __all__ = [
@@ -1287,19 +1285,6 @@ def _finite_or_none(value: float | None) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
-def _write_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _tracking_document(result: TrackResult) -> dict[str, Any]:
     return {
         "format": TRACKING_FORMAT,
@@ -1358,7 +1343,7 @@ def write_tracking(result: TrackResult, out_dir: str | Path) -> list[Path]:
     json_path = out / "tracking.json"
     csv_path = out / "tracking.csv"
     doc = _tracking_document(result)
-    _write_atomically(json_path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    _atomic_write(json_path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
     buf = io.StringIO()
     buf.write("t,drone,x,y,vx,vy,x_ref,y_ref,vx_ref,vy_ref\n")
@@ -1375,5 +1360,5 @@ def write_tracking(result: TrackResult, out_dir: str | Path) -> list[Path]:
             buf.write(f"{t:.4f},{drone_id},")
             buf.write(",".join(f"{v:.6f}" for v in row))
             buf.write("\n")
-    _write_atomically(csv_path, buf.getvalue())
+    _atomic_write(csv_path, buf.getvalue())
     return [json_path, csv_path]
