@@ -30,7 +30,7 @@ from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
 from swarmsync.scenario import Scenario
 from swarmsync.search import SearchOptions, extract_path, search_paths, shorten_path
 from swarmsync.solvers import SolverOptions
-from swarmsync.timing import TimeGrid, TimingOptions, build_time_grid
+from swarmsync.timing import TimeGrid, TimingOptions, build_time_grid, deconflict_waypoints
 from swarmsync.trajopt import (
     TrajectoryProblem,
     TrajectoryQP,
@@ -56,6 +56,9 @@ class PlannerOptions:
         Extra joint solves with normals rebuilt from the last solution (cost never rises).
     limit_factor:
         Fraction of the speed and acceleration limits the optimiser may use (numerical room).
+    deconflict:
+        Stagger drones scheduled through the same waypoint at the same time before the joint
+        program (:func:`swarmsync.timing.deconflict_waypoints`).
     synchronise_arrival:
         Give every drone the same last piece (a braking manoeuvre along its last leg) so that
         all cross any arrival tolerance at the same instant, not only rest at the same time.
@@ -84,6 +87,7 @@ class PlannerOptions:
     relinearise: int = 0
     limit_factor: float = 0.995
     synchronise_arrival: bool = True
+    deconflict: bool = True
     approach_speed: float = 3.0
     time_stretch: float = 1.25
     recovery_rungs: int = 3
@@ -322,6 +326,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     for rung in range(opt.recovery_rungs):
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
+        if opt.deconflict:
+            grid, staggered = deconflict_waypoints(paths, grid, sc.drone_radii,
+                                                   lim.cruise_speed, lim.max_speed)
+            stats["staggered_waypoints"] = staggered
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
                                               lim.max_speed)
         prob = TrajectoryProblem(

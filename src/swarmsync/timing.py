@@ -12,6 +12,7 @@ least one piece per segment), so corridor switches fall on grid points.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -22,6 +23,7 @@ __all__ = [
     "TimingOptions",
     "allocate_pieces",
     "build_time_grid",
+    "deconflict_waypoints",
     "min_duration",
     "peak_speed_needed",
 ]
@@ -188,3 +190,63 @@ def build_time_grid(
     breaks = np.linspace(0.0, t_arr, k + 1)
     segment = np.stack([allocate_pieces(s, k, last=2) for s in path_lengths])
     return TimeGrid(arrival_time=t_arr, breaks=breaks, segment=segment)
+
+
+def deconflict_waypoints(
+    paths: list[np.ndarray],
+    grid: TimeGrid,
+    radii: np.ndarray,
+    cruise_speed: float,
+    max_speed: float,
+    rounds: int = 3,
+) -> tuple[TimeGrid, int]:
+    """Stagger drones that would pass the same waypoint at the same time (a deconfliction
+    step before the trajectory program).
+
+    With the shared grid, a drone passes waypoint ``p`` of its path at the first breakpoint
+    of segment ``p``, within the overlap of two corridors, so the optimiser cannot move that
+    instant by more than a piece.  Two drones scheduled through the same roadmap node (a gap
+    between zones, typically) less than ``(r_i + r_j) / cruise_speed`` plus one piece apart
+    could only pass side by side; when the gap is narrow, no normal sequence separates them.
+    This delays the later one (the one with more slack when tied) by moving pieces from its
+    longest later segment to the segment that ends at the waypoint, as long as that later
+    segment can still be flown at ``0.8 max_speed``.
+
+    Returns the new grid and the number of waypoint passages delayed.
+    """
+    h = grid.piece_duration
+    seg = grid.segment.copy()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    # interior waypoints (not starts, not arrival points) keyed by exact coordinates: paths
+    # through one roadmap node share the same floats
+    keys: dict[tuple[float, float], list[tuple[int, int]]] = {}
+    for i, p in enumerate(paths):
+        for k in range(1, len(p) - 1):
+            keys.setdefault((float(p[k, 0]), float(p[k, 1])), []).append((i, k))
+    shared = {w: v for w, v in keys.items() if len({i for i, _ in v}) > 1}
+    moved = 0
+    for _ in range(rounds):
+        changed = False
+        for visits in shared.values():
+            times = sorted((float(grid.breaks[int(np.searchsorted(seg[i], k))]), i, k)
+                           for i, k in visits)
+            for (ta, ia, _), (tb, ib, kb) in pairwise(times):
+                need = (radii[ia] + radii[ib]) / cruise_speed + h
+                if ia == ib or tb - ta >= need:
+                    continue
+                delay = int(np.ceil((need - (tb - ta)) / h - 1e-9))
+                counts = np.bincount(seg[ib], minlength=len(lengths[ib]))
+                later = np.arange(kb, len(counts))
+                room = counts[later] - np.ceil(lengths[ib][later] / (0.8 * max_speed * h)) - 1
+                room[-1] -= 1  # keep two pieces on the last leg (the arrival manoeuvre)
+                if len(later) == 0 or room.max() < delay:
+                    continue
+                q = int(later[np.argmax(room)])
+                counts[kb - 1] += delay
+                counts[q] -= delay
+                seg[ib] = np.repeat(np.arange(len(counts)), counts)
+                moved += 1
+                changed = True
+        if not changed:
+            break
+    return TimeGrid(grid.arrival_time, grid.breaks, seg), moved
