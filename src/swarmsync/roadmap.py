@@ -189,7 +189,6 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
     points = np.vstack([centers[keep], bpts]) if keep.any() else bpts
     prad = np.concatenate([radii[keep], np.zeros(len(bpts))])
     # Duplicate centres (concentric zones) would make Qhull drop points: keep the largest.
-    _, first = np.unique(np.round(points, 9), axis=0, return_index=True)
     order = np.lexsort((-prad, points[:, 1], points[:, 0]))
     points, prad = points[order], prad[order]
     _, first = np.unique(np.round(points, 9), axis=0, return_index=True)
