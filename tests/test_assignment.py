@@ -61,3 +61,13 @@ def test_conflicting_bearings_are_those_too_close_for_separation() -> None:
     bearings = np.radians([0.0, 20.0, 70.0, 180.0])
     # ring of radius 10 m, separation 7 m: chord 2*10*sin(dth/2) >= 7 <=> dth >= 40.5 deg
     assert slot_conflicts(bearings, 10.0, 7.0, 15.0) == [(0, 1)]
+
+
+def test_goal_capacity_is_the_largest_conflict_free_set_of_approaches() -> None:
+    from swarmsync.assignment import _capacity
+
+    bearings = np.radians(np.arange(0, 360, 30.0))
+    # ring of 10 m, 7 m apart: neighbours 30 deg apart clash (chord 5.2 m), 60 deg do not
+    conflicts = slot_conflicts(bearings, 10.0, 7.0, 15.0)
+    assert _capacity(12, conflicts) == 6
+    assert _capacity(12, slot_conflicts(bearings, 6.0, 7.0, 15.0)) == 4  # needs 90 deg steps

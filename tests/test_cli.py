@@ -85,3 +85,11 @@ def test_generate_and_schema(tmp_path: Path) -> None:
     res = runner.invoke(app, ["schema"])
     assert res.exit_code == 0
     assert "drones" in json.loads(res.output)["properties"]
+
+
+def test_an_overfull_goal_exits_3_naming_its_capacity(tmp_path: Path) -> None:
+    res = runner.invoke(app, ["plan", str(DATA / "overfull" / "goal_ring_overfull.yaml"), "-o",
+                              str(tmp_path), "--no-figures"])
+    assert res.exit_code == 3, res.output
+    assert "G1 at most 4" in res.output
+    assert not (tmp_path / "plan.json").exists()

@@ -277,12 +277,33 @@ def assign_goals(
     try:
         return assign(cost, conflicts, force)
     except InfeasiblePlanError as e:
+        caps = [_capacity(len(rm.approach[g]), conflicts[g]) for g in range(len(sc.goals))]
+        held = ", ".join(f"{goal.id} at most {c}" for goal, c in zip(sc.goals, caps, strict=True))
         raise InfeasiblePlanError(
-            f"{e}; each goal can hold only as many drones as it has approach directions "
-            "spaced for separation — add goals, enlarge arrival_radius or use fewer drones",
+            f"the {len(sc.drones)} drones do not fit at the goals: each goal holds only as many "
+            f"drones as it has approach directions spaced for separation ({held}); add goals, "
+            "enlarge arrival_radius or use fewer drones",
             stage="assignment",
             constraint="capacity",
         ) from e
+
+
+def _capacity(n_slots: int, conflicts: list[tuple[int, int]]) -> int:
+    """Most slots of one goal usable together: the largest conflict-free set (exact)."""
+    clash = [0] * n_slots
+    for a, b in conflicts:
+        clash[a] |= 1 << b
+        clash[b] |= 1 << a
+
+    def best(free: int) -> int:
+        # branch on the lowest free slot: take it (dropping its clashes) or leave it
+        if free == 0:
+            return 0
+        low = (free & -free).bit_length() - 1
+        rest = free & ~(1 << low)
+        return max(1 + best(rest & ~clash[low]), best(rest) if clash[low] & rest else 0)
+
+    return best((1 << n_slots) - 1)
 
 
 def _raise_enclosure(sc: Scenario, rm: Roadmap, reach: np.ndarray) -> None:
