@@ -24,13 +24,10 @@ from swarmsync.scenario import Scenario
 
 
 @pytest.fixture(scope="module")
-def paper() -> Scenario:
-    return swarmsync.scenario.packaged_scenario("paper")
-
-
-@pytest.fixture(scope="module")
-def plan(paper: Scenario) -> Plan:
-    return swarmsync.pipeline.plan(paper)
+def plan(paper_result: swarmsync.pipeline.PlanResult) -> Plan:
+    """The paper plan, planned once per session (``paper`` and ``paper_result`` are in
+    conftest.py)."""
+    return paper_result.plan
 
 
 def _write_tracking_csv(plan: Plan, path: Path, offset: float = 0.5, dt: float = 0.5) -> None:

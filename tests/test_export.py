@@ -31,13 +31,10 @@ from swarmsync.scenario import Scenario
 
 
 @pytest.fixture(scope="module")
-def paper() -> Scenario:
-    return swarmsync.scenario.packaged_scenario("paper")
-
-
-@pytest.fixture(scope="module")
-def plan(paper: Scenario) -> Plan:
-    return swarmsync.pipeline.plan(paper)
+def plan(paper_result: swarmsync.pipeline.PlanResult) -> Plan:
+    """The paper plan, planned once per session (``paper`` and ``paper_result`` are in
+    conftest.py)."""
+    return paper_result.plan
 
 
 def _line_plan(ids: list[str], degree: int = 5, duration: float = 8.0) -> Plan:
