@@ -7,6 +7,7 @@ Errors are one line naming the file, the field and the fix; never a traceback.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -147,17 +148,15 @@ def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
     for col in ("drone", "planned arrival \\[s]", "tracked arrival \\[s]", "lag \\[s]",
                 "max pos err \\[m]", "rms pos err \\[m]", "max vel err \\[m/s]"):
         table.add_column(col, justify="left" if col == "drone" else "right")
-    doc = json.loads((out_dir / "tracking.json").read_text())
-    for d in doc["drones"]:
-        def f(x: Any, fmt: str = ".3f") -> str:
-            return "-" if x is None else format(x, fmt)
-        table.add_row(d["id"], f(d["planned_arrival"], ".2f"), f(d["tracked_arrival"], ".2f"),
-                      f(d["lag"]), f(d["max_position_error"]), f(d["rms_position_error"]),
-                      f(d["max_velocity_error"]))
+    def f(x: float | None, fmt: str = ".3f") -> str:
+        return "-" if x is None or not math.isfinite(x) else format(x, fmt)
+
+    for d in res.drones:
+        table.add_row(d.id, f(d.planned_arrival, ".2f"), f(d.tracked_arrival, ".2f"), f(d.lag),
+                      f(d.max_position_error), f(d.rms_position_error), f(d.max_velocity_error))
     out.print(table)
-    fleet = doc["fleet"]
-    out.print(f"arrival spread {fleet.get('arrival_spread')} s, min separation ratio "
-              f"{fleet.get('min_separation_ratio')}, min clearance {fleet.get('min_clearance')} m",
+    out.print(f"arrival spread {f(res.arrival_spread)} s, min separation ratio "
+              f"{f(res.min_separation_ratio)}, min clearance {f(res.min_clearance)} m",
               highlight=False)
     if figures:
         from swarmsync import plotting

@@ -53,7 +53,6 @@ import numpy as np
 __all__ = [
     "RelativeConstraints",
     "RsfcOptions",
-    "best_normals",
     "build_relative_constraints",
     "candidate_pieces",
     "corridor_boxes",
@@ -204,18 +203,6 @@ def normal_scores(rel: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     for s in range(0, len(rel), chunk):
         out[s : s + chunk] = np.einsum("mcd,kd->mck", rel[s : s + chunk], dirs).min(axis=1)
     return out
-
-
-def best_normals(rel: np.ndarray, directions: int) -> tuple[np.ndarray, np.ndarray]:
-    """Max-margin directions of relative control points ``rel`` (M, m, 2).
-
-    Returns the angle (M,) [rad] of the direction ``n`` maximising ``min_c n . rel_c`` on the
-    grid, and that margin (M,) [m].
-    """
-    th, dirs = _directions(directions)
-    sc = normal_scores(rel, dirs)
-    best = np.argmax(sc, axis=1)
-    return th[best], sc[np.arange(len(best)), best]
 
 
 def relative_support(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndarray) -> np.ndarray:
