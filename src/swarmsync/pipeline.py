@@ -18,6 +18,7 @@ import numpy as np
 
 from swarmsync.assignment import Assignment, AssignmentOptions, assign_goals
 from swarmsync.bezier import BezierTrajectory
+from swarmsync.decomposition import Decomposition, concat_constraints, solve_decomposed, subproblem
 from swarmsync.errors import InfeasiblePlanError
 from swarmsync.plan import DronePlan, Plan
 from swarmsync.relative_corridors import (
@@ -36,6 +37,7 @@ from swarmsync.trajopt import (
     TrajectoryQP,
     build_trajectory_qp,
     jerk_cost,
+    jerk_reference,
     solve_trajectory_qp,
 )
 from swarmsync.verify import VerifyOptions, VerifyReport, verify_plan
@@ -73,6 +75,13 @@ class PlannerOptions:
         Time [s] the elastic solve that names the pair to blame may take.
     lazy_rounds:
         Solves in which far relative constraints may be added back before all are imposed.
+    decompose:
+        Solve the trajectory program in independent groups of drones
+        (:mod:`swarmsync.decomposition`), falling back to the joint program when a group's
+        program is infeasible; ``False`` always solves the joint program.
+    group_iterations:
+        Interior-point iterations a group's program may take before the joint program is
+        tried instead (feasible group programs take 20-40).
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
@@ -93,6 +102,8 @@ class PlannerOptions:
     recovery_rungs: int = 3
     diagnosis_time_limit: float = 10.0
     lazy_rounds: int = 3
+    decompose: bool = True
+    group_iterations: int = 100
 
 
 @dataclass(frozen=True)
@@ -107,8 +118,25 @@ class PlanResult:
     grid: TimeGrid
     initial: np.ndarray
     relative: RelativeConstraints
-    qp: TrajectoryQP
+    problem: TrajectoryProblem
+    decomposition: Decomposition | None
     report: VerifyReport
+
+    def joint_program(self) -> TrajectoryQP:
+        """The joint program of the whole fleet with the final relative constraints.
+
+        With decomposition on, this program is never solved by the planner; its optimum is
+        what the decomposed solve restricts (for baselines and inspection).
+        """
+        return build_trajectory_qp(self.problem, self.relative)
+
+
+#: (problem, relative constraints or None, grid, drones that failed alone) of a failed rung
+_Failure = tuple[TrajectoryProblem, RelativeConstraints | None, TimeGrid, list[int]]
+
+
+_STAGES = ("roadmap", "search", "assignment", "corridors", "timing", "initial", "rsfc",
+           "qp_build", "qp_solve", "verify")
 
 
 class _Clock:
@@ -204,11 +232,28 @@ def _check_arrivals(sc: Scenario, arrivals: np.ndarray) -> None:
             )
 
 
-def _solve(qp: TrajectoryQP, opt: PlannerOptions) -> np.ndarray | None:
+class _Programs:
+    """Counts the programs solved during one plan, their iterations and the largest size."""
+
+    def __init__(self) -> None:
+        self.programs = 0
+        self.iterations = 0
+        self.largest = (0, 0)
+
+    def add(self, qp: TrajectoryQP, iterations: int) -> None:
+        self.programs += 1
+        self.iterations += iterations
+        self.largest = max(self.largest, (qp.problem.n_variables, qp.problem.n_constraints))
+
+
+def _solve(qp: TrajectoryQP, opt: PlannerOptions,
+           log: _Programs | None = None) -> np.ndarray | None:
     sol = solve_trajectory_qp(qp, opt.solver)
     if sol.status == "failed" and sol.raw_status != "MaxTime":
         # a numerical stall (not a proof of infeasibility): retry once with equilibration
         sol = solve_trajectory_qp(qp, replace(opt.solver, equilibrate=not opt.solver.equilibrate))
+    if log is not None:
+        log.add(qp, sol.iterations)
     if sol.x is None:
         return None
     return qp.control_points(_meet_equalities(qp, sol.x))
@@ -234,10 +279,29 @@ def _meet_equalities(qp: TrajectoryQP, x: np.ndarray) -> np.ndarray:
     return x[:nv] + step
 
 
+def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions,
+                log: _Programs | None = None) -> tuple[np.ndarray | None, list[int]]:
+    """Every drone's program without relative constraints, solved on its own.
+
+    The programs are independent (the cost is a sum over drones), so this is the joint
+    stage-6 program solved exactly, in pieces that each take fewer interior-point iterations.
+    Returns the (N, K, n + 1, 2) control points and ``[]``, or ``None`` and the drones whose
+    corridors cannot be followed within the limits by the arrival time.
+    """
+    out, failed = [], []
+    for d in range(prob.n_drones):
+        cps = _solve(build_trajectory_qp(subproblem(prob, [d])), opt, log)
+        if cps is None:
+            failed.append(d)
+        else:
+            out.append(cps[0])
+    return (None, failed) if failed else (np.stack(out), [])
+
+
 def _solve_lazily(
     prob: TrajectoryProblem, rel: RelativeConstraints, deferred: RelativeConstraints,
-    opt: PlannerOptions, clock: _Clock,
-) -> tuple[np.ndarray | None, RelativeConstraints, TrajectoryQP]:
+    opt: PlannerOptions, clock: _Clock, log: _Programs,
+) -> tuple[np.ndarray | None, RelativeConstraints]:
     """Solve with the near relative constraints, adding back deferred ones the solution nears.
 
     A deferred piece comes back when the solution is within ``margin`` of its half-plane; after
@@ -247,29 +311,19 @@ def _solve_lazily(
     for _ in range(opt.lazy_rounds):
         qp = build_trajectory_qp(prob, rel)
         clock.lap("qp_build")
-        cps = _solve(qp, opt)
+        cps = _solve(qp, opt, log)
         clock.lap("qp_solve")
         if cps is None or len(deferred) == 0:
-            return cps, rel, qp
+            return cps, rel
         close = deferred.margins(cps) < opt.rsfc.margin
         if not close.any():
-            return cps, rel, qp
-        rel = _concat(rel, deferred.select(close))
+            return cps, rel
+        rel = concat_constraints(rel, deferred.select(close))
         deferred = deferred.select(~close)
-    qp = build_trajectory_qp(prob, _concat(rel, deferred))
-    cps = _solve(qp, opt)
+    qp = build_trajectory_qp(prob, concat_constraints(rel, deferred))
+    cps = _solve(qp, opt, log)
     clock.lap("qp_solve")
-    return cps, _concat(rel, deferred), qp
-
-
-def _concat(a: RelativeConstraints, b: RelativeConstraints) -> RelativeConstraints:
-    rm = None
-    if a.reference_margin is not None and b.reference_margin is not None:
-        rm = np.concatenate([a.reference_margin, b.reference_margin])
-    return RelativeConstraints(np.concatenate([a.i, b.i]), np.concatenate([a.j, b.j]),
-                               np.concatenate([a.piece, b.piece]),
-                               np.vstack([a.normal, b.normal]),
-                               np.concatenate([a.offset, b.offset]), rm)
+    return cps, concat_constraints(rel, deferred)
 
 
 def _elastic_blame(prob: TrajectoryProblem, rel: RelativeConstraints,
@@ -300,6 +354,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     """
     opt = options or PlannerOptions()
     clock = _Clock()
+    log = _Programs()
     rm = build_roadmap(sc, opt.roadmap)
     clock.lap("roadmap")
     table = search_paths(rm, opt.search)
@@ -322,7 +377,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     goal_ids = [sc.goals[g].id for g in asg.goal]
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
     attempts: list[str] = []
-    last_failure: tuple[TrajectoryProblem, RelativeConstraints | None, TimeGrid] | None = None
+    last_failure: _Failure | None = None
+    decomposition: Decomposition | None = None
     for rung in range(opt.recovery_rungs):
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
@@ -338,15 +394,16 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             max_acceleration=lim.max_acceleration * opt.limit_factor, bounds=sc.bounds,
             final_piece=final,
         )
+        prob = replace(prob, jerk_reference=jerk_reference(prob))
         clock.lap("timing")
-        qp0 = build_trajectory_qp(prob)
-        initial = _solve(qp0, opt)
+        initial, lonely = _solve_each(prob, opt, log)
         clock.lap("initial")
         if initial is None:
-            attempts.append(f"initial trajectories infeasible on {grid.n_pieces} pieces, T = "
-                            f"{grid.arrival_time:.1f} s")
+            names = ", ".join(ids[d] for d in lonely)
+            attempts.append(f"{names} cannot follow the corridors on {grid.n_pieces} pieces, "
+                            f"T = {grid.arrival_time:.1f} s")
             if last_failure is None or last_failure[1] is None:
-                last_failure = (prob, None, grid)  # a pair to blame, once found, is kept
+                last_failure = (prob, None, grid, lonely)  # a pair to blame, once found, is kept
             timing, arrival_time = _next_rung(rung, timing, grid, opt)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
@@ -354,9 +411,31 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                                              opt.rsfc)
         rel, deferred = rel_all.split_far(opt.rsfc.reach)
         clock.lap("rsfc")
-        cps, rel, qp = _solve_lazily(prob, rel, deferred, opt, clock)
+        cps = None
+        if opt.decompose:
+            capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations))
+
+            def build(*args: Any, **kwargs: Any) -> TrajectoryQP:
+                qp = build_trajectory_qp(*args, **kwargs)
+                clock.lap("qp_build")
+                return qp
+
+            def solve(qp: TrajectoryQP) -> np.ndarray | None:
+                out = _solve(qp, capped, log)
+                clock.lap("qp_solve")
+                return out
+
+            cps, rel_dec, decomposition = solve_decomposed(
+                prob, initial, rel, deferred, solve, build, opt.rsfc.margin, opt.lazy_rounds)
+            clock.lap("qp_solve")
+            if cps is not None:
+                rel = rel_dec
         if cps is None:
-            last_failure = (prob, rel, grid)
+            cps, rel = _solve_lazily(prob, rel, deferred, opt, clock, log)
+            if decomposition is not None:
+                decomposition = replace(decomposition, fallback=True)
+        if cps is None:
+            last_failure = (prob, rel, grid, [])
             attempts.append(f"joint program infeasible on {grid.n_pieces} pieces, T = "
                             f"{grid.arrival_time:.1f} s")
             timing, arrival_time = _next_rung(rung, timing, grid, opt)
@@ -364,12 +443,11 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         for _ in range(opt.relinearise):
             rel2 = build_relative_constraints(cps, sc.drone_radii, corners, sc.bounds, opt.rsfc,
                                               strategy="max-margin")
-            qp2 = build_trajectory_qp(prob, rel2)
-            cps2 = _solve(qp2, opt)
+            cps2 = _solve(build_trajectory_qp(prob, rel2), opt, log)
             clock.lap("qp_solve")
             if cps2 is None:
                 break
-            cps, rel, qp = cps2, rel2, qp2
+            cps, rel = cps2, rel2
         break
     else:
         raise _infeasible(sc, attempts, last_failure, opt)
@@ -389,13 +467,13 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             stage="verify",
             constraint=report.violations[0].kind,
         )
-    seconds = dict(clock.seconds)
+    seconds = {name: 0.0 for name in _STAGES} | clock.seconds
     seconds["total"] = float(sum(clock.seconds.values()))
-    pq = qp.problem
     plan_obj.stats.update({
         "stage_seconds": {k: round(v, 6) for k, v in seconds.items()},
-        "solver": {"name": "clarabel", "variables": pq.n_variables,
-                   "constraints": pq.n_constraints, "rows": qp.counts},
+        "solver": {"name": "clarabel", "programs": log.programs, "iterations": log.iterations,
+                   "variables": log.largest[0], "constraints": log.largest[1]},
+        "decomposition": None if decomposition is None else decomposition.summary(),
         "rsfc": {"pairs": rel.n_pairs, "all_pairs": len(ids) * (len(ids) - 1) // 2,
                  "constraints": len(rel), "candidates": len(rel_all)},
         "pieces": grid.n_pieces,
@@ -404,8 +482,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         "min_clearance": float(np.min(report.min_clearance)) if len(report.min_clearance) else None,
     })
     return PlanResult(plan=plan_obj, roadmap=rm, assignment=asg, paths=paths,
-                      corridors=corridors, grid=grid, initial=initial, relative=rel, qp=qp,
-                      report=report)
+                      corridors=corridors, grid=grid, initial=initial, relative=rel,
+                      problem=prob, decomposition=decomposition, report=report)
 
 
 def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid,
@@ -418,15 +496,13 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid,
 
 
 def _infeasible(sc: Scenario, attempts: list[str],
-                failure: tuple[TrajectoryProblem, RelativeConstraints | None, TimeGrid] | None,
-                opt: PlannerOptions) -> InfeasiblePlanError:
+                failure: _Failure | None, opt: PlannerOptions) -> InfeasiblePlanError:
     """The error for a scenario the ladder could not plan, naming the pair or drone to blame."""
     tried = "; ".join(attempts)
     if failure is None:
         return InfeasiblePlanError(f"no feasible trajectory ({tried})", stage="joint_qp")
-    prob, rel, grid = failure
+    prob, rel, grid, bad = failure
     if rel is None:
-        bad = _lonely_failures(prob, opt)
         names = [sc.drones[d].id for d in bad]
         who = ", ".join(names) if names else "the fleet"
         return InfeasiblePlanError(
@@ -447,19 +523,6 @@ def _infeasible(sc: Scenario, attempts: list[str],
         f"drones {sc.drones[i].id} and {sc.drones[j].id} cannot be separated in {piece} "
         f"(t = {t0:.1f}-{t1:.1f} s): their corridors leave no room to pass; tried: {tried}",
         stage="joint_qp", constraint="separation", drones=[sc.drones[i].id, sc.drones[j].id])
-
-
-def _lonely_failures(prob: TrajectoryProblem, opt: PlannerOptions) -> list[int]:
-    """Drones whose corridor-only program is infeasible on its own."""
-    bad = []
-    for d in range(prob.n_drones):
-        grid = TimeGrid(prob.grid.arrival_time, prob.grid.breaks, prob.grid.segment[d : d + 1])
-        final = None if prob.final_piece is None else prob.final_piece[d : d + 1]
-        one = replace(prob, starts=prob.starts[d : d + 1], arrivals=prob.arrivals[d : d + 1],
-                      grid=grid, corridors=[prob.corridors[d]], final_piece=final)
-        if _solve(build_trajectory_qp(one), opt) is None:
-            bad.append(d)
-    return bad
 
 
 def _make_plan(sc: Scenario, asg: Assignment, arrivals: np.ndarray, paths: list[np.ndarray],

@@ -31,10 +31,12 @@ from swarmsync.solvers import ConeProblem, ConeSolution, SolverOptions, solve_co
 from swarmsync.timing import TimeGrid
 
 __all__ = [
+    "HalfPlanes",
     "TrajectoryProblem",
     "TrajectoryQP",
     "build_trajectory_qp",
     "jerk_cost",
+    "jerk_reference",
     "solve_trajectory_qp",
 ]
 
@@ -60,6 +62,10 @@ class TrajectoryProblem:
     final_piece:
         Optional (N, n + 1, 2) control points [m] that fix every drone's last piece (the
         common arrival manoeuvre); ``None`` pins only the arrival state.
+    jerk_reference:
+        The jerk [m^2/s^5] the cost is normalised by; ``None``: that of rest-to-rest straight
+        lines for these drones (:func:`jerk_reference`).  Programs solved separately for parts
+        of one fleet share the fleet's value, so that each is scaled like the joint program.
     """
 
     starts: np.ndarray
@@ -71,10 +77,38 @@ class TrajectoryProblem:
     max_acceleration: float
     bounds: tuple[float, float, float, float]
     final_piece: np.ndarray | None = None
+    jerk_reference: float | None = None
 
     @property
     def n_drones(self) -> int:
         return len(self.starts)
+
+
+@dataclass(frozen=True)
+class HalfPlanes:
+    """Fixed half-planes on single drones: ``normal . p_c >= bound_c`` for every control point.
+
+    One drone's side of a relative corridor split at a fixed line (see
+    :mod:`swarmsync.decomposition`): it keeps that drone's piece on its side whatever the other
+    drone does, so that the two can be planned in separate programs.
+
+    Attributes
+    ----------
+    drone, piece:
+        (H,) drone index (within the program) and piece of each half-plane.
+    normal:
+        (H, 2) unit normals.
+    bound:
+        (H, n + 1) least ``normal . p`` [m] of each control point of the piece.
+    """
+
+    drone: np.ndarray
+    piece: np.ndarray
+    normal: np.ndarray
+    bound: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.drone)
 
 
 @dataclass(frozen=True)
@@ -147,8 +181,12 @@ def build_trajectory_qp(
     prob: TrajectoryProblem,
     relative: RelativeConstraints | None = None,
     elastic: bool = False,
+    halfplanes: HalfPlanes | None = None,
 ) -> TrajectoryQP:
     """Assemble the program of stage 6 (``relative=None``) or stage 8.
+
+    ``halfplanes`` adds fixed per-drone half-planes (the split relative corridors of a
+    decomposed solve).
 
     With ``elastic=True`` every relative constraint gets a slack variable ``sigma_m >= 0``
     (appended after the control points, in units of the scaled frame) with a large linear cost:
@@ -173,8 +211,7 @@ def build_trajectory_qp(
     hj = jerk_cost_matrix(deg)
     # Scale the cost so that straight rest-to-rest lines (jerk 720 L^2 / T^5 each) cost 1: the
     # solver's absolute gap tolerance then means the same thing for any world and duration.
-    line = np.maximum(np.linalg.norm(prob.arrivals - prob.starts, axis=1), 1.0)
-    j_ref = float(np.sum(720.0 * line**2 / prob.grid.arrival_time**5))
+    j_ref = prob.jerk_reference if prob.jerk_reference is not None else jerk_reference(prob)
     cost_scale = 2.0 * scale**2 / (h**5 * j_ref)
     hj = hj * cost_scale
     # variable order inside a piece is (c, axis): the per-axis block is spread with stride 2
@@ -279,6 +316,16 @@ def build_trajectory_qp(
             ineq.add_entries(base + rel_rows, np.repeat(sig[:, None], m, axis=1), -np.ones((mm, m)))
             ineq.add(np.arange(mm), sig, -np.ones(mm), np.zeros(mm))
 
+    # -- fixed half-planes on single drones: -n . X_c <= -(bound_c - n . centre) / scale ----------
+    if halfplanes is not None and len(halfplanes):
+        nh = len(halfplanes)
+        ch = idx[halfplanes.drone, halfplanes.piece]  # (H, m, 2)
+        nrm = np.broadcast_to(halfplanes.normal[:, None, :], ch.shape)
+        h_rows = np.arange(nh * m).reshape(nh, m)
+        rhs = -(np.asarray(halfplanes.bound) - (halfplanes.normal @ centre)[:, None]) / scale
+        ineq.add(np.stack([h_rows, h_rows], axis=-1), ch, -nrm, rhs)
+        counts["split"] = nh * m
+
     # -- limits as second-order cones on derivative control points --------------------------------
     soc = _Rows()
     n_soc = 0
@@ -327,6 +374,12 @@ def build_trajectory_qp(
                        n_nonneg=ineq.n, n_soc3=n_soc)
     return TrajectoryQP(problem=cone, shape=shape, centre=centre, scale=float(scale),
                         relative_rows=rel_first + eq.n, counts=counts)
+
+
+def jerk_reference(prob: TrajectoryProblem) -> float:
+    """Squared jerk [m^2/s^5] of straight rest-to-rest lines (``720 L^2 / T^5`` per drone)."""
+    line = np.maximum(np.linalg.norm(prob.arrivals - prob.starts, axis=1), 1.0)
+    return float(np.sum(720.0 * line**2 / prob.grid.arrival_time**5))
 
 
 def solve_trajectory_qp(qp: TrajectoryQP, options: SolverOptions | None = None) -> ConeSolution:

@@ -1,0 +1,220 @@
+"""Stage 8, decomposed: solve the fleet as many small programs instead of one joint program.
+
+The joint program (stage 8) couples drones only through their relative corridors, and the
+cost is a sum over drones.  Two facts make most of that coupling unnecessary:
+
+1. **Split corridors.**  A relative constraint ``n . (X_i,c - X_j,c) >= d`` on the control
+   points ``c`` of one piece holds if drone ``i`` keeps ``n . X_i,c >= s_c + d / 2`` and drone
+   ``j`` keeps ``n . X_j,c <= s_c - d / 2``, for any split ``s_c``.  Where the reference
+   (initial) trajectories already meet the constraint, the split at the midpoint of their
+   projections is met by both with equal room: each drone gets a fixed half-plane of its own,
+   and the pair no longer needs to be planned together.
+2. **Relaxation optimality.**  Each drone's initial trajectory is the optimum of its program
+   without any relative constraints.  If it meets all its split half-planes, it is also the
+   optimum of its program with them: such a drone needs no new solve at all.
+
+So only the drones joined by constraints the reference *violates* (crossings, drones sharing
+a goal) are re-planned, in groups: the connected components of the graph of violated
+constraints.  Within a group every relative constraint stays joint (the exact RSFC, which is
+less restrictive than a split); against drones outside the group the group gets the split
+half-planes.  Groups are independent programs, and every pair of drones ends up constrained
+either jointly or by two split half-planes: the safety argument of the joint program holds
+unchanged, and the verifier checks the result as always.
+
+The split is a restriction of the joint program: a group program can be infeasible where the
+joint one is not.  :func:`solve_decomposed` then returns ``None`` and the pipeline falls back
+to the joint program.  Far constraints left out at first (``RelativeConstraints.split_far``)
+come back lazily, as split half-planes on the re-planned drones that come close to them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from swarmsync.relative_corridors import RelativeConstraints
+from swarmsync.timing import TimeGrid
+from swarmsync.trajopt import HalfPlanes, TrajectoryProblem, TrajectoryQP
+
+__all__ = [
+    "Decomposition",
+    "concat_constraints",
+    "coupled_groups",
+    "solve_decomposed",
+    "split_halfplanes",
+    "subproblem",
+]
+
+#: Solves one built program; returns its control points or ``None`` when infeasible.
+Solver = Callable[[TrajectoryQP], "np.ndarray | None"]
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """How a decomposed solve went.
+
+    Attributes
+    ----------
+    groups:
+        Drone indices of each group that was re-planned jointly (largest first).
+    split:
+        Split half-planes imposed on re-planned drones.
+    lazy_added:
+        Far constraints brought back because a re-planned drone came close to them.
+    programs:
+        Programs solved (one per group and lazy round).
+    largest:
+        ``(variables, rows)`` of the largest program solved, ``(0, 0)`` if none was needed.
+    fallback:
+        Whether a group program was infeasible and the joint program was solved instead.
+    """
+
+    groups: list[list[int]]
+    split: int
+    lazy_added: int
+    programs: int
+    largest: tuple[int, int]
+    fallback: bool = False
+
+    def summary(self) -> dict[str, object]:
+        """A JSON-ready summary (for ``Plan.stats``)."""
+        return {"groups": sorted((len(g) for g in self.groups), reverse=True),
+                "split_halfplanes": self.split, "lazy_added": self.lazy_added,
+                "programs": self.programs, "largest": list(self.largest),
+                "fallback_to_joint": self.fallback}
+
+
+def subproblem(prob: TrajectoryProblem, drones: np.ndarray | list[int]) -> TrajectoryProblem:
+    """The trajectory problem of a subset of the fleet, normalised like the whole fleet's."""
+    d = np.asarray(drones, dtype=np.int64)
+    grid = TimeGrid(prob.grid.arrival_time, prob.grid.breaks, prob.grid.segment[d])
+    final = None if prob.final_piece is None else prob.final_piece[d]
+    ref = prob.jerk_reference
+    if ref is None:
+        from swarmsync.trajopt import jerk_reference
+
+        ref = jerk_reference(prob)
+    return replace(prob, starts=prob.starts[d], arrivals=prob.arrivals[d], grid=grid,
+                   corridors=[prob.corridors[int(i)] for i in d], final_piece=final,
+                   jerk_reference=ref)
+
+
+def split_halfplanes(rel: RelativeConstraints, reference: np.ndarray,
+                     side: str) -> HalfPlanes:
+    """One side of every constraint in ``rel``, split at the midpoint of ``reference``.
+
+    ``side="i"`` gives drone ``i``'s half-planes ``n . X_i,c >= s_c + d / 2``; ``side="j"``
+    gives drone ``j``'s ``-n . X_j,c >= -s_c + d / 2``, with
+    ``s_c = n . (X_i,c + X_j,c) / 2`` on the reference control points.  Drone indices are
+    those of the fleet.
+    """
+    pi = np.einsum("mcd,md->mc", reference[rel.i, rel.piece], rel.normal)
+    pj = np.einsum("mcd,md->mc", reference[rel.j, rel.piece], rel.normal)
+    mid = 0.5 * (pi + pj)
+    half = 0.5 * rel.offset[:, None]
+    if side == "i":
+        return HalfPlanes(rel.i.copy(), rel.piece.copy(), rel.normal.copy(), mid + half)
+    return HalfPlanes(rel.j.copy(), rel.piece.copy(), -rel.normal, -(mid - half))
+
+
+def coupled_groups(n_drones: int, rel: RelativeConstraints,
+                   violated: np.ndarray) -> list[list[int]]:
+    """Connected components (of two or more drones) of the graph of violated constraints.
+
+    Largest first, ties by first drone: the order is deterministic.
+    """
+    if not violated.any():
+        return []
+    g = sp.coo_matrix((np.ones(int(violated.sum())), (rel.i[violated], rel.j[violated])),
+                      shape=(n_drones, n_drones))
+    _, label = connected_components(g, directed=False)
+    groups: dict[int, list[int]] = {}
+    for d, lab in enumerate(label):
+        groups.setdefault(int(lab), []).append(d)
+    out = [members for members in groups.values() if len(members) > 1]
+    return sorted(out, key=lambda m: (-len(m), m[0]))
+
+
+def _local(rel: RelativeConstraints, index: np.ndarray) -> RelativeConstraints:
+    return RelativeConstraints(index[rel.i], index[rel.j], rel.piece, rel.normal, rel.offset,
+                               rel.reference_margin)
+
+
+def _group_program(
+    prob: TrajectoryProblem, members: list[int], imposed: RelativeConstraints,
+    reference: np.ndarray, build: Callable[..., TrajectoryQP],
+) -> tuple[TrajectoryQP, int]:
+    """The program of one group: joint RSFC inside, split half-planes against the rest.
+
+    Returns the built program and its number of split half-planes.
+    """
+    index = np.full(prob.n_drones, -1, dtype=np.int64)
+    index[members] = np.arange(len(members))
+    in_i, in_j = index[imposed.i] >= 0, index[imposed.j] >= 0
+    # constraints with one end outside are met by the reference (violated ones join groups)
+    hp_i = split_halfplanes(imposed.select(in_i & ~in_j), reference, "i")
+    hp_j = split_halfplanes(imposed.select(in_j & ~in_i), reference, "j")
+    hp = HalfPlanes(index[np.concatenate([hp_i.drone, hp_j.drone])],
+                    np.concatenate([hp_i.piece, hp_j.piece]),
+                    np.vstack([hp_i.normal, hp_j.normal]), np.vstack([hp_i.bound, hp_j.bound]))
+    qp = build(subproblem(prob, members), _local(imposed.select(in_i & in_j), index),
+               halfplanes=hp)
+    return qp, len(hp)
+
+
+def solve_decomposed(
+    prob: TrajectoryProblem, initial: np.ndarray, near: RelativeConstraints,
+    far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
+    margin: float, lazy_rounds: int,
+) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
+    """Control points of the whole fleet from per-group programs, or ``None`` if one fails.
+
+    ``initial`` (N, K, n + 1, 2) are the per-drone optima without relative constraints (the
+    reference); ``near`` the constraints imposed from the start; ``far`` the deferred ones
+    (met by the reference with room to spare), of which those that a re-planned drone comes
+    within ``margin`` [m] of are added back, for up to ``lazy_rounds`` rounds (then ``None``:
+    the joint program imposes them all).  Returns the control points, the constraints
+    imposed in the end and a report.
+    """
+    cps = initial.copy()
+    groups = coupled_groups(prob.n_drones, near, near.margins(initial) < 0.0)
+    imposed = near
+    lazy_added = programs = split = 0
+    largest = (0, 0)
+    pending = list(range(len(groups)))
+    for _ in range(lazy_rounds + 1):
+        for g in pending:
+            qp, n_split = _group_program(prob, groups[g], imposed, initial, build)
+            sol = solve(qp)
+            programs += 1
+            largest = max(largest, (qp.problem.n_variables, qp.problem.n_constraints))
+            if sol is None:
+                return None, imposed, Decomposition(groups, split, lazy_added, programs, largest)
+            cps[groups[g]] = sol
+            split += n_split
+        close = far.margins(cps) < margin if len(far) else np.zeros(0, dtype=bool)
+        if not close.any():
+            return cps, imposed, Decomposition(groups, split, lazy_added, programs, largest)
+        # only re-planned drones can come close to a far constraint: re-plan their groups
+        added = far.select(close)
+        lazy_added += len(added)
+        imposed = concat_constraints(imposed, added)
+        far = far.select(~close)
+        ends = set(added.i.tolist()) | set(added.j.tolist())
+        pending = [g for g, members in enumerate(groups) if ends & set(members)]
+    return None, imposed, Decomposition(groups, split, lazy_added, programs, largest)
+
+
+def concat_constraints(a: RelativeConstraints, b: RelativeConstraints) -> RelativeConstraints:
+    """The constraints of ``a`` followed by those of ``b``."""
+    rm = None
+    if a.reference_margin is not None and b.reference_margin is not None:
+        rm = np.concatenate([a.reference_margin, b.reference_margin])
+    return RelativeConstraints(np.concatenate([a.i, b.i]), np.concatenate([a.j, b.j]),
+                               np.concatenate([a.piece, b.piece]),
+                               np.vstack([a.normal, b.normal]),
+                               np.concatenate([a.offset, b.offset]), rm)
