@@ -252,12 +252,15 @@ def worker_plan(case: Case, out: Path, qp_path: Path | None, budget: float) -> N
     rec.update(status="ok", peak_rss_mb=peak, rss_start_mb=rss_start,
                rss_delta_mb=peak - rss_start)
     stats = res.plan.stats
-    prob = res.qp.problem
+    joint = res.joint_program()
+    prob = joint.problem
     rec["qp"] = {"variables": prob.n_variables, "constraints": prob.n_constraints,
                  "nnz_A": int(prob.A.nnz), "nnz_P": int(prob.P.nnz),
                  "equalities": prob.n_zero, "inequalities": prob.n_nonneg,
-                 "cones": prob.n_soc3, "rows": dict(res.qp.counts),
+                 "cones": prob.n_soc3, "rows": dict(joint.counts),
                  "pieces": stats.get("pieces")}
+    rec["solved"] = dict(stats.get("solver", {}))
+    rec["decomposition"] = stats.get("decomposition")
     rec["rsfc"] = dict(stats.get("rsfc", {}))
     rec["recovery"] = list(stats.get("recovery", []))
     rec["arrival_time_extended"] = stats.get("arrival_time_extended")
@@ -270,7 +273,7 @@ def worker_plan(case: Case, out: Path, qp_path: Path | None, budget: float) -> N
     sol = None
     for _ in range(3 if rec["stages"].get("qp_solve", {}).get("median", 0.0) < 2.0 else 1):
         t0 = time.perf_counter()
-        sol = solve_trajectory_qp(res.qp)
+        sol = solve_trajectory_qp(joint)
         solves.append(time.perf_counter() - t0)
     assert sol is not None
     rec["resolve"] = {"seconds": float(np.median(solves)), "min": float(np.min(solves)),
@@ -280,7 +283,7 @@ def worker_plan(case: Case, out: Path, qp_path: Path | None, budget: float) -> N
     _write_json(out, rec)
     rec["kkt"] = kkt_bound(prob, repeat=5 if prob.n_variables < 50_000 else 2).to_dict()
     if qp_path is not None:
-        cone_problem_to_npz(prob, str(qp_path), blocks=res.qp.shape[0])
+        cone_problem_to_npz(prob, str(qp_path), blocks=joint.shape[0])
         rec["qp_file"] = str(qp_path)
     rec["phase"] = "done"
     _write_json(out, rec)
@@ -619,9 +622,19 @@ def _all_stages(cases: list[dict[str, Any]]) -> list[str]:
     return [n for n in names if n != "total"]
 
 
+def _programs_cell(c: dict[str, Any]) -> str:
+    sv = c.get("solved") or {}
+    if not sv.get("programs"):
+        return "—"
+    dec = c.get("decomposition") or {}
+    note = ", joint fallback" if dec.get("fallback_to_joint") else ""
+    return f"{sv['programs']} ({sv.get('variables', '?')}{note})"
+
+
 def _rows_overview(cases: list[dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
     head = ["case", "drones/goals/zones", "status", "whole median", "whole min", "CPU median",
-            "peak RSS", "QP vars", "QP rows", "RSFC pairs kept / all"]
+            "peak RSS", "joint QP vars", "joint QP rows", "programs solved (largest vars)",
+            "RSFC pairs kept / all"]
     rows = []
     for c in cases:
         w = c.get("whole") or {}
@@ -634,7 +647,8 @@ def _rows_overview(cases: list[dict[str, Any]]) -> tuple[list[str], list[list[st
                      _fmt_s(w.get("min")), _fmt_s((c.get("whole_cpu") or {}).get("median")),
                      "—" if rss is None else
                      f"{'≥ ' if c.get('peak_rss_note') else ''}{rss:.0f} MB",
-                     str(q.get("variables", "—")), str(q.get("constraints", "—")), pairs])
+                     str(q.get("variables", "—")), str(q.get("constraints", "—")),
+                     _programs_cell(c), pairs])
     return head, rows
 
 
@@ -822,8 +836,9 @@ def _summary_lines(doc: dict[str, Any]) -> list[str]:
         per = big["ratios"]["resolve_over_kkt"] / max(it, 1)
         if tot > 0:
             out.append(
-                f"- At {big['name']} the two Clarabel solves (`initial`, `qp_solve`) are "
-                f"{100 * solver / tot:.0f} % of the stage time.  The joint solve takes {it} "
+                f"- At {big['name']} the Clarabel stages (`initial`, `qp_solve`) are "
+                f"{100 * solver / tot:.0f} % of the stage time.  A solve of the joint program "
+                f"(which the decomposed planner avoids unless a group fails) takes {it} "
                 f"interior-point iterations at {per:.1f} x the KKT bound each: the "
                 f"{big['ratios']['resolve_over_kkt']:.0f} x gap to the bound is mostly the "
                 "iteration count, not the cost of one iteration.")
@@ -921,7 +936,8 @@ def write_markdown(doc: dict[str, Any], path: Path, figure: Path) -> None:
         "",
         "## Baselines on the same problems",
         "",
-        "- **cvxpy**: the final joint program (`PlanResult.qp.problem`) declared in cvxpy, one "
+        "- **cvxpy**: the final joint program (`PlanResult.joint_program()`, "
+        "which the decomposed planner itself does not solve) declared in cvxpy, one "
         "variable per drone, `0.5 * quad_form(x, P)`, the equality and inequality rows as "
         "sparse-matrix constraints and one vectorised `cp.SOC` for the limit cones, solved by "
         "Clarabel through cvxpy with the planner's tolerances; time is building the "

@@ -377,6 +377,18 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     goal_ids = [sc.goals[g].id for g in asg.goal]
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
     attempts: list[str] = []
+    capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations))
+
+    def build(*args: Any, **kwargs: Any) -> TrajectoryQP:
+        qp = build_trajectory_qp(*args, **kwargs)
+        clock.lap("qp_build")
+        return qp
+
+    def solve(qp: TrajectoryQP) -> np.ndarray | None:
+        out = _solve(qp, capped, log)
+        clock.lap("qp_solve")
+        return out
+
     last_failure: _Failure | None = None
     decomposition: Decomposition | None = None
     for rung in range(opt.recovery_rungs):
@@ -413,18 +425,6 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         clock.lap("rsfc")
         cps = None
         if opt.decompose:
-            capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations))
-
-            def build(*args: Any, **kwargs: Any) -> TrajectoryQP:
-                qp = build_trajectory_qp(*args, **kwargs)
-                clock.lap("qp_build")
-                return qp
-
-            def solve(qp: TrajectoryQP) -> np.ndarray | None:
-                out = _solve(qp, capped, log)
-                clock.lap("qp_solve")
-                return out
-
             cps, rel_dec, decomposition = solve_decomposed(
                 prob, initial, rel, deferred, solve, build, opt.rsfc.margin, opt.lazy_rounds)
             clock.lap("qp_solve")

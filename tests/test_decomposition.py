@@ -1,0 +1,114 @@
+"""The decomposed trajectory solve: exact splits, untouched lone drones, joint fallback."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import swarmsync as ss
+from factories import open_field
+from swarmsync.decomposition import coupled_groups, split_halfplanes
+from swarmsync.pipeline import PlannerOptions
+from swarmsync.relative_corridors import RelativeConstraints
+from swarmsync.trajopt import jerk_cost
+
+
+def _pair_and_bystander() -> ss.Scenario:
+    # D1 and D2 fly side by side to one goal (their reference trajectories meet on the way in);
+    # D3 flies far away from both
+    return open_field([(50, 190), (50, 210), (30, 30)], [(350, 190), (370, 30)])
+
+
+def _converging() -> ss.Scenario:
+    # two pairs converge on two goals: one coupled group, split half-planes against the rest
+    return open_field([(50, 200), (50, 220), (50, 180), (30, 30)], [(350, 200), (370, 30)])
+
+
+def _constraints(i, j, piece, normal, offset) -> RelativeConstraints:
+    return RelativeConstraints(np.asarray(i), np.asarray(j), np.asarray(piece),
+                               np.asarray(normal, dtype=float), np.asarray(offset, dtype=float))
+
+
+def test_split_halfplanes_share_the_reference_margin_equally() -> None:
+    rng = np.random.default_rng(3)
+    cps = rng.normal(size=(2, 1, 6, 2))
+    cps[0] += [5.0, 0.0]  # drone 0 to the right of drone 1
+    n = np.array([[1.0, 0.0]])
+    rel = _constraints([0], [1], [0], n, [2.0])
+    margin = (cps[0, 0] - cps[1, 0]) @ n[0] - 2.0  # per control point
+    for side, d in (("i", 0), ("j", 1)):
+        hp = split_halfplanes(rel, cps, side)
+        assert hp.drone.tolist() == [d]
+        slack = cps[d, 0] @ hp.normal[0] - hp.bound[0]
+        np.testing.assert_allclose(slack, margin / 2, atol=1e-12)
+
+
+def test_two_split_halfplanes_imply_the_relative_constraint() -> None:
+    rng = np.random.default_rng(4)
+    ref = rng.normal(size=(2, 1, 6, 2)) + np.array([[[[6.0, 1.0]]], [[[0.0, 0.0]]]])
+    n = np.array([[0.8, 0.6]])
+    rel = _constraints([0], [1], [0], n, [1.5])
+    hi, hj = split_halfplanes(rel, ref, "i"), split_halfplanes(rel, ref, "j")
+    for _ in range(200):  # any pair of curves meeting both half-planes meets the pair's
+        xi, xj = rng.normal(scale=5.0, size=(2, 6, 2))
+        if np.all(xi @ hi.normal[0] >= hi.bound[0]) and np.all(xj @ hj.normal[0] >= hj.bound[0]):
+            assert np.all((xi - xj) @ n[0] >= 1.5 - 1e-12)
+
+
+def test_groups_are_the_components_of_violated_constraints() -> None:
+    rel = _constraints([0, 1, 3, 0], [1, 2, 4, 5], [0, 0, 0, 1], np.ones((4, 2)), np.ones(4))
+    groups = coupled_groups(6, rel, np.array([True, True, True, False]))
+    assert groups == [[0, 1, 2], [3, 4]]
+    assert coupled_groups(6, rel, np.zeros(4, dtype=bool)) == []
+
+
+def test_a_drone_no_pair_constrains_keeps_its_own_optimum() -> None:
+    res = ss.plan_detailed(_pair_and_bystander())
+    dec = res.decomposition
+    assert dec is not None and dec.groups == [[0, 1]] and not dec.fallback
+    assert res.plan.stats["solver"]["programs"] == 3 + 1  # one per drone, then the pair
+    # the bystander was never re-planned: its trajectory is its corridor-only optimum
+    np.testing.assert_allclose(res.plan.drones[2].trajectory.control_points, res.initial[2],
+                               atol=1e-9)
+
+
+@pytest.mark.parametrize("factory", [_pair_and_bystander, _converging])
+def test_decomposed_plan_costs_at_least_the_joint_optimum_and_nearly_equals_it(factory) -> None:
+    sc = factory()
+    dec = ss.plan_detailed(sc)
+    joint = ss.plan_detailed(sc, PlannerOptions(decompose=False))
+    assert ss.verify_plan(sc, joint.plan).ok and ss.verify_plan(sc, dec.plan).ok
+    cost_dec = jerk_cost(np.stack([d.trajectory.control_points for d in dec.plan.drones]),
+                         dec.grid.piece_duration)
+    cost_joint = jerk_cost(np.stack([d.trajectory.control_points for d in joint.plan.drones]),
+                           joint.grid.piece_duration)
+    # the split is a restriction of the joint program (up to solver tolerance) ...
+    assert cost_dec >= cost_joint * (1 - 1e-6)
+    # ... and it loses almost nothing here
+    assert cost_dec == pytest.approx(cost_joint, rel=1e-2)
+
+
+def test_an_infeasible_group_falls_back_to_the_joint_program(monkeypatch) -> None:
+    import swarmsync.pipeline as pipeline
+
+    real = pipeline.solve_decomposed
+
+    def failing(prob, initial, near, far, solve, build, margin, lazy_rounds):
+        cps, rel, report = real(prob, initial, near, far, lambda qp: None, build, margin,
+                                lazy_rounds)
+        assert cps is None
+        return cps, rel, report
+
+    monkeypatch.setattr(pipeline, "solve_decomposed", failing)
+    sc = _pair_and_bystander()
+    res = ss.plan_detailed(sc)
+    assert res.decomposition is not None and res.decomposition.fallback
+    assert res.plan.stats["decomposition"]["fallback_to_joint"] is True
+    assert ss.verify_plan(sc, res.plan).ok
+
+
+def test_paper_plan_needs_no_joint_program(paper_result) -> None:
+    # the paper's reference trajectories violate no relative constraint: one program per drone
+    st = paper_result.plan.stats
+    assert st["decomposition"]["groups"] == []
+    assert st["solver"]["programs"] == len(paper_result.plan.drones)
