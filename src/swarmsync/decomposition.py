@@ -37,6 +37,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from swarmsync.relative_corridors import RelativeConstraints
+from swarmsync.solvers import solve_linear_part
 from swarmsync.timing import TimeGrid
 from swarmsync.trajopt import HalfPlanes, TrajectoryProblem, TrajectoryQP
 
@@ -71,6 +72,11 @@ class Decomposition:
         ``(variables, rows)`` of the largest program solved, ``(0, 0)`` if none was needed.
     fallback:
         Whether a group program was infeasible and the joint program was solved instead.
+    failed:
+        The group whose program failed, if one did.
+    proven_infeasible:
+        Whether that group's own constraints were proven infeasible (so that the joint
+        program is infeasible too and need not be tried).
     """
 
     groups: list[list[int]]
@@ -79,6 +85,8 @@ class Decomposition:
     programs: int
     largest: tuple[int, int]
     fallback: bool = False
+    failed: list[int] | None = None
+    proven_infeasible: bool = False
 
     def summary(self) -> dict[str, object]:
         """A JSON-ready summary (for ``Plan.stats``)."""
@@ -103,22 +111,24 @@ def subproblem(prob: TrajectoryProblem, drones: np.ndarray | list[int]) -> Traje
                    jerk_reference=ref)
 
 
-def split_halfplanes(rel: RelativeConstraints, reference: np.ndarray,
-                     side: str) -> HalfPlanes:
-    """One side of every constraint in ``rel``, split at the midpoint of ``reference``.
+def split_halfplanes(rel: RelativeConstraints, reference: np.ndarray, side: str,
+                     share: np.ndarray | float = 0.5) -> HalfPlanes:
+    """One side of every constraint in ``rel``, as fixed half-planes on that side's drone.
 
-    ``side="i"`` gives drone ``i``'s half-planes ``n . X_i,c >= s_c + d / 2``; ``side="j"``
-    gives drone ``j``'s ``-n . X_j,c >= -s_c + d / 2``, with
-    ``s_c = n . (X_i,c + X_j,c) / 2`` on the reference control points.  Drone indices are
-    those of the fleet.
+    With ``m_c = n . (X_i,c - X_j,c) - d`` the reference margin of control point ``c``,
+    ``side="i"`` gives drone ``i`` the half-planes ``n . X_i,c >= n . X_i,c(ref) - share m_c``
+    and ``side="j"`` gives drone ``j`` ``-n . X_j,c >= -n . X_j,c(ref) - share m_c``.
+    ``share=0.5`` splits the room at the midpoint, so that the two sides together imply the
+    relative constraint; ``share=1`` gives one drone all of it, which is the exact relative
+    constraint when the other drone keeps its reference trajectory.  Drone indices are those
+    of the fleet.
     """
     pi = np.einsum("mcd,md->mc", reference[rel.i, rel.piece], rel.normal)
     pj = np.einsum("mcd,md->mc", reference[rel.j, rel.piece], rel.normal)
-    mid = 0.5 * (pi + pj)
-    half = 0.5 * rel.offset[:, None]
+    room = np.reshape(share, (-1, 1)) * (pi - pj - rel.offset[:, None])
     if side == "i":
-        return HalfPlanes(rel.i.copy(), rel.piece.copy(), rel.normal.copy(), mid + half)
-    return HalfPlanes(rel.j.copy(), rel.piece.copy(), -rel.normal, -(mid - half))
+        return HalfPlanes(rel.i.copy(), rel.piece.copy(), rel.normal.copy(), pi - room)
+    return HalfPlanes(rel.j.copy(), rel.piece.copy(), -rel.normal, -pj - room)
 
 
 def coupled_groups(n_drones: int, rel: RelativeConstraints,
@@ -146,24 +156,42 @@ def _local(rel: RelativeConstraints, index: np.ndarray) -> RelativeConstraints:
 
 def _group_program(
     prob: TrajectoryProblem, members: list[int], imposed: RelativeConstraints,
-    reference: np.ndarray, build: Callable[..., TrajectoryQP],
+    reference: np.ndarray, replanned: np.ndarray, build: Callable[..., TrajectoryQP],
 ) -> tuple[TrajectoryQP, int]:
-    """The program of one group: joint RSFC inside, split half-planes against the rest.
+    """The program of one group: joint RSFC inside, fixed half-planes against the rest.
 
-    Returns the built program and its number of split half-planes.
+    Against a drone that keeps its reference trajectory the half-plane is the exact relative
+    constraint; against a drone of another group it is the midpoint split.  Constraints with
+    one end outside are met by the reference (violated ones join their ends in a group).
+    Returns the built program and its number of half-planes.
     """
     index = np.full(prob.n_drones, -1, dtype=np.int64)
     index[members] = np.arange(len(members))
     in_i, in_j = index[imposed.i] >= 0, index[imposed.j] >= 0
-    # constraints with one end outside are met by the reference (violated ones join groups)
-    hp_i = split_halfplanes(imposed.select(in_i & ~in_j), reference, "i")
-    hp_j = split_halfplanes(imposed.select(in_j & ~in_i), reference, "j")
-    hp = HalfPlanes(index[np.concatenate([hp_i.drone, hp_j.drone])],
-                    np.concatenate([hp_i.piece, hp_j.piece]),
-                    np.vstack([hp_i.normal, hp_j.normal]), np.vstack([hp_i.bound, hp_j.bound]))
+    parts = []
+    for side, mine, other in (("i", in_i & ~in_j, imposed.j), ("j", in_j & ~in_i, imposed.i)):
+        share = np.where(replanned[other[mine]], 0.5, 1.0)
+        parts.append(split_halfplanes(imposed.select(mine), reference, side, share))
+    hp = HalfPlanes(index[np.concatenate([p.drone for p in parts])],
+                    np.concatenate([p.piece for p in parts]),
+                    np.vstack([p.normal for p in parts]), np.vstack([p.bound for p in parts]))
     qp = build(subproblem(prob, members), _local(imposed.select(in_i & in_j), index),
                halfplanes=hp)
     return qp, len(hp)
+
+
+def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
+                       imposed: RelativeConstraints, build: Callable[..., TrajectoryQP]) -> bool:
+    """Whether the group's own constraints (no half-planes) have no solution at all.
+
+    Checked on the linear rows alone (a relaxation, by the simplex method): a proof that
+    the joint program, which contains these rows, is infeasible too.
+    """
+    index = np.full(prob.n_drones, -1, dtype=np.int64)
+    index[members] = np.arange(len(members))
+    inside = (index[imposed.i] >= 0) & (index[imposed.j] >= 0)
+    qp = build(subproblem(prob, members), _local(imposed.select(inside), index))
+    return solve_linear_part(qp.problem).status == "infeasible"
 
 
 def solve_decomposed(
@@ -178,27 +206,37 @@ def solve_decomposed(
     (met by the reference with room to spare), of which those that a re-planned drone comes
     within ``margin`` [m] of are added back, for up to ``lazy_rounds`` rounds (then ``None``:
     the joint program imposes them all).  Returns the control points, the constraints
-    imposed in the end and a report.
+    imposed in the end and a report; when a group fails, the report says which, and whether
+    its own constraints are provably infeasible (then so is the joint program).
     """
     cps = initial.copy()
     groups = coupled_groups(prob.n_drones, near, near.margins(initial) < 0.0)
+    replanned = np.zeros(prob.n_drones, dtype=bool)
+    for members in groups:
+        replanned[members] = True
     imposed = near
     lazy_added = programs = split = 0
     largest = (0, 0)
     pending = list(range(len(groups)))
+
+    def report(failed: list[int] | None = None, proven: bool = False) -> Decomposition:
+        return Decomposition(groups, split, lazy_added, programs, largest, failed=failed,
+                             proven_infeasible=proven)
+
     for _ in range(lazy_rounds + 1):
         for g in pending:
-            qp, n_split = _group_program(prob, groups[g], imposed, initial, build)
+            qp, n_split = _group_program(prob, groups[g], imposed, initial, replanned, build)
             sol = solve(qp)
             programs += 1
             largest = max(largest, (qp.problem.n_variables, qp.problem.n_constraints))
             if sol is None:
-                return None, imposed, Decomposition(groups, split, lazy_added, programs, largest)
+                proven = _proven_infeasible(prob, groups[g], imposed, build)
+                return None, imposed, report(groups[g], proven)
             cps[groups[g]] = sol
             split += n_split
         close = far.margins(cps) < margin if len(far) else np.zeros(0, dtype=bool)
         if not close.any():
-            return cps, imposed, Decomposition(groups, split, lazy_added, programs, largest)
+            return cps, imposed, report()
         # only re-planned drones can come close to a far constraint: re-plan their groups
         added = far.select(close)
         lazy_added += len(added)
@@ -206,7 +244,7 @@ def solve_decomposed(
         far = far.select(~close)
         ends = set(added.i.tolist()) | set(added.j.tolist())
         pending = [g for g, members in enumerate(groups) if ends & set(members)]
-    return None, imposed, Decomposition(groups, split, lazy_added, programs, largest)
+    return None, imposed, report()
 
 
 def concat_constraints(a: RelativeConstraints, b: RelativeConstraints) -> RelativeConstraints:

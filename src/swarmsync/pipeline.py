@@ -30,7 +30,7 @@ from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
 from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
 from swarmsync.scenario import Scenario
 from swarmsync.search import SearchOptions, extract_path, search_paths, shorten_path
-from swarmsync.solvers import SolverOptions
+from swarmsync.solvers import SolverOptions, solve_linear_part
 from swarmsync.timing import TimeGrid, TimingOptions, build_time_grid, deconflict_waypoints
 from swarmsync.trajopt import (
     TrajectoryProblem,
@@ -131,8 +131,20 @@ class PlanResult:
         return build_trajectory_qp(self.problem, self.relative)
 
 
-#: (problem, relative constraints or None, grid, drones that failed alone) of a failed rung
-_Failure = tuple[TrajectoryProblem, RelativeConstraints | None, TimeGrid, list[int]]
+@dataclass(frozen=True)
+class _Failure:
+    """What a failed rung of the ladder leaves for the diagnosis.
+
+    ``relative`` is ``None`` when drones failed alone (``lonely``); else the constraints of
+    the program that failed, restricted to ``group`` (fleet indices) when a decomposed group
+    was proven infeasible on its own.
+    """
+
+    problem: TrajectoryProblem
+    relative: RelativeConstraints | None
+    grid: TimeGrid
+    lonely: list[int]
+    group: list[int] | None = None
 
 
 _STAGES = ("roadmap", "search", "assignment", "corridors", "timing", "initial", "rsfc",
@@ -334,12 +346,22 @@ def _elastic_blame(prob: TrajectoryProblem, rel: RelativeConstraints,
     even when the solver stops early (the diagnosis only needs to know who is to blame).
     """
     qp = build_trajectory_qp(prob, rel, elastic=True)
+    # the linear part first (simplex, fast): it names the pairs when the corridors alone
+    # cannot separate them, which is the usual case
+    lin = solve_linear_part(qp.problem, time_limit=opt.diagnosis_time_limit)
+    if lin.x is not None:
+        blamed = _worst(lin.x[-len(rel):] * qp.scale)
+        if blamed:
+            return blamed
     sol = solve_trajectory_qp(qp, replace(opt.solver, time_limit=opt.diagnosis_time_limit))
     x = sol.x if sol.x is not None else sol.last_iterate
     if x is None:
         return []
-    slack = x[-len(rel):] * qp.scale
-    worst = np.argsort(-slack)
+    return _worst(x[-len(rel):] * qp.scale)
+
+
+def _worst(slack: np.ndarray) -> list[int]:
+    worst = np.argsort(-slack, kind="stable")
     return [int(m) for m in worst if slack[m] > 1e-3]
 
 
@@ -414,8 +436,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             names = ", ".join(ids[d] for d in lonely)
             attempts.append(f"{names} cannot follow the corridors on {grid.n_pieces} pieces, "
                             f"T = {grid.arrival_time:.1f} s")
-            if last_failure is None or last_failure[1] is None:
-                last_failure = (prob, None, grid, lonely)  # a pair to blame, once found, is kept
+            if last_failure is None or last_failure.relative is None:
+                last_failure = _Failure(prob, None, grid, lonely)  # a pair to blame is kept
             timing, arrival_time = _next_rung(rung, timing, grid, opt)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
@@ -430,12 +452,21 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             clock.lap("qp_solve")
             if cps is not None:
                 rel = rel_dec
+            elif decomposition.proven_infeasible:
+                # the group's own constraints have no solution: neither has the joint program
+                group = decomposition.failed or []
+                last_failure = _Failure(prob, rel_dec, grid, [], group)
+                attempts.append(f"drones {', '.join(ids[d] for d in group)} cannot all be "
+                                f"separated on {grid.n_pieces} pieces, T = "
+                                f"{grid.arrival_time:.1f} s")
+                timing, arrival_time = _next_rung(rung, timing, grid, opt)
+                continue
         if cps is None:
             cps, rel = _solve_lazily(prob, rel, deferred, opt, clock, log)
             if decomposition is not None:
                 decomposition = replace(decomposition, fallback=True)
         if cps is None:
-            last_failure = (prob, rel, grid, [])
+            last_failure = _Failure(prob, rel, grid, [])
             attempts.append(f"joint program infeasible on {grid.n_pieces} pieces, T = "
                             f"{grid.arrival_time:.1f} s")
             timing, arrival_time = _next_rung(rung, timing, grid, opt)
@@ -501,16 +532,25 @@ def _infeasible(sc: Scenario, attempts: list[str],
     tried = "; ".join(attempts)
     if failure is None:
         return InfeasiblePlanError(f"no feasible trajectory ({tried})", stage="joint_qp")
-    prob, rel, grid, bad = failure
+    prob, rel, grid = failure.problem, failure.relative, failure.grid
     if rel is None:
-        names = [sc.drones[d].id for d in bad]
+        names = [sc.drones[d].id for d in failure.lonely]
         who = ", ".join(names) if names else "the fleet"
         return InfeasiblePlanError(
             f"{who} cannot follow {'its' if len(names) == 1 else 'their'} corridors within "
             "max_speed and max_acceleration by the "
             f"arrival time (tight turns between keep-out zones); tried: {tried}",
             stage="initial", constraint="limits", drones=names)
-    blamed = _elastic_blame(prob, rel, opt)
+    if failure.group is not None:
+        index = np.full(prob.n_drones, -1, dtype=np.int64)
+        index[failure.group] = np.arange(len(failure.group))
+        inside = (index[rel.i] >= 0) & (index[rel.j] >= 0)
+        rel = rel.select(inside)
+        local = RelativeConstraints(index[rel.i], index[rel.j], rel.piece, rel.normal,
+                                    rel.offset, rel.reference_margin)
+        blamed = _elastic_blame(subproblem(prob, failure.group), local, opt)
+    else:
+        blamed = _elastic_blame(prob, rel, opt)
     if not blamed:
         return InfeasiblePlanError(f"no feasible joint trajectory (tried: {tried})",
                                    stage="joint_qp", constraint="separation")

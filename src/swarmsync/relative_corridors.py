@@ -224,13 +224,15 @@ def _viterbi(cost: np.ndarray, max_step: int) -> np.ndarray:
     """
     n_steps, n_dir = cost.shape
     shifts = np.arange(-max_step, max_step + 1)
+    came_from = (np.arange(n_dir)[None, :] - shifts[:, None]) % n_dir  # (S, D): d - shift_a
+    cols = np.arange(n_dir)
     value = cost[0].copy()
     back = np.zeros((n_steps, n_dir), dtype=np.int64)
     for k in range(1, n_steps):
-        cand = np.stack([np.roll(value, s) for s in shifts])  # cand[a, d] = value[d - shift_a]
+        cand = value[came_from]  # cand[a, d] = value[d - shift_a]
         a = np.argmin(cand, axis=0)
-        back[k] = (np.arange(n_dir) - shifts[a]) % n_dir
-        value = cand[a, np.arange(n_dir)] + cost[k]
+        back[k] = came_from[a, cols]
+        value = cand[a, cols] + cost[k]
     out = np.empty(n_steps, dtype=np.int64)
     out[-1] = int(np.argmin(value))
     for k in range(n_steps - 1, 0, -1):

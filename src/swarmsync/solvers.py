@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["ConeProblem", "ConeSolution", "SolverOptions", "solve_cone_problem"]
+__all__ = ["ConeProblem", "ConeSolution", "LinearSolution", "SolverOptions", "solve_cone_problem",
+           "solve_linear_part"]
 
 
 @dataclass(frozen=True)
@@ -122,3 +123,38 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None) 
         raw_status=raw,
         last_iterate=np.asarray(sol.x, dtype=float) if len(sol.x) else None,
     )
+
+
+@dataclass(frozen=True)
+class LinearSolution:
+    """Result of :func:`solve_linear_part`: ``status`` is ``solved``, ``infeasible`` or
+    ``failed``; ``x`` is ``None`` unless solved."""
+
+    status: str
+    x: np.ndarray | None
+    seconds: float
+
+
+def solve_linear_part(prob: ConeProblem, time_limit: float = 30.0) -> LinearSolution:
+    """Minimise ``q'x`` over the equality and inequality rows of ``prob`` alone (HiGHS).
+
+    The cost matrix and the second-order cones are dropped: the linear program is a
+    relaxation of ``prob``, so ``infeasible`` here is a proof (from the simplex method, in a
+    fraction of the time an interior-point method needs to give up) that ``prob`` is
+    infeasible.  With the elastic slacks of a trajectory program, the minimiser names the
+    constraints that cannot be met.
+    """
+    from scipy.optimize import linprog
+
+    a = prob.A.tocsr()
+    nz, nn = prob.n_zero, prob.n_nonneg
+    t0 = time.perf_counter()
+    res = linprog(
+        prob.q, A_ub=a[nz : nz + nn] if nn else None, b_ub=prob.b[nz : nz + nn] if nn else None,
+        A_eq=a[:nz] if nz else None, b_eq=prob.b[:nz] if nz else None, bounds=(None, None),
+        method="highs", options={"time_limit": time_limit, "presolve": True},
+    )
+    seconds = time.perf_counter() - t0
+    if res.status == 0:
+        return LinearSolution("solved", np.asarray(res.x, dtype=float), seconds)
+    return LinearSolution("infeasible" if res.status == 2 else "failed", None, seconds)
