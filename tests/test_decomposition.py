@@ -94,7 +94,8 @@ def test_an_infeasible_group_falls_back_to_the_joint_program(monkeypatch) -> Non
     real = pipeline.solve_decomposed
 
     def failing(prob, initial, near, far, solve, build, margin, lazy_rounds):
-        cps, rel, report = real(prob, initial, near, far, lambda qp: None, build, margin,
+        cps, rel, report = real(prob, initial, near, far, lambda qps: [None] * len(qps), build,
+                                margin,
                                 lazy_rounds)
         assert cps is None
         return cps, rel, report

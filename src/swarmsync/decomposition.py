@@ -50,8 +50,8 @@ __all__ = [
     "subproblem",
 ]
 
-#: Solves one built program; returns its control points or ``None`` when infeasible.
-Solver = Callable[[TrajectoryQP], "np.ndarray | None"]
+#: Solves independent built programs; returns each one's control points (``None``: failed).
+Solver = Callable[[list[TrajectoryQP]], "list[np.ndarray | None]"]
 
 
 @dataclass(frozen=True)
@@ -197,17 +197,18 @@ def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
 def solve_decomposed(
     prob: TrajectoryProblem, initial: np.ndarray, near: RelativeConstraints,
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
-    margin: float, lazy_rounds: int,
+    margin: float, lazy_rounds: int, lookahead: float = 3.0,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
     """Control points of the whole fleet from per-group programs, or ``None`` if one fails.
 
     ``initial`` (N, K, n + 1, 2) are the per-drone optima without relative constraints (the
     reference); ``near`` the constraints imposed from the start; ``far`` the deferred ones
     (met by the reference with room to spare), of which those that a re-planned drone comes
-    within ``margin`` [m] of are added back, for up to ``lazy_rounds`` rounds (then ``None``:
-    the joint program imposes them all).  Returns the control points, the constraints
-    imposed in the end and a report; when a group fails, the report says which, and whether
-    its own constraints are provably infeasible (then so is the joint program).
+    within ``margin`` [m] of are added back (with all those within ``lookahead`` [m]), for
+    up to ``lazy_rounds`` rounds (then ``None``: the joint program imposes them all).
+    Returns the control points, the constraints imposed in the end and a report; when a
+    group fails, the report says which, and whether its own constraints are provably
+    infeasible (then so is the joint program).
     """
     cps = initial.copy()
     groups = coupled_groups(prob.n_drones, near, near.margins(initial) < 0.0)
@@ -224,20 +225,23 @@ def solve_decomposed(
                              proven_infeasible=proven)
 
     for _ in range(lazy_rounds + 1):
-        for g in pending:
-            qp, n_split = _group_program(prob, groups[g], imposed, initial, replanned, build)
-            sol = solve(qp)
+        built = [_group_program(prob, groups[g], imposed, initial, replanned, build)
+                 for g in pending]
+        sols = solve([qp for qp, _ in built])
+        for g, (qp, n_split), sol in zip(pending, built, sols, strict=True):
             programs += 1
             largest = max(largest, (qp.problem.n_variables, qp.problem.n_constraints))
+            split += n_split
             if sol is None:
                 proven = _proven_infeasible(prob, groups[g], imposed, build)
                 return None, imposed, report(groups[g], proven)
             cps[groups[g]] = sol
-            split += n_split
-        close = far.margins(cps) < margin if len(far) else np.zeros(0, dtype=bool)
-        if not close.any():
+        left = far.margins(cps) if len(far) else np.zeros(0)
+        if not (left < margin).any():
             return cps, imposed, report()
-        # only re-planned drones can come close to a far constraint: re-plan their groups
+        # only re-planned drones can come close to a far constraint: re-plan their groups,
+        # with every far constraint within `lookahead` of breaking (saves rounds)
+        close = left < max(margin, lookahead)
         added = far.select(close)
         lazy_added += len(added)
         imposed = concat_constraints(imposed, added)

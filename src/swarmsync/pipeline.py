@@ -10,7 +10,9 @@ returned.
 
 from __future__ import annotations
 
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -82,6 +84,9 @@ class PlannerOptions:
     group_iterations:
         Interior-point iterations a group's program may take before the joint program is
         tried instead (feasible group programs take 20-40).
+    threads:
+        Threads that solve independent programs (per drone, per group) at once; ``None``:
+        one per CPU (at most 8).  The plan does not depend on it.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
@@ -103,7 +108,8 @@ class PlannerOptions:
     diagnosis_time_limit: float = 10.0
     lazy_rounds: int = 3
     decompose: bool = True
-    group_iterations: int = 100
+    group_iterations: int = 60
+    threads: int | None = None
 
 
 @dataclass(frozen=True)
@@ -258,17 +264,43 @@ class _Programs:
         self.largest = max(self.largest, (qp.problem.n_variables, qp.problem.n_constraints))
 
 
-def _solve(qp: TrajectoryQP, opt: PlannerOptions,
-           log: _Programs | None = None) -> np.ndarray | None:
+def _solve_one(qp: TrajectoryQP, opt: PlannerOptions) -> tuple[np.ndarray | None, int]:
+    """Control points solving ``qp`` (or ``None``) and the iterations spent."""
     sol = solve_trajectory_qp(qp, opt.solver)
-    if sol.status == "failed" and sol.raw_status != "MaxTime":
+    iterations = sol.iterations
+    if sol.raw_status in ("InsufficientProgress", "NumericalError"):
         # a numerical stall (not a proof of infeasibility): retry once with equilibration
         sol = solve_trajectory_qp(qp, replace(opt.solver, equilibrate=not opt.solver.equilibrate))
-    if log is not None:
-        log.add(qp, sol.iterations)
+        iterations += sol.iterations
     if sol.x is None:
-        return None
-    return qp.control_points(_meet_equalities(qp, sol.x))
+        return None, iterations
+    return qp.control_points(_meet_equalities(qp, sol.x)), iterations
+
+
+def _solve(qp: TrajectoryQP, opt: PlannerOptions,
+           log: _Programs | None = None) -> np.ndarray | None:
+    cps, iterations = _solve_one(qp, opt)
+    if log is not None:
+        log.add(qp, iterations)
+    return cps
+
+
+def _solve_all(qps: list[TrajectoryQP], opt: PlannerOptions,
+               log: _Programs | None = None) -> list[np.ndarray | None]:
+    """Solve independent programs, on ``opt.threads`` threads (Clarabel releases the GIL).
+
+    Results come back in order and do not depend on the thread count.
+    """
+    threads = opt.threads if opt.threads is not None else min(os.cpu_count() or 1, 8)
+    if threads <= 1 or len(qps) <= 1:
+        results = [_solve_one(qp, opt) for qp in qps]
+    else:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            results = list(pool.map(lambda qp: _solve_one(qp, opt), qps))
+    if log is not None:
+        for qp, (_, iterations) in zip(qps, results, strict=True):
+            log.add(qp, iterations)
+    return [cps for cps, _ in results]
 
 
 def _meet_equalities(qp: TrajectoryQP, x: np.ndarray) -> np.ndarray:
@@ -300,14 +332,12 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions,
     Returns the (N, K, n + 1, 2) control points and ``[]``, or ``None`` and the drones whose
     corridors cannot be followed within the limits by the arrival time.
     """
-    out, failed = [], []
-    for d in range(prob.n_drones):
-        cps = _solve(build_trajectory_qp(subproblem(prob, [d])), opt, log)
-        if cps is None:
-            failed.append(d)
-        else:
-            out.append(cps[0])
-    return (None, failed) if failed else (np.stack(out), [])
+    qps = [build_trajectory_qp(subproblem(prob, [d])) for d in range(prob.n_drones)]
+    sols = _solve_all(qps, opt, log)
+    failed = [d for d, cps in enumerate(sols) if cps is None]
+    if failed:
+        return None, failed
+    return np.stack([cps[0] for cps in sols if cps is not None]), []
 
 
 def _solve_lazily(
@@ -406,8 +436,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         clock.lap("qp_build")
         return qp
 
-    def solve(qp: TrajectoryQP) -> np.ndarray | None:
-        out = _solve(qp, capped, log)
+    def solve(qps: list[TrajectoryQP]) -> list[np.ndarray | None]:
+        out = _solve_all(qps, capped, log)
         clock.lap("qp_solve")
         return out
 
