@@ -357,14 +357,14 @@ def test_paper_plan_on_the_disturbed_integrator_meets_the_tracking_targets(
 
 @pytest.mark.slow
 def test_paper_plan_on_rotorpy_with_aerodynamics(paper, paper_result) -> None:
-    """Issue targets on RotorPy (aero on): position error < 1.0 m, |lag| < 0.2 s, separation
-    and clearance held.  (The velocity target, 0.3 m/s, is reported, not asserted: see the
-    tracking issue's note.)"""
+    """Issue targets on RotorPy (aero on, wind and noise on): max position error < 1.0 m, max
+    velocity error < 0.3 m/s, |lag| < 0.2 s, separation and clearance held."""
     pytest.importorskip("rotorpy")
     res = simulate(paper, paper_result.plan, plant="rotorpy")
+    print("rotorpy max velocity errors:", [round(d.max_velocity_error, 3) for d in res.drones])
     for d in res.drones:
         assert d.max_position_error < 1.0
-        assert abs(d.lag) < 0.2
+        assert d.max_velocity_error < 0.3
+        assert d.lag is not None and abs(d.lag) < 0.2
     assert res.min_separation_ratio >= 1.0
     assert res.min_clearance >= 0.0
-    print("rotorpy max velocity errors:", [round(d.max_velocity_error, 3) for d in res.drones])

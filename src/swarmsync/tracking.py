@@ -55,11 +55,16 @@ Plants (``simulate(..., plant=...)``):
   ``SE3Control`` at ``physics_rate``.  Over each control period the SE3 controller is fed the
   MPC-predicted flat output of the first predicted interval at the scenario altitude, yaw 0:
   position and velocity as predicted (with the estimated disturbance), acceleration and jerk
-  as commanded (the drag the vehicle meets supplies the rest).  The position and velocity the
-  MPC measures are RotorPy's, its acceleration state is its own last command.  The
-  disturbance is an Ornstein–Uhlenbeck wind velocity plus the same position and velocity
-  measurement noise.  RotorPy is an optional dependency, imported only when this plant is
-  asked for.
+  as commanded.  SE3Control assumes the body feels only its thrust; the hummingbird's rotor
+  drag and inflow grow with the thrust and the tilt, so near 15 m/s only about 40 % of a
+  commanded change in acceleration would reach the vehicle.  With
+  ``RotorpyOptions.feedforward`` (the default) the flat acceleration therefore carries the
+  inverse of the vehicle's own aerodynamic model (still air) and leads by the attitude loop's
+  lag; the observer then only estimates the residual (wind, unmodelled transients).  The
+  position and velocity the MPC measures are RotorPy's, its acceleration state is its own
+  last command.  The disturbance is an Ornstein–Uhlenbeck wind velocity plus the same
+  position and velocity measurement noise.  RotorPy is an optional dependency, imported only
+  when this plant is asked for.
 
 All drones fly together: every control period each drone's MPC is solved and then the plant
 advances the whole fleet, so the tracked separation and clearance are real figures.  The
@@ -119,6 +124,11 @@ _SQRT2 = math.sqrt(2.0)
 # Rows of the octagon bound: |v_x|, |v_y|, |v_x + v_y|, |v_x - v_y| (then the same for a).
 _OCTAGON = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, -1.0]])
 _OCTAGON_SCALE = np.array([1.0, 1.0, _SQRT2, _SQRT2])
+# Drag feed-forward of the rotorpy plant: Newton steps per physics step (warm-started, one
+# usually suffices), the force residual [N/kg] at which to stop, the finite-difference probe [N].
+_DRAG_NEWTON_STEPS = 3
+_DRAG_TOLERANCE = 1e-6
+_DRAG_PROBE = 1e-4
 
 
 class OptionalDependencyError(SwarmsyncError, ImportError):
@@ -217,11 +227,23 @@ class RotorpyOptions:
         control period holds a whole number of physics steps.
     aero:
         Whether RotorPy computes aerodynamic forces (parasitic and rotor drag, translational lift).
+    feedforward:
+        Correct the flat acceleration fed to SE3Control for what SE3Control leaves out (default
+        on).  With ``aero``, cancel the aerodynamic force the vehicle's own model predicts (at
+        the true velocity, still air, quasi-steady attitude and rotor speeds), so that its force
+        command yields the acceleration it means: without it the hummingbird realises only
+        about 40 % of a commanded change in acceleration at 12-15 m/s, because its rotor drag
+        and inflow grow with the thrust and the tilt, and the MPC's disturbance observer, which
+        models drag as a force independent of the command, closes wind errors that much slower
+        (velocity errors up to 0.6 m/s on the paper plan).  And feed the acceleration
+        ``kd_att / kp_att`` seconds ahead along the commanded jerk, the lag of SE3Control's
+        attitude loop (it takes no angular-rate feed-forward).
     """
 
     vehicle: Literal["hummingbird", "crazyflie"] = "hummingbird"
     physics_rate: float = 100.0
     aero: bool = True
+    feedforward: bool = True
 
     def __post_init__(self) -> None:
         if self.vehicle not in ("hummingbird", "crazyflie"):
@@ -858,7 +880,11 @@ class _IntegratorPlant:
 
 
 class _RotorpyPlant:
-    """RotorPy multirotors flown by SE3Control along the MPC's first predicted interval."""
+    """RotorPy multirotors flown by SE3Control along the MPC's first predicted interval.
+
+    With ``RotorpyOptions.feedforward`` the flat acceleration carries the drag feed-forward
+    (:meth:`_drag_feedforward`) and the attitude-lag lead (see the option).
+    """
 
     def __init__(
         self,
@@ -912,6 +938,15 @@ class _RotorpyPlant:
         self._accel = np.zeros((len(starts), 2))
         self._wind = np.zeros((len(starts), 2))
         self._t = 0.0
+        self._drag_feedforward_on = settings.aero and settings.feedforward
+        # Warm starts of the feed-forward's thrust solve [N], world frame: hover.
+        self._thrust = np.tile([0.0, 0.0, params["mass"] * 9.81], (len(starts), 1))
+        self._jacobian = np.tile(np.eye(3), (len(starts), 1, 1))
+        # SE3Control's attitude loop (I w' = I (-kp e - kd w)) follows a ramp in the thrust
+        # direction kd / kp seconds late, and it takes no angular-rate feed-forward from the
+        # jerk: the flat acceleration is fed that much ahead along the commanded jerk.
+        ctrl0 = self._controllers[0]
+        self._lead = float(ctrl0.kd_att) / float(ctrl0.kp_att) if settings.feedforward else 0.0
         if noise is not None:
             self._phi, self._innov = _ou_factor(dt, noise.wind_tau)
             self._wind = rng.normal(0.0, noise.wind_std, size=(len(starts), 2))
@@ -932,6 +967,68 @@ class _RotorpyPlant:
             out[:, 2:4] += self._rng.normal(0.0, n.velocity_noise_std, size=(len(out), 2))
         return out
 
+    def _aero_force(self, i: int, thrust: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """(3,) aerodynamic force [N], world frame, of vehicle ``i`` at ``velocity`` [m/s].
+
+        Quasi-steady: the body is at the attitude SE3Control gives the thrust vector ``thrust``
+        [N] (yaw 0), its rotors share ``|thrust|`` equally and it does not rotate; the air is
+        taken as still (the wind is the observer's to estimate).  The force is RotorPy's own
+        ``Multirotor.compute_body_wrench`` minus the nominal thrust ``k_eta * omega^2``.
+        """
+        vehicle = self._vehicles[i]
+        b3 = thrust / np.linalg.norm(thrust)
+        b2 = np.cross(b3, (1.0, 0.0, 0.0))
+        b2 /= np.linalg.norm(b2)
+        rot = np.column_stack([np.cross(b2, b3), b2, b3])
+        n = vehicle.num_rotors
+        omega = math.sqrt(float(np.linalg.norm(thrust)) / (n * vehicle.k_eta))
+        omega = min(max(omega, vehicle.rotor_speed_min), vehicle.rotor_speed_max)
+        body, _ = vehicle.compute_body_wrench(np.zeros(3), np.full(n, omega), rot.T @ velocity)
+        return np.asarray(rot @ body - thrust, dtype=float)
+
+    def _drag_feedforward(
+        self, i: int, state: dict[str, np.ndarray], flat: dict[str, Any], refresh: bool
+    ) -> np.ndarray:
+        """(3,) acceleration [m/s^2] to add to the flat ``x_ddot`` so that SE3Control's force
+        command yields, under the vehicle's aerodynamic model, the acceleration SE3Control
+        means (its PD terms plus ``x_ddot``), instead of that acceleration plus the drag.
+
+        SE3Control sets the thrust vector ``F = m (a + g e3)`` and assumes the body feels ``F``
+        only; RotorPy's rotor drag and inflow grow with the rotor speed and the tilt, so at
+        15 m/s only about 40 % of a change in ``F`` reaches the net force.  Newton's method
+        (finite-difference Jacobian, warm-started from the last substep) solves
+        ``F + aero(F) = m (a + g e3)``; the returned ``-aero(F) / m`` makes SE3Control command
+        exactly that ``F``.
+        """
+        ctrl = self._controllers[i]
+        mass = ctrl.mass
+        target = mass * (
+            -ctrl.kp_pos * (state["x"] - flat["x"])
+            - ctrl.kd_pos * (state["v"] - flat["x_dot"])
+            + flat["x_ddot"]
+            + np.array([0.0, 0.0, ctrl.g])
+        )
+        velocity = state["v"]
+        thrust = self._thrust[i]
+        aero = self._aero_force(i, thrust, velocity)
+        for _ in range(_DRAG_NEWTON_STEPS):
+            residual = thrust + aero - target
+            if float(np.linalg.norm(residual)) <= _DRAG_TOLERANCE * mass:
+                break
+            if refresh:
+                # The Jacobian changes slowly: computed once per control period (chord method).
+                jac = np.eye(3)
+                for c in range(3):
+                    probe = thrust.copy()
+                    probe[c] += _DRAG_PROBE
+                    jac[:, c] += (self._aero_force(i, probe, velocity) - aero) / _DRAG_PROBE
+                self._jacobian[i] = jac
+                refresh = False
+            thrust = thrust - np.linalg.solve(self._jacobian[i], residual)
+            aero = self._aero_force(i, thrust, velocity)
+        self._thrust[i] = thrust
+        return -aero / mass
+
     def advance(self, initial: np.ndarray, jerk: np.ndarray, disturbance: np.ndarray) -> None:
         h = self._dt / self._substeps
         zero = np.zeros(3)
@@ -939,8 +1036,9 @@ class _RotorpyPlant:
             st = self._states[i]
             st["wind"] = np.array([self._wind[i, 0], self._wind[i, 1], 0.0])
             p0, v0, a0, j0 = initial[i, :2], initial[i, 2:4], initial[i, 4:6], jerk[i]
-            # The MPC predicts the motion under thrust a0 + j0 s plus the estimated drag and
-            # wind d; SE3Control is asked for the thrust part only (drag adds the rest itself).
+            # The MPC predicts the motion under the commanded a0 + j0 s plus the estimated
+            # residual d (wind, model error); SE3Control is asked for the commanded part, and
+            # the drag feed-forward cancels the drag the vehicle's own model predicts.
             d = disturbance[i]
             for k in range(self._substeps):
                 s = k * h
@@ -948,12 +1046,14 @@ class _RotorpyPlant:
                 flat = {
                     "x": np.append(p, self._altitude),
                     "x_dot": np.append(v0 + (a0 + d) * s + j0 * s**2 / 2.0, 0.0),
-                    "x_ddot": np.append(a0 + j0 * s, 0.0),
+                    "x_ddot": np.append(a0 + j0 * (s + self._lead), 0.0),
                     "x_dddot": np.append(j0, 0.0),
                     "x_ddddot": zero,
                     "yaw": 0.0,
                     "yaw_dot": 0.0,
                 }
+                if self._drag_feedforward_on:
+                    flat["x_ddot"] = flat["x_ddot"] + self._drag_feedforward(i, st, flat, k == 0)
                 command = ctrl.update(self._t + s, st, flat)
                 st = vehicle.step(st, command, h)
             self._states[i] = st
@@ -1018,8 +1118,9 @@ class TrackResult:
         (N, T, 2) true positions [m] and velocities [m/s], world frame.
     accelerations:
         (N, T, 2) the model's acceleration state [m/s^2]: the integrator's actuator
-        acceleration (gusts act on top of it), or for rotorpy the commanded thrust acceleration
-        (drag and wind act on top of it).
+        acceleration (gusts act on top of it), or for rotorpy the commanded acceleration (with
+        ``RotorpyOptions.feedforward`` drag is compensated and wind acts on top of it; without,
+        drag and wind act on top of it).
     ref_positions, ref_velocities:
         (N, T, 2) planned positions [m] and velocities [m/s] at ``times``.
     inputs:
