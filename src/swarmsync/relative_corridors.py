@@ -188,6 +188,9 @@ def candidate_pieces(
     return i[order], j[order], k[order]
 
 
+_CHUNK = 20_000  # rows of the score table built at once
+
+
 def _directions(count: int) -> tuple[np.ndarray, np.ndarray]:
     th = 2 * np.pi * np.arange(count) / count
     return th, np.column_stack([np.cos(th), np.sin(th)])
@@ -282,10 +285,15 @@ def build_relative_constraints(
         return RelativeConstraints(z, z, z, np.zeros((0, 2)), np.zeros(0))
     rel = control_points[i, k] - control_points[j, k]  # (M, m, 2)
     th, dirs = _directions(opt.directions)
-    scores = normal_scores(rel, dirs)
-    best = np.argmax(scores, axis=1)
+    # the (M, D) score table is built in chunks: at hundreds of drones M is in the hundreds
+    # of thousands, and only the pieces the reference does not separate need it whole
+    best = np.empty(len(i), dtype=np.int64)
+    score = np.empty(len(i))
+    for c0 in range(0, len(i), _CHUNK):
+        sc_ = normal_scores(rel[c0 : c0 + _CHUNK], dirs)
+        best[c0 : c0 + _CHUNK] = np.argmax(sc_, axis=1)
+        score[c0 : c0 + _CHUNK] = sc_[np.arange(len(sc_)), best[c0 : c0 + _CHUNK]]
     ang = th[best]
-    score = scores[np.arange(len(best)), best]
     d0 = np.linalg.norm(control_points[:, 0, 0][i] - control_points[:, 0, 0][j], axis=1)
     d1 = np.linalg.norm(control_points[:, -1, -1][i] - control_points[:, -1, -1][j], axis=1)
     base = radii[i] + radii[j]
@@ -295,12 +303,6 @@ def build_relative_constraints(
         mid = rel.mean(axis=1)
         ang = np.arctan2(mid[:, 1], mid[:, 0])
     elif strategy == "stepped" and not good.all():
-        support = relative_support(corners[i, k], corners[j, k], dirs)
-        deficit = np.maximum(0.0, offset[:, None] - scores)
-        no_room = support < offset[:, None] + opt.room
-        # Lexicographic in practice: room first, then how far the reference must move, then
-        # (tie-break) the largest margin at the reference.
-        cost = 1e6 * no_room + deficit - 1e-3 * scores
         step = max(1, int(np.floor(opt.max_turn / (360.0 / opt.directions) + 1e-9)))
         new_chain = np.ones(len(i), dtype=bool)
         new_chain[1:] = (i[1:] != i[:-1]) | (j[1:] != j[:-1]) | (k[1:] != k[:-1] + 1)
@@ -309,7 +311,14 @@ def build_relative_constraints(
         for s, e in zip(starts, ends, strict=True):
             if good[s:e].all():
                 continue
-            ang[s:e] = th[_viterbi(cost[s:e], step)]
+            scores = normal_scores(rel[s:e], dirs)
+            support = relative_support(corners[i[s:e], k[s:e]], corners[j[s:e], k[s:e]], dirs)
+            deficit = np.maximum(0.0, offset[s:e, None] - scores)
+            no_room = support < offset[s:e, None] + opt.room
+            # Lexicographic in practice: room first, then how far the reference must move,
+            # then (tie-break) the largest margin at the reference.
+            cost = 1e6 * no_room + deficit - 1e-3 * scores
+            ang[s:e] = th[_viterbi(cost, step)]
     normal = np.column_stack([np.cos(ang), np.sin(ang)])
     return RelativeConstraints(i=i, j=j, piece=k, normal=normal, offset=offset,
                                reference_margin=score - offset)
