@@ -463,7 +463,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         initial, lonely = _solve_each(prob, opt, log)
         clock.lap("initial")
         if initial is None:
-            names = ", ".join(ids[d] for d in lonely)
+            names = _names([ids[d] for d in lonely])
             attempts.append(f"{names} cannot follow the corridors on {grid.n_pieces} pieces, "
                             f"T = {grid.arrival_time:.1f} s")
             if last_failure is None or last_failure.relative is None:
@@ -486,7 +486,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 # the group's own constraints have no solution: neither has the joint program
                 group = decomposition.failed or []
                 last_failure = _Failure(prob, rel_dec, grid, [], group)
-                attempts.append(f"drones {', '.join(ids[d] for d in group)} cannot all be "
+                attempts.append(f"drones {_names([ids[d] for d in group])} cannot all be "
                                 f"separated on {grid.n_pieces} pieces, T = "
                                 f"{grid.arrival_time:.1f} s")
                 timing, arrival_time = _next_rung(rung, timing, grid, opt)
@@ -545,6 +545,13 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     return PlanResult(plan=plan_obj, roadmap=rm, assignment=asg, paths=paths,
                       corridors=corridors, grid=grid, initial=initial, relative=rel,
                       problem=prob, decomposition=decomposition, report=report)
+
+
+def _names(names: list[str], most: int = 6) -> str:
+    """``"A, B, C"``, or the first ``most`` and how many more."""
+    if len(names) <= most:
+        return ", ".join(names)
+    return f"{', '.join(names[:most])} and {len(names) - most} more"
 
 
 def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid,

@@ -145,6 +145,9 @@ class TrajectoryQP:
         return ((np.asarray(cps) - self.centre) / self.scale).ravel()
 
 
+_LINE_COST = 0.01  # program cost of straight rest-to-rest lines (see build_trajectory_qp)
+
+
 class _Rows:
     """Accumulates COO triplets of one constraint family."""
 
@@ -209,10 +212,14 @@ def build_trajectory_qp(
 
     # -- cost: exact squared jerk, the same block for every piece of the uniform grid ------------
     hj = jerk_cost_matrix(deg)
-    # Scale the cost so that straight rest-to-rest lines (jerk 720 L^2 / T^5 each) cost 1: the
-    # solver's absolute gap tolerance then means the same thing for any world and duration.
+    # Scale the cost so that straight rest-to-rest lines (jerk 720 L^2 / T^5 each) cost
+    # _LINE_COST: the solver's absolute gap tolerance then means the same thing for any world
+    # and duration.  A small value keeps the jerk Hessian (nearly singular, and large on fine
+    # grids) from dominating the unit-scale corridor rows: measured on per-drone programs,
+    # 0.01 takes 15-25 % fewer interior-point iterations than 1, with the same optimum, and
+    # solves 1 s grids that stall at 1 (benchmarks in the commit message).
     j_ref = prob.jerk_reference if prob.jerk_reference is not None else jerk_reference(prob)
-    cost_scale = 2.0 * scale**2 / (h**5 * j_ref)
+    cost_scale = 2.0 * _LINE_COST * scale**2 / (h**5 * j_ref)
     hj = hj * cost_scale
     # variable order inside a piece is (c, axis): the per-axis block is spread with stride 2
     blk = sp.csc_matrix(np.triu(np.kron(hj, np.eye(2))))
