@@ -145,7 +145,7 @@ class TrajectoryQP:
         return ((np.asarray(cps) - self.centre) / self.scale).ravel()
 
 
-_LINE_COST = 0.01  # program cost of straight rest-to-rest lines (see build_trajectory_qp)
+_LINE_COST = 0.1  # program cost of straight rest-to-rest lines (see build_trajectory_qp)
 
 
 class _Rows:
@@ -214,10 +214,11 @@ def build_trajectory_qp(
     hj = jerk_cost_matrix(deg)
     # Scale the cost so that straight rest-to-rest lines (jerk 720 L^2 / T^5 each) cost
     # _LINE_COST: the solver's absolute gap tolerance then means the same thing for any world
-    # and duration.  A small value keeps the jerk Hessian (nearly singular, and large on fine
-    # grids) from dominating the unit-scale corridor rows: measured on per-drone programs,
-    # 0.01 takes 15-25 % fewer interior-point iterations than 1, with the same optimum, and
-    # solves 1 s grids that stall at 1 (benchmarks in the commit message).
+    # and duration.  Below 1 the jerk Hessian (nearly singular, and large on fine grids)
+    # dominates the unit-scale corridor rows less: measured on the paper's per-drone programs,
+    # 0.1 takes 73 interior-point iterations in all instead of 90 (same optimum), and a 1 s
+    # grid program that stalls at 200 iterations with 1 solves in 38; much smaller values
+    # save few further iterations and make each one dearer (iterative refinement).
     j_ref = prob.jerk_reference if prob.jerk_reference is not None else jerk_reference(prob)
     cost_scale = 2.0 * _LINE_COST * scale**2 / (h**5 * j_ref)
     hj = hj * cost_scale
