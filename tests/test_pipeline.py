@@ -141,3 +141,10 @@ def test_feasibility_campaign_of_500() -> None:
         print("  failed:", f)
     assert worst_ratio >= 1.0 and worst_clear >= 0.0
     assert ok >= 0.95 * 500
+
+
+def test_long_lists_of_drones_are_shortened_in_messages() -> None:
+    from swarmsync.pipeline import _names
+
+    assert _names(["D1", "D2"]) == "D1, D2"
+    assert _names([f"D{i}" for i in range(10)]) == "D0, D1, D2, D3, D4, D5 and 4 more"
