@@ -6,13 +6,15 @@ cover the same intervals, so every pair's relative trajectory is itself a Bezier
 piece (the paper merges each interacting pair's breakpoints to the same end; a uniform grid
 does it for the whole fleet at once and never multiplies breakpoints).  Each drone's pieces are
 spread over its path segments in proportion to their lengths (largest-remainder rounding, at
-least one piece per segment), so corridor switches fall on grid points.
+least one piece per segment), so corridor switches fall on grid points.  Drones that would pass
+the same place at the same time -- a shared node, or a crossing or merge of their paths inside
+a narrow gap -- are then staggered by moving whole pieces between their segments
+(:func:`deconflict_waypoints`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import pairwise
 
 import numpy as np
 
@@ -192,61 +194,252 @@ def build_time_grid(
     return TimeGrid(arrival_time=t_arr, breaks=breaks, segment=segment)
 
 
+def _path_samples(paths: list[np.ndarray], step: float) -> tuple[np.ndarray, ...]:
+    """Points every ``step`` [m] (or closer) along every path, start and arrival excluded.
+
+    Returns (P, 2) points, (P,) owner drone, (P,) segment index and (P,) fraction of the
+    segment's length at which each point lies.
+    """
+    pts, owner, segs, fracs = [], [], [], []
+    for i, p in enumerate(paths):
+        for k in range(len(p) - 1):
+            length = float(np.linalg.norm(p[k + 1] - p[k]))
+            n = max(1, int(np.ceil(length / step)))
+            f = np.arange(n + 1) / n
+            if k > 0:
+                f = f[1:]  # the waypoint itself is the end of the segment before
+            if k == len(p) - 2:
+                f = f[:-1]  # arrival points are checked apart by the assignment
+            if k == 0:
+                f = f[1:]  # starts are apart by validation
+            pts.append(p[k] + f[:, None] * (p[k + 1] - p[k]))
+            owner.append(np.full(len(f), i))
+            segs.append(np.full(len(f), k))
+            fracs.append(f)
+    return (np.vstack(pts) if pts else np.zeros((0, 2)), np.concatenate(owner).astype(int),
+            np.concatenate(segs).astype(int), np.concatenate(fracs))
+
+
+def _passage_times(counts: np.ndarray, seg: np.ndarray, frac: np.ndarray, h: float) -> np.ndarray:
+    """Times [s] at which a drone whose segments have ``counts`` pieces passes the points at
+    fraction ``frac`` of segments ``seg``, at constant speed within each segment (linear in
+    ``counts``)."""
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    return h * (first[seg] + frac * counts[seg])
+
+
+def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarray,
+                          frac: np.ndarray, h: float, sub: int = 4) -> np.ndarray:
+    """Like :func:`_passage_times`, but for the motion the trajectory program will roughly
+    produce: the least-jerk progress along the path, from rest to rest, through every
+    waypoint at the first breakpoint of its segment.
+
+    A drone does not fly its first and last segments at their mean speed (a long first leg
+    is flown slowly at first, fast at its end), so constant-speed times can be off by many
+    seconds there.  The progress ``s(t)`` is the least sum of squared third differences on
+    ``sub`` samples per piece (a discrete quintic spline), solved as one small banded system.
+    """
+    total = float(lengths.sum())
+    n = sub * int(counts.sum())
+    if total <= 1e-9 or n < 8:
+        return _passage_times(counts, seg, frac, h)
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    fixed = np.zeros(n + 1, dtype=bool)
+    value = np.zeros(n + 1)
+    fixed[[0, 1, 2, n - 2, n - 1, n]] = True  # rest at both ends
+    value[[n - 2, n - 1, n]] = total
+    at = sub * np.cumsum(counts)[:-1]
+    fixed[at] = True
+    value[at] = np.cumsum(lengths)[:-1]
+    d3 = sp.diags([-1.0, 3.0, -3.0, 1.0], [0, 1, 2, 3], shape=(n - 2, n + 1), format="csc")
+    free = ~fixed
+    a_free = d3[:, np.flatnonzero(free)]
+    rhs = -(d3[:, np.flatnonzero(fixed)] @ value[fixed])
+    x = value.copy()
+    x[free] = spsolve((a_free.T @ a_free).tocsc(), a_free.T @ rhs)
+    prog = np.maximum.accumulate(x) + 1e-9 * np.arange(n + 1)  # monotone for the inverse
+    arc = np.concatenate([[0.0], np.cumsum(lengths)])[seg] + frac * lengths[seg]
+    return np.interp(arc, prog, (h / sub) * np.arange(n + 1))
+
+
 def deconflict_waypoints(
     paths: list[np.ndarray],
     grid: TimeGrid,
     radii: np.ndarray,
     cruise_speed: float,
     max_speed: float,
-    rounds: int = 3,
 ) -> tuple[TimeGrid, int]:
-    """Stagger drones that would pass the same waypoint at the same time (a deconfliction
-    step before the trajectory program).
+    """Stagger drones whose paths would take them through the same place at the same time
+    (a deconfliction step before the trajectory program).
 
     With the shared grid, a drone passes waypoint ``p`` of its path at the first breakpoint
-    of segment ``p``, within the overlap of two corridors, so the optimiser cannot move that
-    instant by more than a piece.  Two drones scheduled through the same roadmap node (a gap
-    between zones, typically) less than ``(r_i + r_j) / cruise_speed`` plus one piece apart
-    could only pass side by side; when the gap is narrow, no normal sequence separates them.
-    This delays the later one (the one with more slack when tied) by moving pieces from its
-    longest later segment to the segment that ends at the waypoint, as long as that later
-    segment can still be flown at ``0.8 max_speed``.
+    of segment ``p``; the optimiser cannot move a passage by much more than a piece.  Two
+    drones whose paths come within ``r_i + r_j`` of each other -- through the same roadmap
+    node, or where string-pulled paths cross or merge inside one gap between zones, often at
+    shallow angles and in the middle of segments -- and that are scheduled there less than
+    ``(r_i + r_j) / cruise_speed`` plus one piece apart could only pass side by side (or one
+    overtakes the other).  In a narrow passage the corridors are slivers: no normal sequence
+    separates the two and the joint program is infeasible.
 
-    Returns the new grid and the number of waypoint passages delayed.
+    Passage times come from the least-jerk progress along each path
+    (:func:`_smooth_passage_times`), not from constant speed: a long first leg is flown slowly
+    at first, and constant-speed times are off by many seconds there.  Drones are taken
+    longest path first (the least slack); each is rescheduled against the drones taken before
+    it by a small integer program (:func:`_reschedule`) that picks whether it passes before
+    or after each of them and moves the fewest whole pieces between its segments.  A segment
+    only gives pieces while it can still be flown at ``0.8 max_speed`` with a piece to spare
+    (the last leg with two).  Conflicts left (no room) are left to the relative corridors.
+
+    Returns the new grid and the number of drones rescheduled.
     """
     h = grid.piece_duration
-    seg = grid.segment.copy()
+    n_seg = [len(p) - 1 for p in paths]
+    counts = [np.bincount(grid.segment[i], minlength=n_seg[i]) for i in range(len(paths))]
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
-    # interior waypoints (not starts, not arrival points) keyed by exact coordinates: paths
-    # through one roadmap node share the same floats
-    keys: dict[tuple[float, float], list[tuple[int, int]]] = {}
-    for i, p in enumerate(paths):
-        for k in range(1, len(p) - 1):
-            keys.setdefault((float(p[k, 0]), float(p[k, 1])), []).append((i, k))
-    shared = {w: v for w, v in keys.items() if len({i for i, _ in v}) > 1}
+    # least pieces of each segment: flown at 0.8 max_speed with a piece to spare; two more on
+    # the last leg (the arrival manoeuvre)
+    least = []
+    for i in range(len(paths)):
+        lo = np.ceil(lengths[i] / (0.8 * max_speed * h) - 1e-9).astype(int) + 1
+        lo[-1] = max(lo[-1] + 1, 2)
+        least.append(lo)
+    step = 0.5 * float(np.min(radii)) if len(radii) else 1.0
+    pts, owner, segs, fracs = _path_samples(paths, max(step, 1e-3))
+    if len(pts) == 0:
+        return grid, 0
+    from scipy.spatial import cKDTree
+
+    reach = 2.0 * float(np.max(radii)) + step
+    pairs = cKDTree(pts).query_pairs(reach, output_type="ndarray")
+    if len(pairs) == 0:
+        return grid, 0
+    a, b = pairs[:, 0], pairs[:, 1]
+    dist = np.linalg.norm(pts[a] - pts[b], axis=1)
+    keep = (owner[a] != owner[b]) & (dist < radii[owner[a]] + radii[owner[b]] + step)
+    a, b = a[keep], b[keep]
+    # Prioritised: the drones with the longest paths (least slack) keep their schedule; each
+    # later one is rescheduled only against those before it, so nothing oscillates.
+    rank = np.argsort(-np.array([float(x.sum()) for x in lengths]), kind="stable")
+    pos = np.empty(len(paths), dtype=int)
+    pos[rank] = np.arange(len(paths))
+
+    def smooth(i: int, c: np.ndarray) -> np.ndarray:
+        return _smooth_passage_times(c, lengths[i], segs[owner == i], fracs[owner == i], h)
+
+    t_all = np.concatenate([smooth(i, counts[i]) for i in range(len(paths))])  # by owner
     moved = 0
-    for _ in range(rounds):
-        changed = False
-        for visits in shared.values():
-            times = sorted((float(grid.breaks[int(np.searchsorted(seg[i], k))]), i, k)
-                           for i, k in visits)
-            for (ta, ia, _), (tb, ib, kb) in pairwise(times):
-                need = (radii[ia] + radii[ib]) / cruise_speed + h
-                if ia == ib or tb - ta >= need:
-                    continue
-                delay = int(np.ceil((need - (tb - ta)) / h - 1e-9))
-                counts = np.bincount(seg[ib], minlength=len(lengths[ib]))
-                later = np.arange(kb, len(counts))
-                room = counts[later] - np.ceil(lengths[ib][later] / (0.8 * max_speed * h)) - 1
-                room[-1] -= 1  # keep two pieces on the last leg (the arrival manoeuvre)
-                if len(later) == 0 or room.max() < delay:
-                    continue
-                q = int(later[np.argmax(room)])
-                counts[kb - 1] += delay
-                counts[q] -= delay
-                seg[ib] = np.repeat(np.arange(len(counts)), counts)
-                moved += 1
-                changed = True
-        if not changed:
-            break
-    return TimeGrid(grid.arrival_time, grid.breaks, seg), moved
+    for d in rank:
+        mine_a = (owner[a] == d) & (pos[owner[b]] < pos[d])
+        mine_b = (owner[b] == d) & (pos[owner[a]] < pos[d])
+        own = np.concatenate([a[mine_a], b[mine_b]])
+        other = np.concatenate([b[mine_a], a[mine_b]])
+        if len(own) == 0:
+            continue
+        need = (radii[d] + radii[owner[other]]) / cruise_speed + h
+        # the program is linear in the counts: constant-speed times plus the smooth
+        # model's correction at the current counts
+        offset = (t_all[owner == d] - _passage_times(counts[d], segs[owner == d],
+                                                     fracs[owner == d], h))
+        local = np.cumsum(owner == d) - 1  # index of each own sample among drone d's
+        new = _reschedule(counts[d], least[d], segs[own], fracs[own], offset[local[own]],
+                          owner[other], t_all[other], need, h)
+        if new is not None:
+            counts[d] = new
+            moved += 1
+            t_all[owner == d] = smooth(int(d), new)
+    segment = np.stack([np.repeat(np.arange(len(c)), c) for c in counts])
+    return TimeGrid(grid.arrival_time, grid.breaks, segment), moved
+
+
+def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np.ndarray,
+                offset: np.ndarray, other: np.ndarray, t_other: np.ndarray,
+                need: np.ndarray, h: float, weight: float = 50.0) -> np.ndarray | None:
+    """Piece counts of one drone that keep its passages ``need`` [s] from the others'.
+
+    Each row is a close pair of points: this drone's at fraction ``frac`` of segment ``seg``
+    (passed at the constant-speed time plus ``offset`` [s]), the other drone ``other``'s,
+    passed at ``t_other`` [s].  A small mixed-integer program
+    (HiGHS) chooses, for every other drone it comes close to, whether this one passes before
+    or after it (one order for all their close points: nobody overtakes inside a passage),
+    and moves the fewest pieces between segments, with at least ``least`` per segment and the
+    total unchanged.  Pairs of points already far apart in time keep their order.  What
+    cannot be met costs ``weight`` per second of shortfall.  Returns ``None`` when nothing
+    should change.
+    """
+    from scipy.optimize import Bounds, LinearConstraint, milp
+
+    t_own = _passage_times(counts, seg, frac, h) + offset
+    gap = t_own - t_other
+    if not (np.abs(gap) < need - 1e-9).any():
+        return None
+    n_s = len(counts)
+    horizon = h * float(counts.sum())
+    near = np.abs(gap) < need + horizon / 4  # orders that moves could change
+    # Rows: for each other drone, segment and eighth of a segment, only the tightest pair of
+    # points "after" (and "before"); near pairs get both, whose order z chooses.
+    cell = np.minimum((frac * 8).astype(int), 7)
+    key = np.unique(np.column_stack([seg, cell, other, near]), axis=0, return_inverse=True)[1]
+    key = key.ravel()
+    deficit = t_other + need - t_own  # how much later this drone would have to pass
+    after = _tightest(key, deficit, near | (gap >= 0))
+    before = _tightest(key, -deficit + 2 * need, near | (gap < 0))
+    rows = np.concatenate([after, before])
+    sg = np.concatenate([np.ones(len(after)), -np.ones(len(before))])
+    others = np.unique(other[rows[near[rows]]])
+    z_of = np.full(int(other.max()) + 1, -1)
+    z_of[others] = np.arange(len(others))
+    n_z, n_r = len(others), len(rows)
+    # variables: counts (n_s), up (n_s), down (n_s), order z (n_z), shortfall per row (n_r)
+    iz, ish = 3 * n_s, 3 * n_s + n_z
+    nv = ish + n_r
+    big = 2.0 * horizon + 2.0 * float(need.max())
+    # sg * h * (sum_{s<k} c_s + f c_k) + shortfall >= sg * t_other + need  (relaxed by big
+    # unless z = 1 for "after" rows, z = 0 for "before" rows)
+    a_rows = np.zeros((n_r, nv))
+    ks, r_idx = seg[rows], np.arange(n_r)
+    a_rows[:, :n_s] = sg[:, None] * h * (np.arange(n_s)[None, :] < ks[:, None])
+    a_rows[r_idx, ks] += sg * h * frac[rows]
+    a_rows[r_idx, ish + r_idx] = 1.0
+    lo_r = sg * (t_other[rows] - offset[rows]) + need[rows]
+    zn = near[rows]
+    zc = iz + z_of[other[rows[zn]]]
+    a_rows[r_idx[zn], zc] = np.where(sg[zn] > 0, -big, big)
+    lo_r[zn] -= np.where(sg[zn] > 0, big, 0.0)
+    # shortfall is averaged over each other drone's rows, so a long shared stretch weighs no
+    # more than a single crossing
+    _, inv, per = np.unique(other[rows], return_inverse=True, return_counts=True)
+    row_cost = weight / per[inv.ravel()]
+    a_eq = np.zeros((n_s + 1, nv))
+    a_eq[:n_s, :n_s] = np.eye(n_s)
+    a_eq[:n_s, n_s : 2 * n_s] = -np.eye(n_s)
+    a_eq[:n_s, 2 * n_s : 3 * n_s] = np.eye(n_s)
+    a_eq[n_s, :n_s] = 1.0
+    b_eq = np.concatenate([counts, [counts.sum()]]).astype(float)
+    cost = np.concatenate([np.zeros(n_s), np.ones(2 * n_s), np.zeros(n_z), row_cost])
+    lo = np.concatenate([np.minimum(counts, least), np.zeros(nv - n_s)]).astype(float)
+    hi = np.concatenate([np.full(3 * n_s, np.inf), np.ones(n_z), np.full(n_r, np.inf)])
+    integrality = np.concatenate([np.ones(n_s), np.zeros(2 * n_s), np.ones(n_z), np.zeros(n_r)])
+    res = milp(
+        cost,
+        constraints=[LinearConstraint(a_rows, lo_r, np.inf),
+                     LinearConstraint(a_eq, b_eq, b_eq)],
+        integrality=integrality,
+        bounds=Bounds(lo, hi),
+        options={"time_limit": 1.0},
+    )
+    if res.x is None:
+        return None
+    new = np.round(res.x[:n_s]).astype(int)
+    return None if np.array_equal(new, counts) else new
+
+
+def _tightest(key: np.ndarray, score: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Indices of the rows of ``mask`` with the highest ``score`` in each ``key`` group."""
+    idx = np.flatnonzero(mask)
+    if len(idx) == 0:
+        return idx
+    order = idx[np.lexsort((score[idx], key[idx]))]
+    last = np.append(np.flatnonzero(np.diff(key[order])), len(order) - 1)
+    return order[last]

@@ -1,0 +1,152 @@
+"""The time grid: piece allocation and deconfliction of shared passages."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swarmsync.timing import (
+    TimeGrid,
+    _passage_times,
+    _smooth_passage_times,
+    allocate_pieces,
+    deconflict_waypoints,
+)
+
+R = np.array([3.0, 3.0])
+CRUISE, VMAX = 6.0, 10.0
+
+
+def _grid(paths: list[np.ndarray], pieces: int, duration: float) -> TimeGrid:
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    seg = np.stack([allocate_pieces(s, pieces, last=2) for s in lengths])
+    return TimeGrid(duration, np.linspace(0.0, duration, pieces + 1), seg)
+
+
+def _passage(paths: list[np.ndarray], grid: TimeGrid, d: int, point: np.ndarray) -> float:
+    """Smooth-model time [s] at which drone ``d`` passes the point of its path nearest ``point``."""
+    p = paths[d]
+    lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    best = (np.inf, 0, 0.0)
+    for k in range(len(p) - 1):
+        u = p[k + 1] - p[k]
+        f = float(np.clip((point - p[k]) @ u / (u @ u), 0.0, 1.0))
+        dist = float(np.linalg.norm(p[k] + f * u - point))
+        if dist < best[0]:
+            best = (dist, k, f)
+    counts = np.bincount(grid.segment[d], minlength=len(p) - 1)
+    return float(_smooth_passage_times(counts, lengths, np.array([best[1]]),
+                                       np.array([best[2]]), grid.piece_duration)[0])
+
+
+def _crossing_paths() -> list[np.ndarray]:
+    """Two paths crossing at a shallow angle at (300, 300), in the middle of a segment (no
+    shared waypoint), both drones reaching it at mid-flight."""
+    a = np.array([[0.0, 280.0], [600.0, 320.0], [620.0, 320.0]])
+    b = np.array([[0.0, 320.0], [600.0, 280.0], [620.0, 280.0]])
+    return [a, b]
+
+
+def test_crossing_passages_are_staggered() -> None:
+    """Two drones scheduled through the same point at the same instant pass it at least
+    (r_i + r_j) / cruise_speed plus one piece apart after deconfliction."""
+    paths = _crossing_paths()
+    grid = _grid(paths, 60, 120.0)
+    x = np.array([300.0, 300.0])
+    before = abs(_passage(paths, grid, 0, x) - _passage(paths, grid, 1, x))
+    assert before < 1.0  # symmetric paths: a collision course
+    new, moved = deconflict_waypoints(paths, grid, R, CRUISE, VMAX)
+    assert moved >= 1
+    need = (R[0] + R[1]) / CRUISE + grid.piece_duration
+    after = abs(_passage(paths, new, 0, x) - _passage(paths, new, 1, x))
+    assert after >= need - 1e-6
+
+
+def test_merging_drones_do_not_overtake_in_a_shared_lane() -> None:
+    """Two drones sharing one lane keep their time gap along all of it.
+
+    Drone 1 enters the lane 4 s after drone 0 but, with the longer path, flies it faster and
+    would leave it 4 s before: the passages through both ends are far enough apart, yet it
+    overtakes inside the lane (where corridors are slivers, no normal sequence allows that).
+    """
+    lane = np.array([[300.0, 300.0], [450.0, 300.0]])
+    a = np.vstack([[100.0, 300.0], lane, [650.0, 320.0], [660.0, 320.0]])
+    b = np.vstack([[40.0, 460.0], lane, [700.0, 100.0], [710.0, 100.0]])
+    paths = [a, b]
+    grid = _grid(paths, 60, 120.0)
+    new, _ = deconflict_waypoints(paths, grid, R, CRUISE, VMAX)
+    need = (R[0] + R[1]) / CRUISE + grid.piece_duration
+    gaps = [_passage(paths, new, 1, x) - _passage(paths, new, 0, x)
+            for x in np.linspace(lane[0], lane[1], 7)]
+    assert min(abs(g) for g in gaps) >= need - 1e-6
+    assert np.all(np.sign(gaps) == np.sign(gaps[0]))
+
+
+def test_deconfliction_keeps_the_grid_valid_and_flyable() -> None:
+    """Pieces are only moved: same total, every segment kept, none flown above 0.8 max_speed
+    unless it already was, and a lone drone is never touched."""
+    paths = _crossing_paths()
+    grid = _grid(paths, 60, 120.0)
+    new, _ = deconflict_waypoints(paths, grid, R, CRUISE, VMAX)
+    h = grid.piece_duration
+    for d, p in enumerate(paths):
+        seg = new.segment[d]
+        assert len(seg) == grid.n_pieces and np.all(np.diff(seg) >= 0)
+        counts = np.bincount(seg, minlength=len(p) - 1)
+        assert np.all(counts >= 1) and counts[-1] >= 2
+        speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / (counts * h)
+        old = np.linalg.norm(np.diff(p, axis=0), axis=1) / (
+            np.bincount(grid.segment[d], minlength=len(p) - 1) * h)
+        assert np.all((speed <= 0.8 * VMAX + 1e-9) | (speed <= old + 1e-9))
+    _, moved = deconflict_waypoints(paths[:1], _grid(paths[:1], 60, 120.0), R[:1], CRUISE,
+                                    VMAX)
+    assert moved == 0
+
+
+def test_far_apart_drones_are_left_alone() -> None:
+    a = np.array([[0.0, 0.0], [300.0, 0.0], [320.0, 0.0]])
+    b = np.array([[0.0, 100.0], [300.0, 100.0], [320.0, 100.0]])
+    grid = _grid([a, b], 40, 80.0)
+    new, moved = deconflict_waypoints([a, b], grid, R, CRUISE, VMAX)
+    assert moved == 0 and np.array_equal(new.segment, grid.segment)
+
+
+def test_smooth_progress_of_one_leg_is_the_min_jerk_quintic() -> None:
+    """A single straight leg flown rest to rest: the least-jerk progress is the quintic
+    s = L (10 u^3 - 15 u^4 + 6 u^5), u = t / T, not constant speed."""
+    length, pieces, h = 300.0, 40, 2.0
+    counts = np.array([pieces])
+    frac = np.linspace(0.05, 0.95, 19)
+    t = _smooth_passage_times(counts, np.array([length]), np.zeros(19, dtype=int), frac, h)
+    duration = pieces * h
+    u = np.linspace(0, 1, 20001)
+    quintic = 10 * u**3 - 15 * u**4 + 6 * u**5
+    expected = np.interp(frac, quintic, u * duration)
+    assert t == pytest.approx(expected, abs=0.5)
+    # constant speed would be badly early near the start and late near the end
+    lin = _passage_times(counts, np.zeros(19, dtype=int), frac, h)
+    assert t[0] - lin[0] > 10.0 and lin[-1] - t[-1] > 10.0
+
+
+def test_smooth_progress_passes_waypoints_at_their_breakpoints() -> None:
+    lengths = np.array([100.0, 20.0, 200.0])
+    counts = np.array([12, 6, 22])
+    h = 1.5
+    t = _smooth_passage_times(counts, lengths, np.array([0, 1, 1]), np.array([1.0, 0.0, 1.0]), h)
+    assert t == pytest.approx([12 * h, 12 * h, 18 * h], abs=1e-6)
+
+
+@pytest.mark.parametrize(("drones", "goals", "zones", "seed"),
+                         [(16, 3, 30, 67), (12, 4, 30, 111), (6, 5, 23, 67)])
+def test_dense_scenarios_with_braided_lanes_plan(drones: int, goals: int, zones: int,
+                                                 seed: int) -> None:
+    """Generated dense fields where several drones thread the same narrow lane between zones,
+    crossing each other's string-pulled paths inside it within a second or two (campaign
+    failures before passages were deconflicted): a verified plan, separation included."""
+    import swarmsync as ss
+    from swarmsync.generate import generate_scenario
+
+    sc = generate_scenario("dense", drones=drones, goals=goals, zones=zones, seed=seed)
+    plan = ss.plan(sc)
+    report = ss.verify_plan(sc, plan)
+    assert report.ok and report.min_separation_ratio >= 1.0
