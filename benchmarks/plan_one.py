@@ -23,7 +23,7 @@ def main() -> None:
     print(f"{family}-{n}: verified in {time.perf_counter() - t0:.1f} s; stages "
           f"{ {k: round(v, 3) for k, v in st['stage_seconds'].items()} }")
     print(f"QP {st['solver']['variables']} variables, {st['solver']['constraints']} rows; RSFC "
-          f"{st['rsfc']}; staggered waypoints {st.get('staggered_waypoints')}; "
+          f"{st['rsfc']}; rescheduled drones {st.get('rescheduled_drones')}; "
           f"recovery {st['recovery']}")
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -79,3 +81,30 @@ def test_speed_cone_binds_and_holds() -> None:
     vcp = 7 * np.diff(cps[0], axis=1) / h
     assert np.linalg.norm(vcp, axis=-1).max() <= 6.0 * (1 + 1e-6)
     assert jerk_cost(cps, h) > 720 * length**2 / duration**5
+
+
+@pytest.mark.parametrize("drone", [0, 9, 12])
+def test_a_finer_grid_never_costs_more_than_the_coarse_one(drone: int) -> None:
+    # Splitting every piece in two keeps the coarse optimum feasible (the halves lie in the
+    # same corridors, their derivative control points in the hulls of the coarse ones): the
+    # fine optimum can only be cheaper, and the solver must find it on the long fine grid
+    # (with the cost normalised as it was before, these stalled at 200 iterations).  The fine
+    # programs end "almost solved" on some drones, up to 0.6 % above the coarse optimum:
+    # that is the accuracy asserted, 1 %.
+    import swarmsync as ss
+    from swarmsync.decomposition import subproblem
+    from swarmsync.generate import generate_scenario
+
+    res = ss.plan_detailed(generate_scenario("dense", drones=16, goals=3, zones=30, seed=67))
+    coarse = replace(subproblem(res.problem, [drone]), final_piece=None, jerk_reference=None)
+    g = coarse.grid
+    fine = replace(coarse, grid=TimeGrid(g.arrival_time,
+                                         np.linspace(0.0, g.arrival_time, 2 * g.n_pieces + 1),
+                                         np.repeat(g.segment, 2, axis=1)))
+    costs = []
+    for prob in (coarse, fine):
+        qp = build_trajectory_qp(prob)
+        sol = solve_trajectory_qp(qp)
+        assert sol.status == "solved", sol.raw_status
+        costs.append(jerk_cost(qp.control_points(sol.x), prob.grid.piece_duration))
+    assert costs[1] <= costs[0] * 1.01

@@ -61,8 +61,9 @@ class PlannerOptions:
     limit_factor:
         Fraction of the speed and acceleration limits the optimiser may use (numerical room).
     deconflict:
-        Stagger drones scheduled through the same waypoint at the same time before the joint
-        program (:func:`swarmsync.timing.deconflict_waypoints`).
+        Reschedule drones whose paths pass close to each other (shared nodes, crossings,
+        shared lanes) so that they pass at different times, before any trajectory program
+        (:func:`swarmsync.timing.deconflict_waypoints`).
     synchronise_arrival:
         Give every drone the same last piece (a braking manoeuvre along its last leg) so that
         all cross any arrival tolerance at the same instant, not only rest at the same time.
@@ -447,9 +448,9 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
         if opt.deconflict:
-            grid, staggered = deconflict_waypoints(paths, grid, sc.drone_radii,
-                                                   lim.cruise_speed, lim.max_speed)
-            stats["staggered_waypoints"] = staggered
+            grid, moved = deconflict_waypoints(paths, grid, sc.drone_radii,
+                                               lim.cruise_speed, lim.max_speed)
+            stats["rescheduled_drones"] = moved
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
                                               lim.max_speed)
         prob = TrajectoryProblem(
