@@ -325,8 +325,12 @@ def deconflict_waypoints(
     pos = np.empty(len(paths), dtype=int)
     pos[rank] = np.arange(len(paths))
 
+    # samples come drone by drone: drone i's are the slice span[i]
+    first = np.searchsorted(owner, np.arange(len(paths) + 1))
+    span = [slice(int(first[i]), int(first[i + 1])) for i in range(len(paths))]
+
     def smooth(i: int, c: np.ndarray) -> np.ndarray:
-        return _smooth_passage_times(c, lengths[i], segs[owner == i], fracs[owner == i], h)
+        return _smooth_passage_times(c, lengths[i], segs[span[i]], fracs[span[i]], h)
 
     t_all = np.concatenate([smooth(i, counts[i]) for i in range(len(paths))])  # by owner
     moved = 0
@@ -340,15 +344,14 @@ def deconflict_waypoints(
         need = (radii[d] + radii[owner[other]]) / cruise_speed + h
         # the program is linear in the counts: constant-speed times plus the smooth
         # model's correction at the current counts
-        offset = (t_all[owner == d] - _passage_times(counts[d], segs[owner == d],
-                                                     fracs[owner == d], h))
-        local = np.cumsum(owner == d) - 1  # index of each own sample among drone d's
-        new = _reschedule(counts[d], least[d], segs[own], fracs[own], offset[local[own]],
+        mine = span[d]
+        offset = t_all[mine] - _passage_times(counts[d], segs[mine], fracs[mine], h)
+        new = _reschedule(counts[d], least[d], segs[own], fracs[own], offset[own - mine.start],
                           owner[other], t_all[other], need, h)
         if new is not None:
             counts[d] = new
             moved += 1
-            t_all[owner == d] = smooth(int(d), new)
+            t_all[mine] = smooth(int(d), new)
     segment = np.stack([np.repeat(np.arange(len(c)), c) for c in counts])
     return TimeGrid(grid.arrival_time, grid.breaks, segment), moved
 
@@ -380,8 +383,9 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     # Rows: for each other drone, segment and eighth of a segment, only the tightest pair of
     # points "after" (and "before"); near pairs get both, whose order z chooses.
     cell = np.minimum((frac * 8).astype(int), 7)
-    key = np.unique(np.column_stack([seg, cell, other, near]), axis=0, return_inverse=True)[1]
-    key = key.ravel()
+    # one integer per (segment, cell, other drone, near), in the same lexicographic order
+    code = ((seg.astype(np.int64) * 8 + cell) * (int(other.max()) + 1) + other) * 2 + near
+    key = np.unique(code, return_inverse=True)[1].ravel()
     deficit = t_other + need - t_own  # how much later this drone would have to pass
     after = _tightest(key, deficit, near | (gap >= 0))
     before = _tightest(key, -deficit + 2 * need, near | (gap < 0))
