@@ -114,8 +114,8 @@ def test_feasibility_campaign_of_500() -> None:
 
     Records the success rate, every failure's reason, and the worst verified separation and
     clearance; every returned plan passes the verifier (plan() itself refuses otherwise, and
-    this checks again).  The bar asserted is the planner issue's 95 %; the measured rate is
-    reported in BENCHMARKS.md.
+    this checks again).  The bar asserted is the reliability issue's 99 %; measured 499 / 500
+    (BENCHMARKS.md).
     """
     ok, failures, worst_ratio, worst_clear = 0, [], np.inf, np.inf
     for seed in range(500):
@@ -140,7 +140,7 @@ def test_feasibility_campaign_of_500() -> None:
     for f in failures:
         print("  failed:", f)
     assert worst_ratio >= 1.0 and worst_clear >= 0.0
-    assert ok >= 0.95 * 500
+    assert ok >= 0.99 * 500
 
 
 def test_long_lists_of_drones_are_shortened_in_messages() -> None:
