@@ -54,7 +54,7 @@ from swarmsync.errors import (
     SwarmsyncError,
     VerificationError,
 )
-from swarmsync.pipeline import PlannerOptions
+from swarmsync.pipeline import STAGES, PlannerOptions
 from swarmsync.scenario import MAX_DRONES, MAX_GOALS, MAX_ZONES, Scenario
 from swarmsync.tracking import MpcOptions
 
@@ -83,8 +83,6 @@ __all__ = [
     "write_results_csv",
 ]
 
-STAGES = ("roadmap", "search", "assignment", "corridors", "timing", "initial", "rsfc",
-          "qp_build", "qp_solve", "verify")
 """The pipeline stages whose wall time :func:`~swarmsync.pipeline.plan_detailed` records."""
 
 RESULT_COLUMNS = (

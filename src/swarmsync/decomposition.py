@@ -39,12 +39,13 @@ from scipy.sparse.csgraph import connected_components
 from swarmsync.relative_corridors import RelativeConstraints
 from swarmsync.solvers import solve_linear_part
 from swarmsync.timing import TimeGrid
-from swarmsync.trajopt import HalfPlanes, TrajectoryProblem, TrajectoryQP
+from swarmsync.trajopt import HalfPlanes, TrajectoryProblem, TrajectoryQP, jerk_reference
 
 __all__ = [
     "Decomposition",
     "concat_constraints",
     "coupled_groups",
+    "group_constraints",
     "solve_decomposed",
     "split_halfplanes",
     "subproblem",
@@ -101,11 +102,7 @@ def subproblem(prob: TrajectoryProblem, drones: np.ndarray | list[int]) -> Traje
     d = np.asarray(drones, dtype=np.int64)
     grid = TimeGrid(prob.grid.arrival_time, prob.grid.breaks, prob.grid.segment[d])
     final = None if prob.final_piece is None else prob.final_piece[d]
-    ref = prob.jerk_reference
-    if ref is None:
-        from swarmsync.trajopt import jerk_reference
-
-        ref = jerk_reference(prob)
+    ref = prob.jerk_reference if prob.jerk_reference is not None else jerk_reference(prob)
     return replace(prob, starts=prob.starts[d], arrivals=prob.arrivals[d], grid=grid,
                    corridors=[prob.corridors[int(i)] for i in d], final_piece=final,
                    jerk_reference=ref)
@@ -149,9 +146,13 @@ def coupled_groups(n_drones: int, rel: RelativeConstraints,
     return sorted(out, key=lambda m: (-len(m), m[0]))
 
 
-def _local(rel: RelativeConstraints, index: np.ndarray) -> RelativeConstraints:
-    return RelativeConstraints(index[rel.i], index[rel.j], rel.piece, rel.normal, rel.offset,
-                               rel.reference_margin)
+def group_constraints(rel: RelativeConstraints, members: list[int],
+                      n_drones: int) -> RelativeConstraints:
+    """The constraints of ``rel`` between two of ``members``, indexed within ``members``."""
+    index = np.full(n_drones, -1, dtype=np.int64)
+    index[members] = np.arange(len(members))
+    inside = rel.select((index[rel.i] >= 0) & (index[rel.j] >= 0))
+    return replace(inside, i=index[inside.i], j=index[inside.j])
 
 
 def _group_program(
@@ -175,7 +176,7 @@ def _group_program(
     hp = HalfPlanes(index[np.concatenate([p.drone for p in parts])],
                     np.concatenate([p.piece for p in parts]),
                     np.vstack([p.normal for p in parts]), np.vstack([p.bound for p in parts]))
-    qp = build(subproblem(prob, members), _local(imposed.select(in_i & in_j), index),
+    qp = build(subproblem(prob, members), group_constraints(imposed, members, prob.n_drones),
                halfplanes=hp)
     return qp, len(hp)
 
@@ -187,10 +188,7 @@ def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
     Checked on the linear rows alone (a relaxation, by the simplex method): a proof that
     the joint program, which contains these rows, is infeasible too.
     """
-    index = np.full(prob.n_drones, -1, dtype=np.int64)
-    index[members] = np.arange(len(members))
-    inside = (index[imposed.i] >= 0) & (index[imposed.j] >= 0)
-    qp = build(subproblem(prob, members), _local(imposed.select(inside), index))
+    qp = build(subproblem(prob, members), group_constraints(imposed, members, prob.n_drones))
     return solve_linear_part(qp.problem).status == "infeasible"
 
 

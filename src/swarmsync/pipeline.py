@@ -20,7 +20,13 @@ import numpy as np
 
 from swarmsync.assignment import Assignment, AssignmentOptions, assign_goals
 from swarmsync.bezier import BezierTrajectory
-from swarmsync.decomposition import Decomposition, concat_constraints, solve_decomposed, subproblem
+from swarmsync.decomposition import (
+    Decomposition,
+    concat_constraints,
+    group_constraints,
+    solve_decomposed,
+    subproblem,
+)
 from swarmsync.errors import InfeasiblePlanError
 from swarmsync.plan import DronePlan, Plan
 from swarmsync.relative_corridors import (
@@ -44,7 +50,7 @@ from swarmsync.trajopt import (
 )
 from swarmsync.verify import VerifyOptions, VerifyReport, verify_plan
 
-__all__ = ["PlanResult", "PlannerOptions", "plan", "plan_detailed"]
+__all__ = ["STAGES", "PlanResult", "PlannerOptions", "plan", "plan_detailed"]
 
 
 @dataclass(frozen=True)
@@ -154,8 +160,9 @@ class _Failure:
     group: list[int] | None = None
 
 
-_STAGES = ("roadmap", "search", "assignment", "corridors", "timing", "initial", "rsfc",
-           "qp_build", "qp_solve", "verify")
+#: The stages timed in ``stats["stage_seconds"]`` (every key is always present).
+STAGES = ("roadmap", "search", "assignment", "corridors", "timing", "initial", "rsfc",
+          "qp_build", "qp_solve", "verify")
 
 
 class _Clock:
@@ -529,7 +536,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             stage="verify",
             constraint=report.violations[0].kind,
         )
-    seconds = {name: 0.0 for name in _STAGES} | clock.seconds
+    seconds = {name: 0.0 for name in STAGES} | clock.seconds
     seconds["total"] = float(sum(clock.seconds.values()))
     plan_obj.stats.update({
         "stage_seconds": {k: round(v, 6) for k, v in seconds.items()},
@@ -580,13 +587,10 @@ def _infeasible(sc: Scenario, attempts: list[str],
             f"arrival time (tight turns between keep-out zones); tried: {tried}",
             stage="initial", constraint="limits", drones=names)
     if failure.group is not None:
-        index = np.full(prob.n_drones, -1, dtype=np.int64)
-        index[failure.group] = np.arange(len(failure.group))
-        inside = (index[rel.i] >= 0) & (index[rel.j] >= 0)
-        rel = rel.select(inside)
-        local = RelativeConstraints(index[rel.i], index[rel.j], rel.piece, rel.normal,
-                                    rel.offset, rel.reference_margin)
-        blamed = _elastic_blame(subproblem(prob, failure.group), local, opt)
+        rel = group_constraints(rel, failure.group, prob.n_drones)
+        blamed = _elastic_blame(subproblem(prob, failure.group), rel, opt)
+        group = np.asarray(failure.group)
+        rel = replace(rel, i=group[rel.i], j=group[rel.j])  # back to fleet indices
     else:
         blamed = _elastic_blame(prob, rel, opt)
     if not blamed:
