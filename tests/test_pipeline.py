@@ -87,17 +87,22 @@ def test_generated_families_plan_and_verify(seed: int) -> None:
     _check(sc, ss.plan(sc))
 
 
+def _campaign_scenario(seed: int) -> tuple[str, ss.Scenario]:
+    """A campaign scenario: 5-16 drones, 3-6 goals, 10-40 zones, the families in turn."""
+    rng = np.random.default_rng(seed)
+    family = FAMILIES[seed % len(FAMILIES)]
+    return family, generate_scenario(family, drones=int(rng.integers(5, 17)),
+                                     goals=int(rng.integers(3, 7)),
+                                     zones=int(rng.integers(10, 41)), seed=seed)
+
+
 @pytest.mark.slow
 def test_campaign_success_rate() -> None:
     """>= 95% of 120 random scenarios (5-16 drones, 3-6 goals, 10-40 zones) get a verified plan;
     every failure is a named InfeasiblePlanError/NoPathError, never a bad plan."""
     ok, failures = 0, []
     for seed in range(120):
-        rng = np.random.default_rng(1000 + seed)
-        family = FAMILIES[seed % len(FAMILIES)]
-        sc = generate_scenario(family, drones=int(rng.integers(5, 17)),
-                               goals=int(rng.integers(3, 7)), zones=int(rng.integers(10, 41)),
-                               seed=1000 + seed)
+        _, sc = _campaign_scenario(1000 + seed)
         try:
             plan = ss.plan(sc)
         except (InfeasiblePlanError, NoPathError) as e:
@@ -119,11 +124,7 @@ def test_feasibility_campaign_of_500() -> None:
     """
     ok, failures, worst_ratio, worst_clear = 0, [], np.inf, np.inf
     for seed in range(500):
-        rng = np.random.default_rng(5000 + seed)
-        family = FAMILIES[seed % len(FAMILIES)]
-        sc = generate_scenario(family, drones=int(rng.integers(5, 17)),
-                               goals=int(rng.integers(3, 7)), zones=int(rng.integers(10, 41)),
-                               seed=5000 + seed)
+        family, sc = _campaign_scenario(5000 + seed)
         try:
             plan = ss.plan(sc)
         except (InfeasiblePlanError, NoPathError) as e:
