@@ -13,6 +13,7 @@ from swarmsync.bezier import (
     bernstein_gram,
     derivative_matrix,
     elevation_matrix,
+    evaluate_many,
     jerk_cost_matrix,
 )
 
@@ -73,3 +74,18 @@ def test_jerk_cost_of_the_minimum_jerk_line_is_720_L2_over_T5() -> None:
     cps = np.array([0, 0, 0, length, length, length], dtype=float)
     cost = cps @ jerk_cost_matrix(5) @ cps / duration**5
     assert cost == pytest.approx(720 * length**2 / duration**5, rel=1e-12)
+
+
+def test_fleet_evaluation_matches_one_curve_at_a_time() -> None:
+    """``evaluate_many`` on curves that share a grid and curves that do not (other breaks,
+    other degree) gives each curve's own values and derivatives, outside the span too."""
+    rng = np.random.default_rng(3)
+    shared = np.array([0.0, 1.5, 4.0, 4.5, 7.0])
+    curves = [BezierTrajectory(shared, rng.normal(size=(4, 6, 2))) for _ in range(5)]
+    curves.append(BezierTrajectory(np.array([0.0, 3.0, 7.0]), rng.normal(size=(2, 6, 2))))
+    curves.append(BezierTrajectory(shared, rng.normal(size=(4, 4, 2))))
+    t = np.concatenate([np.linspace(-1.0, 8.0, 301), shared, [2.0, 0.3]])
+    for order in range(3):
+        fleet = evaluate_many(curves, t, order)
+        for c, values in zip(curves, fleet, strict=True):
+            assert values == pytest.approx(c.evaluate(t, order), abs=1e-12)

@@ -150,3 +150,24 @@ def test_dense_scenarios_with_braided_lanes_plan(drones: int, goals: int, zones:
     plan = ss.plan(sc)
     report = ss.verify_plan(sc, plan)
     assert report.ok and report.min_separation_ratio >= 1.0
+
+
+def test_threads_give_the_serial_schedule() -> None:
+    """Eight drones whose straight paths all cross the centre at mid-flight, at spread
+    bearings: reschedules that wait only for the drones they come close to, on two threads,
+    give the grid of one-after-the-other, and every pair passes the centre apart."""
+    centre = np.array([300.0, 300.0])
+    paths = []
+    for k in range(8):
+        u = np.array([np.cos(k * np.pi / 8), np.sin(k * np.pi / 8)])
+        start, end = centre - (250.0 + 5 * k) * u, centre + 250.0 * u
+        paths.append(np.array([start, centre - 40 * u, centre + 40 * u, end, end + 10 * u]))
+    radii = np.full(8, 3.0)
+    grid = _grid(paths, 80, 160.0)
+    serial, moved = deconflict_waypoints(paths, grid, radii, CRUISE, VMAX, threads=1)
+    threaded, moved2 = deconflict_waypoints(paths, grid, radii, CRUISE, VMAX, threads=2)
+    assert moved >= 4 and moved2 == moved
+    assert np.array_equal(serial.segment, threaded.segment)
+    times = [_passage(paths, serial, d, centre) for d in range(8)]
+    gaps = np.diff(np.sort(times))
+    assert gaps.min() >= 6.0 / CRUISE + serial.piece_duration - 1e-6

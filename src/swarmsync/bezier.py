@@ -20,6 +20,7 @@ __all__ = [
     "bernstein_gram",
     "derivative_matrix",
     "elevation_matrix",
+    "evaluate_many",
     "jerk_cost_matrix",
 ]
 
@@ -142,3 +143,37 @@ class BezierTrajectory:
         m = cps.shape[1] - 1
         basis = bernstein(m, tau)  # (T, m + 1)
         return np.einsum("tj,tjd->td", basis, cps[k])
+
+
+def evaluate_many(curves: list[BezierTrajectory], t: np.ndarray,
+                  order: int = 0) -> np.ndarray:
+    """Every curve (or its ``order``-th derivative) at the same times ``t``: (N, len(t), 2).
+
+    Curves with the same breaks and degree (a fleet on one time grid) share the basis
+    evaluation: one Bernstein table and one small product per piece, instead of one full
+    evaluation per curve.  Same values as :meth:`BezierTrajectory.evaluate`.
+    """
+    ts = np.atleast_1d(np.asarray(t, dtype=float))
+    out = np.empty((len(curves), len(ts), 2))
+    groups: dict[tuple[int, bytes], list[int]] = {}
+    for i, c in enumerate(curves):
+        groups.setdefault((c.degree, np.asarray(c.breaks, dtype=float).tobytes()), []).append(i)
+    for members in groups.values():
+        first = curves[members[0]]
+        tc = np.clip(ts, first.breaks[0], first.breaks[-1])
+        k = first.piece_index(tc)
+        h = np.diff(first.breaks)
+        cps = np.stack([curves[i].control_points if order == 0
+                        else curves[i].derivative_control_points(order) for i in members])
+        basis = bernstein(cps.shape[2] - 1, (tc - first.breaks[k]) / h[k])  # (T, m + 1)
+        # samples sorted by piece: one (T_k, m + 1) x (m + 1, 2 G) product per piece
+        order_t = np.argsort(k, kind="stable")
+        cut = np.searchsorted(k[order_t], np.arange(first.n_pieces + 1))
+        b_sorted = basis[order_t]
+        flat = cps.transpose(1, 2, 0, 3).reshape(cps.shape[1], cps.shape[2], -1)  # (K, m+1, 2G)
+        res = np.empty((len(ts), flat.shape[2]))
+        for piece in np.flatnonzero(np.diff(cut)):
+            a, b = cut[piece], cut[piece + 1]
+            np.matmul(b_sorted[a:b], flat[piece], out=res[a:b])
+        out[np.ix_(members, order_t)] = res.reshape(len(ts), len(members), 2).transpose(1, 0, 2)
+    return out

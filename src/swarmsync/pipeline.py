@@ -92,7 +92,8 @@ class PlannerOptions:
         Interior-point iterations a group's program may take before the joint program is
         tried instead (feasible group programs take 20-40).
     threads:
-        Threads that solve independent programs (per drone, per group) at once; ``None``:
+        Threads that solve independent programs (per drone, per group, and the
+        deconfliction's reschedules) at once; ``None``:
         one per CPU (at most 8).  The plan does not depend on it.
     """
 
@@ -456,7 +457,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                                arrival_time, timing, ids, goal_ids)
         if opt.deconflict:
             grid, moved = deconflict_waypoints(paths, grid, sc.drone_radii,
-                                               lim.cruise_speed, lim.max_speed)
+                                               lim.cruise_speed, lim.max_speed, opt.threads)
             stats["rescheduled_drones"] = moved
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
                                               lim.max_speed)

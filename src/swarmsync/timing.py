@@ -14,6 +14,8 @@ a narrow gap -- are then staggered by moving whole pieces between their segments
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
 import numpy as np
@@ -270,6 +272,7 @@ def deconflict_waypoints(
     radii: np.ndarray,
     cruise_speed: float,
     max_speed: float,
+    threads: int | None = None,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -291,6 +294,10 @@ def deconflict_waypoints(
     or after each of them and moves the fewest whole pieces between its segments.  A segment
     only gives pieces while it can still be flown at ``0.8 max_speed`` with a piece to spare
     (the last leg with two).  Conflicts left (no room) are left to the relative corridors.
+
+    Drones that do not come close wait for each other's schedule only through the drones
+    between them; independent ones are rescheduled on ``threads`` threads (default: one per
+    CPU, at most 8) with the same result as one after the other.
 
     Returns the new grid and the number of drones rescheduled.
     """
@@ -333,25 +340,54 @@ def deconflict_waypoints(
         return _smooth_passage_times(c, lengths[i], segs[span[i]], fracs[span[i]], h)
 
     t_all = np.concatenate([smooth(i, counts[i]) for i in range(len(paths))])  # by owner
-    moved = 0
-    for d in rank:
-        mine_a = (owner[a] == d) & (pos[owner[b]] < pos[d])
-        mine_b = (owner[b] == d) & (pos[owner[a]] < pos[d])
-        own = np.concatenate([a[mine_a], b[mine_b]])
-        other = np.concatenate([b[mine_a], a[mine_b]])
-        if len(own) == 0:
-            continue
-        need = (radii[d] + radii[owner[other]]) / cruise_speed + h
+    # each close pair once per end, from the later-ranked drone's side, grouped by that drone
+    own, other = np.concatenate([a, b]), np.concatenate([b, a])
+    later = pos[owner[own]] > pos[owner[other]]
+    own, other = own[later], other[later]
+    by_drone = np.argsort(owner[own], kind="stable")
+    own, other = own[by_drone], other[by_drone]
+    cut = np.searchsorted(owner[own], np.arange(len(paths) + 1))
+    # Drone d waits for the earlier-ranked drones it comes close to, and for nothing else:
+    # drones whose waits are over are rescheduled at once, on threads (HiGHS releases the
+    # GIL).  Each reads only final schedules, so the result is that of the serial order.
+    waits = [set(owner[other[cut[d] : cut[d + 1]]].tolist()) for d in range(len(paths))]
+    unblocks: list[list[int]] = [[] for _ in paths]
+    for d, w in enumerate(waits):
+        for e in w:
+            unblocks[e].append(d)
+
+    def task(d: int) -> np.ndarray | None:
+        mine_own, mine_other = own[cut[d] : cut[d + 1]], other[cut[d] : cut[d + 1]]
+        need = (radii[d] + radii[owner[mine_other]]) / cruise_speed + h
         # the program is linear in the counts: constant-speed times plus the smooth
         # model's correction at the current counts
         mine = span[d]
         offset = t_all[mine] - _passage_times(counts[d], segs[mine], fracs[mine], h)
-        new = _reschedule(counts[d], least[d], segs[own], fracs[own], offset[own - mine.start],
-                          owner[other], t_all[other], need, h)
-        if new is not None:
-            counts[d] = new
-            moved += 1
-            t_all[mine] = smooth(int(d), new)
+        return _reschedule(counts[d], least[d], segs[mine_own], fracs[mine_own],
+                           offset[mine_own - mine.start], owner[mine_other],
+                           t_all[mine_other], need, h)
+
+    moved = 0
+    ready = [int(d) for d in rank if not waits[d]]
+    running: dict[Future[np.ndarray | None], int] = {}
+    workers = threads if threads is not None else min(os.cpu_count() or 1, 8)
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        while ready or running:
+            for d in ready:  # all inputs of d are final: read them now
+                running[pool.submit(task, d) if cut[d + 1] > cut[d] else _done(None)] = d
+            ready = []
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for fut in sorted(finished, key=lambda f: pos[running[f]]):
+                d = running.pop(fut)
+                new = fut.result()
+                if new is not None:
+                    counts[d] = new
+                    moved += 1
+                    t_all[span[d]] = smooth(d, new)
+                for e in unblocks[d]:
+                    waits[e].discard(d)
+                    if not waits[e]:
+                        ready.append(e)
     segment = np.stack([np.repeat(np.arange(len(c)), c) for c in counts])
     return TimeGrid(grid.arrival_time, grid.breaks, segment), moved
 
@@ -379,6 +415,12 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
         return None
     n_s = len(counts)
     horizon = h * float(counts.sum())
+    # No move shifts a passage by more than the pieces that can move: pairs further apart in
+    # time than that keep their order and their distance, and need no row at all.
+    shift = h * float(np.sum(counts - np.minimum(counts, least)))
+    keep = np.abs(gap) < need + shift
+    seg, frac, offset, other, t_other, need, t_own, gap = (
+        x[keep] for x in (seg, frac, offset, other, t_other, need, t_own, gap))
     near = np.abs(gap) < need + horizon / 4  # orders that moves could change
     # Rows: for each other drone, segment and eighth of a segment, only the tightest pair of
     # points "after" (and "before"); near pairs get both, whose order z chooses.
@@ -409,8 +451,10 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     lo_r = sg * (t_other[rows] - offset[rows]) + need[rows]
     zn = near[rows]
     zc = iz + z_of[other[rows[zn]]]
-    a_rows[r_idx[zn], zc] = np.where(sg[zn] > 0, -big, big)
-    lo_r[zn] -= np.where(sg[zn] > 0, big, 0.0)
+    # the least big-M of each row: the most it can be violated by any move
+    big_r = np.minimum(big, (need + np.abs(gap) + shift)[rows[zn]])
+    a_rows[r_idx[zn], zc] = np.where(sg[zn] > 0, -big_r, big_r)
+    lo_r[zn] -= np.where(sg[zn] > 0, big_r, 0.0)
     # shortfall is averaged over each other drone's rows, so a long shared stretch weighs no
     # more than a single crossing
     _, inv, per = np.unique(other[rows], return_inverse=True, return_counts=True)
@@ -437,6 +481,13 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
         return None
     new = np.round(res.x[:n_s]).astype(int)
     return None if np.array_equal(new, counts) else new
+
+
+def _done(value: np.ndarray | None) -> Future[np.ndarray | None]:
+    """A future that already holds ``value``."""
+    fut: Future[np.ndarray | None] = Future()
+    fut.set_result(value)
+    return fut
 
 
 def _tightest(key: np.ndarray, score: np.ndarray, mask: np.ndarray) -> np.ndarray:

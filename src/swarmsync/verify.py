@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from swarmsync.bezier import BezierTrajectory, evaluate_many
 from swarmsync.errors import Violation
 from swarmsync.plan import Plan
 from swarmsync.scenario import Scenario
@@ -94,6 +95,26 @@ def _fine_times(t: np.ndarray, bad: np.ndarray, dt: float, refine: int, t_end: f
     offs = np.linspace(-dt, dt, 2 * refine + 1)
     ft = (centres[:, None] + offs[None, :]).ravel()
     return np.unique(np.clip(ft, 0.0, t_end))
+
+
+def _norms(curves: list[BezierTrajectory], t: np.ndarray, order: int, chunk: int = 32) -> np.ndarray:
+    """(N, T) norms of every curve's ``order``-th derivative at ``t`` (a few curves at a
+    time, so that memory stays small for large fleets)."""
+    out = np.empty((len(curves), len(t)))
+    for first in range(0, len(curves), chunk):
+        v = evaluate_many(curves[first : first + chunk], t, order)
+        out[first : first + chunk] = np.sqrt(np.square(v[..., 0]) + np.square(v[..., 1]))
+    return out
+
+
+def _zone_margins(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
+                  radius: float) -> np.ndarray:
+    """(T, Z) margins ``|p - c| - R - r`` of points ``p`` (T, 2) from every zone."""
+    d = np.square(p[:, :1] - centers[:, 0])
+    d += np.square(p[:, 1:] - centers[:, 1])
+    np.sqrt(d, out=d)
+    d -= radii + radius
+    return d
 
 
 def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) -> VerifyReport:
@@ -189,10 +210,8 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     t[-1] = min(t[-1], T)
     t = np.unique(np.append(t, T))
 
-    def positions(times: np.ndarray) -> np.ndarray:
-        return np.stack([d.trajectory.evaluate(times) for d in plan.drones])  # (N, T, 2)
-
-    pos = positions(t)
+    curves = [d.trajectory for d in plan.drones]
+    pos = evaluate_many(curves, t)  # (N, T, 2)
     flown = np.linalg.norm(np.diff(pos, axis=1), axis=-1).sum(axis=1)
 
     # clearance (per drone, per zone)
@@ -200,14 +219,13 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     zc, zr = sc.zone_centers, sc.zone_radii
     if len(zr):
         for idx in range(n):
-            marg = np.linalg.norm(pos[idx][:, None, :] - zc[None], axis=-1) - zr[None] - radii[idx]
-            m_t = marg.min(axis=1)
+            m_t = _zone_margins(pos[idx], zc, zr, radii[idx]).min(axis=1)
             slack = vbound[idx] * opt.dt / 2
             flagged = m_t < slack
             if flagged.any():
                 ft = _fine_times(t, flagged, opt.dt, opt.refine, T)
                 fp = plan.drones[idx].trajectory.evaluate(ft)
-                fm = (np.linalg.norm(fp[:, None, :] - zc[None], axis=-1) - zr[None] - radii[idx])
+                fm = _zone_margins(fp, zc, zr, radii[idx])
                 fmin = fm.min(axis=1)
                 worst = int(np.argmin(fmin))
                 m_all = min(float(m_t.min()), float(fmin[worst]))
@@ -226,10 +244,13 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     min_ratio = float("inf")
     if n > 1:
         ii, jj = np.triu_indices(n, 1)
+        px, py = pos[..., 0], pos[..., 1]
         chunk = max(1, 4_000_000 // len(t))
         for first in range(0, len(ii), chunk):
             pa, pb = ii[first : first + chunk], jj[first : first + chunk]
-            dist = np.linalg.norm(pos[pa] - pos[pb], axis=-1)  # (P, T)
+            dist = np.square(px[pa] - px[pb])  # (P, T)
+            dist += np.square(py[pa] - py[pb])
+            np.sqrt(dist, out=dist)
             need = (radii[pa] + radii[pb])[:, None]
             marg = dist - need
             slack = ((vbound[pa] + vbound[pb]) * opt.dt / 2)[:, None]
@@ -260,10 +281,10 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     peak_a = np.zeros(n)
     xmin, ymin, xmax, ymax = sc.bounds
     tf = np.linspace(0.0, T, max(len(t) * 4, 200))
+    speed, accel = (_norms(curves, tf, order) for order in (1, 2))
     for idx, d in enumerate(plan.drones):
         tr = d.trajectory
-        sp_ = np.linalg.norm(tr.evaluate(tf, 1), axis=1)
-        ac_ = np.linalg.norm(tr.evaluate(tf, 2), axis=1)
+        sp_, ac_ = speed[idx], accel[idx]
         # The control-point hulls bound |v| and |a| rigorously; where a hull exceeds a limit the
         # fine samples decide, widened by the derivative's own hull times half the step.
         half = (tf[1] - tf[0]) / 2 if len(tf) > 1 else 0.0
