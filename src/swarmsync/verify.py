@@ -97,7 +97,8 @@ def _fine_times(t: np.ndarray, bad: np.ndarray, dt: float, refine: int, t_end: f
     return np.unique(np.clip(ft, 0.0, t_end))
 
 
-def _norms(curves: list[BezierTrajectory], t: np.ndarray, order: int, chunk: int = 32) -> np.ndarray:
+def _norms(curves: list[BezierTrajectory], t: np.ndarray, order: int,
+           chunk: int = 32) -> np.ndarray:
     """(N, T) norms of every curve's ``order``-th derivative at ``t`` (a few curves at a
     time, so that memory stays small for large fleets)."""
     out = np.empty((len(curves), len(t)))
