@@ -175,5 +175,6 @@ def evaluate_many(curves: list[BezierTrajectory], t: np.ndarray,
         for piece in np.flatnonzero(np.diff(cut)):
             a, b = cut[piece], cut[piece + 1]
             np.matmul(b_sorted[a:b], flat[piece], out=res[a:b])
-        out[np.ix_(np.asarray(members), order_t)] = res.reshape(len(ts), len(members), 2).transpose(1, 0, 2)
+        sel = np.ix_(np.asarray(members), order_t)
+        out[sel] = res.reshape(len(ts), len(members), 2).transpose(1, 0, 2)
     return out
