@@ -84,6 +84,12 @@ def test_bad_file_raises_scenario_error_naming_the_field(name: str) -> None:
     assert FIX_HINT.search(err.message), f"no fix hint in {err.message!r}"
 
 
+def test_tab_indentation_is_named_as_the_fix() -> None:
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(BAD / "yaml_tabs.yaml")
+    assert "indent with spaces, not tabs" in info.value.message
+
+
 def test_source_is_the_path_as_given(tmp_path: Path) -> None:
     target = tmp_path / "sub" / "x.yaml"
     target.parent.mkdir()

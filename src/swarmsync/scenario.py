@@ -390,7 +390,7 @@ def load_scenario(path: str | Path) -> Scenario:
         if p.suffix.lower() == ".json":
             data = json.loads(text, parse_constant=_reject_constant)
         else:
-            data = yaml.safe_load(text)
+            data = yaml.load(text, Loader=_YAML_LOADER)  # noqa: S506 (a safe loader)
     except json.JSONDecodeError as e:
         raise ScenarioError(
             f"malformed JSON at line {e.lineno}, column {e.colno}: {e.msg}; fix the syntax there",
@@ -400,7 +400,7 @@ def load_scenario(path: str | Path) -> Scenario:
         mark = getattr(e, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(e, "problem", None) or "syntax error"
-        if "\\t" in problem:
+        if "\\t" in problem or _char_at(text, mark) == "\t":
             fix = "indent with spaces, not tabs"
         elif "constructor for the tag" in problem:
             fix = "remove the tag (only plain YAML data is read)"
@@ -415,6 +415,18 @@ def load_scenario(path: str | Path) -> Scenario:
     except ValueError as e:
         raise ScenarioError(str(e), source=source) from None
     return parse_scenario(data, source=source, name=p.stem)
+
+
+#: libyaml's safe loader when PyYAML was built with it (about 10 x faster), else PyYAML's own.
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _char_at(text: str, mark: Any) -> str:
+    """The character at a YAML error mark ('' if none)."""
+    lines = text.splitlines()
+    if mark is None or mark.line >= len(lines) or mark.column >= len(lines[mark.line]):
+        return ""
+    return lines[mark.line][mark.column]
 
 
 def _reject_constant(token: str) -> float:

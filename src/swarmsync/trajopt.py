@@ -348,6 +348,9 @@ def build_trajectory_qp(
         # derivative control points pinned to zero by the rest conditions need no cone
         live[0, : 3 - order] = False
         live[-1, max(nd - (fixed_end - order), 0) :] = False
+        # C1 / C2 continuity makes a piece's first derivative control point its predecessor's
+        # last one: one cone holds for both
+        live[1:, 0] = False
         kk, cc = np.nonzero(live)
         ii = np.repeat(np.arange(n_dr), len(kk))
         kk, cc = np.tile(kk, n_dr), np.tile(cc, n_dr)
