@@ -390,7 +390,7 @@ def load_scenario(path: str | Path) -> Scenario:
         if p.suffix.lower() == ".json":
             data = json.loads(text, parse_constant=_reject_constant)
         else:
-            data = yaml.load(text, Loader=_YAML_LOADER)  # noqa: S506 (a safe loader)
+            data = yaml.load(text, Loader=_YAML_LOADER)  # a safe loader
     except json.JSONDecodeError as e:
         raise ScenarioError(
             f"malformed JSON at line {e.lineno}, column {e.colno}: {e.msg}; fix the syntax there",
