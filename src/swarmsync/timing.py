@@ -245,8 +245,7 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
     n = sub * int(counts.sum())
     if total <= 1e-9 or n < 8:
         return _passage_times(counts, seg, frac, h)
-    import scipy.sparse as sp
-    from scipy.sparse.linalg import spsolve
+    from scipy.linalg import solveh_banded
 
     fixed = np.zeros(n + 1, dtype=bool)
     value = np.zeros(n + 1)
@@ -255,12 +254,31 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
     at = sub * np.cumsum(counts)[:-1]
     fixed[at] = True
     value[at] = np.cumsum(lengths)[:-1]
-    d3 = sp.diags([-1.0, 3.0, -3.0, 1.0], [0, 1, 2, 3], shape=(n - 2, n + 1), format="csc")
-    free = ~fixed
-    a_free = d3[:, np.flatnonzero(free)]
-    rhs = -(d3[:, np.flatnonzero(fixed)] @ value[fixed])
+    # third differences d3 x (rows r: x[r + 3] - 3 x[r + 2] + 3 x[r + 1] - x[r]); least squares
+    # in the free samples: the normal matrix is banded (3 off-diagonals in sample order, and
+    # still at most 3 once the fixed samples are taken out)
+    taps = np.array([-1.0, 3.0, -3.0, 1.0])
+    free = np.flatnonzero(~fixed)
+    d3_fixed = np.zeros(n - 2)
+    for t, w in enumerate(taps):
+        d3_fixed += w * np.where(fixed[t : n - 2 + t], value[t : n - 2 + t], 0.0)
+    rhs = -d3_fixed
+    # dense columns of d3 restricted to the free samples, as a (rows, 4) stencil per column
+    pos = np.full(n + 1, -1)
+    pos[free] = np.arange(len(free))
+    normal = np.zeros((4, len(free)))  # upper banded form for solveh_banded
+    grad = np.zeros(len(free))
+    for t, w in enumerate(taps):
+        cols = pos[np.arange(n - 2) + t]
+        ok = cols >= 0
+        np.add.at(grad, cols[ok], w * rhs[ok])
+        for u in range(t, 4):
+            other = pos[np.arange(n - 2) + u]
+            both = ok & (other >= 0)
+            lag = other[both] - cols[both]  # 0..3: free samples keep their order
+            np.add.at(normal, (3 - lag, other[both]), w * taps[u])
     x = value.copy()
-    x[free] = spsolve((a_free.T @ a_free).tocsc(), a_free.T @ rhs)
+    x[free] = solveh_banded(normal, grad)
     prog = np.maximum.accumulate(x) + 1e-9 * np.arange(n + 1)  # monotone for the inverse
     arc = np.concatenate([[0.0], np.cumsum(lengths)])[seg] + frac * lengths[seg]
     return np.interp(arc, prog, (h / sub) * np.arange(n + 1))
