@@ -7,7 +7,7 @@ import pytest
 
 import swarmsync as ss
 from factories import open_field
-from swarmsync.decomposition import coupled_groups, split_halfplanes
+from swarmsync.decomposition import coupled_groups, coupled_windows, split_halfplanes
 from swarmsync.pipeline import PlannerOptions
 from swarmsync.relative_corridors import RelativeConstraints
 from swarmsync.trajopt import jerk_cost
@@ -93,10 +93,9 @@ def test_an_infeasible_group_falls_back_to_the_joint_program(monkeypatch) -> Non
 
     real = pipeline.solve_decomposed
 
-    def failing(prob, initial, near, far, solve, build, margin, lazy_rounds):
+    def failing(prob, initial, near, far, solve, build, margin, lazy_rounds, **kwargs):
         cps, rel, report = real(prob, initial, near, far, lambda qps: [None] * len(qps), build,
-                                margin,
-                                lazy_rounds)
+                                margin, lazy_rounds, **kwargs)
         assert cps is None
         return cps, rel, report
 
@@ -113,3 +112,34 @@ def test_paper_plan_needs_no_joint_program(paper_result) -> None:
     st = paper_result.plan.stats
     assert st["decomposition"]["groups"] == []
     assert st["solver"]["programs"] == len(paper_result.plan.drones)
+
+
+def test_windows_split_groups_in_time_and_merge_overlaps() -> None:
+    # 0-1 break a constraint at piece 2 and 1-2 at piece 20: one group of three drones, but
+    # two short programs in time; a third breach at piece 5 by 1-3 overlaps the first window
+    # on drone 1 and is merged into it
+    rel = _constraints([0, 1, 1], [1, 2, 3], [2, 20, 5], np.ones((3, 2)), np.ones(3))
+    both = np.array([True, True, False])
+    windows = coupled_windows(4, 30, rel, both, pad=2)
+    assert {(tuple(w.drones), w.first, w.stop) for w in windows} == {((0, 1), 0, 5),
+                                                                     ((1, 2), 18, 23)}
+    windows = coupled_windows(4, 30, rel, np.ones(3, dtype=bool), pad=2)
+    assert {(tuple(w.drones), w.first, w.stop) for w in windows} == {((0, 1, 3), 0, 8),
+                                                                     ((1, 2), 18, 23)}
+
+
+def test_window_plans_keep_the_reference_outside_their_windows() -> None:
+    sc = _pair_and_bystander()
+    res = ss.plan_detailed(sc, PlannerOptions(window_pad=2))
+    dec = res.decomposition
+    assert dec is not None and dec.windows >= 1 and not dec.fallback
+    assert ss.verify_plan(sc, res.plan).ok  # C2 where windows meet the untouched pieces
+    rel = res.relative  # the near constraints (and any added back, which the reference met)
+    windows = coupled_windows(len(sc.drones), res.grid.n_pieces, rel,
+                              rel.margins(res.initial) < 0.0, pad=2)
+    cps = np.stack([d.trajectory.control_points for d in res.plan.drones])
+    inside = np.zeros(cps.shape[:2], dtype=bool)
+    for w in windows:
+        inside[np.ix_(w.drones, range(w.first, w.stop))] = True
+    assert inside.any() and not inside.all()
+    np.testing.assert_allclose(cps[~inside], res.initial[~inside], atol=1e-9)

@@ -21,6 +21,15 @@ half-planes.  Groups are independent programs, and every pair of drones ends up 
 either jointly or by two split half-planes: the safety argument of the joint program holds
 unchanged, and the verifier checks the result as always.
 
+3. **Windows in time.**  A violated constraint binds its two drones near its own piece.
+   Groups are first re-planned only on the pieces around their violated constraints
+   (:func:`coupled_windows`), with the rest of each flight kept at the reference and the
+   window's edge states pinned to the reference's: programs of a few drones over a few
+   pieces instead of whole flights (at 64 drones the largest program shrinks from 14 drones
+   x 79 pieces to a fraction, for about 1-2 % more jerk).  Outside its windows a drone flies
+   its reference, which meets its halves of every split and every constraint it does not
+   violate.  If a window program fails, the groups are re-planned over whole flights.
+
 The split is a restriction of the joint program: a group program can be infeasible where the
 joint one is not.  :func:`solve_decomposed` then returns ``None`` and the pipeline falls back
 to the joint program.  Far constraints left out at first (``RelativeConstraints.split_far``)
@@ -43,13 +52,19 @@ from swarmsync.trajopt import HalfPlanes, TrajectoryProblem, TrajectoryQP, jerk_
 
 __all__ = [
     "Decomposition",
+    "Window",
     "concat_constraints",
     "coupled_groups",
+    "coupled_windows",
     "group_constraints",
     "solve_decomposed",
     "split_halfplanes",
     "subproblem",
+    "window_problem",
 ]
+
+#: Drones re-planned in one program, and the pieces ``(first, stop)`` (``None``: all).
+_Unit = tuple[list[int], tuple[int, int] | None]
 
 #: Solves independent built programs; returns each one's control points (``None``: failed).
 Solver = Callable[[list[TrajectoryQP]], "list[np.ndarray | None]"]
@@ -78,6 +93,8 @@ class Decomposition:
     proven_infeasible:
         Whether that group's own constraints were proven infeasible (so that the joint
         program is infeasible too and need not be tried).
+    windows:
+        Time windows the groups were re-planned in (0: over the whole flight).
     """
 
     groups: list[list[int]]
@@ -88,13 +105,14 @@ class Decomposition:
     fallback: bool = False
     failed: list[int] | None = None
     proven_infeasible: bool = False
+    windows: int = 0
 
     def summary(self) -> dict[str, object]:
         """A JSON-ready summary (for ``Plan.stats``)."""
         return {"groups": sorted((len(g) for g in self.groups), reverse=True),
                 "split_halfplanes": self.split, "lazy_added": self.lazy_added,
                 "programs": self.programs, "largest": list(self.largest),
-                "fallback_to_joint": self.fallback}
+                "windows": self.windows, "fallback_to_joint": self.fallback}
 
 
 def subproblem(prob: TrajectoryProblem, drones: np.ndarray | list[int]) -> TrajectoryProblem:
@@ -106,6 +124,90 @@ def subproblem(prob: TrajectoryProblem, drones: np.ndarray | list[int]) -> Traje
     return replace(prob, starts=prob.starts[d], arrivals=prob.arrivals[d], grid=grid,
                    corridors=[prob.corridors[int(i)] for i in d], final_piece=final,
                    jerk_reference=ref)
+
+
+def window_problem(prob: TrajectoryProblem, drones: list[int], first: int, stop: int,
+                   reference: np.ndarray) -> TrajectoryProblem:
+    """The problem of ``drones`` on pieces ``first .. stop - 1`` only, the rest of their
+    flights kept at ``reference`` (N, K, n + 1, 2): the window's edge states (position,
+    velocity, acceleration) are pinned to the reference's there, so that the flight stays
+    C2 where the window meets the untouched pieces."""
+    sub = subproblem(prob, drones)
+    k_pc = prob.grid.n_pieces
+    if (first, stop) == (0, k_pc):
+        return sub
+    d = np.asarray(drones, dtype=np.int64)
+    grid = TimeGrid(prob.grid.arrival_time, prob.grid.breaks[first : stop + 1],
+                    sub.grid.segment[:, first:stop])
+    return replace(
+        sub, grid=grid,
+        first_points=reference[d, first, :3] if first > 0 else None,
+        last_points=reference[d, stop - 1, -3:] if stop < k_pc else None,
+        final_piece=sub.final_piece if stop == k_pc else None,
+    )
+
+
+@dataclass(frozen=True)
+class Window:
+    """Drones re-planned together on pieces ``first .. stop - 1`` (the rest of their flights
+    keep the reference)."""
+
+    drones: list[int]
+    first: int
+    stop: int
+
+
+def coupled_windows(n_drones: int, n_pieces: int, rel: RelativeConstraints,
+                    violated: np.ndarray, pad: int) -> list[Window]:
+    """The groups of :func:`coupled_groups`, split in time.
+
+    A violated constraint needs its two drones re-planned near its piece only: ``pad``
+    pieces either side.  Cells (drone, piece) so marked are joined along each drone's flight
+    (consecutive pieces) and by each violated constraint; each component becomes a window
+    over its drones and the span of its pieces.  Windows that would re-plan one drone on the
+    same piece twice are merged, so that each (drone, piece) belongs to at most one program.
+    Windows only touching end to end share the reference's state at the joint, which both
+    keep.  Largest first (by drone-pieces), ties by first drone and piece.
+    """
+    if not violated.any():
+        return []
+    mark = np.zeros((n_drones, n_pieces), dtype=bool)
+    vi, vj, vk = rel.i[violated], rel.j[violated], rel.piece[violated]
+    for off in range(-pad, pad + 1):
+        k = np.clip(vk + off, 0, n_pieces - 1)
+        mark[vi, k] = True
+        mark[vj, k] = True
+    cell = np.arange(n_drones * n_pieces).reshape(n_drones, n_pieces)
+    run = mark[:, :-1] & mark[:, 1:]
+    a = np.concatenate([cell[:, :-1][run], cell[vi, vk]])
+    b = np.concatenate([cell[:, 1:][run], cell[vj, vk]])
+    g = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(cell.size, cell.size))
+    _, label = connected_components(g, directed=False)
+    marked = np.flatnonzero(mark.ravel())
+    spans: dict[int, list[int]] = {}
+    for c, lab in zip(marked.tolist(), label[marked].tolist(), strict=True):
+        spans.setdefault(lab, []).append(c)
+    windows = []
+    for cells in spans.values():
+        arr = np.asarray(cells)
+        drones, pieces = np.unique(arr // n_pieces), arr % n_pieces
+        windows.append(Window(drones.tolist(), int(pieces.min()), int(pieces.max()) + 1))
+    merged = True
+    while merged:  # a drone re-planned on one piece by two windows: merge them
+        merged = False
+        for x in range(len(windows)):
+            for y in range(x + 1, len(windows)):
+                p, q = windows[x], windows[y]
+                if set(p.drones) & set(q.drones) and p.first < q.stop and q.first < p.stop:
+                    windows[x] = Window(sorted(set(p.drones) | set(q.drones)),
+                                        min(p.first, q.first), max(p.stop, q.stop))
+                    del windows[y]
+                    merged = True
+                    break
+            if merged:
+                break
+    return sorted(windows, key=lambda w: (-len(w.drones) * (w.stop - w.first), w.drones[0],
+                                          w.first))
 
 
 def split_halfplanes(rel: RelativeConstraints, reference: np.ndarray, side: str,
@@ -158,26 +260,34 @@ def group_constraints(rel: RelativeConstraints, members: list[int],
 def _group_program(
     prob: TrajectoryProblem, members: list[int], imposed: RelativeConstraints,
     reference: np.ndarray, replanned: np.ndarray, build: Callable[..., TrajectoryQP],
+    window: tuple[int, int] | None = None,
 ) -> tuple[TrajectoryQP, int]:
     """The program of one group: joint RSFC inside, fixed half-planes against the rest.
 
     Against a drone that keeps its reference trajectory the half-plane is the exact relative
     constraint; against a drone of another group it is the midpoint split.  Constraints with
     one end outside are met by the reference (violated ones join their ends in a group).
+    With ``window = (first, stop)`` the group is re-planned on those pieces only (see
+    :func:`window_problem`), with the constraints of those pieces.
     Returns the built program and its number of half-planes.
     """
+    first, stop = window if window is not None else (0, prob.grid.n_pieces)
+    if window is not None:
+        imposed = imposed.select((imposed.piece >= first) & (imposed.piece < stop))
+        imposed = replace(imposed, piece=imposed.piece - first)
+    reference_w = reference[:, first:stop]
     index = np.full(prob.n_drones, -1, dtype=np.int64)
     index[members] = np.arange(len(members))
     in_i, in_j = index[imposed.i] >= 0, index[imposed.j] >= 0
     parts = []
     for side, mine, other in (("i", in_i & ~in_j, imposed.j), ("j", in_j & ~in_i, imposed.i)):
         share = np.where(replanned[other[mine]], 0.5, 1.0)
-        parts.append(split_halfplanes(imposed.select(mine), reference, side, share))
+        parts.append(split_halfplanes(imposed.select(mine), reference_w, side, share))
     hp = HalfPlanes(index[np.concatenate([p.drone for p in parts])],
                     np.concatenate([p.piece for p in parts]),
                     np.vstack([p.normal for p in parts]), np.vstack([p.bound for p in parts]))
-    qp = build(subproblem(prob, members), group_constraints(imposed, members, prob.n_drones),
-               halfplanes=hp)
+    qp = build(window_problem(prob, members, first, stop, reference),
+               group_constraints(imposed, members, prob.n_drones), halfplanes=hp)
     return qp, len(hp)
 
 
@@ -195,7 +305,7 @@ def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
 def solve_decomposed(
     prob: TrajectoryProblem, initial: np.ndarray, near: RelativeConstraints,
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
-    margin: float, lazy_rounds: int, lookahead: float = 3.0,
+    margin: float, lazy_rounds: int, lookahead: float = 3.0, pad: int | None = 4,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
     """Control points of the whole fleet from per-group programs, or ``None`` if one fails.
 
@@ -204,48 +314,83 @@ def solve_decomposed(
     (met by the reference with room to spare), of which those that a re-planned drone comes
     within ``margin`` [m] of are added back (with all those within ``lookahead`` [m]), for
     up to ``lazy_rounds`` rounds (then ``None``: the joint program imposes them all).
+
+    With ``pad`` the groups are first re-planned in time windows only (:func:`coupled_windows`:
+    ``pad`` pieces around their violated constraints, the reference elsewhere), which are
+    far smaller programs; if one fails, the groups are re-planned over the whole flight.
+
     Returns the control points, the constraints imposed in the end and a report; when a
     group fails, the report says which, and whether its own constraints are provably
     infeasible (then so is the joint program).
     """
-    cps = initial.copy()
-    groups = coupled_groups(prob.n_drones, near, near.margins(initial) < 0.0)
+    violated = near.margins(initial) < 0.0
+    groups = coupled_groups(prob.n_drones, near, violated)
     replanned = np.zeros(prob.n_drones, dtype=bool)
     for members in groups:
         replanned[members] = True
-    imposed = near
-    lazy_added = programs = split = 0
-    largest = (0, 0)
-    pending = list(range(len(groups)))
+    tally = [0, (0, 0)]  # programs solved and the largest, over every attempt
+    if pad is not None and groups:
+        windows = coupled_windows(prob.n_drones, prob.grid.n_pieces, near, violated, pad)
+        units: list[_Unit] = [(w.drones, (w.first, w.stop)) for w in windows]
+        cps, imposed, report = _attempt(prob, initial, near, far, solve, build, margin,
+                                        lazy_rounds, lookahead, units, replanned, tally)
+        if cps is not None:
+            return cps, imposed, replace(report, groups=groups, windows=len(windows))
+    units = [(members, None) for members in groups]  # over whole flights
+    cps, imposed, report = _attempt(prob, initial, near, far, solve, build, margin,
+                                    lazy_rounds, lookahead, units, replanned, tally)
+    report = replace(report, groups=groups)
+    if report.failed is not None:
+        report = replace(report, proven_infeasible=_proven_infeasible(
+            prob, report.failed, imposed, build))
+    return cps, imposed, report
 
-    def report(failed: list[int] | None = None, proven: bool = False) -> Decomposition:
-        return Decomposition(groups, split, lazy_added, programs, largest, failed=failed,
-                             proven_infeasible=proven)
+
+def _attempt(
+    prob: TrajectoryProblem, initial: np.ndarray, near: RelativeConstraints,
+    far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
+    margin: float, lazy_rounds: int, lookahead: float, units: list[_Unit],
+    replanned: np.ndarray, tally: list,
+) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
+    """One decomposed solve of :func:`solve_decomposed`: one program per unit."""
+    cps = initial.copy()
+    imposed = near
+    lazy_added = split = 0
+    pending = list(range(len(units)))
+
+    def report(failed: list[int] | None = None) -> Decomposition:
+        return Decomposition([], split, lazy_added, tally[0], tally[1], failed=failed)
 
     for _ in range(lazy_rounds + 1):
-        built = [_group_program(prob, groups[g], imposed, initial, replanned, build)
-                 for g in pending]
+        built = [_group_program(prob, units[u][0], imposed, initial, replanned, build,
+                                units[u][1]) for u in pending]
         sols = solve([qp for qp, _ in built])
-        for g, (qp, n_split), sol in zip(pending, built, sols, strict=True):
-            programs += 1
-            largest = max(largest, (qp.problem.n_variables, qp.problem.n_constraints))
+        for qp, n_split in built:
+            tally[0] += 1
+            tally[1] = max(tally[1], (qp.problem.n_variables, qp.problem.n_constraints))
             split += n_split
+        for u, sol in zip(pending, sols, strict=True):
+            members, window = units[u]
             if sol is None:
-                proven = _proven_infeasible(prob, groups[g], imposed, build)
-                return None, imposed, report(groups[g], proven)
-            cps[groups[g]] = sol
+                return None, imposed, report(members)
+            first, stop = window if window is not None else (0, prob.grid.n_pieces)
+            cps[members, first:stop] = sol
         left = far.margins(cps) if len(far) else np.zeros(0)
         if not (left < margin).any():
             return cps, imposed, report()
-        # only re-planned drones can come close to a far constraint: re-plan their groups,
+        # only re-planned pieces can come close to a far constraint: re-plan their units,
         # with every far constraint within `lookahead` of breaking (saves rounds)
         close = left < max(margin, lookahead)
         added = far.select(close)
         lazy_added += len(added)
         imposed = concat_constraints(imposed, added)
         far = far.select(~close)
-        ends = set(added.i.tolist()) | set(added.j.tolist())
-        pending = [g for g, members in enumerate(groups) if ends & set(members)]
+        pieces = added.piece.tolist()
+        ends = set(zip(added.i.tolist(), pieces, strict=True)) | set(
+            zip(added.j.tolist(), pieces, strict=True))
+        pending = [u for u, (members, window) in enumerate(units)
+                   if any(d in members and (window is None or window[0] <= k < window[1])
+                          for d, k in ends)]
     return None, imposed, report()
 
 

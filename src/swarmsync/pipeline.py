@@ -91,6 +91,10 @@ class PlannerOptions:
     group_iterations:
         Interior-point iterations a group's program may take before the joint program is
         tried instead (feasible group programs take 20-40).
+    window_pad:
+        Groups are first re-planned only in time windows around the constraints their
+        reference trajectories break, this many pieces either side (the rest of each flight
+        keeps its reference); ``None`` re-plans groups over the whole flight at once.
     threads:
         Threads that solve independent programs (per drone, per group, and the
         deconfliction's reschedules) at once; ``None``:
@@ -117,6 +121,7 @@ class PlannerOptions:
     lazy_rounds: int = 3
     decompose: bool = True
     group_iterations: int = 60
+    window_pad: int | None = 4
     threads: int | None = None
 
 
@@ -487,7 +492,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         cps = None
         if opt.decompose:
             cps, rel_dec, decomposition = solve_decomposed(
-                prob, initial, rel, deferred, solve, build, opt.rsfc.margin, opt.lazy_rounds)
+                prob, initial, rel, deferred, solve, build, opt.rsfc.margin, opt.lazy_rounds,
+                pad=opt.window_pad)
             clock.lap("qp_solve")
             if cps is not None:
                 rel = rel_dec

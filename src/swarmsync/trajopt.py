@@ -66,6 +66,11 @@ class TrajectoryProblem:
         The jerk [m^2/s^5] the cost is normalised by; ``None``: that of rest-to-rest straight
         lines for these drones (:func:`jerk_reference`).  Programs solved separately for parts
         of one fleet share the fleet's value, so that each is scaled like the joint program.
+    first_points, last_points:
+        Optional (N, 3, 2) control points [m] that fix the first three control points of the
+        first piece (instead of rest at the start) or the last three of the last piece
+        (instead of rest at the arrival point): the position, velocity and acceleration at
+        the ends of a window of a longer flight (see :mod:`swarmsync.decomposition`).
     """
 
     starts: np.ndarray
@@ -78,6 +83,8 @@ class TrajectoryProblem:
     bounds: tuple[float, float, float, float]
     final_piece: np.ndarray | None = None
     jerk_reference: float | None = None
+    first_points: np.ndarray | None = None
+    last_points: np.ndarray | None = None
 
     @property
     def n_drones(self) -> int:
@@ -232,14 +239,19 @@ def build_trajectory_qp(
 
     # -- equalities ---------------------------------------------------------------------------
     eq = _Rows()
-    s_sc = (prob.starts - centre) / scale
-    a_sc = (prob.arrivals - centre) / scale
+    rest = np.repeat(prob.starts[:, None, :], 3, axis=1)
+    first = (rest if prob.first_points is None else np.asarray(prob.first_points)) - centre
+    first = first / scale
     for c in range(3):
-        eq.add(np.arange(2 * n_dr), idx[:, 0, c, :], np.ones(2 * n_dr), s_sc)
+        eq.add(np.arange(2 * n_dr), idx[:, 0, c, :], np.ones(2 * n_dr), first[:, c])
     fixed_end = 3 if prob.final_piece is None else m  # control points pinned in the last piece
     if prob.final_piece is None:
+        last = np.repeat(prob.arrivals[:, None, :], 3, axis=1) if prob.last_points is None \
+            else np.asarray(prob.last_points)
+        last_sc = (last - centre) / scale
         for c in range(3):
-            eq.add(np.arange(2 * n_dr), idx[:, -1, deg - c, :], np.ones(2 * n_dr), a_sc)
+            eq.add(np.arange(2 * n_dr), idx[:, -1, deg - c, :], np.ones(2 * n_dr),
+                   last_sc[:, 2 - c])
     else:
         f_sc = (np.asarray(prob.final_piece) - centre) / scale  # (N, m, 2)
         eq.add(np.arange(2 * n_dr * m), idx[:, -1], np.ones(2 * n_dr * m), f_sc)
@@ -345,7 +357,8 @@ def build_trajectory_qp(
         rhs_t = bound / (factor * scale)
         nd = m - order
         live = np.ones((k_pc, nd), dtype=bool)
-        # derivative control points pinned to zero by the rest conditions need no cone
+        # derivative control points fixed by the pinned ends (rest, or a window's edge states,
+        # which the reference meets) need no cone
         live[0, : 3 - order] = False
         live[-1, max(nd - (fixed_end - order), 0) :] = False
         # C1 / C2 continuity makes a piece's first derivative control point its predecessor's
