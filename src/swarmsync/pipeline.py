@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -299,22 +300,28 @@ def _solve(qp: TrajectoryQP, opt: PlannerOptions,
     return cps
 
 
-def _solve_all(qps: list[TrajectoryQP], opt: PlannerOptions,
+def _solve_all(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]], opt: PlannerOptions,
                log: _Programs | None = None) -> list[np.ndarray | None]:
     """Solve independent programs, on ``opt.threads`` threads (Clarabel releases the GIL).
 
-    Results come back in order and do not depend on the thread count.
+    A program may be given as a function that builds it: it is then built on the worker,
+    while the other workers solve.  Results come back in order and do not depend on the
+    thread count.
     """
+    def run(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> tuple[TrajectoryQP, Any]:
+        qp = item if isinstance(item, TrajectoryQP) else item()
+        return qp, _solve_one(qp, opt)
+
     threads = opt.threads if opt.threads is not None else min(os.cpu_count() or 1, 8)
     if threads <= 1 or len(qps) <= 1:
-        results = [_solve_one(qp, opt) for qp in qps]
+        results = [run(item) for item in qps]
     else:
         with ThreadPoolExecutor(max_workers=threads) as pool:
-            results = list(pool.map(lambda qp: _solve_one(qp, opt), qps))
+            results = list(pool.map(run, qps))
     if log is not None:
-        for qp, (_, iterations) in zip(qps, results, strict=True):
+        for qp, (_, iterations) in results:
             log.add(qp, iterations)
-    return [cps for cps, _ in results]
+    return [cps for _, (cps, _) in results]
 
 
 def _meet_equalities(qp: TrajectoryQP, x: np.ndarray) -> np.ndarray:
@@ -346,8 +353,10 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions,
     Returns the (N, K, n + 1, 2) control points and ``[]``, or ``None`` and the drones whose
     corridors cannot be followed within the limits by the arrival time.
     """
-    qps = [build_trajectory_qp(subproblem(prob, [d])) for d in range(prob.n_drones)]
-    sols = _solve_all(qps, opt, log)
+    def program(d: int) -> Callable[[], TrajectoryQP]:
+        return lambda: build_trajectory_qp(subproblem(prob, [d]))
+
+    sols = _solve_all([program(d) for d in range(prob.n_drones)], opt, log)
     failed = [d for d, cps in enumerate(sols) if cps is None]
     if failed:
         return None, failed
