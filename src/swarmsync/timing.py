@@ -410,6 +410,10 @@ def deconflict_waypoints(
     return TimeGrid(grid.arrival_time, grid.breaks, segment), moved
 
 
+#: Parts of a segment in each of which only the tightest pair of points gets a row.
+_CELLS = 4
+
+
 def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np.ndarray,
                 offset: np.ndarray, other: np.ndarray, t_other: np.ndarray,
                 need: np.ndarray, h: float, weight: float = 50.0) -> np.ndarray | None:
@@ -440,11 +444,12 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     seg, frac, offset, other, t_other, need, t_own, gap = (
         x[keep] for x in (seg, frac, offset, other, t_other, need, t_own, gap))
     near = np.abs(gap) < need + horizon / 4  # orders that moves could change
-    # Rows: for each other drone, segment and eighth of a segment, only the tightest pair of
-    # points "after" (and "before"); near pairs get both, whose order z chooses.
-    cell = np.minimum((frac * 8).astype(int), 7)
+    # Rows: for each other drone, segment and quarter of a segment, only the tightest pair of
+    # points "after" (and "before"); near pairs get both, whose order z chooses.  (Eighths
+    # took a third longer in HiGHS for the same campaign results.)
+    cell = np.minimum((frac * _CELLS).astype(int), _CELLS - 1)
     # one integer per (segment, cell, other drone, near), in the same lexicographic order
-    code = ((seg.astype(np.int64) * 8 + cell) * (int(other.max()) + 1) + other) * 2 + near
+    code = ((seg.astype(np.int64) * _CELLS + cell) * (int(other.max()) + 1) + other) * 2 + near
     key = np.unique(code, return_inverse=True)[1].ravel()
     deficit = t_other + need - t_own  # how much later this drone would have to pass
     after = _tightest(key, deficit, near | (gap >= 0))
