@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -149,3 +150,35 @@ def test_long_lists_of_drones_are_shortened_in_messages() -> None:
 
     assert _names(["D1", "D2"]) == "D1, D2"
     assert _names([f"D{i}" for i in range(10)]) == "D0, D1, D2, D3, D4, D5 and 4 more"
+
+
+def test_an_almost_solved_point_off_the_equalities_is_refused(monkeypatch, paper_result) -> None:
+    """An "almost solved" point whose start or continuity rows are off by more than a few
+    millimetres is no solution: projecting it onto the equalities would bend the curve
+    (a jump of the pinned start control points shows up as a huge acceleration)."""
+    import swarmsync.pipeline as pipeline
+    from swarmsync.decomposition import subproblem
+    from swarmsync.trajopt import build_trajectory_qp, solve_trajectory_qp
+
+    opt = ss.PlannerOptions()
+    qp = build_trajectory_qp(subproblem(paper_result.problem, [0]))
+    good = solve_trajectory_qp(qp, opt.solver)
+    cps, _ = pipeline._solve_one(qp, opt)
+    assert cps is not None
+    off = good.x.copy()
+    off[qp.problem.n_variables // 2] += 1e-3  # about a metre in the scaled frame
+    bad = replace(good, x=off, raw_status="AlmostSolved")
+    monkeypatch.setattr(pipeline, "solve_trajectory_qp", lambda *_: bad)
+    cps, _ = pipeline._solve_one(qp, opt)
+    assert cps is None
+
+
+def test_the_64_drone_benchmark_scenario_plans_on_its_first_grid() -> None:
+    """The scenario of `make bench` at 64 drones: verified without any recovery rung, every
+    group re-planned in time windows (not over whole flights), nothing solved jointly."""
+    sc = generate_scenario("open", drones=64, goals=16, zones=50, seed=0)
+    res = ss.plan_detailed(sc)
+    st = res.plan.stats
+    assert st["recovery"] == []
+    assert st["decomposition"]["windows"] > 0 and not st["decomposition"]["fallback_to_joint"]
+    assert ss.verify_plan(sc, res.plan).ok

@@ -279,17 +279,34 @@ class _Programs:
         self.largest = max(self.largest, (qp.problem.n_variables, qp.problem.n_constraints))
 
 
+#: Largest equality residual (scaled units, a few millimetres) of a solution that the
+#: projection onto the equalities may correct; an "almost solved" point further off is no
+#: solution: projecting it would bend the trajectory where the residual was.
+_EQUALITY_SLACK = 1e-5
+
+
 def _solve_one(qp: TrajectoryQP, opt: PlannerOptions) -> tuple[np.ndarray | None, int]:
     """Control points solving ``qp`` (or ``None``) and the iterations spent."""
     sol = solve_trajectory_qp(qp, opt.solver)
     iterations = sol.iterations
-    if sol.raw_status in ("InsufficientProgress", "NumericalError"):
+    if sol.raw_status in ("InsufficientProgress", "NumericalError") or not _meets_equalities(
+            qp, sol.x):
         # a numerical stall (not a proof of infeasibility): retry once with equilibration
         sol = solve_trajectory_qp(qp, replace(opt.solver, equilibrate=not opt.solver.equilibrate))
         iterations += sol.iterations
-    if sol.x is None:
+    if sol.x is None or not _meets_equalities(qp, sol.x):
         return None, iterations
     return qp.control_points(_meet_equalities(qp, sol.x)), iterations
+
+
+def _meets_equalities(qp: TrajectoryQP, x: np.ndarray | None) -> bool:
+    """Whether ``x`` meets the equality rows to within :data:`_EQUALITY_SLACK` (``None``:
+    nothing to check)."""
+    if x is None:
+        return True
+    p = qp.problem
+    resid = p.A[: p.n_zero] @ x - p.b[: p.n_zero]
+    return bool(np.abs(resid).max(initial=0.0) <= _EQUALITY_SLACK)
 
 
 def _solve(qp: TrajectoryQP, opt: PlannerOptions,

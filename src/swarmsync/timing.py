@@ -410,8 +410,10 @@ def deconflict_waypoints(
     return TimeGrid(grid.arrival_time, grid.breaks, segment), moved
 
 
-#: Parts of a segment in each of which only the tightest pair of points gets a row.
-_CELLS = 4
+#: Parts of a segment in each of which only the tightest pair of points gets a row.  (Four
+#: took a third less time in HiGHS with the same campaign results, but left the 64-drone
+#: benchmark scenario infeasible on its first grid.)
+_CELLS = 8
 
 
 def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np.ndarray,
@@ -444,9 +446,8 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     seg, frac, offset, other, t_other, need, t_own, gap = (
         x[keep] for x in (seg, frac, offset, other, t_other, need, t_own, gap))
     near = np.abs(gap) < need + horizon / 4  # orders that moves could change
-    # Rows: for each other drone, segment and quarter of a segment, only the tightest pair of
-    # points "after" (and "before"); near pairs get both, whose order z chooses.  (Eighths
-    # took a third longer in HiGHS for the same campaign results.)
+    # Rows: for each other drone, segment and part of a segment, only the tightest pair of
+    # points "after" (and "before"); near pairs get both, whose order z chooses.
     cell = np.minimum((frac * _CELLS).astype(int), _CELLS - 1)
     # one integer per (segment, cell, other drone, near), in the same lexicographic order
     code = ((seg.astype(np.int64) * _CELLS + cell) * (int(other.max()) + 1) + other) * 2 + near
