@@ -1,10 +1,13 @@
 """Plan one generated scenario and print its stage times, QP size and RSFC pruning.
 
-Run: ``.venv/bin/python benchmarks/plan_one.py DRONES GOALS ZONES [FAMILY] [SEED]``.
+Run: ``.venv/bin/python benchmarks/plan_one.py DRONES GOALS ZONES [FAMILY] [SEED] [--laps]``;
+``--laps`` prints every stage as it ends (the pipeline's DEBUG log), which shows where a long
+or failing run spends its time.
 """
 
 from __future__ import annotations
 
+import logging
 import sys
 import time
 
@@ -13,12 +16,20 @@ from swarmsync.generate import generate_scenario
 
 
 def main() -> None:
-    n, g, z = (int(a) for a in sys.argv[1:4])
-    family = sys.argv[4] if len(sys.argv) > 4 else "open"
-    seed = int(sys.argv[5]) if len(sys.argv) > 5 else 0
+    args = [a for a in sys.argv[1:] if a != "--laps"]
+    if "--laps" in sys.argv:
+        logging.basicConfig(format="%(relativeCreated)9.0f ms  %(message)s")
+        logging.getLogger("swarmsync.pipeline").setLevel(logging.DEBUG)
+    n, g, z = (int(a) for a in args[:3])
+    family = args[3] if len(args) > 3 else "open"
+    seed = int(args[4]) if len(args) > 4 else 0
     sc = generate_scenario(family, drones=n, goals=g, zones=z, seed=seed)
     t0 = time.perf_counter()
-    res = ss.plan_detailed(sc)
+    try:
+        res = ss.plan_detailed(sc)
+    except ss.SwarmsyncError as e:
+        print(f"{family}-{n}: no plan after {time.perf_counter() - t0:.1f} s: {e}")
+        return
     st = res.plan.stats
     print(f"{family}-{n}: verified in {time.perf_counter() - t0:.1f} s; stages "
           f"{ {k: round(v, 3) for k, v in st['stage_seconds'].items()} }")

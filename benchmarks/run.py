@@ -628,6 +628,8 @@ def _programs_cell(c: dict[str, Any]) -> str:
         return "—"
     dec = c.get("decomposition") or {}
     note = ", joint fallback" if dec.get("fallback_to_joint") else ""
+    if dec.get("windows"):
+        note += f", {dec['windows']} windows"
     return f"{sv['programs']} ({sv.get('variables', '?')}{note})"
 
 

@@ -10,6 +10,7 @@ returned.
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -172,7 +173,13 @@ STAGES = ("roadmap", "search", "assignment", "corridors", "timing", "initial", "
           "qp_build", "qp_solve", "verify")
 
 
+_log = logging.getLogger(__name__)
+
+
 class _Clock:
+    """Stage times; each lap is also logged (``logging`` level DEBUG, logger
+    ``swarmsync.pipeline``), so that a long or failing run shows where its time went."""
+
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
         self._t = time.perf_counter()
@@ -180,6 +187,7 @@ class _Clock:
     def lap(self, name: str) -> None:
         now = time.perf_counter()
         self.seconds[name] = self.seconds.get(name, 0.0) + now - self._t
+        _log.debug("stage %s: %.3f s (%.3f s in all)", name, now - self._t, self.seconds[name])
         self._t = now
 
 
