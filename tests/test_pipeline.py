@@ -163,14 +163,35 @@ def test_an_almost_solved_point_off_the_equalities_is_refused(monkeypatch, paper
     opt = ss.PlannerOptions()
     qp = build_trajectory_qp(subproblem(paper_result.problem, [0]))
     good = solve_trajectory_qp(qp, opt.solver)
-    cps, _ = pipeline._solve_one(qp, opt)
-    assert cps is not None
+    cps, _, stalled = pipeline._solve_one(qp, opt)
+    assert cps is not None and not stalled
     off = good.x.copy()
     off[qp.problem.n_variables // 2] += 1e-3  # about a metre in the scaled frame
     bad = replace(good, x=off, raw_status="AlmostSolved")
     monkeypatch.setattr(pipeline, "solve_trajectory_qp", lambda *_: bad)
-    cps, _ = pipeline._solve_one(qp, opt)
-    assert cps is None
+    cps, _, stalled = pipeline._solve_one(qp, opt)
+    assert cps is None and stalled
+
+
+def test_a_solver_stall_is_not_reported_as_infeasibility(monkeypatch, paper) -> None:
+    """When the solver stalls on every rung, the error says so (and what may help), not that
+    the corridors cannot be followed."""
+    import swarmsync.pipeline as pipeline
+
+    real = pipeline.solve_trajectory_qp
+
+    def stalling(qp, options):
+        sol = real(qp, options)
+        if sol.x is None:
+            return sol
+        return replace(sol, x=sol.x + 1e-3, raw_status="AlmostSolved")
+
+    monkeypatch.setattr(pipeline, "solve_trajectory_qp", stalling)
+    with pytest.raises(InfeasiblePlanError) as info:
+        ss.plan(paper)
+    err = info.value
+    assert err.constraint == "solver" and "numerical trouble" in str(err)
+    assert "stalled on the programs of" in str(err)
 
 
 def test_the_64_drone_benchmark_scenario_plans_on_its_first_grid() -> None:

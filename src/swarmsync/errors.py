@@ -91,7 +91,8 @@ class InfeasiblePlanError(SwarmsyncError):
     stage:
         The pipeline stage that failed (``"assignment"``, ``"initial"``, ``"joint_qp"``...).
     constraint:
-        The constraint family that could not be met (``"separation"``, ``"limits"``...).
+        The constraint family that could not be met (``"separation"``, ``"limits"``...), or
+        ``"solver"`` when the solver stalled without proving anything.
     drones:
         Ids of the drones involved.
     """

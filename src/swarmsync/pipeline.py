@@ -166,6 +166,7 @@ class _Failure:
     grid: TimeGrid
     lonely: list[int]
     group: list[int] | None = None
+    stalled: bool = False
 
 
 #: The stages timed in ``stats["stage_seconds"]`` (every key is always present).
@@ -293,8 +294,9 @@ class _Programs:
 _EQUALITY_SLACK = 1e-5
 
 
-def _solve_one(qp: TrajectoryQP, opt: PlannerOptions) -> tuple[np.ndarray | None, int]:
-    """Control points solving ``qp`` (or ``None``) and the iterations spent."""
+def _solve_one(qp: TrajectoryQP, opt: PlannerOptions) -> tuple[np.ndarray | None, int, bool]:
+    """Control points solving ``qp`` (or ``None``), the iterations spent, and whether a
+    failure was the solver's (a stall, not a proof of infeasibility)."""
     sol = solve_trajectory_qp(qp, opt.solver)
     iterations = sol.iterations
     if sol.raw_status in ("InsufficientProgress", "NumericalError") or not _meets_equalities(
@@ -303,8 +305,8 @@ def _solve_one(qp: TrajectoryQP, opt: PlannerOptions) -> tuple[np.ndarray | None
         sol = solve_trajectory_qp(qp, replace(opt.solver, equilibrate=not opt.solver.equilibrate))
         iterations += sol.iterations
     if sol.x is None or not _meets_equalities(qp, sol.x):
-        return None, iterations
-    return qp.control_points(_meet_equalities(qp, sol.x)), iterations
+        return None, iterations, sol.status != "infeasible"
+    return qp.control_points(_meet_equalities(qp, sol.x)), iterations, False
 
 
 def _meets_equalities(qp: TrajectoryQP, x: np.ndarray | None) -> bool:
@@ -319,7 +321,7 @@ def _meets_equalities(qp: TrajectoryQP, x: np.ndarray | None) -> bool:
 
 def _solve(qp: TrajectoryQP, opt: PlannerOptions,
            log: _Programs | None = None) -> np.ndarray | None:
-    cps, iterations = _solve_one(qp, opt)
+    cps, iterations, _ = _solve_one(qp, opt)
     if log is not None:
         log.add(qp, iterations)
     return cps
@@ -333,6 +335,13 @@ def _solve_all(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]], opt: Pl
     while the other workers solve.  Results come back in order and do not depend on the
     thread count.
     """
+    return [cps for cps, _ in _solve_all_outcomes(qps, opt, log)]
+
+
+def _solve_all_outcomes(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
+                        opt: PlannerOptions, log: _Programs | None = None,
+                        ) -> list[tuple[np.ndarray | None, bool]]:
+    """:func:`_solve_all`, with whether each failure was a solver stall."""
     def run(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> tuple[TrajectoryQP, Any]:
         qp = item if isinstance(item, TrajectoryQP) else item()
         return qp, _solve_one(qp, opt)
@@ -344,9 +353,9 @@ def _solve_all(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]], opt: Pl
         with ThreadPoolExecutor(max_workers=threads) as pool:
             results = list(pool.map(run, qps))
     if log is not None:
-        for qp, (_, iterations) in results:
+        for qp, (_, iterations, _) in results:
             log.add(qp, iterations)
-    return [cps for _, (cps, _) in results]
+    return [(cps, stalled) for _, (cps, _, stalled) in results]
 
 
 def _meet_equalities(qp: TrajectoryQP, x: np.ndarray) -> np.ndarray:
@@ -369,23 +378,24 @@ def _meet_equalities(qp: TrajectoryQP, x: np.ndarray) -> np.ndarray:
     return x[:nv] + step
 
 
-def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions,
-                log: _Programs | None = None) -> tuple[np.ndarray | None, list[int]]:
+def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | None = None,
+                ) -> tuple[np.ndarray | None, list[int], bool]:
     """Every drone's program without relative constraints, solved on its own.
 
     The programs are independent (the cost is a sum over drones), so this is the joint
     stage-6 program solved exactly, in pieces that each take fewer interior-point iterations.
-    Returns the (N, K, n + 1, 2) control points and ``[]``, or ``None`` and the drones whose
-    corridors cannot be followed within the limits by the arrival time.
+    Returns the (N, K, n + 1, 2) control points, ``[]`` and ``False``; or ``None``, the drones
+    whose programs failed, and whether every failure was a solver stall (no proof that the
+    corridors cannot be followed within the limits by the arrival time).
     """
     def program(d: int) -> Callable[[], TrajectoryQP]:
         return lambda: build_trajectory_qp(subproblem(prob, [d]))
 
-    sols = _solve_all([program(d) for d in range(prob.n_drones)], opt, log)
-    failed = [d for d, cps in enumerate(sols) if cps is None]
+    outcomes = _solve_all_outcomes([program(d) for d in range(prob.n_drones)], opt, log)
+    failed = [d for d, (cps, _) in enumerate(outcomes) if cps is None]
     if failed:
-        return None, failed
-    return np.stack([cps[0] for cps in sols if cps is not None]), []
+        return None, failed, all(outcomes[d][1] for d in failed)
+    return np.stack([cps[0] for cps, _ in outcomes if cps is not None]), [], False
 
 
 def _solve_lazily(
@@ -508,14 +518,16 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         )
         prob = replace(prob, jerk_reference=jerk_reference(prob))
         clock.lap("timing")
-        initial, lonely = _solve_each(prob, opt, log)
+        initial, lonely, stalled = _solve_each(prob, opt, log)
         clock.lap("initial")
         if initial is None:
             names = _names([ids[d] for d in lonely])
-            attempts.append(f"{names} cannot follow the corridors on {grid.n_pieces} pieces, "
-                            f"T = {grid.arrival_time:.1f} s")
+            what = (f"the solver stalled on the programs of {names}" if stalled
+                    else f"{names} cannot follow the corridors")
+            attempts.append(f"{what} on {grid.n_pieces} pieces, T = {grid.arrival_time:.1f} s")
             if last_failure is None or last_failure.relative is None:
-                last_failure = _Failure(prob, None, grid, lonely)  # a pair to blame is kept
+                # a pair to blame is kept
+                last_failure = _Failure(prob, None, grid, lonely, stalled=stalled)
             timing, arrival_time = _next_rung(rung, timing, grid, opt)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
@@ -622,6 +634,12 @@ def _infeasible(sc: Scenario, attempts: list[str],
     if rel is None:
         names = [sc.drones[d].id for d in failure.lonely]
         who = ", ".join(names) if names else "the fleet"
+        if failure.stalled:
+            return InfeasiblePlanError(
+                f"the solver could not finish the programs of {who} (numerical trouble, not a "
+                "proof that no trajectory exists; please report the scenario); "
+                f"tried: {tried}",
+                stage="initial", constraint="solver", drones=names)
         return InfeasiblePlanError(
             f"{who} cannot follow {'its' if len(names) == 1 else 'their'} corridors within "
             "max_speed and max_acceleration by the "

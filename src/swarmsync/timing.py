@@ -499,7 +499,9 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
                      LinearConstraint(a_eq, b_eq, b_eq)],
         integrality=integrality,
         bounds=Bounds(lo, hi),
-        options={"time_limit": 1.0},
+        # a node limit, not a time limit, bounds the search: the schedule (hence the plan)
+        # must not depend on the machine's load; the time limit is only a safety valve
+        options={"node_limit": 200, "time_limit": 10.0},
     )
     if res.x is None:
         return None
