@@ -63,8 +63,8 @@ __all__ = [
     "window_problem",
 ]
 
-#: Drones re-planned in one program, and the pieces ``(first, stop)`` (``None``: all).
-_Unit = tuple[list[int], tuple[int, int] | None]
+#: Drones re-planned in one program, and its pieces ``(first, stop)``.
+_Unit = tuple[list[int], tuple[int, int]]
 
 #: Solves independent built programs; returns each one's control points (``None``: failed).
 Solver = Callable[[list[TrajectoryQP]], "list[np.ndarray | None]"]
@@ -260,19 +260,19 @@ def group_constraints(rel: RelativeConstraints, members: list[int],
 def _group_program(
     prob: TrajectoryProblem, members: list[int], imposed: RelativeConstraints,
     reference: np.ndarray, replanned: np.ndarray, build: Callable[..., TrajectoryQP],
-    window: tuple[int, int] | None = None,
+    window: tuple[int, int],
 ) -> tuple[TrajectoryQP, int]:
     """The program of one group: joint RSFC inside, fixed half-planes against the rest.
 
     Against a drone that keeps its reference trajectory the half-plane is the exact relative
     constraint; against a drone of another group it is the midpoint split.  Constraints with
     one end outside are met by the reference (violated ones join their ends in a group).
-    With ``window = (first, stop)`` the group is re-planned on those pieces only (see
+    The group is re-planned on pieces ``window = (first, stop)`` only (see
     :func:`window_problem`), with the constraints of those pieces.
     Returns the built program and its number of half-planes.
     """
-    first, stop = window if window is not None else (0, prob.grid.n_pieces)
-    if window is not None:
+    first, stop = window
+    if window != (0, prob.grid.n_pieces):
         imposed = imposed.select((imposed.piece >= first) & (imposed.piece < stop))
         imposed = replace(imposed, piece=imposed.piece - first)
     reference_w = reference[:, first:stop]
@@ -336,7 +336,8 @@ def solve_decomposed(
                                         lazy_rounds, lookahead, units, replanned, tally)
         if cps is not None:
             return cps, imposed, replace(report, groups=groups, windows=len(windows))
-    units = [(members, None) for members in groups]  # over whole flights
+    whole = (0, prob.grid.n_pieces)
+    units = [(members, whole) for members in groups]
     cps, imposed, report = _attempt(prob, initial, near, far, solve, build, margin,
                                     lazy_rounds, lookahead, units, replanned, tally)
     report = replace(report, groups=groups)
@@ -370,10 +371,9 @@ def _attempt(
             tally[1] = max(tally[1], (qp.problem.n_variables, qp.problem.n_constraints))
             split += n_split
         for u, sol in zip(pending, sols, strict=True):
-            members, window = units[u]
+            members, (first, stop) = units[u]
             if sol is None:
                 return None, imposed, report(members)
-            first, stop = window if window is not None else (0, prob.grid.n_pieces)
             cps[members, first:stop] = sol
         left = far.margins(cps) if len(far) else np.zeros(0)
         if not (left < margin).any():
@@ -388,9 +388,8 @@ def _attempt(
         pieces = added.piece.tolist()
         ends = set(zip(added.i.tolist(), pieces, strict=True)) | set(
             zip(added.j.tolist(), pieces, strict=True))
-        pending = [u for u, (members, window) in enumerate(units)
-                   if any(d in members and (window is None or window[0] <= k < window[1])
-                          for d, k in ends)]
+        pending = [u for u, (members, (first, stop)) in enumerate(units)
+                   if any(d in members and first <= k < stop for d, k in ends)]
     return None, imposed, report()
 
 

@@ -299,24 +299,21 @@ def _solve_one(qp: TrajectoryQP, opt: PlannerOptions) -> tuple[np.ndarray | None
     failure was the solver's (a stall, not a proof of infeasibility)."""
     sol = solve_trajectory_qp(qp, opt.solver)
     iterations = sol.iterations
-    if sol.raw_status in ("InsufficientProgress", "NumericalError") or not _meets_equalities(
-            qp, sol.x):
+    resid = None if sol.x is None else qp.equality_residual(sol.x)
+    off = resid is not None and _off_equalities(resid)
+    if sol.raw_status in ("InsufficientProgress", "NumericalError") or off:
         # a numerical stall (not a proof of infeasibility): retry once with equilibration
         sol = solve_trajectory_qp(qp, replace(opt.solver, equilibrate=not opt.solver.equilibrate))
         iterations += sol.iterations
-    if sol.x is None or not _meets_equalities(qp, sol.x):
+        resid = None if sol.x is None else qp.equality_residual(sol.x)
+    if sol.x is None or resid is None or _off_equalities(resid):
         return None, iterations, sol.status != "infeasible"
-    return qp.control_points(_meet_equalities(qp, sol.x)), iterations, False
+    return qp.control_points(_meet_equalities(qp, sol.x, resid)), iterations, False
 
 
-def _meets_equalities(qp: TrajectoryQP, x: np.ndarray | None) -> bool:
-    """Whether ``x`` meets the equality rows to within :data:`_EQUALITY_SLACK` (``None``:
-    nothing to check)."""
-    if x is None:
-        return True
-    p = qp.problem
-    resid = p.A[: p.n_zero] @ x - p.b[: p.n_zero]
-    return bool(np.abs(resid).max(initial=0.0) <= _EQUALITY_SLACK)
+def _off_equalities(resid: np.ndarray) -> bool:
+    """Whether an equality residual is beyond :data:`_EQUALITY_SLACK`."""
+    return bool(np.abs(resid).max(initial=0.0) > _EQUALITY_SLACK)
 
 
 def _solve(qp: TrajectoryQP, opt: PlannerOptions,
@@ -358,8 +355,9 @@ def _solve_all_outcomes(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]]
     return [(cps, stalled) for _, (cps, _, stalled) in results]
 
 
-def _meet_equalities(qp: TrajectoryQP, x: np.ndarray) -> np.ndarray:
-    """Project ``x`` onto the equality constraints (boundary states, C2 continuity).
+def _meet_equalities(qp: TrajectoryQP, x: np.ndarray, resid: np.ndarray) -> np.ndarray:
+    """Project ``x`` onto the equality constraints (boundary states, C2 continuity), given
+    its residual ``b - A x`` there.
 
     Interior-point solutions meet equalities only to the solver's tolerance (looser still for
     an "almost solved" status); the least-norm correction ``A' (A A')^-1 (b - A x)`` makes
@@ -367,10 +365,8 @@ def _meet_equalities(qp: TrajectoryQP, x: np.ndarray) -> np.ndarray:
     """
     from scipy.sparse.linalg import splu
 
-    p = qp.problem
-    nv = qp.shape[0] * qp.shape[1] * qp.shape[2] * qp.shape[3]
-    a_eq = p.A[: p.n_zero, :nv].tocsc()
-    resid = p.b[: p.n_zero] - a_eq @ x[:nv]
+    a_eq, _ = qp.equalities
+    nv = a_eq.shape[1]
     if np.abs(resid).max(initial=0.0) < 1e-13:
         return x[:nv]
     gram = (a_eq @ a_eq.T).tocsc()

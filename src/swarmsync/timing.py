@@ -19,6 +19,9 @@ from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solveh_banded
+from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.spatial import cKDTree
 
 from swarmsync.errors import InfeasiblePlanError
 
@@ -245,8 +248,6 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
     n = sub * int(counts.sum())
     if total <= 1e-9 or n < 8:
         return _passage_times(counts, seg, frac, h)
-    from scipy.linalg import solveh_banded
-
     fixed = np.zeros(n + 1, dtype=bool)
     value = np.zeros(n + 1)
     fixed[[0, 1, 2, n - 2, n - 1, n]] = True  # rest at both ends
@@ -334,8 +335,6 @@ def deconflict_waypoints(
     pts, owner, segs, fracs = _path_samples(paths, max(step, 1e-3))
     if len(pts) == 0:
         return grid, 0
-    from scipy.spatial import cKDTree
-
     reach = 2.0 * float(np.max(radii)) + step
     pairs = cKDTree(pts).query_pairs(reach, output_type="ndarray")
     if len(pairs) == 0:
@@ -431,8 +430,6 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     cannot be met costs ``weight`` per second of shortfall.  Returns ``None`` when nothing
     should change.
     """
-    from scipy.optimize import Bounds, LinearConstraint, milp
-
     t_own = _passage_times(counts, seg, frac, h) + offset
     gap = t_own - t_other
     if not (np.abs(gap) < need - 1e-9).any():

@@ -20,6 +20,7 @@ block of COO triplets.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -151,6 +152,19 @@ class TrajectoryQP:
         """Solution vector of control points ``cps`` (N, K, n + 1, 2) [m]."""
         return ((np.asarray(cps) - self.centre) / self.scale).ravel()
 
+    @cached_property
+    def equalities(self) -> tuple[sp.csc_matrix, np.ndarray]:
+        """``(A_eq, b_eq)``: the equality rows (boundary states, C2 continuity) on the
+        control-point variables."""
+        p = self.problem
+        nv = int(np.prod(self.shape))
+        return p.A[: p.n_zero, :nv].tocsc(), p.b[: p.n_zero]
+
+    def equality_residual(self, x: np.ndarray) -> np.ndarray:
+        """``b_eq - A_eq x`` of a solution vector ``x`` (slack variables, if any, ignored)."""
+        a_eq, b_eq = self.equalities
+        return b_eq - a_eq @ np.asarray(x)[: a_eq.shape[1]]
+
 
 _LINE_COST = 0.1  # program cost of straight rest-to-rest lines (see build_trajectory_qp)
 
@@ -239,16 +253,17 @@ def build_trajectory_qp(
 
     # -- equalities ---------------------------------------------------------------------------
     eq = _Rows()
-    rest = np.repeat(prob.starts[:, None, :], 3, axis=1)
-    first = (rest if prob.first_points is None else np.asarray(prob.first_points)) - centre
-    first = first / scale
+    def pinned(points: np.ndarray | None, rest_at: np.ndarray) -> np.ndarray:
+        """(N, 3, 2) scaled pinned control points: given, or three at rest at ``rest_at``."""
+        pts = np.repeat(rest_at[:, None, :], 3, axis=1) if points is None else points
+        return (np.asarray(pts) - centre) / scale
+
+    first = pinned(prob.first_points, prob.starts)
     for c in range(3):
         eq.add(np.arange(2 * n_dr), idx[:, 0, c, :], np.ones(2 * n_dr), first[:, c])
     fixed_end = 3 if prob.final_piece is None else m  # control points pinned in the last piece
     if prob.final_piece is None:
-        last = np.repeat(prob.arrivals[:, None, :], 3, axis=1) if prob.last_points is None \
-            else np.asarray(prob.last_points)
-        last_sc = (last - centre) / scale
+        last_sc = pinned(prob.last_points, prob.arrivals)
         for c in range(3):
             eq.add(np.arange(2 * n_dr), idx[:, -1, deg - c, :], np.ones(2 * n_dr),
                    last_sc[:, 2 - c])
