@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
+from swarmsync import timing
 from swarmsync.timing import (
     TimeGrid,
     _passage_times,
@@ -171,3 +174,70 @@ def test_threads_give_the_serial_schedule() -> None:
     times = [_passage(paths, serial, d, centre) for d in range(8)]
     gaps = np.diff(np.sort(times))
     assert gaps.min() >= 6.0 / CRUISE + serial.piece_duration - 1e-6
+
+
+def _schedule_cost(c: np.ndarray, counts: np.ndarray, floor: np.ndarray, h: float, seg: np.ndarray,
+                   frac: np.ndarray, sg: np.ndarray, active: np.ndarray, row_cost: np.ndarray,
+                   who: np.ndarray, slot: np.ndarray) -> float:
+    """The rescheduling program's objective at counts ``c``, each other drone in its cheaper
+    order, written out row by row."""
+    first = np.concatenate([[0], np.cumsum(c)[:-1]])
+    cost = float(np.abs(c - counts).sum())
+    for j in np.unique(who):
+        order_cost = []
+        for z in (0, 1):
+            total = 0.0
+            for r in np.flatnonzero(who == j):
+                if slot[r] in (-1, z):
+                    t = h * (first[seg[r]] + frac[r] * c[seg[r]])
+                    total += row_cost[r] * max(0.0, active[r] - sg[r] * t)
+            order_cost.append(total)
+        cost += min(order_cost)
+    return cost
+
+
+def _every_spread(spare: int, parts: int) -> list[np.ndarray]:
+    """Every way to spread ``spare`` pieces over ``parts`` segments (stars and bars)."""
+    out = []
+    for bars in itertools.combinations(range(spare + parts - 1), parts - 1):
+        edges = np.array((-1, *bars, spare + parts - 1))
+        out.append(np.diff(edges) - 1)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_rescheduling_finds_the_least_cost_piece_counts(
+        seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """On random rescheduling problems (a few segments, drones passing near this one's
+    passages at random times), the branch and bound over orders returns piece counts whose
+    cost is the least over every possible spread of the pieces, weighed one by one."""
+    rng = np.random.default_rng(seed)
+    n_s, h = int(rng.integers(2, 6)), 1.0
+    counts = rng.integers(2, 8, size=n_s)
+    least = np.maximum(1, counts - rng.integers(0, 4, size=n_s))
+    n = 120
+    seg = rng.integers(0, n_s, size=n)
+    frac = rng.random(n)
+    other = rng.integers(0, 5, size=n)
+    own = timing._passage_times(counts, seg, frac, h)
+    t_other = own + rng.normal(0.0, 3.0, size=n)
+    need = np.full(n, 2.5)
+    seen: dict[str, tuple] = {}
+    solve = timing._least_cost_counts
+
+    def spy(*args: np.ndarray) -> np.ndarray:
+        seen["program"] = args
+        return solve(*args)
+
+    monkeypatch.setattr(timing, "_least_cost_counts", spy)
+    new = timing._reschedule(counts, least, seg, frac, np.zeros(n), other, t_other, need, h)
+    assert "program" in seen
+    program = seen["program"]
+    floor = program[1]
+    found = _schedule_cost(counts if new is None else new, *program)
+    spreads = _every_spread(int(counts.sum() - floor.sum()), n_s)
+    assert found == pytest.approx(min(_schedule_cost(floor + d, *program) for d in spreads),
+                                  abs=1e-6)
+    if new is not None:
+        assert new.sum() == counts.sum() and (new >= floor).all()
+        assert found < _schedule_cost(counts, *program)  # a change only when it pays

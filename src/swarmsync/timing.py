@@ -14,13 +14,13 @@ a narrow gap -- are then staggered by moving whole pieces between their segments
 
 from __future__ import annotations
 
+import heapq
 import os
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solveh_banded
-from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.spatial import cKDTree
 
 from swarmsync.errors import InfeasiblePlanError
@@ -434,7 +434,6 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     gap = t_own - t_other
     if not (np.abs(gap) < need - 1e-9).any():
         return None
-    n_s = len(counts)
     horizon = h * float(counts.sum())
     # No move shifts a passage by more than the pieces that can move: pairs further apart in
     # time than that keep their order and their distance, and need no row at all.
@@ -448,62 +447,154 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     cell = np.minimum((frac * _CELLS).astype(int), _CELLS - 1)
     # one integer per (segment, cell, other drone, near), in the same lexicographic order
     code = ((seg.astype(np.int64) * _CELLS + cell) * (int(other.max()) + 1) + other) * 2 + near
-    key = np.unique(code, return_inverse=True)[1].ravel()
+    by_code = np.argsort(code, kind="stable")
     deficit = t_other + need - t_own  # how much later this drone would have to pass
-    after = _tightest(key, deficit, near | (gap >= 0))
-    before = _tightest(key, -deficit + 2 * need, near | (gap < 0))
+    after = _tightest(by_code, code, deficit, near | (gap >= 0))
+    before = _tightest(by_code, code, -deficit + 2 * need, near | (gap < 0))
     rows = np.concatenate([after, before])
     sg = np.concatenate([np.ones(len(after)), -np.ones(len(before))])
-    others = np.unique(other[rows[near[rows]]])
-    z_of = np.full(int(other.max()) + 1, -1)
-    z_of[others] = np.arange(len(others))
-    n_z, n_r = len(others), len(rows)
-    # variables: counts (n_s), up (n_s), down (n_s), order z (n_z), shortfall per row (n_r)
-    iz, ish = 3 * n_s, 3 * n_s + n_z
-    nv = ish + n_r
-    big = 2.0 * horizon + 2.0 * float(need.max())
-    # sg * h * (sum_{s<k} c_s + f c_k) + shortfall >= sg * t_other + need  (relaxed by big
-    # unless z = 1 for "after" rows, z = 0 for "before" rows)
-    a_rows = np.zeros((n_r, nv))
-    ks, r_idx = seg[rows], np.arange(n_r)
-    a_rows[:, :n_s] = sg[:, None] * h * (np.arange(n_s)[None, :] < ks[:, None])
-    a_rows[r_idx, ks] += sg * h * frac[rows]
-    a_rows[r_idx, ish + r_idx] = 1.0
-    lo_r = sg * (t_other[rows] - offset[rows]) + need[rows]
     zn = near[rows]
-    zc = iz + z_of[other[rows[zn]]]
-    # the least big-M of each row: the most it can be violated by any move
-    big_r = np.minimum(big, (need + np.abs(gap) + shift)[rows[zn]])
-    a_rows[r_idx[zn], zc] = np.where(sg[zn] > 0, -big_r, big_r)
-    lo_r[zn] -= np.where(sg[zn] > 0, big_r, 0.0)
+    # sg * h * (sum_{s<k} c_s + f c_k) + shortfall >= sg * t_other + need, for "after" rows
+    # (sg = 1) when this drone passes after the other (z = 1), "before" rows when before
+    active = sg * (t_other[rows] - offset[rows]) + need[rows]
     # shortfall is averaged over each other drone's rows, so a long shared stretch weighs no
     # more than a single crossing
-    _, inv, per = np.unique(other[rows], return_inverse=True, return_counts=True)
-    row_cost = weight / per[inv.ravel()]
-    a_eq = np.zeros((n_s + 1, nv))
-    a_eq[:n_s, :n_s] = np.eye(n_s)
-    a_eq[:n_s, n_s : 2 * n_s] = -np.eye(n_s)
-    a_eq[:n_s, 2 * n_s : 3 * n_s] = np.eye(n_s)
-    a_eq[n_s, :n_s] = 1.0
-    b_eq = np.concatenate([counts, [counts.sum()]]).astype(float)
-    cost = np.concatenate([np.zeros(n_s), np.ones(2 * n_s), np.zeros(n_z), row_cost])
-    lo = np.concatenate([np.minimum(counts, least), np.zeros(nv - n_s)]).astype(float)
-    hi = np.concatenate([np.full(3 * n_s, np.inf), np.ones(n_z), np.full(n_r, np.inf)])
-    integrality = np.concatenate([np.ones(n_s), np.zeros(2 * n_s), np.ones(n_z), np.zeros(n_r)])
-    res = milp(
-        cost,
-        constraints=[LinearConstraint(a_rows, lo_r, np.inf),
-                     LinearConstraint(a_eq, b_eq, b_eq)],
-        integrality=integrality,
-        bounds=Bounds(lo, hi),
-        # a node limit, not a time limit, bounds the search: the schedule (hence the plan)
-        # must not depend on the machine's load; the time limit is only a safety valve
-        options={"node_limit": 200, "time_limit": 10.0},
-    )
-    if res.x is None:
-        return None
-    new = np.round(res.x[:n_s]).astype(int)
+    _, who, per = np.unique(other[rows], return_inverse=True, return_counts=True)
+    who = who.ravel()
+    row_cost = weight / per[who]
+    floor = np.minimum(counts, least)
+    slot = np.where(zn, (sg > 0).astype(int), -1)  # -1: the row binds in either order
+    new = _least_cost_counts(counts, floor, h, seg[rows], frac[rows], sg, active, row_cost,
+                             who, slot)
     return None if np.array_equal(new, counts) else new
+
+
+#: Most branch-and-bound nodes :func:`_least_cost_counts` opens before it settles for the
+#: best schedule found (a count, not a time: the schedule must not depend on the machine).
+_NODES = 400
+
+#: Most table cells computed at once (rows x spare pieces before x spare pieces in).
+_CHUNK = 1 << 21
+
+
+def _order_tables(h: float, floor: np.ndarray, spare: int, seg: np.ndarray, frac: np.ndarray,
+                  sg: np.ndarray, active: np.ndarray, row_cost: np.ndarray, who: np.ndarray,
+                  slot: np.ndarray) -> np.ndarray:
+    """Weighted shortfall of every other drone's rows in every segment, in either order, as
+    a function of the pieces: (segments, drones, 2, spare + 1, spare + 1), indexed by
+    (segment k, other drone, order, spare pieces before k, spare pieces in k).
+
+    A row's passage time ``h (C_k + f c_k)`` depends only on its segment's count and the
+    pieces before it, so the program's cost is a sum of these tables along the segments.
+    """
+    n_s, n_w = len(floor), int(who.max()) + 1
+    base = np.concatenate([[0], np.cumsum(floor)[:-1]])
+    steps = np.arange(spare + 1, dtype=float)
+    both = slot < 0  # such a row goes into both orders' tables
+    rows = np.concatenate([np.flatnonzero(~both), np.flatnonzero(both), np.flatnonzero(both)])
+    orders = np.concatenate([slot[~both], np.zeros(both.sum(), int), np.ones(both.sum(), int)])
+    key = seg[rows] * (2 * n_w) + who[rows] * 2 + orders
+    order = np.argsort(key, kind="stable")
+    rows, key = rows[order], key[order]
+    tables = np.zeros((n_s * 2 * n_w, spare + 1, spare + 1))
+    step = max(1, _CHUNK // (spare + 1) ** 2)
+    for lo in range(0, len(rows), step):
+        mine, keys = rows[lo : lo + step], key[lo : lo + step]
+        k = seg[mine, None, None]
+        t = h * (base[k] + steps[None, :, None] + frac[mine, None, None]
+                 * (floor[k] + steps[None, None, :]))
+        short = np.maximum(0.0, active[mine, None, None] - sg[mine, None, None] * t)
+        short *= row_cost[mine, None, None]
+        starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+        tables[keys[starts]] += np.add.reduceat(short, starts, axis=0)
+    return tables.reshape(n_s, n_w, 2, spare + 1, spare + 1)
+
+
+def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.ndarray,
+                       frac: np.ndarray, sg: np.ndarray, active: np.ndarray,
+                       row_cost: np.ndarray, who: np.ndarray, slot: np.ndarray) -> np.ndarray:
+    """The optimum of :func:`_reschedule`'s program, by branch and bound over the orders.
+
+    With every order fixed the cost is a sum along the segments, so the best counts are a
+    shortest path over (segment, pieces so far): a dynamic program.  Letting each segment
+    pick each other drone's order for itself gives a lower bound by the same program; where
+    the path it finds uses one order for every drone, it is optimal.  Otherwise the drone
+    whose mixed orders cost the most is branched on (before, after), best bound first.
+    ``who`` numbers the other drone of each row, ``slot`` is the order that makes the row
+    bind (1 after, 0 before, -1 both).  After ``_NODES`` nodes the best schedule found is
+    kept.  Ties go to the current counts.
+    """
+    n_s, spare = len(counts), int(counts.sum() - floor.sum())
+    tables = _order_tables(h, floor, spare, seg, frac, sg, active, row_cost, who, slot)
+    n_w = tables.shape[1]
+    s = np.arange(spare + 1)
+    # a step from "before" spare pieces to "reach" spare pieces puts reach - before in it
+    before_of, reach_of = np.meshgrid(s, s, indexing="ij")
+    inside = reach_of - before_of
+    ok = inside >= 0
+    inside = np.maximum(inside, 0)
+    moves = np.abs(floor[:, None] + s[None, :] - counts[:, None]).astype(float)
+    free = tables.min(axis=2)  # (n_s, n_w, S, S): each segment picks the order
+
+    def path(step_cost: np.ndarray) -> np.ndarray:
+        """Spare pieces of each segment on the least-cost path; step_cost (n_s, S, S)."""
+        value = np.full(spare + 1, np.inf)
+        value[0] = 0.0
+        came = np.zeros((n_s, spare + 1), dtype=int)
+        for k in range(n_s - 1):
+            total = np.where(ok, value[:, None] + step_cost[k][before_of, inside], np.inf)
+            came[k + 1] = np.argmin(total, axis=0)
+            value = total[came[k + 1], s]
+        d = np.zeros(n_s, dtype=int)
+        at = int(np.argmin(value + step_cost[n_s - 1][s, spare - s]))  # the last takes the rest
+        d[n_s - 1] = spare - at
+        for k in range(n_s - 1, 0, -1):
+            d[k - 1] = at - came[k, at]
+            at = int(came[k, at])
+        return d
+
+    def costs(d: np.ndarray) -> tuple[float, np.ndarray]:
+        """True cost of spare counts d, and each other drone's (mixed - consistent) gap."""
+        before = np.cumsum(d) - d
+        per = tables[np.arange(n_s), :, :, before, d]  # (n_s, n_w, 2)
+        consistent = per.sum(axis=0).min(axis=1)
+        mixed = per.min(axis=2).sum(axis=0)
+        return float(consistent.sum() + moves[np.arange(n_s), d].sum()), consistent - mixed
+
+    free_cost = free.sum(axis=1) + moves[:, None, :]
+
+    def bound(fixed: np.ndarray) -> tuple[float, np.ndarray]:
+        step_cost = free_cost.copy()
+        for j in np.flatnonzero(fixed >= 0):
+            step_cost += tables[:, j, fixed[j]] - free[:, j]
+        d = path(step_cost)
+        before = np.cumsum(d) - d
+        return float(step_cost[np.arange(n_s), before, d].sum()), d
+
+    best_cost, best = costs(counts - floor)[0], counts - floor
+    root = np.full(n_w, -1)
+    lb, d = bound(root)
+    heap = [(lb, 0, root, d)]
+    opened = 0
+    while heap and opened < _NODES:
+        lb, _, fixed, d = heapq.heappop(heap)
+        if lb >= best_cost - 1e-9:
+            break
+        opened += 1
+        cost, gap = costs(d)
+        if cost < best_cost - 1e-9:
+            best_cost, best = cost, d
+        gap[fixed >= 0] = 0.0  # a fixed order is paid in full by the bound already
+        if gap.max() <= 1e-9:
+            continue  # this node's bound is met: nothing better below it
+        j = int(np.argmax(gap))
+        for z in (0, 1):
+            child = fixed.copy()
+            child[j] = z
+            clb, cd = bound(child)
+            if clb < best_cost - 1e-9:
+                heapq.heappush(heap, (clb, opened * 2 + z, child, cd))
+    return floor + best
 
 
 def _done(value: np.ndarray | None) -> Future[np.ndarray | None]:
@@ -513,11 +604,15 @@ def _done(value: np.ndarray | None) -> Future[np.ndarray | None]:
     return fut
 
 
-def _tightest(key: np.ndarray, score: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Indices of the rows of ``mask`` with the highest ``score`` in each ``key`` group."""
-    idx = np.flatnonzero(mask)
+def _tightest(order: np.ndarray, key: np.ndarray, score: np.ndarray,
+              mask: np.ndarray) -> np.ndarray:
+    """Indices of the rows of ``mask`` with the highest ``score`` in each ``key`` group (the
+    last such row on ties), in ascending key order; ``order`` sorts ``key`` (stably)."""
+    idx = order[mask[order]]
     if len(idx) == 0:
         return idx
-    order = idx[np.lexsort((score[idx], key[idx]))]
-    last = np.append(np.flatnonzero(np.diff(key[order])), len(order) - 1)
-    return order[last]
+    k, sc = key[idx], score[idx]
+    starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+    top = np.repeat(np.maximum.reduceat(sc, starts), np.diff(np.r_[starts, len(k)]))
+    at = np.where(sc == top, np.arange(len(k)), -1)
+    return idx[np.maximum.reduceat(at, starts)]
