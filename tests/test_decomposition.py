@@ -7,7 +7,12 @@ import pytest
 
 import swarmsync as ss
 from factories import open_field
-from swarmsync.decomposition import coupled_groups, coupled_windows, split_halfplanes
+from swarmsync.decomposition import (
+    coupled_groups,
+    coupled_windows,
+    split_halfplanes,
+    waves,
+)
 from swarmsync.pipeline import PlannerOptions
 from swarmsync.relative_corridors import RelativeConstraints
 from swarmsync.trajopt import jerk_cost
@@ -114,10 +119,10 @@ def test_paper_plan_needs_no_joint_program(paper_result) -> None:
     assert st["solver"]["programs"] == len(paper_result.plan.drones)
 
 
-def test_windows_split_groups_in_time_and_merge_overlaps() -> None:
+def test_windows_split_groups_in_time_and_join_breaches_that_share_cells() -> None:
     # 0-1 break a constraint at piece 2 and 1-2 at piece 20: one group of three drones, but
-    # two short programs in time; a third breach at piece 5 by 1-3 overlaps the first window
-    # on drone 1 and is merged into it
+    # two short programs in time; a third breach at piece 5 by 1-3 shares drone 1's padded
+    # pieces with the first and joins its window
     rel = _constraints([0, 1, 1], [1, 2, 3], [2, 20, 5], np.ones((3, 2)), np.ones(3))
     both = np.array([True, True, False])
     windows = coupled_windows(4, 30, rel, both, pad=2)
@@ -126,6 +131,21 @@ def test_windows_split_groups_in_time_and_merge_overlaps() -> None:
     windows = coupled_windows(4, 30, rel, np.ones(3, dtype=bool), pad=2)
     assert {(tuple(w.drones), w.first, w.stop) for w in windows} == {((0, 1, 3), 0, 8),
                                                                      ((1, 2), 18, 23)}
+
+
+def test_windows_that_replan_one_drone_on_one_piece_go_in_different_waves() -> None:
+    # drone 1 breaches with 0 at piece 2 and with 2 at piece 9 (pad 2: its cells 0-4 and
+    # 7-11 are two windows); drone 0's second breach, with 3 at piece 6, stretches the
+    # first window to pieces 0-8, over drone 1's cells of the second: never solved at once
+    rel = _constraints([0, 1, 0], [1, 2, 3], [2, 9, 6], np.ones((3, 2)), np.ones(3))
+    windows = coupled_windows(4, 30, rel, np.ones(3, dtype=bool), pad=2)
+    units = [(w.drones, (w.first, w.stop)) for w in windows]
+    assert sorted(units) == [([0, 1, 3], (0, 9)), ([1, 2], (7, 12))]
+    assert len(waves(units)) == 2
+    # cells of different windows never overlap; disjoint drones share a wave
+    cells = np.concatenate([w.cells for w in windows])
+    assert len({tuple(c) for c in cells.tolist()}) == len(cells)
+    assert waves([([0, 1], (0, 30)), ([2, 3], (0, 30)), ([4], (5, 9))]) == [[0, 1, 2]]
 
 
 def test_window_plans_keep_the_reference_outside_their_windows() -> None:

@@ -39,7 +39,7 @@ come back lazily, as split half-planes on the re-planned drones that come close 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -60,6 +60,7 @@ __all__ = [
     "solve_decomposed",
     "split_halfplanes",
     "subproblem",
+    "waves",
     "window_problem",
 ]
 
@@ -150,11 +151,13 @@ def window_problem(prob: TrajectoryProblem, drones: list[int], first: int, stop:
 @dataclass(frozen=True)
 class Window:
     """Drones re-planned together on pieces ``first .. stop - 1`` (the rest of their flights
-    keep the reference)."""
+    keep the reference).  ``cells`` are the (drone, piece) pairs of its breaches and their
+    pads: the (C, 2) cells that make it a window."""
 
     drones: list[int]
     first: int
     stop: int
+    cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
 
 
 def coupled_windows(n_drones: int, n_pieces: int, rel: RelativeConstraints,
@@ -191,23 +194,29 @@ def coupled_windows(n_drones: int, n_pieces: int, rel: RelativeConstraints,
     for cells in spans.values():
         arr = np.asarray(cells)
         drones, pieces = np.unique(arr // n_pieces), arr % n_pieces
-        windows.append(Window(drones.tolist(), int(pieces.min()), int(pieces.max()) + 1))
-    merged = True
-    while merged:  # a drone re-planned on one piece by two windows: merge them
-        merged = False
-        for x in range(len(windows)):
-            for y in range(x + 1, len(windows)):
-                p, q = windows[x], windows[y]
-                if set(p.drones) & set(q.drones) and p.first < q.stop and q.first < p.stop:
-                    windows[x] = Window(sorted(set(p.drones) | set(q.drones)),
-                                        min(p.first, q.first), max(p.stop, q.stop))
-                    del windows[y]
-                    merged = True
-                    break
-            if merged:
-                break
+        windows.append(Window(drones.tolist(), int(pieces.min()), int(pieces.max()) + 1,
+                              np.column_stack([arr // n_pieces, pieces])))
     return sorted(windows, key=lambda w: (-len(w.drones) * (w.stop - w.first), w.drones[0],
                                           w.first))
+
+
+def waves(units: list[_Unit]) -> list[list[int]]:
+    """Rounds of units that can be solved at once: no two in a round re-plan one drone on
+    one piece.  First fit, in the units' order (largest first); one round when the units'
+    drones are disjoint (the groups)."""
+    rounds: list[list[int]] = []
+    held: list[dict[int, list[tuple[int, int]]]] = []  # per round: drone -> spans re-planned
+    for u, (members, (first, stop)) in enumerate(units):
+        r = next((r for r, spans in enumerate(held)
+                  if not any(f < stop and first < t for d in members
+                             for f, t in spans.get(d, ()))), len(rounds))
+        if r == len(rounds):
+            rounds.append([])
+            held.append({})
+        rounds[r].append(u)
+        for d in members:
+            held[r].setdefault(d, []).append((first, stop))
+    return rounds
 
 
 def split_halfplanes(rel: RelativeConstraints, reference: np.ndarray, side: str,
@@ -259,29 +268,39 @@ def group_constraints(rel: RelativeConstraints, members: list[int],
 
 def _group_program(
     prob: TrajectoryProblem, members: list[int], imposed: RelativeConstraints,
-    reference: np.ndarray, replanned: np.ndarray, build: Callable[..., TrajectoryQP],
-    window: tuple[int, int],
+    reference: np.ndarray, busy: np.ndarray, build: Callable[..., TrajectoryQP],
+    window: tuple[int, int], owner: np.ndarray | None = None,
+    deferred: np.ndarray | None = None,
 ) -> tuple[TrajectoryQP, int]:
     """The program of one group: joint RSFC inside, fixed half-planes against the rest.
 
-    Against a drone that keeps its reference trajectory the half-plane is the exact relative
-    constraint; against a drone of another group it is the midpoint split.  Constraints with
-    one end outside are met by the reference (violated ones join their ends in a group).
+    Against a drone that keeps its reference trajectory on that piece while this program is
+    solved the half-plane is the exact relative constraint; against a drone that another
+    program of the same wave re-plans there (``busy``: (N, K)) it is the midpoint split.
+    Constraints with one end outside are met by the reference (broken ones join their ends
+    in a window, which owns them).
     The group is re-planned on pieces ``window = (first, stop)`` only (see
     :func:`window_problem`), with the constraints of those pieces.
     Returns the built program and its number of half-planes.
     """
     first, stop = window
-    if window != (0, prob.grid.n_pieces):
-        imposed = imposed.select((imposed.piece >= first) & (imposed.piece < stop))
-        imposed = replace(imposed, piece=imposed.piece - first)
-    reference_w = reference[:, first:stop]
     index = np.full(prob.n_drones, -1, dtype=np.int64)
     index[members] = np.arange(len(members))
     in_i, in_j = index[imposed.i] >= 0, index[imposed.j] >= 0
+    # a breach the reference still has, of a window solved in a later wave (``owner``: (N, K)
+    # window of each cell, ``deferred``: per window), is met jointly there: not here
+    keep = (imposed.piece >= first) & (imposed.piece < stop) & (in_i | in_j)
+    if owner is not None and deferred is not None:
+        oi, oj = owner[imposed.i, imposed.piece], owner[imposed.j, imposed.piece]
+        theirs = keep & (oi == oj) & (oi >= 0) & deferred[np.maximum(oi, 0)]
+        keep[theirs] = imposed.select(theirs).margins(reference) >= 0.0
+    imposed = imposed.select(keep)
+    imposed = replace(imposed, piece=imposed.piece - first)
+    in_i, in_j = in_i[keep], in_j[keep]
+    reference_w = reference[:, first:stop]
     parts = []
     for side, mine, other in (("i", in_i & ~in_j, imposed.j), ("j", in_j & ~in_i, imposed.i)):
-        share = np.where(replanned[other[mine]], 0.5, 1.0)
+        share = np.where(busy[other[mine], imposed.piece[mine] + first], 0.5, 1.0)
         parts.append(split_halfplanes(imposed.select(mine), reference_w, side, share))
     hp = HalfPlanes(index[np.concatenate([p.drone for p in parts])],
                     np.concatenate([p.piece for p in parts]),
@@ -317,7 +336,12 @@ def solve_decomposed(
 
     With ``pad`` the groups are first re-planned in time windows only (:func:`coupled_windows`:
     ``pad`` pieces around their violated constraints, the reference elsewhere), which are
-    far smaller programs; if one fails, the groups are re-planned over the whole flight.
+    far smaller programs.  A window can be too tight where a drone it does not re-plan
+    passes close by: a window that fails takes in those drones (closer than their
+    separation to one of its drones on its pieces) and the solve is repeated, up to
+    ``_GROWTHS`` times; then the groups are re-planned over the whole flight, unless the
+    failed window's own constraints are proven infeasible over whole flights (then so is
+    every program that contains them, and the report says so).
 
     Returns the control points, the constraints imposed in the end and a report; when a
     group fails, the report says which, and whether its own constraints are provably
@@ -325,21 +349,37 @@ def solve_decomposed(
     """
     violated = near.margins(initial) < 0.0
     groups = coupled_groups(prob.n_drones, near, violated)
-    replanned = np.zeros(prob.n_drones, dtype=bool)
-    for members in groups:
-        replanned[members] = True
     tally = [0, (0, 0)]  # programs solved and the largest, over every attempt
     if pad is not None and groups:
         windows = coupled_windows(prob.n_drones, prob.grid.n_pieces, near, violated, pad)
         units: list[_Unit] = [(w.drones, (w.first, w.stop)) for w in windows]
-        cps, imposed, report = _attempt(prob, initial, near, far, solve, build, margin,
-                                        lazy_rounds, lookahead, units, replanned, tally)
-        if cps is not None:
-            return cps, imposed, replace(report, groups=groups, windows=len(windows))
+        owner = np.full((prob.n_drones, prob.grid.n_pieces), -1, dtype=np.int64)
+        for u, w in enumerate(windows):
+            owner[w.cells[:, 0], w.cells[:, 1]] = u
+        margins = near.margins(initial)
+        units = [_grown(unit, near, margins) or unit for unit in units]
+        for _ in range(_GROWTHS + 1):
+            cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
+                                                    margin, lazy_rounds, lookahead, units,
+                                                    tally, owner)
+            if cps is not None:
+                return cps, imposed, replace(report, groups=groups, windows=len(units))
+            if failed is None:
+                break
+            grown = _grown(units[failed], near, margins)
+            if grown is None:
+                break
+            units[failed] = grown
+        if report.failed is not None and _proven_infeasible(prob, report.failed, imposed, build):
+            # the window's drones cannot be separated even over whole flights: neither can
+            # their group, nor the joint program (at 256 drones a group of 201 would take
+            # its time limit to say so)
+            return None, imposed, replace(report, groups=groups, windows=len(units),
+                                          proven_infeasible=True)
     whole = (0, prob.grid.n_pieces)
     units = [(members, whole) for members in groups]
-    cps, imposed, report = _attempt(prob, initial, near, far, solve, build, margin,
-                                    lazy_rounds, lookahead, units, replanned, tally)
+    cps, imposed, report, _ = _attempt(prob, initial, near, far, solve, build, margin,
+                                       lazy_rounds, lookahead, units, tally, None)
     report = replace(report, groups=groups)
     if report.failed is not None:
         report = replace(report, proven_infeasible=_proven_infeasible(
@@ -347,37 +387,85 @@ def solve_decomposed(
     return cps, imposed, report
 
 
+#: How many times a failed window may take in its close neighbours before whole flights.
+_GROWTHS = 3
+
+
+def _grown(unit: _Unit, near: RelativeConstraints, margins: np.ndarray) -> _Unit | None:
+    """``unit`` with the drones that come closer to its drones than their separation on its
+    pieces (``margins`` of ``near`` below the offset, at the reference), or ``None`` when
+    there are none to add."""
+    members, (first, stop) = unit
+    in_i, in_j = np.isin(near.i, members), np.isin(near.j, members)
+    close = ((in_i != in_j) & (near.piece >= first) & (near.piece < stop)
+             & (margins < near.offset))
+    extra = set(np.where(in_i, near.j, near.i)[close].tolist()) - set(members)
+    if not extra:
+        return None
+    return sorted(set(members) | extra), (first, stop)
+
+
 def _attempt(
     prob: TrajectoryProblem, initial: np.ndarray, near: RelativeConstraints,
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
     margin: float, lazy_rounds: int, lookahead: float, units: list[_Unit],
-    replanned: np.ndarray, tally: list,
-) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
-    """One decomposed solve of :func:`solve_decomposed`: one program per unit."""
-    cps = initial.copy()
+    tally: list, owner: np.ndarray | None,
+) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition, int | None]:
+    """One decomposed solve of :func:`solve_decomposed`: one program per unit, in waves.
+
+    The units of a wave (:func:`waves`) are solved at once, each against the trajectories
+    the waves before left (its reference: edge states, half-planes).  Every constraint the
+    reference meets is kept met (jointly inside a unit, by half-planes against the rest), and
+    each breach is met jointly by its own window (``owner``: (N, K) unit of each breach's
+    cells, -1 elsewhere; ``None``: every unit owns the breaches between its drones), so
+    safety does not depend on the order.
+    A lazy round re-solves the units that far constraints came close to, and every unit of
+    the later waves (their references change).  The last item is the unit that failed.
+    """
+    rounds = waves(units)
+    wave = np.zeros(len(units), dtype=int)
+    for r, us in enumerate(rounds):
+        wave[us] = r
+    results: dict[int, np.ndarray] = {}
     imposed = near
     lazy_added = split = 0
-    pending = list(range(len(units)))
+    pending = set(range(len(units)))
 
     def report(failed: list[int] | None = None) -> Decomposition:
         return Decomposition([], split, lazy_added, tally[0], tally[1], failed=failed)
 
+    def place(cps: np.ndarray, u: int) -> None:
+        members, (first, stop) = units[u]
+        cps[members, first:stop] = results[u]
+
     for _ in range(lazy_rounds + 1):
-        built = [_group_program(prob, units[u][0], imposed, initial, replanned, build,
-                                units[u][1]) for u in pending]
-        sols = solve([qp for qp, _ in built])
-        for qp, n_split in built:
-            tally[0] += 1
-            tally[1] = max(tally[1], (qp.problem.n_variables, qp.problem.n_constraints))
-            split += n_split
-        for u, sol in zip(pending, sols, strict=True):
-            members, (first, stop) = units[u]
-            if sol is None:
-                return None, imposed, report(members)
-            cps[members, first:stop] = sol
+        start = int(min((wave[u] for u in pending), default=len(rounds)))
+        cps = initial.copy()
+        for u in sorted(results, key=lambda v: wave[v]):  # what the re-solve starts from
+            if wave[u] < start or (wave[u] == start and u not in pending):
+                place(cps, u)
+        for r in range(start, len(rounds)):
+            todo = [u for u in rounds[r] if r > start or u in pending]
+            busy = np.zeros(cps.shape[:2], dtype=bool)  # re-planned while these are solved
+            for u in todo:
+                members, (first, stop) = units[u]
+                busy[members, first:stop] = True
+            deferred = np.isin(np.arange(len(units)), [v for t in rounds[r + 1 :] for v in t])
+            built = [_group_program(prob, units[u][0], imposed, cps, busy, build,
+                                    units[u][1], owner, deferred) for u in todo]
+            sols = solve([qp for qp, _ in built])
+            for qp, n_split in built:
+                tally[0] += 1
+                tally[1] = max(tally[1], (qp.problem.n_variables, qp.problem.n_constraints))
+                split += n_split
+            for u, sol in zip(todo, sols, strict=True):
+                if sol is None:
+                    return None, imposed, report(units[u][0]), u
+                results[u] = sol
+                place(cps, u)
         left = far.margins(cps) if len(far) else np.zeros(0)
         if not (left < margin).any():
-            return cps, imposed, report()
+            return cps, imposed, report(), None
         # only re-planned pieces can come close to a far constraint: re-plan their units,
         # with every far constraint within `lookahead` of breaking (saves rounds)
         close = left < max(margin, lookahead)
@@ -388,9 +476,9 @@ def _attempt(
         pieces = added.piece.tolist()
         ends = set(zip(added.i.tolist(), pieces, strict=True)) | set(
             zip(added.j.tolist(), pieces, strict=True))
-        pending = [u for u, (members, (first, stop)) in enumerate(units)
-                   if any(d in members and first <= k < stop for d, k in ends)]
-    return None, imposed, report()
+        pending = {u for u, (members, (first, stop)) in enumerate(units)
+                   if any(d in members and first <= k < stop for d, k in ends)}
+    return None, imposed, report(), None
 
 
 def concat_constraints(a: RelativeConstraints, b: RelativeConstraints) -> RelativeConstraints:

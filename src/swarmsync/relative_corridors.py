@@ -219,6 +219,15 @@ def relative_support(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndar
     return hi + hj
 
 
+def _pinned_breach(rel: np.ndarray, pinned: np.ndarray, dirs: np.ndarray,
+                   offset: np.ndarray) -> np.ndarray:
+    """(L, D) whether direction d puts a pinned relative control point (``pinned``: (L, m))
+    of each piece closer than its offset (pieces without pinned points: never)."""
+    along = np.einsum("mcd,kd->mck", rel, dirs)  # (L, m, D)
+    along = np.where(pinned[:, :, None], along, np.inf)
+    return along.min(axis=1) < offset[:, None] - 1e-9
+
+
 def _viterbi(cost: np.ndarray, max_step: int) -> np.ndarray:
     """Least-cost cyclic direction sequence: (L, D) costs, steps of at most ``max_step``.
 
@@ -250,6 +259,7 @@ def build_relative_constraints(
     bounds: tuple[float, float, float, float],
     options: RsfcOptions | None = None,
     strategy: str | None = None,
+    pinned: np.ndarray | None = None,
 ) -> RelativeConstraints:
     """RSFC half-planes from a reference solution (stage 7).
 
@@ -273,6 +283,11 @@ def build_relative_constraints(
         every piece is already good).
         ``"relative-position"``: the direction of the reference relative position at the
         piece's middle (RBP's choice; the paper's is its nearest axis), for comparison.
+    pinned:
+        Optional (K, m) mask of the control points every program fixes (rest at the start,
+        the arrival manoeuvre and the states it pins before it).  The reference has them
+        where every solution has them, so a stepped normal they do not meet would make the
+        program infeasible outright: such directions are ruled out like those without room.
     """
     opt = options or RsfcOptions()
     strategy = strategy or opt.strategy
@@ -315,6 +330,8 @@ def build_relative_constraints(
             support = relative_support(corners[i[s:e], k[s:e]], corners[j[s:e], k[s:e]], dirs)
             deficit = np.maximum(0.0, offset[s:e, None] - scores)
             no_room = support < offset[s:e, None] + opt.room
+            if pinned is not None:
+                no_room |= _pinned_breach(rel[s:e], pinned[k[s:e]], dirs, offset[s:e])
             # Lexicographic in practice: room first, then how far the reference must move,
             # then (tie-break) the largest margin at the reference.
             cost = 1e6 * no_room + deficit - 1e-3 * scores
