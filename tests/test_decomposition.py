@@ -163,3 +163,16 @@ def test_window_plans_keep_the_reference_outside_their_windows() -> None:
         inside[np.ix_(w.drones, range(w.first, w.stop))] = True
     assert inside.any() and not inside.all()
     np.testing.assert_allclose(cps[~inside], res.initial[~inside], atol=1e-9)
+
+
+def test_windows_in_waves_keep_constraints_left_at_zero_margin() -> None:
+    """Dense, 24 drones: windows solved in waves.  A constraint that an earlier wave's exact
+    half-plane left at zero margin reads as broken by round-off; it must still be imposed
+    (only breaches owned by later windows may wait), or two drones end up 3 cm inside
+    their separation and the verifier refuses the plan."""
+    from swarmsync.generate import generate_scenario
+
+    sc = generate_scenario("dense", drones=24, goals=6, zones=40, seed=0)
+    res = ss.plan_detailed(sc)
+    assert res.decomposition is not None and res.decomposition.windows > 0
+    assert ss.verify_plan(sc, res.plan).ok

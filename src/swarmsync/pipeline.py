@@ -97,6 +97,10 @@ class PlannerOptions:
         Groups are first re-planned only in time windows around the constraints their
         reference trajectories break, this many pieces either side (the rest of each flight
         keeps its reference); ``None`` re-plans groups over the whole flight at once.
+    solver:
+        Clarabel settings of every program; the planner's default turns iterative
+        refinement off (half the time per iteration) and retries a program that stalls or
+        runs out of iterations with it on.
     threads:
         Threads that solve independent programs (per drone, per group, and the
         deconfliction's reschedules) at once; ``None``:
@@ -109,7 +113,7 @@ class PlannerOptions:
     corridors: CorridorOptions = field(default_factory=CorridorOptions)
     timing: TimingOptions = field(default_factory=TimingOptions)
     rsfc: RsfcOptions = field(default_factory=RsfcOptions)
-    solver: SolverOptions = field(default_factory=SolverOptions)
+    solver: SolverOptions = field(default_factory=lambda: SolverOptions(refine=False))
     verify: VerifyOptions = field(default_factory=VerifyOptions)
     degree: int = 5
     relinearise: int = 0
@@ -301,9 +305,13 @@ def _solve_one(qp: TrajectoryQP, opt: PlannerOptions) -> tuple[np.ndarray | None
     iterations = sol.iterations
     resid = None if sol.x is None else qp.equality_residual(sol.x)
     off = resid is not None and _off_equalities(resid)
-    if sol.raw_status in ("InsufficientProgress", "NumericalError") or off:
+    stalled = sol.raw_status in ("InsufficientProgress", "NumericalError") or (
+        sol.raw_status == "MaxIterations" and not opt.solver.refine)
+    if stalled or off:
         # a numerical stall (not a proof of infeasibility): retry once with equilibration
-        sol = solve_trajectory_qp(qp, replace(opt.solver, equilibrate=not opt.solver.equilibrate))
+        # toggled and iterative refinement on
+        sol = solve_trajectory_qp(qp, replace(opt.solver, equilibrate=not opt.solver.equilibrate,
+                                              refine=True))
         iterations += sol.iterations
         resid = None if sol.x is None else qp.equality_residual(sol.x)
     if sol.x is None or resid is None or _off_equalities(resid):

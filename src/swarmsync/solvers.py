@@ -29,6 +29,11 @@ class SolverOptions:
     # next to unit-scale corridor rows, and equilibrating them together stalls the solver
     # (InsufficientProgress on long flights); the program is already scaled by construction.
     equilibrate: bool = False
+    # Iterative refinement of each KKT solve.  Without it an iteration of the planner's
+    # per-drone and window programs costs about half as much, for the same iterations and
+    # optimum (to the tolerances), but long grids of short pieces may then run out of
+    # iterations: the planner turns it off and retries a failed solve with it.
+    refine: bool = True
     time_limit: float = 30.0
     verbose: bool = False
 
@@ -96,6 +101,7 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None) 
     settings.max_iter = opt.max_iter
     settings.time_limit = opt.time_limit
     settings.equilibrate_enable = opt.equilibrate
+    settings.iterative_refinement_enable = opt.refine
     cones = []
     if prob.n_zero:
         cones.append(clarabel.ZeroConeT(prob.n_zero))
