@@ -11,7 +11,6 @@ returned.
 from __future__ import annotations
 
 import logging
-import os
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -40,7 +39,7 @@ from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
 from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
 from swarmsync.scenario import Scenario
 from swarmsync.search import SearchOptions, extract_path, search_paths, shorten_path
-from swarmsync.solvers import SolverOptions, solve_linear_part
+from swarmsync.solvers import SolverOptions, solve_linear_part, worker_threads
 from swarmsync.timing import TimeGrid, TimingOptions, build_time_grid, deconflict_waypoints
 from swarmsync.trajopt import (
     TrajectoryProblem,
@@ -351,7 +350,7 @@ def _solve_all_outcomes(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]]
         qp = item if isinstance(item, TrajectoryQP) else item()
         return qp, _solve_one(qp, opt)
 
-    threads = opt.threads if opt.threads is not None else min(os.cpu_count() or 1, 8)
+    threads = worker_threads(opt.threads)
     if threads <= 1 or len(qps) <= 1:
         results = [run(item) for item in qps]
     else:

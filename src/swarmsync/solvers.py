@@ -7,6 +7,7 @@ non-negative orthant for ``A x <= b`` rows, second-order cones of dimension 3 fo
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -14,7 +15,13 @@ import numpy as np
 import scipy.sparse as sp
 
 __all__ = ["ConeProblem", "ConeSolution", "LinearSolution", "SolverOptions", "solve_cone_problem",
-           "solve_linear_part"]
+           "solve_linear_part", "worker_threads"]
+
+
+def worker_threads(threads: int | None) -> int:
+    """Threads for independent solves: ``threads``, or by default one per CPU, at most 8
+    (Clarabel and HiGHS release the GIL while they solve)."""
+    return max(1, threads if threads is not None else min(os.cpu_count() or 1, 8))
 
 
 @dataclass(frozen=True)

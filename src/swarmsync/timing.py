@@ -15,7 +15,6 @@ a narrow gap -- are then staggered by moving whole pieces between their segments
 from __future__ import annotations
 
 import heapq
-import os
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
@@ -24,6 +23,7 @@ from scipy.linalg import solveh_banded
 from scipy.spatial import cKDTree
 
 from swarmsync.errors import InfeasiblePlanError
+from swarmsync.solvers import worker_threads
 
 __all__ = [
     "TimeGrid",
@@ -309,8 +309,9 @@ def deconflict_waypoints(
     (:func:`_smooth_passage_times`), not from constant speed: a long first leg is flown slowly
     at first, and constant-speed times are off by many seconds there.  Drones are taken
     longest path first (the least slack); each is rescheduled against the drones taken before
-    it by a small integer program (:func:`_reschedule`) that picks whether it passes before
-    or after each of them and moves the fewest whole pieces between its segments.  A segment
+    it by a small program over integers (:func:`_reschedule`, solved exactly) that picks
+    whether it passes before or after each of them and moves the fewest whole pieces between
+    its segments.  A segment
     only gives pieces while it can still be flown at ``0.8 max_speed`` with a piece to spare
     (the last leg with two).  Conflicts left (no room) are left to the relative corridors.
 
@@ -365,8 +366,9 @@ def deconflict_waypoints(
     own, other = own[by_drone], other[by_drone]
     cut = np.searchsorted(owner[own], np.arange(len(paths) + 1))
     # Drone d waits for the earlier-ranked drones it comes close to, and for nothing else:
-    # drones whose waits are over are rescheduled at once, on threads (HiGHS releases the
-    # GIL).  Each reads only final schedules, so the result is that of the serial order.
+    # drones whose waits are over are rescheduled at once, on threads (numpy releases the
+    # GIL in the large table operations).  Each reads only final schedules, so the result
+    # is that of the serial order.
     waits = [set(owner[other[cut[d] : cut[d + 1]]].tolist()) for d in range(len(paths))]
     unblocks: list[list[int]] = [[] for _ in paths]
     for d, w in enumerate(waits):
@@ -387,8 +389,8 @@ def deconflict_waypoints(
     moved = 0
     ready = [int(d) for d in rank if not waits[d]]
     running: dict[Future[np.ndarray | None], int] = {}
-    workers = threads if threads is not None else min(os.cpu_count() or 1, 8)
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+    workers = worker_threads(threads)
+    with ThreadPoolExecutor(max_workers=workers) as pool:
         while ready or running:
             for d in ready:  # all inputs of d are final: read them now
                 running[pool.submit(task, d) if cut[d + 1] > cut[d] else _done(None)] = d
@@ -410,8 +412,8 @@ def deconflict_waypoints(
 
 
 #: Parts of a segment in each of which only the tightest pair of points gets a row.  (Four
-#: took a third less time in HiGHS with the same campaign results, but left the 64-drone
-#: benchmark scenario infeasible on its first grid.)
+#: took a third less time with the same campaign results, but left the 64-drone benchmark
+#: scenario infeasible on its first grid.)
 _CELLS = 8
 
 
@@ -422,13 +424,13 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
 
     Each row is a close pair of points: this drone's at fraction ``frac`` of segment ``seg``
     (passed at the constant-speed time plus ``offset`` [s]), the other drone ``other``'s,
-    passed at ``t_other`` [s].  A small mixed-integer program
-    (HiGHS) chooses, for every other drone it comes close to, whether this one passes before
-    or after it (one order for all their close points: nobody overtakes inside a passage),
-    and moves the fewest pieces between segments, with at least ``least`` per segment and the
-    total unchanged.  Pairs of points already far apart in time keep their order.  What
-    cannot be met costs ``weight`` per second of shortfall.  Returns ``None`` when nothing
-    should change.
+    passed at ``t_other`` [s].  The program chooses, for every other drone it comes close to,
+    whether this one passes before or after it (one order for all their close points: nobody
+    overtakes inside a passage), and moves the fewest pieces between segments, with at least
+    ``least`` per segment and the total unchanged (:func:`_least_cost_counts` finds its
+    optimum: a few segments, a few dozen spare pieces).  Pairs of points already far apart in
+    time keep their order.  What cannot be met costs ``weight`` per second of shortfall.
+    Returns ``None`` when nothing should change.
     """
     t_own = _passage_times(counts, seg, frac, h) + offset
     gap = t_own - t_other
