@@ -30,6 +30,15 @@ unchanged, and the verifier checks the result as always.
    its reference, which meets its halves of every split and every constraint it does not
    violate.  If a window program fails, the groups are re-planned over whole flights.
 
+4. **Waves.**  Two windows can re-plan one drone on the same piece (one window's cells, the
+   other's span).  They are not merged (at 256 drones merging snowballed into one program
+   of 201 drones over the whole flight) but solved one after the other (:func:`waves`):
+   each wave against the trajectories the waves before left.  A program keeps every
+   constraint its reference meets (jointly inside, by an exact half-plane against a drone
+   no other program of its wave moves there, by a midpoint split against one that another
+   does), so whatever held before a wave holds after it; each breach is met jointly by the
+   window that owns its cells, and waves before it leave it alone.
+
 The split is a restriction of the joint program: a group program can be infeasible where the
 joint one is not.  :func:`solve_decomposed` then returns ``None`` and the pipeline falls back
 to the joint program.  Far constraints left out at first (``RelativeConstraints.split_far``)
