@@ -86,3 +86,33 @@ def test_corridors_far_apart_need_no_constraints() -> None:
     pairs = set(zip(i.tolist(), j.tolist(), strict=True))
     assert (0, 1) not in pairs  # 6.5 m apart along x: separated whatever the drones do
     assert (0, 2) in pairs and (1, 2) in pairs
+
+
+def test_stepped_normals_meet_the_pinned_control_points() -> None:
+    """Drone 0 passes 3 m beside drone 1, then its last three control points of the piece
+    (fixed by the arrival manoeuvre, like the whole last piece) sit at (5, -32) relative to
+    it.  The reference's best direction for that piece, (1, 0), puts those fixed points
+    1.1 m inside the offset: a program infeasible by construction.  Told which points are
+    pinned, the normals meet them on every piece."""
+    m = 6
+    rel = np.zeros((3, m, 2))
+    rel[0] = np.linspace([20.0, 10.0], [3.0, 0.0], m)
+    rel[1, :3] = [3.0, 0.0]
+    rel[1, 3:] = [5.0, -32.0]
+    rel[2] = np.linspace([5.0, -32.0], [5.0, -40.0], m)
+    cps = np.full((2, 3, m, 2), 500.0)
+    cps[0] += rel
+    square = np.array([[0.0, 0.0], [1000.0, 0.0], [1000.0, 1000.0], [0.0, 1000.0]])
+    corners = np.broadcast_to(square, (2, 3, 4, 2))
+    pinned = np.zeros((3, m), dtype=bool)
+    pinned[0, :3] = pinned[1, -3:] = pinned[2] = True
+    radii, bounds = np.array([3.0, 3.0]), (0.0, 0.0, 1000.0, 1000.0)
+
+    def pinned_margins(c):  # least margin of the pinned relative points, per constraint
+        along = np.einsum("kcd,kd->kc", rel[c.piece], c.normal)
+        return np.where(pinned[c.piece], along, np.inf).min(axis=1) - c.offset
+
+    blind = build_relative_constraints(cps, radii, corners, bounds)
+    assert pinned_margins(blind).min() < -1.0
+    told = build_relative_constraints(cps, radii, corners, bounds, pinned=pinned)
+    assert len(told) == 3 and pinned_margins(told).min() > 0.0
