@@ -356,7 +356,8 @@ def solve_decomposed(
     group fails, the report says which, and whether its own constraints are provably
     infeasible (then so is the joint program).
     """
-    violated = near.margins(initial) < 0.0
+    margins = near.margins(initial)
+    violated = margins < 0.0
     groups = coupled_groups(prob.n_drones, near, violated)
     tally = [0, (0, 0)]  # programs solved and the largest, over every attempt
     if pad is not None and groups:
@@ -365,7 +366,6 @@ def solve_decomposed(
         owner = np.full((prob.n_drones, prob.grid.n_pieces), -1, dtype=np.int64)
         for u, w in enumerate(windows):
             owner[w.cells[:, 0], w.cells[:, 1]] = u
-        margins = near.margins(initial)
         units = [_grown(unit, near, margins) or unit for unit in units]
         for _ in range(_GROWTHS + 1):
             cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
@@ -459,7 +459,7 @@ def _attempt(
             for u in todo:
                 members, (first, stop) = units[u]
                 busy[members, first:stop] = True
-            deferred = np.isin(np.arange(len(units)), [v for t in rounds[r + 1 :] for v in t])
+            deferred = wave > r  # solved (again) in a later wave
             built = [_group_program(prob, units[u][0], imposed, cps, busy, build,
                                     units[u][1], owner, deferred) for u in todo]
             sols = solve([qp for qp, _ in built])

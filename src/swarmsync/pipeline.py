@@ -47,6 +47,7 @@ from swarmsync.trajopt import (
     build_trajectory_qp,
     jerk_cost,
     jerk_reference,
+    pinned_control_points,
     solve_trajectory_qp,
 )
 from swarmsync.verify import VerifyOptions, VerifyReport, verify_plan
@@ -535,7 +536,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
         rel_all = build_relative_constraints(initial, sc.drone_radii, corners, sc.bounds,
-                                             opt.rsfc, pinned=_pinned_points(prob))
+                                             opt.rsfc, pinned=pinned_control_points(prob))
         rel, deferred = rel_all.split_far(opt.rsfc.reach)
         clock.lap("rsfc")
         cps = None
@@ -609,22 +610,6 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     return PlanResult(plan=plan_obj, roadmap=rm, assignment=asg, paths=paths,
                       corridors=corridors, grid=grid, initial=initial, relative=rel,
                       problem=prob, decomposition=decomposition, report=report)
-
-
-def _pinned_points(prob: TrajectoryProblem) -> np.ndarray:
-    """(K, n + 1) control points fixed in every drone's program: rest at the start (three),
-    and at the arrival three or the whole arrival manoeuvre, whose first three fix the last
-    three of the piece before it (C2)."""
-    m, k_pc = prob.degree + 1, prob.grid.n_pieces
-    pinned = np.zeros((k_pc, m), dtype=bool)
-    pinned[0, :3] = True
-    if prob.final_piece is None:
-        pinned[-1, -3:] = True
-    else:
-        pinned[-1] = True
-        if k_pc > 1:
-            pinned[-2, -3:] = True
-    return pinned
 
 
 def _names(names: list[str], most: int = 6) -> str:

@@ -437,9 +437,10 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     if not (np.abs(gap) < need - 1e-9).any():
         return None
     horizon = h * float(counts.sum())
+    floor = np.minimum(counts, least)
     # No move shifts a passage by more than the pieces that can move: pairs further apart in
     # time than that keep their order and their distance, and need no row at all.
-    shift = h * float(np.sum(counts - np.minimum(counts, least)))
+    shift = h * float(np.sum(counts - floor))
     keep = np.abs(gap) < need + shift
     seg, frac, offset, other, t_other, need, t_own, gap = (
         x[keep] for x in (seg, frac, offset, other, t_other, need, t_own, gap))
@@ -464,7 +465,6 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     _, who, per = np.unique(other[rows], return_inverse=True, return_counts=True)
     who = who.ravel()
     row_cost = weight / per[who]
-    floor = np.minimum(counts, least)
     slot = np.where(zn, (sg > 0).astype(int), -1)  # -1: the row binds in either order
     new = _least_cost_counts(counts, floor, h, seg[rows], frac[rows], sg, active, row_cost,
                              who, slot)

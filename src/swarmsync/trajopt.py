@@ -38,6 +38,7 @@ __all__ = [
     "build_trajectory_qp",
     "jerk_cost",
     "jerk_reference",
+    "pinned_control_points",
     "solve_trajectory_qp",
 ]
 
@@ -413,6 +414,23 @@ def build_trajectory_qp(
                        n_nonneg=ineq.n, n_soc3=n_soc)
     return TrajectoryQP(problem=cone, shape=shape, centre=centre, scale=float(scale),
                         relative_rows=rel_first + eq.n, counts=counts)
+
+
+def pinned_control_points(prob: TrajectoryProblem) -> np.ndarray:
+    """(K, n + 1) mask of the control points that :func:`build_trajectory_qp` fixes for
+    every drone: the first three (rest at the start, or a window's edge states), and the last
+    three or the whole arrival manoeuvre, whose first three fix the last three of the piece
+    before it (C2)."""
+    m, k_pc = prob.degree + 1, prob.grid.n_pieces
+    pinned = np.zeros((k_pc, m), dtype=bool)
+    pinned[0, :3] = True
+    if prob.final_piece is None:
+        pinned[-1, -3:] = True
+    else:
+        pinned[-1] = True
+        if k_pc > 1:
+            pinned[-2, -3:] = True
+    return pinned
 
 
 def jerk_reference(prob: TrajectoryProblem) -> float:
