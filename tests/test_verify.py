@@ -138,3 +138,31 @@ def test_violations_carry_time_and_amount(paper, paper_result, kind: str) -> Non
         cps = plan.drones[1].trajectory.control_points.copy()
     v = [v for v in ss.verify_plan(paper, _with_cps(plan, 0, cps)).violations if v.kind == kind]
     assert v and v[0].time is not None and v[0].amount > 0
+
+
+def _plans_near_and_far(paper, paper_result) -> list[Plan]:
+    """The paper plan; with drone 0 beside drone 1 and inside a zone (flagged samples); and
+    with drone 0 moved far from every drone and zone (no block near anything)."""
+    plan = paper_result.plan
+    beside = plan.drones[1].trajectory.control_points + np.array([2.0, 0.0])
+    beside[len(beside) // 2, 1:7] = paper.zone_centers[0]
+    far = plan.drones[0].trajectory.control_points + np.array([0.0, 5000.0])
+    return [plan, _with_cps(plan, 0, beside), _with_cps(plan, 0, far)]
+
+
+def test_prefilter_reports_what_every_sample_reports(paper, paper_result, monkeypatch) -> None:
+    """Pairs and zones proven apart block by block are skipped, yet every violation and every
+    figure is the one sampling every pair and zone gives (no prefilter: infinite reach)."""
+    from swarmsync import verify
+
+    plans = _plans_near_and_far(paper, paper_result)
+    fast = [ss.verify_plan(paper, p) for p in plans]
+    monkeypatch.setattr(verify, "_REACH", np.inf)
+    full = [ss.verify_plan(paper, p) for p in plans]
+    for a, b in zip(fast, full, strict=True):
+        assert a.violations == b.violations
+        for name in ("min_separation", "min_clearance", "peak_speed", "path_length"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert a.min_separation_ratio == b.min_separation_ratio
+    assert {v.kind for v in full[1].violations} >= {"separation", "clearance"}
+    assert full[2].min_separation[0] > 4000  # the far drone's figures come from the fallback

@@ -16,6 +16,9 @@ grid of spacing ``dt`` a distance can move by at most ``speed bound x dt / 2`` b
 where the speed bound comes from the velocity control points (convex hull).  Samples whose
 margin is below that slack are re-checked on a grid 64 times finer around them, which leaves an
 unresolved slack of a few millimetres at most; that residual is what ``tolerance`` absorbs.
+Pairs of drones, and drones and zones, that bounding circles of 32 samples at a time prove
+apart by more than that slack plus 10 m are not sampled there: the violations and figures are
+exactly those of sampling everything, for a fraction of the pairs at fleet scale.
 """
 
 from __future__ import annotations
@@ -118,6 +121,79 @@ def _zone_margins(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
     return d
 
 
+#: Samples per block of the verifier's prefilter.
+_BLOCK = 32
+
+#: Distance [m] beyond the sampling slack within which a pair of drones, or a drone and a
+#: zone, are checked sample by sample; further ones are proven apart by bounding circles.
+_REACH = 10.0
+
+
+def _block_circles(pos: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray]:
+    """(N, B, 2) centres and (N, B) radii of circles that hold each drone's samples
+    ``block`` at a time (the last block may be short)."""
+    n, n_t, _ = pos.shape
+    n_b = -(-n_t // block)
+    padded = np.concatenate([pos, np.repeat(pos[:, -1:], n_b * block - n_t, axis=1)], axis=1)
+    padded = padded.reshape(n, n_b, block, 2)
+    lo, hi = padded.min(axis=2), padded.max(axis=2)
+    return (lo + hi) / 2, np.linalg.norm(hi - lo, axis=-1) / 2
+
+
+def _near_pairs(pos: np.ndarray, ii: np.ndarray, jj: np.ndarray, need: np.ndarray,
+                slack: np.ndarray, centre: np.ndarray, spread: np.ndarray, blocks: np.ndarray,
+                reach: float, chunk: int = 1 << 22,
+                ) -> tuple[np.ndarray, np.ndarray, dict[int, np.ndarray]]:
+    """Least margin and distance ratio of every pair over the blocks where it may come
+    within ``reach`` of its separation (``inf`` where it never does), and the samples whose
+    margin is below ``slack``, per pair (a mask over all samples).
+
+    A pair's block is skipped when the distance between its circles, less both radii, is at
+    least its separation plus ``reach``: every sample there is that far apart.
+    """
+    n_t = int(blocks.max()) + 1
+    mins = np.full(len(ii), np.inf)
+    ratio = np.full(len(ii), np.inf)
+    flagged: dict[int, np.ndarray] = {}
+    per = max(1, chunk // max(centre.shape[1], 1))
+    for first in range(0, len(ii), per):
+        pa, pb = ii[first : first + per], jj[first : first + per]
+        gap = np.linalg.norm(centre[pa] - centre[pb], axis=-1) - spread[pa] - spread[pb]
+        p, b = np.nonzero(gap - need[first : first + per, None] < reach)
+        p += first
+        if len(p) == 0:
+            continue
+        s = blocks[b]  # (M, _BLOCK)
+        dist = np.linalg.norm(pos[ii[p][:, None], s] - pos[jj[p][:, None], s], axis=-1)
+        marg = dist - need[p, None]
+        np.minimum.at(mins, p, marg.min(axis=1))
+        np.minimum.at(ratio, p, (dist / need[p, None]).min(axis=1))
+        rows, cols = np.nonzero(marg < slack[p, None])
+        if len(rows) == 0:
+            continue
+        owner, sample = p[rows], s[rows, cols]
+        order = np.argsort(owner, kind="stable")
+        owner, sample = owner[order], sample[order]
+        starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        for q, mine in zip(owner[starts], np.split(sample, starts[1:]), strict=True):
+            mask = np.zeros(n_t, dtype=bool)
+            mask[mine] = True
+            flagged[int(q)] = mask
+    return mins, ratio, dict(sorted(flagged.items()))
+
+
+def _least_ratio(pos: np.ndarray, ii: np.ndarray, jj: np.ndarray, need: np.ndarray,
+                 chunk: int = 1 << 22) -> float:
+    """Least ``distance / separation`` over every pair and sample."""
+    least = float("inf")
+    per = max(1, chunk // pos.shape[1])
+    for first in range(0, len(ii), per):
+        pa, pb = ii[first : first + per], jj[first : first + per]
+        dist = np.linalg.norm(pos[pa] - pos[pb], axis=-1)
+        least = min(least, float((dist / need[first : first + per, None]).min()))
+    return least
+
+
 def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) -> VerifyReport:
     """Check ``plan`` against scenario ``sc``; returns a report (never raises on violations)."""
     opt = options or VerifyOptions()
@@ -215,13 +291,32 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     pos = evaluate_many(curves, t)  # (N, T, 2)
     flown = np.linalg.norm(np.diff(pos, axis=1), axis=-1).sum(axis=1)
 
+    # Near contacts are found block by block: a block's samples lie in a circle, and a pair
+    # (or a drone and a zone) whose circles stay ``slack + _REACH`` apart is proven apart over
+    # that block without a sample.  Only the rest is sampled; the flagged samples, the
+    # violations and every reported figure are those of checking every sample.
+    centre, spread = _block_circles(pos, _BLOCK)
+    blocks = np.minimum(np.arange(centre.shape[1])[:, None] * _BLOCK + np.arange(_BLOCK),
+                        len(t) - 1)  # (B, _BLOCK) sample indices, the last block padded
+
     # clearance (per drone, per zone)
     min_clear = np.full(n, np.inf)
     zc, zr = sc.zone_centers, sc.zone_radii
     if len(zr):
         for idx in range(n):
-            m_t = _zone_margins(pos[idx], zc, zr, radii[idx]).min(axis=1)
             slack = vbound[idx] * opt.dt / 2
+            reach = slack + _REACH
+            gap = np.linalg.norm(centre[idx][:, None, :] - zc[None], axis=-1)
+            near = gap - spread[idx][:, None] - zr - radii[idx] < reach  # (B, Z)
+            near_blocks = np.flatnonzero(near.any(axis=1))
+            samples = np.unique(blocks[near_blocks])
+            m_t = np.full(len(t), np.inf)
+            if len(samples):
+                zones = near.any(axis=0)
+                m_t[samples] = _zone_margins(pos[idx, samples], zc[zones], zr[zones],
+                                             radii[idx]).min(axis=1)
+            if not m_t.min() <= reach:  # never near a zone: its least clearance, in full
+                m_t = _zone_margins(pos[idx], zc, zr, radii[idx]).min(axis=1)
             flagged = m_t < slack
             if flagged.any():
                 ft = _fine_times(t, flagged, opt.dt, opt.refine, T)
@@ -245,37 +340,38 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     min_ratio = float("inf")
     if n > 1:
         ii, jj = np.triu_indices(n, 1)
-        px, py = pos[..., 0], pos[..., 1]
-        chunk = max(1, 4_000_000 // len(t))
-        for first in range(0, len(ii), chunk):
-            pa, pb = ii[first : first + chunk], jj[first : first + chunk]
-            dist = np.square(px[pa] - px[pb])  # (P, T)
-            dist += np.square(py[pa] - py[pb])
-            np.sqrt(dist, out=dist)
-            need = (radii[pa] + radii[pb])[:, None]
-            marg = dist - need
-            slack = ((vbound[pa] + vbound[pb]) * opt.dt / 2)[:, None]
-            mins = marg.min(axis=1)
-            ratio = (dist / need).min(axis=1)
-            for p in np.flatnonzero((marg < slack).any(axis=1)):
-                ia, ib = int(pa[p]), int(pb[p])
-                ft = _fine_times(t, marg[p] < slack[p, 0], opt.dt, opt.refine, T)
-                fa = plan.drones[ia].trajectory.evaluate(ft)
-                fb = plan.drones[ib].trajectory.evaluate(ft)
-                fd = np.linalg.norm(fa - fb, axis=1)
-                fm = fd - need[p, 0]
-                w = int(np.argmin(fm))
-                mins[p] = min(mins[p], float(fm[w]))
-                ratio[p] = min(ratio[p], float(fd[w] / need[p, 0]))
-                if fm[w] < -tol:
-                    out.append(Violation("separation", f"{plan.drones[ia].id} and "
-                                         f"{plan.drones[ib].id} come {fd[w]:.3f} m apart (need "
-                                         f"{need[p, 0]:.2f} m) at t = {ft[w]:.2f} s",
-                                         (plan.drones[ia].id, plan.drones[ib].id), float(ft[w]),
-                                         float(-fm[w])))
-            np.minimum.at(min_sep, pa, mins)
-            np.minimum.at(min_sep, pb, mins)
-            min_ratio = min(min_ratio, float(ratio.min()))
+        need = radii[ii] + radii[jj]
+        slack = (vbound[ii] + vbound[jj]) * opt.dt / 2
+        reach = float(slack.max()) + _REACH
+        mins, ratio, flagged = _near_pairs(pos, ii, jj, need, slack, centre, spread, blocks,
+                                           reach)
+        for p, mask in flagged.items():
+            ia, ib = int(ii[p]), int(jj[p])
+            ft = _fine_times(t, mask, opt.dt, opt.refine, T)
+            fa = plan.drones[ia].trajectory.evaluate(ft)
+            fb = plan.drones[ib].trajectory.evaluate(ft)
+            fd = np.linalg.norm(fa - fb, axis=1)
+            fm = fd - need[p]
+            w = int(np.argmin(fm))
+            mins[p] = min(mins[p], float(fm[w]))
+            ratio[p] = min(ratio[p], float(fd[w] / need[p]))
+            if fm[w] < -tol:
+                out.append(Violation("separation", f"{plan.drones[ia].id} and "
+                                     f"{plan.drones[ib].id} come {fd[w]:.3f} m apart (need "
+                                     f"{need[p]:.2f} m) at t = {ft[w]:.2f} s",
+                                     (plan.drones[ia].id, plan.drones[ib].id), float(ft[w]),
+                                     float(-fm[w])))
+        np.minimum.at(min_sep, ii, mins)
+        np.minimum.at(min_sep, jj, mins)
+        # a pair never sampled stays at least ``reach`` apart: a drone all of whose pairs do
+        # gets its least separation in full
+        for lone in np.flatnonzero(~(min_sep <= reach)):
+            others = np.flatnonzero(np.arange(n) != lone)
+            dist = np.linalg.norm(pos[others] - pos[lone], axis=-1)
+            min_sep[lone] = float((dist - (radii[others] + radii[lone])[:, None]).min())
+        min_ratio = float(ratio.min())
+        if not min_ratio <= 1.0 + reach / float(need.max()):
+            min_ratio = _least_ratio(pos, ii, jj, need)
 
     # limits and bounds
     peak_v = np.zeros(n)
