@@ -340,7 +340,9 @@ def deconflict_waypoints(
     pairs = cKDTree(pts).query_pairs(reach, output_type="ndarray")
     if len(pairs) == 0:
         return grid, 0
-    a, b = pairs[:, 0], pairs[:, 1]
+    index = np.int32 if len(pts) < 1 << 31 else np.int64  # a fleet's pairs are many: halve them
+    a, b = pairs[:, 0].astype(index), pairs[:, 1].astype(index)
+    del pairs
     apart = owner[a] != owner[b]
     a, b = a[apart], b[apart]
     gap = pts[a] - pts[b]
@@ -361,13 +363,14 @@ def deconflict_waypoints(
         return _smooth_passage_times(c, lengths[i], segs[span[i]], fracs[span[i]], h)
 
     t_all = np.concatenate([smooth(i, counts[i]) for i in range(len(paths))])  # by owner
-    # each close pair once per end, from the later-ranked drone's side, grouped by that drone
-    own, other = np.concatenate([a, b]), np.concatenate([b, a])
-    later = pos[owner[own]] > pos[owner[other]]
-    own, other = own[later], other[later]
+    # each close pair once, from the later-ranked drone's side, grouped by that drone (the
+    # pairs whose first end is the later one first, each group in pair order)
+    first_later = pos[owner[a]] > pos[owner[b]]
+    own, other = np.where(first_later, a, b), np.where(first_later, b, a)
+    del a, b
+    key = 2 * owner[own] + ~first_later
     # a stable sort of small integers is a radix sort: ten times faster on a million pairs
-    key = owner[own].astype(np.int16) if len(paths) < 1 << 15 else owner[own]
-    by_drone = np.argsort(key, kind="stable")
+    by_drone = np.argsort(key.astype(np.uint16) if len(paths) < 1 << 15 else key, kind="stable")
     own, other = own[by_drone], other[by_drone]
     cut = np.searchsorted(owner[own], np.arange(len(paths) + 1))
     # Drone d waits for the earlier-ranked drones it comes close to, and for nothing else:
