@@ -204,7 +204,7 @@ def normal_scores(rel: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     out = np.empty((len(rel), len(dirs)))
     chunk = max(1, 2_000_000 // (rel.shape[1] * len(dirs) + 1))
     for s in range(0, len(rel), chunk):
-        out[s : s + chunk] = np.einsum("mcd,kd->mck", rel[s : s + chunk], dirs).min(axis=1)
+        out[s : s + chunk] = (rel[s : s + chunk] @ dirs.T).min(axis=1)
     return out
 
 
@@ -214,8 +214,8 @@ def relative_support(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndar
     ``corners_*`` are (M, 4, 2) corridor rectangles.  A half-plane ``n . d >= r`` can only be
     met inside the corridors when the support in direction ``n`` is at least ``r``.
     """
-    hi = np.einsum("mcd,kd->mck", corners_i, dirs).max(axis=1)
-    hj = np.einsum("mcd,kd->mck", corners_j, -dirs).max(axis=1)
+    hi = (corners_i @ dirs.T).max(axis=1)
+    hj = (corners_j @ -dirs.T).max(axis=1)
     return hi + hj
 
 
@@ -223,7 +223,7 @@ def _pinned_breach(rel: np.ndarray, pinned: np.ndarray, dirs: np.ndarray,
                    offset: np.ndarray) -> np.ndarray:
     """(L, D) whether direction d puts a pinned relative control point (``pinned``: (L, m))
     of each piece closer than its offset (pieces without pinned points: never)."""
-    along = np.einsum("mcd,kd->mck", rel, dirs)  # (L, m, D)
+    along = rel @ dirs.T  # (L, m, D)
     along = np.where(pinned[:, :, None], along, np.inf)
     return along.min(axis=1) < offset[:, None] - 1e-9
 
