@@ -203,3 +203,14 @@ def test_the_64_drone_benchmark_scenario_plans_on_its_first_grid() -> None:
     assert st["recovery"] == []
     assert st["decomposition"]["windows"] > 0 and not st["decomposition"]["fallback_to_joint"]
     assert ss.verify_plan(sc, res.plan).ok
+
+
+@pytest.mark.slow
+def test_128_drones_plan_after_the_deconfliction_is_repaired() -> None:
+    """128 drones, 32 goals, 85 zones: a dozen drones from one start area share a lane, the
+    prioritised deconfliction leaves two of them no slot (D076 and D080 cannot be separated
+    on the first grid), and the recovery rung, with its repair sweeps, plans them all."""
+    sc = generate_scenario("open", drones=128, goals=32, zones=85, seed=0)
+    plan = ss.plan(sc)
+    assert ss.verify_plan(sc, plan).ok
+    assert any("D076" in a for a in plan.stats["recovery"])

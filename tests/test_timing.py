@@ -85,6 +85,47 @@ def test_merging_drones_do_not_overtake_in_a_shared_lane() -> None:
     assert np.all(np.sign(gaps) == np.sign(gaps[0]))
 
 
+def _queue() -> list[np.ndarray]:
+    """Five drones from one start area through the same 500 m lane (200, 0) -> (700, 0)."""
+    lane = [[200.0, 0.0], [700.0, 0.0]]
+    starts = [[45.0, -106.8], [-7.7, 98.3], [-47.2, 76.1], [28.8, -59.0], [-9.7, -89.0]]
+    goals = [[989.7, -56.5], [881.8, 14.9], [907.6, -51.1], [890.7, -109.8], [852.5, 75.1]]
+    return [np.array([s, *lane, g]) for s, g in zip(starts, goals, strict=True)]
+
+
+def _closest_in_lane(paths: list[np.ndarray], grid: TimeGrid, radii: np.ndarray,
+                     cruise: float) -> float:
+    """Least gap [s], over pairs and points of the shared lane (segment 1 of every path), of
+    the smooth-model passage times, less the pair's ``(r_i + r_j) / cruise``: negative when
+    two drones are in the same place at the same time."""
+    f = np.linspace(0.0, 1.0, 51)
+    times = []
+    for d, p in enumerate(paths):
+        counts = np.bincount(grid.segment[d], minlength=len(p) - 1)
+        lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        times.append(_smooth_passage_times(counts, lengths, np.ones(len(f), int), f,
+                                           grid.piece_duration))
+    return min(float(np.abs(times[i] - times[j]).min()) - (radii[i] + radii[j]) / cruise
+               for i, j in itertools.combinations(range(len(paths)), 2))
+
+
+def test_repair_sweeps_find_a_slot_the_prioritised_pass_left_taken() -> None:
+    """Five drones queue through one lane: taken longest path first, the last ones find no
+    slot, and two pairs are scheduled in the same place at the same time; rescheduling every
+    drone against all the others (repair sweeps) separates every pair."""
+    paths = _queue()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    radii = np.full(5, 3.0)
+    grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0)
+    passed, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0)
+    assert _closest_in_lane(paths, passed, radii, 10.0) < 0
+    repaired, moved = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3)
+    assert _closest_in_lane(paths, repaired, radii, 10.0) > 0
+    assert moved >= 1 and repaired.n_pieces == grid.n_pieces
+    for d in range(len(paths)):  # pieces are only moved between segments
+        assert np.all(np.diff(repaired.segment[d]) >= 0)
+
+
 def test_deconfliction_keeps_the_grid_valid_and_flyable() -> None:
     """Pieces are only moved: same total, every segment kept, none flown above 0.8 max_speed
     unless it already was, and a lone drone is never touched."""

@@ -2,7 +2,8 @@
 
 It adds no algorithm of its own beyond the recovery ladder when the joint program is
 infeasible: (1) lengthen the common arrival time by ``time_stretch`` (reported in
-``stats["arrival_time_extended"]``, never silent), (2) also refine the time grid.  When all
+``stats["arrival_time_extended"]``, never silent), (2) also refine the time grid; both also
+repair the deconfliction's schedule (``recovery_sweeps``).  When all
 fail, an elastic solve names the pair (and pieces) that cannot be separated.  Every plan is
 checked by the independent verifier before it is returned; a plan that fails it is never
 returned.
@@ -82,6 +83,10 @@ class PlannerOptions:
     recovery_rungs:
         Attempts in all: as planned, with a longer arrival time, then also on a twice finer
         grid.
+    recovery_sweeps:
+        Repair rounds of the deconfliction on the later attempts
+        (:attr:`~swarmsync.timing.TimingOptions.repair_sweeps`): drones that share a lane
+        with a dozen others can be left no slot by the prioritised pass alone.
     diagnosis_time_limit:
         Time [s] the elastic solve that names the pair to blame may take.
     lazy_rounds:
@@ -123,6 +128,7 @@ class PlannerOptions:
     approach_speed: float = 3.0
     time_stretch: float = 1.25
     recovery_rungs: int = 3
+    recovery_sweeps: int = 3
     diagnosis_time_limit: float = 10.0
     lazy_rounds: int = 3
     decompose: bool = True
@@ -510,7 +516,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                                arrival_time, timing, ids, goal_ids)
         if opt.deconflict:
             grid, moved = deconflict_waypoints(paths, grid, sc.drone_radii,
-                                               lim.cruise_speed, lim.max_speed, opt.threads)
+                                               lim.cruise_speed, lim.max_speed, opt.threads,
+                                               sweeps=timing.repair_sweeps)
             stats["rescheduled_drones"] = moved
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
                                               lim.max_speed)
@@ -621,7 +628,9 @@ def _names(names: list[str], most: int = 6) -> str:
 
 def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid,
                opt: PlannerOptions) -> tuple[TimingOptions, float | None]:
-    """Recovery ladder: a longer arrival time, then a grid twice as fine as well."""
+    """Recovery ladder: a longer arrival time, then a grid twice as fine as well; both with
+    the deconfliction's repair rounds."""
+    timing = replace(timing, repair_sweeps=max(timing.repair_sweeps, opt.recovery_sweeps))
     if rung == 0:
         return timing, grid.arrival_time * opt.time_stretch
     return replace(timing, piece_duration=timing.piece_duration / 2,

@@ -53,12 +53,17 @@ class TimingOptions:
     ramp:
         How many times longer than a trapezoid's each speed-up and slow-down of a smooth flight
         is taken to be, when acceleration rather than cruise speed sets the arrival time.
+    repair_sweeps:
+        Rounds after the prioritised deconfliction in which every drone is rescheduled again
+        against every drone it comes close to, earlier or later (see
+        :func:`deconflict_waypoints`); the planner's recovery ladder turns them on.
     """
 
     piece_duration: float = 2.0
     min_pieces: int = 4
     max_pieces: int = 80
     ramp: float = 2.0
+    repair_sweeps: int = 0
 
 
 @dataclass(frozen=True)
@@ -292,6 +297,7 @@ def deconflict_waypoints(
     cruise_speed: float,
     max_speed: float,
     threads: int | None = None,
+    sweeps: int = 0,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -319,7 +325,14 @@ def deconflict_waypoints(
     between them; independent ones are rescheduled on ``threads`` threads (default: one per
     CPU, at most 8) with the same result as one after the other.
 
-    Returns the new grid and the number of drones rescheduled.
+    The prioritised pass can leave a drone no room: in a lane that a dozen drones from one
+    start area share, the drones taken first spread over the time window and the last one
+    finds every slot taken.  Each of ``sweeps`` repair rounds then reschedules every drone
+    again, in the same order and one after the other, against every drone it comes close to
+    (earlier or later), each seeing the latest schedules; the rounds stop early when one
+    changes nothing.
+
+    Returns the new grid and the number of drones whose schedule changed.
     """
     h = grid.piece_duration
     n_seg = [len(p) - 1 for p in paths]
@@ -367,12 +380,19 @@ def deconflict_waypoints(
     # pairs whose first end is the later one first, each group in pair order)
     first_later = pos[owner[a]] > pos[owner[b]]
     own, other = np.where(first_later, a, b), np.where(first_later, b, a)
-    del a, b
     key = 2 * owner[own] + ~first_later
     # a stable sort of small integers is a radix sort: ten times faster on a million pairs
     by_drone = np.argsort(key.astype(np.uint16) if len(paths) < 1 << 15 else key, kind="stable")
     own, other = own[by_drone], other[by_drone]
     cut = np.searchsorted(owner[own], np.arange(len(paths) + 1))
+    if sweeps:
+        # the repair rounds read every close pair from both ends
+        own_all, other_all = np.concatenate([own, other]), np.concatenate([other, own])
+        by_drone = np.argsort(owner[own_all].astype(np.int16) if len(paths) < 1 << 15
+                              else owner[own_all], kind="stable")
+        own_all, other_all = own_all[by_drone], other_all[by_drone]
+        cut_all = np.searchsorted(owner[own_all], np.arange(len(paths) + 1))
+    del a, b
     # Drone d waits for the earlier-ranked drones it comes close to, and for nothing else:
     # drones whose waits are over are rescheduled at once, on threads (numpy releases the
     # GIL in the large table operations).  Each reads only final schedules, so the result
@@ -383,7 +403,8 @@ def deconflict_waypoints(
         for e in w:
             unblocks[e].append(d)
 
-    def task(d: int) -> np.ndarray | None:
+    def task(d: int, own: np.ndarray = own, other: np.ndarray = other,
+             cut: np.ndarray = cut) -> np.ndarray | None:
         mine_own, mine_other = own[cut[d] : cut[d + 1]], other[cut[d] : cut[d + 1]]
         need = (radii[d] + radii[owner[mine_other]]) / cruise_speed + h
         # the program is linear in the counts: constant-speed times plus the smooth
@@ -394,7 +415,7 @@ def deconflict_waypoints(
                            offset[mine_own - mine.start], owner[mine_other],
                            t_all[mine_other], need, h)
 
-    moved = 0
+    before = [c.copy() for c in counts]
     ready = [int(d) for d in rank if not waits[d]]
     running: dict[Future[np.ndarray | None], int] = {}
     workers = worker_threads(threads)
@@ -409,12 +430,24 @@ def deconflict_waypoints(
                 new = fut.result()
                 if new is not None:
                     counts[d] = new
-                    moved += 1
                     t_all[span[d]] = smooth(d, new)
                 for e in unblocks[d]:
                     waits[e].discard(d)
                     if not waits[e]:
                         ready.append(e)
+    for _ in range(sweeps):
+        changed = False
+        for d in rank:
+            if cut_all[d + 1] == cut_all[d]:
+                continue
+            new = task(int(d), own_all, other_all, cut_all)
+            if new is not None:
+                counts[d] = new
+                t_all[span[d]] = smooth(d, new)
+                changed = True
+        if not changed:
+            break
+    moved = sum(not np.array_equal(c, b) for c, b in zip(counts, before, strict=True))
     segment = np.stack([np.repeat(np.arange(len(c)), c) for c in counts])
     return TimeGrid(grid.arrival_time, grid.breaks, segment), moved
 
