@@ -2,8 +2,8 @@
 
 It adds no algorithm of its own beyond the recovery ladder when the joint program is
 infeasible: (1) lengthen the common arrival time by ``time_stretch`` (reported in
-``stats["arrival_time_extended"]``, never silent), (2) also refine the time grid; both also
-repair the deconfliction's schedule (``recovery_sweeps``).  When all
+``stats["arrival_time_extended"]``, never silent) and repair the deconfliction's schedule
+(``recovery_sweeps``), (2) also refine the time grid.  When all
 fail, an elastic solve names the pair (and pieces) that cannot be separated.  Every plan is
 checked by the independent verifier before it is returned; a plan that fails it is never
 returned.
@@ -84,7 +84,7 @@ class PlannerOptions:
         Attempts in all: as planned, with a longer arrival time, then also on a twice finer
         grid.
     recovery_sweeps:
-        Repair rounds of the deconfliction on the later attempts
+        Repair rounds of the deconfliction on the attempt with the longer arrival time
         (:attr:`~swarmsync.timing.TimingOptions.repair_sweeps`): drones that share a lane
         with a dozen others can be left no slot by the prioritised pass alone.
     diagnosis_time_limit:
@@ -628,13 +628,15 @@ def _names(names: list[str], most: int = 6) -> str:
 
 def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid,
                opt: PlannerOptions) -> tuple[TimingOptions, float | None]:
-    """Recovery ladder: a longer arrival time, then a grid twice as fine as well; both with
-    the deconfliction's repair rounds."""
-    timing = replace(timing, repair_sweeps=max(timing.repair_sweeps, opt.recovery_sweeps))
+    """Recovery ladder: a longer arrival time with the deconfliction's repair rounds, then a
+    grid twice as fine as well (without them: on twice the pieces they cost twice as much,
+    and at 256 drones they led the decomposition to the whole-fleet program instead of a
+    proof of infeasibility, 326 s instead of 113 s)."""
     if rung == 0:
+        timing = replace(timing, repair_sweeps=opt.recovery_sweeps)
         return timing, grid.arrival_time * opt.time_stretch
     return replace(timing, piece_duration=timing.piece_duration / 2,
-                   max_pieces=timing.max_pieces * 2), grid.arrival_time
+                   max_pieces=timing.max_pieces * 2, repair_sweeps=0), grid.arrival_time
 
 
 def _infeasible(sc: Scenario, attempts: list[str],

@@ -385,14 +385,16 @@ def deconflict_waypoints(
     by_drone = np.argsort(key.astype(np.uint16) if len(paths) < 1 << 15 else key, kind="stable")
     own, other = own[by_drone], other[by_drone]
     cut = np.searchsorted(owner[own], np.arange(len(paths) + 1))
-    if sweeps:
-        # the repair rounds read every close pair from both ends
-        own_all, other_all = np.concatenate([own, other]), np.concatenate([other, own])
-        by_drone = np.argsort(owner[own_all].astype(np.int16) if len(paths) < 1 << 15
-                              else owner[own_all], kind="stable")
-        own_all, other_all = own_all[by_drone], other_all[by_drone]
-        cut_all = np.searchsorted(owner[own_all], np.arange(len(paths) + 1))
     del a, b
+    if sweeps:
+        # the repair rounds read every close pair from both ends: the pairs above from their
+        # earlier-ranked end as well, grouped by that drone (as indices into them: at fleet
+        # scale these are tens of millions)
+        small = owner.astype(np.int16) if len(paths) < 1 << 15 else owner
+        early = np.argsort(small[other], kind="stable").astype(index)
+        cut_early = np.concatenate([[0], np.cumsum(np.bincount(small[other],
+                                                               minlength=len(paths)))])
+        del small
     # Drone d waits for the earlier-ranked drones it comes close to, and for nothing else:
     # drones whose waits are over are rescheduled at once, on threads (numpy releases the
     # GIL in the large table operations).  Each reads only final schedules, so the result
@@ -403,9 +405,12 @@ def deconflict_waypoints(
         for e in w:
             unblocks[e].append(d)
 
-    def task(d: int, own: np.ndarray = own, other: np.ndarray = other,
-             cut: np.ndarray = cut) -> np.ndarray | None:
+    def task(d: int, both: bool = False) -> np.ndarray | None:
         mine_own, mine_other = own[cut[d] : cut[d + 1]], other[cut[d] : cut[d + 1]]
+        if both:
+            rows = early[cut_early[d] : cut_early[d + 1]]
+            mine_own = np.concatenate([mine_own, other[rows]])
+            mine_other = np.concatenate([mine_other, own[rows]])
         need = (radii[d] + radii[owner[mine_other]]) / cruise_speed + h
         # the program is linear in the counts: constant-speed times plus the smooth
         # model's correction at the current counts
@@ -438,9 +443,9 @@ def deconflict_waypoints(
     for _ in range(sweeps):
         changed = False
         for d in rank:
-            if cut_all[d + 1] == cut_all[d]:
+            if cut[d + 1] == cut[d] and cut_early[d + 1] == cut_early[d]:
                 continue
-            new = task(int(d), own_all, other_all, cut_all)
+            new = task(int(d), both=True)
             if new is not None:
                 counts[d] = new
                 t_all[span[d]] = smooth(d, new)
