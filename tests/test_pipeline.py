@@ -214,3 +214,18 @@ def test_128_drones_plan_after_the_deconfliction_is_repaired() -> None:
     plan = ss.plan(sc)
     assert ss.verify_plan(sc, plan).ok
     assert any("D076" in a for a in plan.stats["recovery"])
+
+
+def test_the_ladder_repairs_the_schedule_on_the_second_attempt_only() -> None:
+    """The attempt with the longer arrival time reschedules every drone against all the
+    others (repair sweeps); the finer grid goes back to what the caller asked for."""
+    from swarmsync.pipeline import PlannerOptions, _next_rung
+    from swarmsync.timing import TimeGrid, TimingOptions
+
+    grid = TimeGrid(100.0, np.linspace(0.0, 100.0, 51), np.zeros((1, 50), dtype=int))
+    for asked in (0, 5):
+        opt = PlannerOptions(timing=TimingOptions(repair_sweeps=asked), recovery_sweeps=3)
+        second, t2 = _next_rung(0, opt.timing, grid, opt)
+        third, t3 = _next_rung(1, second, grid, opt)
+        assert second.repair_sweeps == max(asked, 3) and t2 == pytest.approx(125.0)
+        assert third.repair_sweeps == asked and third.max_pieces == 2 * second.max_pieces

@@ -632,11 +632,12 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid,
     grid twice as fine as well (without them: on twice the pieces they cost twice as much,
     and at 256 drones they led the decomposition to the whole-fleet program instead of a
     proof of infeasibility, 326 s instead of 113 s)."""
+    base = opt.timing.repair_sweeps  # what the caller asked for on every attempt
     if rung == 0:
-        timing = replace(timing, repair_sweeps=opt.recovery_sweeps)
+        timing = replace(timing, repair_sweeps=max(base, opt.recovery_sweeps))
         return timing, grid.arrival_time * opt.time_stretch
     return replace(timing, piece_duration=timing.piece_duration / 2,
-                   max_pieces=timing.max_pieces * 2, repair_sweeps=0), grid.arrival_time
+                   max_pieces=timing.max_pieces * 2, repair_sweeps=base), grid.arrival_time
 
 
 def _infeasible(sc: Scenario, attempts: list[str],

@@ -391,7 +391,8 @@ def deconflict_waypoints(
         # earlier-ranked end as well, grouped by that drone (as indices into them: at fleet
         # scale these are tens of millions)
         small = owner.astype(np.int16) if len(paths) < 1 << 15 else owner
-        early = np.argsort(small[other], kind="stable").astype(index)
+        early = np.argsort(small[other], kind="stable")
+        early = early.astype(np.int32) if len(other) < 1 << 31 else early
         cut_early = np.concatenate([[0], np.cumsum(np.bincount(small[other],
                                                                minlength=len(paths)))])
         del small
