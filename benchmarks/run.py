@@ -8,9 +8,10 @@ Measures, on this machine:
 
 1. the packaged paper scenario, load to verified plan (``load_scenario`` of the file, then
    ``plan_detailed``): median and min over >= 7 runs of the whole and of every stage;
-2. generated scenarios (family ``open``, seed 0) at 5, 16, 64 and 256 drones (3, 6, 16, 48
-   goals; 14, 30, 50, 120 zones): the same, plus peak memory, the size of the joint program
-   and the RSFC pairs kept out of all pairs.  Every size runs in its own subprocess with a
+2. generated scenarios (family ``open``, seed 0) at 5, 16, 64, 128 and 256 drones (3, 6,
+   16, 28, 48 goals; 14, 30, 50, 77, 120 zones; 128 interpolated between the targets): the
+   same, plus peak memory, the size of the joint program and the RSFC pairs kept out of all
+   pairs.  Every size runs in its own subprocess with a
    time-out, so sizes don't share memory and a failure or time-out at one size is recorded
    and the run goes on;
 3. baselines on the same problems (see ``baselines.py``): the joint program in cvxpy solved
@@ -56,8 +57,11 @@ FIGURE = ROOT / "docs" / "scaling.png"
 FORMAT = "swarmsync.bench/1"
 
 # Generated sizes: drones -> (goals, zones); repeats fall with size so a full run stays short.
-SIZES: dict[int, tuple[int, int]] = {5: (3, 14), 16: (6, 30), 64: (16, 50), 256: (48, 120)}
-REPEATS: dict[int, int] = {5: 5, 16: 3, 64: 2, 256: 1}
+# 128 is not a target size: its goals and zones are interpolated in log-log between 64 and
+# 256, a point between the two that the scaling fit can use.
+SIZES: dict[int, tuple[int, int]] = {5: (3, 14), 16: (6, 30), 64: (16, 50), 128: (28, 77),
+                                     256: (48, 120)}
+REPEATS: dict[int, int] = {5: 5, 16: 3, 64: 2, 128: 1, 256: 1}
 PAPER_REPEATS = 7
 QUICK_REPEATS = 3
 WARMUP_MAX_DRONES = 16  # an untimed warm-up run first (imports, caches) only where it is cheap
