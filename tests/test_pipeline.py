@@ -229,3 +229,4 @@ def test_the_ladder_repairs_the_schedule_on_the_second_attempt_only() -> None:
         third, t3 = _next_rung(1, second, grid, opt)
         assert second.repair_sweeps == max(asked, 3) and t2 == pytest.approx(125.0)
         assert third.repair_sweeps == asked and third.max_pieces == 2 * second.max_pieces
+        assert t3 == pytest.approx(grid.arrival_time)  # the finer grid keeps the time
