@@ -219,11 +219,10 @@ def relative_support(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndar
     return hi + hj
 
 
-def _pinned_breach(rel: np.ndarray, pinned: np.ndarray, dirs: np.ndarray,
-                   offset: np.ndarray) -> np.ndarray:
+def _pinned_breach(along: np.ndarray, pinned: np.ndarray, offset: np.ndarray) -> np.ndarray:
     """(L, D) whether direction d puts a pinned relative control point (``pinned``: (L, m))
-    of each piece closer than its offset (pieces without pinned points: never)."""
-    along = rel @ dirs.T  # (L, m, D)
+    of each piece closer than its offset (pieces without pinned points: never); ``along``
+    (L, m, D) is each relative control point's projection on each direction."""
     along = np.where(pinned[:, :, None], along, np.inf)
     return along.min(axis=1) < offset[:, None] - 1e-9
 
@@ -326,12 +325,13 @@ def build_relative_constraints(
         for s, e in zip(starts, ends, strict=True):
             if good[s:e].all():
                 continue
-            scores = normal_scores(rel[s:e], dirs)
+            along = rel[s:e] @ dirs.T  # (L, m, D): each control point along each direction
+            scores = along.min(axis=1)  # normal_scores of the chain
             support = relative_support(corners[i[s:e], k[s:e]], corners[j[s:e], k[s:e]], dirs)
             deficit = np.maximum(0.0, offset[s:e, None] - scores)
             no_room = support < offset[s:e, None] + opt.room
             if pinned is not None:
-                no_room |= _pinned_breach(rel[s:e], pinned[k[s:e]], dirs, offset[s:e])
+                no_room |= _pinned_breach(along, pinned[k[s:e]], offset[s:e])
             # Lexicographic in practice: room first, then how far the reference must move,
             # then (tie-break) the largest margin at the reference.
             cost = 1e6 * no_room + deficit - 1e-3 * scores

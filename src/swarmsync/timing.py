@@ -390,12 +390,11 @@ def deconflict_waypoints(
         # the repair rounds read every close pair from both ends: the pairs above from their
         # earlier-ranked end as well, grouped by that drone (as indices into them: at fleet
         # scale these are tens of millions)
-        small = owner.astype(np.int16) if len(paths) < 1 << 15 else owner
-        early = np.argsort(small[other], kind="stable")
+        whose = (owner.astype(np.int16) if len(paths) < 1 << 15 else owner)[other]
+        early = np.argsort(whose, kind="stable")
         early = early.astype(np.int32) if len(other) < 1 << 31 else early
-        cut_early = np.concatenate([[0], np.cumsum(np.bincount(small[other],
-                                                               minlength=len(paths)))])
-        del small
+        cut_early = np.concatenate([[0], np.cumsum(np.bincount(whose, minlength=len(paths)))])
+        del whose
     # Drone d waits for the earlier-ranked drones it comes close to, and for nothing else:
     # drones whose waits are over are rescheduled at once, on threads (numpy releases the
     # GIL in the large table operations).  Each reads only final schedules, so the result
