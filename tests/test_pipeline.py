@@ -230,3 +230,22 @@ def test_the_ladder_repairs_the_schedule_on_the_second_attempt_only() -> None:
         assert second.repair_sweeps == max(asked, 3) and t2 == pytest.approx(125.0)
         assert third.repair_sweeps == asked and third.max_pieces == 2 * second.max_pieces
         assert t3 == pytest.approx(grid.arrival_time)  # the finer grid keeps the time
+
+
+def test_lazy_limits_leave_the_per_drone_optima_unchanged(paper_result) -> None:
+    # Stage 6 generates the speed and acceleration cones lazily; each drone's optimum is the
+    # one with every cone imposed (to the solver's tolerances), and it meets every limit.
+    from swarmsync.pipeline import PlannerOptions, _solve_each
+    from swarmsync.trajopt import jerk_cost
+
+    prob = paper_result.problem
+    lazy, _, _ = _solve_each(prob, PlannerOptions())
+    every, _, _ = _solve_each(prob, PlannerOptions(initial_cone_rounds=0))
+    assert lazy is not None and every is not None
+    assert np.abs(lazy - every).max() < 0.01  # m, on an 800 m map
+    h = prob.grid.piece_duration
+    for d in range(prob.n_drones):
+        assert jerk_cost(lazy[d], h) == pytest.approx(jerk_cost(every[d], h), rel=1e-5)
+    speed = np.linalg.norm(prob.degree * np.diff(lazy, axis=2) / h, axis=-1)
+    assert speed.max() <= prob.max_speed * (1 + 1e-6)
+    assert speed.max() > 0.9 * prob.max_speed  # the limit binds somewhere: cones were added

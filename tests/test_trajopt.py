@@ -100,7 +100,8 @@ def test_a_finer_grid_never_costs_more_than_the_coarse_one(drone: int) -> None:
     g = coarse.grid
     fine = replace(coarse, grid=TimeGrid(g.arrival_time,
                                          np.linspace(0.0, g.arrival_time, 2 * g.n_pieces + 1),
-                                         np.repeat(g.segment, 2, axis=1)))
+                                         np.repeat(g.segment, 2, axis=1)),
+                   pace=np.repeat(coarse.pace, 2, axis=1))
     costs = []
     for prob in (coarse, fine):
         qp = build_trajectory_qp(prob)
@@ -124,7 +125,8 @@ def test_the_planners_solve_retries_with_refinement_when_iterations_run_out() ->
     g = coarse.grid
     fine = replace(coarse, grid=TimeGrid(g.arrival_time,
                                          np.linspace(0.0, g.arrival_time, 2 * g.n_pieces + 1),
-                                         np.repeat(g.segment, 2, axis=1)))
+                                         np.repeat(g.segment, 2, axis=1)),
+                   pace=np.repeat(coarse.pace, 2, axis=1))
     qp = build_trajectory_qp(fine)
     opt = PlannerOptions()
     assert not opt.solver.refine

@@ -133,7 +133,7 @@ def subproblem(prob: TrajectoryProblem, drones: np.ndarray | list[int]) -> Traje
     ref = prob.jerk_reference if prob.jerk_reference is not None else jerk_reference(prob)
     return replace(prob, starts=prob.starts[d], arrivals=prob.arrivals[d], grid=grid,
                    corridors=[prob.corridors[int(i)] for i in d], final_piece=final,
-                   jerk_reference=ref)
+                   jerk_reference=ref, pace=None if prob.pace is None else prob.pace[d])
 
 
 def window_problem(prob: TrajectoryProblem, drones: list[int], first: int, stop: int,
@@ -154,6 +154,7 @@ def window_problem(prob: TrajectoryProblem, drones: list[int], first: int, stop:
         first_points=reference[d, first, :3] if first > 0 else None,
         last_points=reference[d, stop - 1, -3:] if stop < k_pc else None,
         final_piece=sub.final_piece if stop == k_pc else None,
+        pace=None if sub.pace is None else sub.pace[:, first:stop],
     )
 
 

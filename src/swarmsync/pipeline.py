@@ -87,6 +87,14 @@ class PlannerOptions:
         Repair rounds of the deconfliction on the attempt with the longer arrival time
         (:attr:`~swarmsync.timing.TimingOptions.repair_sweeps`): drones that share a lane
         with a dozen others can be left no slot by the prioritised pass alone.
+    initial_cone_rounds:
+        The per-drone programs without relative constraints (stage 6) impose their speed
+        and acceleration limits lazily (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`):
+        solved first with the cones of the fast pieces only, then with those a solution
+        breaks; the optimum is the same.  At 64 drones a third of the time of that stage
+        is saved.  Coupled programs impose every cone: there one drone breaking a cone
+        makes the whole program solve again (at 64 drones the joint program takes 67
+        iterations instead of 33).
     diagnosis_time_limit:
         Time [s] the elastic solve that names the pair to blame may take.
     lazy_rounds:
@@ -129,6 +137,7 @@ class PlannerOptions:
     time_stretch: float = 1.25
     recovery_rungs: int = 3
     recovery_sweeps: int = 3
+    initial_cone_rounds: int = 3
     diagnosis_time_limit: float = 10.0
     lazy_rounds: int = 3
     decompose: bool = True
@@ -401,7 +410,8 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
     def program(d: int) -> Callable[[], TrajectoryQP]:
         return lambda: build_trajectory_qp(subproblem(prob, [d]))
 
-    outcomes = _solve_all_outcomes([program(d) for d in range(prob.n_drones)], opt, log)
+    lazy = replace(opt, solver=replace(opt.solver, cone_rounds=opt.initial_cone_rounds))
+    outcomes = _solve_all_outcomes([program(d) for d in range(prob.n_drones)], lazy, log)
     failed = [d for d, (cps, _) in enumerate(outcomes) if cps is None]
     if failed:
         return None, failed, all(outcomes[d][1] for d in failed)
@@ -525,7 +535,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             starts=sc.starts, arrivals=arrivals, grid=grid, corridors=corridors,
             degree=opt.degree, max_speed=lim.max_speed * opt.limit_factor,
             max_acceleration=lim.max_acceleration * opt.limit_factor, bounds=sc.bounds,
-            final_piece=final,
+            final_piece=final, pace=_pace(lengths, grid),
         )
         prob = replace(prob, jerk_reference=jerk_reference(prob))
         clock.lap("timing")
@@ -617,6 +627,16 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     return PlanResult(plan=plan_obj, roadmap=rm, assignment=asg, paths=paths,
                       corridors=corridors, grid=grid, initial=initial, relative=rel,
                       problem=prob, decomposition=decomposition, report=report)
+
+
+def _pace(lengths: list[np.ndarray], grid: TimeGrid) -> np.ndarray:
+    """(N, K) mean speed [m/s] the grid gives each piece: its segment's length over the
+    segment's pieces."""
+    pace = np.empty(grid.segment.shape)
+    for i, (seg, length) in enumerate(zip(grid.segment, lengths, strict=True)):
+        pieces = np.bincount(seg, minlength=len(length))
+        pace[i] = (length / (np.maximum(pieces, 1) * grid.piece_duration))[seg]
+    return pace
 
 
 def _names(names: list[str], most: int = 6) -> str:

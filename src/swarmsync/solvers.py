@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -43,6 +43,9 @@ class SolverOptions:
     refine: bool = True
     time_limit: float = 30.0
     verbose: bool = False
+    # Solves with a subset of the second-order cones before one with all (see
+    # solve_cone_problem); 0 imposes all from the start.
+    cone_rounds: int = 0
 
 
 @dataclass(frozen=True)
@@ -95,11 +98,64 @@ class ConeSolution:
     last_iterate: np.ndarray | None = None
 
 
-def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None) -> ConeSolution:
-    """Solve ``prob`` with Clarabel; ``status`` is ``solved``, ``infeasible`` or ``failed``."""
+def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None,
+                       likely_cones: np.ndarray | None = None) -> ConeSolution:
+    """Solve ``prob`` with Clarabel; ``status`` is ``solved``, ``infeasible`` or ``failed``.
+
+    The second-order cones are generated lazily (``options.cone_rounds``): the problem is
+    solved first without them, then again with those its solution breaks, and those within
+    :data:`_CONE_ROOM` of their bound, added.  A solution that meets every cone left out
+    (exactly, not to a tolerance) solves ``prob``: it is optimal for a relaxation and
+    feasible for ``prob``.  A relaxation proved infeasible proves ``prob`` infeasible; one
+    the solver fails on is reported as failed (``prob``, with more rows, is no easier).
+    After ``cone_rounds`` solves that still break cones, ``prob`` is solved with every
+    cone.  Iterations and seconds are summed over the solves, and ``max_iter`` and
+    ``time_limit`` hold for each.
+    ``likely_cones`` (boolean, one per cone) are imposed from the first solve: cones the
+    caller expects to bind, which saves a round.
+    """
+    opt = options or SolverOptions()
+    if opt.cone_rounds <= 0 or prob.n_soc3 == 0:
+        return _solve_clarabel(prob, opt)
+    n_lin = prob.n_zero + prob.n_nonneg
+    keep = np.zeros(prob.n_soc3, dtype=bool) if likely_cones is None else likely_cones.copy()
+    spent, seconds = 0, 0.0
+    for _ in range(opt.cone_rounds):
+        rows = np.concatenate([np.ones(n_lin, dtype=bool), np.repeat(keep, 3)])
+        sub = ConeProblem(P=prob.P, q=prob.q, A=_rows_of(prob.A, rows), b=prob.b[rows],
+                          n_zero=prob.n_zero, n_nonneg=prob.n_nonneg, n_soc3=int(keep.sum()))
+        sol = _solve_clarabel(sub, opt)
+        spent, seconds = spent + sol.iterations, seconds + sol.seconds
+        if sol.x is None:  # infeasible (a proof for prob), or failed: as prob would
+            return replace(sol, iterations=spent, seconds=seconds)
+        s = (prob.b[n_lin:] - (prob.A @ sol.x)[n_lin:]).reshape(-1, 3)
+        room = s[:, 0] - np.hypot(s[:, 1], s[:, 2])
+        if not (room[~keep] < 0.0).any():
+            return replace(sol, iterations=spent, seconds=seconds)
+        keep |= room < _CONE_ROOM * np.maximum(s[:, 0], 1e-12)
+    sol = _solve_clarabel(prob, opt)
+    return replace(sol, iterations=spent + sol.iterations, seconds=seconds + sol.seconds)
+
+
+#: Cones a lazy round adds besides those broken: those within this fraction of their bound
+#: (fewer rounds: the cones next to a broken one usually bind too).
+_CONE_ROOM = 0.05
+
+
+def _rows_of(a: sp.csc_matrix, rows: np.ndarray) -> sp.csc_matrix:
+    """The rows of CSC matrix ``a`` where boolean ``rows`` is true, renumbered in order
+    (a mask on the stored entries: no conversion to rows and back)."""
+    take = rows[a.indices]
+    new_row = np.cumsum(rows) - 1
+    kept = np.concatenate([[0], np.cumsum(take)])
+    return sp.csc_matrix((a.data[take], new_row[a.indices[take]], kept[a.indptr]),
+                         shape=(int(rows.sum()), a.shape[1]))
+
+
+def _solve_clarabel(prob: ConeProblem, opt: SolverOptions) -> ConeSolution:
+    """One Clarabel solve of ``prob`` with every cone."""
     import clarabel
 
-    opt = options or SolverOptions()
     settings = clarabel.DefaultSettings()
     settings.verbose = opt.verbose
     settings.tol_gap_abs = opt.tol_gap_abs

@@ -68,6 +68,12 @@ class TrajectoryProblem:
         The jerk [m^2/s^5] the cost is normalised by; ``None``: that of rest-to-rest straight
         lines for these drones (:func:`jerk_reference`).  Programs solved separately for parts
         of one fleet share the fleet's value, so that each is scaled like the joint program.
+    pace:
+        Optional (N, K) mean speed [m/s] the time grid gives each piece (its path segment's
+        length over the segment's duration).  The speed cones of pieces paced at
+        :data:`LIKELY_PACE` of ``max_speed`` or more are imposed from the first solve; the
+        others, like every cone without it, are generated as solutions break them
+        (:func:`swarmsync.solvers.solve_cone_problem`).
     first_points, last_points:
         Optional (N, 3, 2) control points [m] that fix the first three control points of the
         first piece (instead of rest at the start) or the last three of the last piece
@@ -87,6 +93,7 @@ class TrajectoryProblem:
     jerk_reference: float | None = None
     first_points: np.ndarray | None = None
     last_points: np.ndarray | None = None
+    pace: np.ndarray | None = None
 
     @property
     def n_drones(self) -> int:
@@ -136,6 +143,9 @@ class TrajectoryQP:
         (M,) first row (in ``problem.A``) of each relative constraint's ``n + 1`` rows.
     counts:
         Row counts per constraint family, for reports.
+    likely_cones:
+        Boolean per cone: the limits expected to bind (see ``TrajectoryProblem.pace``), or
+        ``None``.
     """
 
     problem: ConeProblem
@@ -144,6 +154,7 @@ class TrajectoryQP:
     scale: float
     relative_rows: np.ndarray
     counts: dict[str, int]
+    likely_cones: np.ndarray | None = None
 
     def control_points(self, x: np.ndarray) -> np.ndarray:
         """(N, K, n + 1, 2) control points [m] of a solution vector ``x``."""
@@ -166,6 +177,11 @@ class TrajectoryQP:
         a_eq, b_eq = self.equalities
         return b_eq - a_eq @ np.asarray(x)[: a_eq.shape[1]]
 
+
+#: Pieces paced at this fraction of the speed limit or more get their speed cones from the
+#: first solve (``TrajectoryProblem.pace``).  At 64 drones the binding speed cones are all
+#: on pieces paced at 0.5 of it or more, and most at 0.6 or more.
+LIKELY_PACE = 0.6
 
 _LINE_COST = 0.1  # program cost of straight rest-to-rest lines (see build_trajectory_qp)
 
@@ -231,6 +247,9 @@ def build_trajectory_qp(
     nv = n_dr * k_pc * m * 2
     n_slack = len(relative) if (elastic and relative is not None) else 0
     idx = np.arange(nv).reshape(shape)
+    if prob.pace is not None and np.shape(prob.pace) != (n_dr, k_pc):
+        raise ValueError(f"pace must be (drones, pieces) = ({n_dr}, {k_pc}), not "
+                         f"{np.shape(prob.pace)}: one mean speed per piece of the grid")
 
     # -- cost: exact squared jerk, the same block for every piece of the uniform grid ------------
     hj = jerk_cost_matrix(deg)
@@ -365,6 +384,7 @@ def build_trajectory_qp(
     # -- limits as second-order cones on derivative control points --------------------------------
     soc = _Rows()
     n_soc = 0
+    likely = []
     for order, bound, dmat in (
         (1, prob.max_speed, np.array([-1.0, 1.0])),
         (2, prob.max_acceleration, np.array([1.0, -2.0, 1.0])),
@@ -399,6 +419,9 @@ def build_trajectory_qp(
         rhs[:, 0] = 1.0
         soc.add(np.concatenate(rows_l), np.concatenate(cols_l), np.concatenate(vals_l), rhs)
         n_soc += nc
+        if prob.pace is not None:
+            fast = np.asarray(prob.pace)[ii, kk] >= LIKELY_PACE * prob.max_speed
+            likely.append(fast if order == 1 else np.zeros(nc, dtype=bool))
         counts["speed" if order == 1 else "acceleration"] = nc
 
     er, ec, ev, eb = eq.arrays()
@@ -413,7 +436,8 @@ def build_trajectory_qp(
     cone = ConeProblem(P=P, q=q, A=A, b=np.concatenate([eb, ib, sb]), n_zero=eq.n,
                        n_nonneg=ineq.n, n_soc3=n_soc)
     return TrajectoryQP(problem=cone, shape=shape, centre=centre, scale=float(scale),
-                        relative_rows=rel_first + eq.n, counts=counts)
+                        relative_rows=rel_first + eq.n, counts=counts,
+                        likely_cones=np.concatenate(likely) if likely else None)
 
 
 def pinned_control_points(prob: TrajectoryProblem) -> np.ndarray:
@@ -441,7 +465,7 @@ def jerk_reference(prob: TrajectoryProblem) -> float:
 
 def solve_trajectory_qp(qp: TrajectoryQP, options: SolverOptions | None = None) -> ConeSolution:
     """Solve a built trajectory program (Clarabel)."""
-    return solve_cone_problem(qp.problem, options)
+    return solve_cone_problem(qp.problem, options, qp.likely_cones)
 
 
 def jerk_cost(control_points: np.ndarray, piece_duration: float) -> float:

@@ -1,0 +1,101 @@
+"""The solver adapter: cones generated lazily give the optimum of the whole problem."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from swarmsync.safe_corridors import build_corridors
+from swarmsync.solvers import SolverOptions, _rows_of, solve_cone_problem
+from swarmsync.timing import TimeGrid, allocate_pieces
+from swarmsync.trajopt import (
+    LIKELY_PACE,
+    TrajectoryProblem,
+    build_trajectory_qp,
+    solve_trajectory_qp,
+)
+
+LAZY = SolverOptions(cone_rounds=3)
+ALL = SolverOptions(cone_rounds=0)
+
+
+def _line(length: float, duration: float, pieces: int, max_speed: float,
+          pace: np.ndarray | None = None) -> TrajectoryProblem:
+    """A rest-to-rest flight along a straight 2 m wide corridor (degree 5)."""
+    a, b = np.array([0.0, 0.0]), np.array([length, 0.0])
+    cor = build_corridors([np.vstack([a, b])], np.array([1.0]), np.zeros((0, 2)), np.zeros(0),
+                          (-1000, -1000, 1000, 1000), 0.0)
+    grid = TimeGrid(duration, np.linspace(0, duration, pieces + 1),
+                    allocate_pieces(np.array([length]), pieces)[None])
+    return TrajectoryProblem(starts=a[None], arrivals=b[None], grid=grid, corridors=cor,
+                             degree=5, max_speed=max_speed, max_acceleration=50.0,
+                             bounds=(-1000, -1000, 1000, 1000), pace=pace)
+
+
+def _peak_speed(qp, x: np.ndarray, h: float) -> float:
+    cps = qp.control_points(x)
+    return float(np.linalg.norm(5 * np.diff(cps[0], axis=1) / h, axis=-1).max())
+
+
+def test_lazy_cones_find_the_optimum_with_every_cone() -> None:
+    # the quintic peaks at 1.875 L / T = 7.5 m/s: without cones the first solve breaks the
+    # 6 m/s limit, so the lazy solve must add cones and end on the constrained optimum
+    length, duration, pieces = 80.0, 20.0, 10
+    qp = build_trajectory_qp(_line(length, duration, pieces, max_speed=6.0))
+    h = duration / pieces
+    p = qp.problem
+    free = replace(p, A=p.A[: p.n_zero + p.n_nonneg].tocsc(), b=p.b[: p.n_zero + p.n_nonneg],
+                   n_soc3=0)
+    loose = solve_cone_problem(free, ALL)
+    assert _peak_speed(qp, loose.x, h) == pytest.approx(7.5, rel=1e-3)
+
+    full, lazy = solve_cone_problem(p, ALL), solve_cone_problem(p, LAZY)
+    assert full.status == lazy.status == "solved"
+    assert lazy.objective == pytest.approx(full.objective, rel=1e-6)
+    assert np.abs(lazy.x - full.x).max() < 1e-5
+    assert _peak_speed(qp, lazy.x, h) <= 6.0 * (1 + 1e-6)
+    assert lazy.iterations > loose.iterations  # more than the one relaxed solve
+
+
+def test_a_limit_no_flight_can_meet_is_infeasible_lazily_too() -> None:
+    # 80 m in 20 s needs 4 m/s on average: a 3 m/s limit cannot be met, whatever the cones
+    # a relaxation leaves out
+    qp = build_trajectory_qp(_line(80.0, 20.0, 10, max_speed=3.0))
+    assert solve_cone_problem(qp.problem, ALL).status == "infeasible"
+    assert solve_cone_problem(qp.problem, LAZY).status == "infeasible"
+
+
+def test_likely_cones_are_the_speed_cones_of_fast_pieces() -> None:
+    limit = 8.0
+    pace = np.array([[1.0, 2.0, 4.5, 5.0, 4.0, 1.0]])  # m/s: only piece 3 is fast
+    assert (pace[0] >= LIKELY_PACE * limit).tolist() == [False, False, False, True, False, False]
+    qp = build_trajectory_qp(_line(60.0, 12.0, 6, max_speed=limit, pace=pace))
+    likely, n_speed = qp.likely_cones, qp.counts["speed"]
+    assert likely is not None and len(likely) == qp.problem.n_soc3
+    assert not likely[n_speed:].any()  # no acceleration cone
+    # a middle piece of degree 5 has 5 velocity control points, the first shared with the
+    # piece before (one cone for both): 4 cones of its own
+    assert likely.sum() == 4
+    every = build_trajectory_qp(_line(60.0, 12.0, 6, max_speed=limit,
+                                      pace=np.full((1, 6), limit)))
+    assert every.likely_cones[:n_speed].all() and not every.likely_cones[n_speed:].any()
+    # seeded with the cones of a piece that does not bind, the optimum is still the same
+    full = solve_trajectory_qp(qp, ALL)
+    lazy = solve_trajectory_qp(qp, LAZY)
+    assert lazy.objective == pytest.approx(full.objective, rel=1e-6)
+
+
+def test_a_pace_of_the_wrong_shape_is_refused() -> None:
+    with pytest.raises(ValueError, match="pace must be"):
+        build_trajectory_qp(_line(60.0, 12.0, 6, max_speed=8.0, pace=np.ones((1, 5))))
+
+
+def test_rows_of_keeps_the_rows_asked_for() -> None:
+    rng = np.random.default_rng(3)
+    a = sp.random(60, 25, density=0.2, format="csc", random_state=rng)
+    rows = rng.random(60) < 0.4
+    assert abs(_rows_of(a, rows) - a.tocsr()[rows]).max() == 0.0
+    assert _rows_of(a, np.zeros(60, dtype=bool)).shape == (0, 25)
