@@ -166,3 +166,33 @@ def test_prefilter_reports_what_every_sample_reports(paper, paper_result, monkey
         assert a.min_separation_ratio == b.min_separation_ratio
     assert {v.kind for v in full[1].violations} >= {"separation", "clearance"}
     assert full[2].min_separation[0] > 4000  # the far drone's figures come from the fallback
+
+
+@pytest.mark.parametrize("same_grid", [True, False])
+def test_pair_gaps_are_the_distances_between_the_curves(same_grid: bool) -> None:
+    # On one grid the gaps come from the curves' difference, a chunk of pairs at a time; on
+    # different grids from each curve; both are the distances of the curves themselves.
+    from swarmsync.verify import _pair_gaps
+
+    rng = np.random.default_rng(5)
+    breaks = np.array([0.0, 2.0, 2.5, 6.0])
+    curves = [BezierTrajectory(breaks, rng.normal(size=(3, 6, 2)) * 10) for _ in range(4)]
+    if not same_grid:
+        curves.append(BezierTrajectory(np.array([0.0, 6.0]), rng.normal(size=(1, 4, 2))))
+    ia, ib = np.array([0, 1, 3, 2, 0]), np.array([1, 2, 0, 3, len(curves) - 1])
+    times = [np.sort(rng.uniform(-1.0, 7.0, size=n)) for n in (40, 1, 75, 30, 60)]
+    gaps = _pair_gaps(curves, ia, ib, times, chunk=64)
+    for a, b, ft, gap in zip(ia, ib, times, gaps, strict=True):
+        direct = np.linalg.norm(curves[a].evaluate(ft) - curves[b].evaluate(ft), axis=1)
+        assert gap == pytest.approx(direct, abs=1e-10)
+
+
+def test_catches_two_drones_too_close_on_different_grids(paper, paper_result) -> None:
+    # the same curve raised to degree 6: the drones no longer share one grid
+    from swarmsync.bezier import elevation_matrix
+
+    plan = paper_result.plan
+    other = plan.drones[1].trajectory.control_points + np.array([2.0, 0.0])
+    raised = np.einsum("ij,kjd->kid", elevation_matrix(5, 6), other)
+    kinds = _kinds(paper, _with_cps(plan, 0, raised))
+    assert "separation" in kinds

@@ -166,15 +166,22 @@ def evaluate_many(curves: list[BezierTrajectory], t: np.ndarray,
         cps = np.stack([curves[i].control_points if order == 0
                         else curves[i].derivative_control_points(order) for i in members])
         basis = bernstein(cps.shape[2] - 1, (tc - first.breaks[k]) / h[k])  # (T, m + 1)
-        # samples sorted by piece: one (T_k, m + 1) x (m + 1, 2 G) product per piece
-        order_t = np.argsort(k, kind="stable")
-        cut = np.searchsorted(k[order_t], np.arange(first.n_pieces + 1))
-        b_sorted = basis[order_t]
+        # samples sorted by piece (times usually come sorted already): one (T_k, m + 1) x
+        # (m + 1, 2 G) product per piece
+        ordered = bool(np.all(k[1:] >= k[:-1]))
+        order_t = None if ordered else np.argsort(k, kind="stable")
+        k_sorted, b_sorted = (k, basis) if order_t is None else (k[order_t], basis[order_t])
+        cut = np.searchsorted(k_sorted, np.arange(first.n_pieces + 1))
         flat = cps.transpose(1, 2, 0, 3).reshape(cps.shape[1], cps.shape[2], -1)  # (K, m+1, 2G)
         res = np.empty((len(ts), flat.shape[2]))
         for piece in np.flatnonzero(np.diff(cut)):
             a, b = cut[piece], cut[piece + 1]
             np.matmul(b_sorted[a:b], flat[piece], out=res[a:b])
-        sel = np.ix_(np.asarray(members), order_t)
-        out[sel] = res.reshape(len(ts), len(members), 2).transpose(1, 0, 2)
+        block = res.reshape(len(ts), len(members), 2)
+        if order_t is not None:
+            block = block[np.argsort(order_t)]  # back to the order of the times (whole rows)
+        if len(members) == len(curves):
+            out[:] = block.transpose(1, 0, 2)
+        else:
+            out[np.asarray(members)] = block.transpose(1, 0, 2)
     return out

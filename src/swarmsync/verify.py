@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarmsync.bezier import BezierTrajectory, evaluate_many
+from swarmsync.bezier import BezierTrajectory, bernstein, evaluate_many
 from swarmsync.errors import Violation
 from swarmsync.plan import Plan
 from swarmsync.scenario import Scenario
@@ -194,6 +194,40 @@ def _least_ratio(pos: np.ndarray, ii: np.ndarray, jj: np.ndarray, need: np.ndarr
     return least
 
 
+def _pair_gaps(curves: list[BezierTrajectory], ia: np.ndarray, ib: np.ndarray,
+               times: list[np.ndarray], chunk: int = 1 << 18) -> list[np.ndarray]:
+    """Distances [m] between curves ``ia[p]`` and ``ib[p]`` at times ``times[p]``, per pair.
+
+    On one grid (a plan's drones share their breaks and degree) the difference of two curves
+    is itself a Bezier curve, of the differences of their control points: every pair's gaps
+    then come from one basis table, a chunk of pairs at a time.  Otherwise each curve is
+    evaluated on its own.
+    """
+    first = curves[0] if curves else None
+    shared = first is not None and all(
+        c.degree == first.degree and np.array_equal(c.breaks, first.breaks) for c in curves)
+    if not shared:
+        return [np.linalg.norm(curves[a].evaluate(ft) - curves[b].evaluate(ft), axis=1)
+                for a, b, ft in zip(ia.tolist(), ib.tolist(), times, strict=True)]
+    assert first is not None
+    cps = np.stack([c.control_points for c in curves])  # (N, K, n + 1, 2)
+    sizes = np.array([len(ft) for ft in times], dtype=np.int64)
+    out: list[np.ndarray] = []
+    lo = 0
+    while lo < len(times):
+        hi = lo + max(1, int(np.searchsorted(np.cumsum(sizes[lo:]), chunk, side="right")))
+        tt = np.concatenate(times[lo:hi]) if hi > lo else np.zeros(0)
+        owner = np.repeat(np.arange(hi - lo), sizes[lo:hi])
+        tc = np.clip(tt, first.breaks[0], first.breaks[-1])
+        k = first.piece_index(tc)
+        tau = (tc - first.breaks[k]) / np.diff(first.breaks)[k]
+        rel = cps[ia[lo:hi]] - cps[ib[lo:hi]]  # (P, K, n + 1, 2)
+        gap = np.einsum("tj,tjd->td", bernstein(first.degree, tau), rel[owner, k])
+        out.extend(np.split(np.hypot(gap[:, 0], gap[:, 1]), np.cumsum(sizes[lo:hi])[:-1]))
+        lo = hi
+    return out
+
+
 def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) -> VerifyReport:
     """Check ``plan`` against scenario ``sc``; returns a report (never raises on violations)."""
     opt = options or VerifyOptions()
@@ -230,8 +264,11 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     # -- boundary states and continuity --------------------------------------------------------
     for idx, d in enumerate(plan.drones):
         tr = d.trajectory
-        p0, v0, a0 = (tr.evaluate(0.0, k)[0] for k in range(3))
-        p1, v1, a1 = (tr.evaluate(T, k)[0] for k in range(3))
+        # a Bezier curve and its derivatives start at their first control points and end at
+        # their last ones (the endpoint property: exact, no basis to evaluate)
+        derived = [tr.control_points, *(tr.derivative_control_points(k) for k in (1, 2))]
+        p0, v0, a0 = (c[0, 0] for c in derived)
+        p1, v1, a1 = (c[-1, -1] for c in derived)
         if np.linalg.norm(p0 - starts[idx]) > tol:
             out.append(Violation("start", f"{d.id} starts at {p0.round(3).tolist()}, not at its "
                                           f"start {starts[idx].tolist()}", (d.id,), 0.0))
@@ -244,7 +281,7 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
             out.append(Violation("arrival", f"{d.id} is not at rest at the arrival time", (d.id,),
                                  T))
         for order, name in ((0, "position"), (1, "velocity"), (2, "acceleration")):
-            cps = tr.control_points if order == 0 else tr.derivative_control_points(order)
+            cps = derived[order]
             jump = np.linalg.norm(cps[:-1, -1] - cps[1:, 0], axis=1)
             scale = 1.0 if order == 0 else (lim.max_speed if order == 1 else lim.max_acceleration)
             for k in np.flatnonzero(jump > tol * max(scale, 1.0)):
@@ -345,12 +382,11 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
         reach = float(slack.max()) + _REACH
         mins, ratio, flagged = _near_pairs(pos, ii, jj, need, slack, centre, spread, blocks,
                                            reach)
-        for p, mask in flagged.items():
+        close = list(flagged)
+        fine = [_fine_times(t, flagged[p], opt.dt, opt.refine, T) for p in close]
+        gaps = _pair_gaps(curves, ii[close], jj[close], fine)
+        for p, ft, fd in zip(close, fine, gaps, strict=True):
             ia, ib = int(ii[p]), int(jj[p])
-            ft = _fine_times(t, mask, opt.dt, opt.refine, T)
-            fa = plan.drones[ia].trajectory.evaluate(ft)
-            fb = plan.drones[ib].trajectory.evaluate(ft)
-            fd = np.linalg.norm(fa - fb, axis=1)
             fm = fd - need[p]
             w = int(np.argmin(fm))
             mins[p] = min(mins[p], float(fm[w]))
