@@ -71,3 +71,69 @@ def test_goal_capacity_is_the_largest_conflict_free_set_of_approaches() -> None:
     conflicts = slot_conflicts(bearings, 10.0, 7.0, 15.0)
     assert _capacity(12, conflicts) == 6
     assert _capacity(12, slot_conflicts(bearings, 6.0, 7.0, 15.0)) == 4  # needs 90 deg steps
+
+
+def test_odd_cycles_of_clashes_are_solved_exactly(monkeypatch) -> None:
+    # Five approaches clashing around a cycle: the relaxation can put half a drone on every
+    # slot, so some instances need branch and bound; every answer equals brute force.
+    import swarmsync.assignment as asg
+
+    calls = {"relaxed": 0, "integer": 0}
+    real = asg.milp
+
+    def counted(*args, **kwargs):
+        calls["integer" if kwargs["integrality"].any() else "relaxed"] += 1
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(asg, "milp", counted)
+    cycle = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 4)]
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        n_drones = int(rng.integers(2, 4))
+        cost = [rng.uniform(10, 100, (n_drones, 5)), rng.uniform(10, 100, (n_drones, 2))]
+        force = float(rng.uniform(0, 60))
+        conflicts = [cycle, []]
+        res = assign(cost, conflicts, force)
+        assert res.objective == pytest.approx(_brute_force(cost, conflicts, force), abs=1e-6)
+    assert calls["relaxed"] == 40
+    assert calls["integer"] > 0  # some relaxations were fractional
+
+
+def test_cliques_of_clashes_are_maximal_and_cover_every_clash() -> None:
+    from swarmsync.assignment import _cliques
+
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        n = int(rng.integers(1, 9))
+        pairs = [(a, b) for a in range(n) for b in range(a + 1, n) if rng.uniform() < 0.4]
+        edges = set(pairs)
+
+        def adjacent(a: int, b: int, edges: set = edges) -> bool:
+            return (min(a, b), max(a, b)) in edges
+
+        found = _cliques(list(range(n)), pairs)
+        # brute force: every subset that is complete and that no other slot extends
+        expected = []
+        for size in range(1, n + 1):
+            for sub in itertools.combinations(range(n), size):
+                complete = all(adjacent(a, b) for a, b in itertools.combinations(sub, 2))
+                extendable = any(all(adjacent(v, a) for a in sub) for v in range(n)
+                                 if v not in sub)
+                if complete and not extendable:
+                    expected.append(sub)
+        assert found == sorted(expected)
+
+
+def test_ties_go_to_the_least_squared_distances_and_leave_the_objective() -> None:
+    # two drones 10 m apart, two approaches 10 m apart 100 m ahead, every path the same cost:
+    # the uncrossed order wins, and the objective is the path costs alone
+    starts = np.array([[0.0, 0.0], [0.0, 10.0]])
+    approaches = np.array([[100.0, 10.0], [100.0, 0.0]])
+    cost = [np.full((2, 2), 50.0)]
+    ties = [np.sum((starts[:, None] - approaches[None]) ** 2, axis=2)]
+    res = assign(cost, [[]], 0.0, ties)
+    assert res.slot.tolist() == [1, 0]
+    assert res.objective == pytest.approx(assign(cost, [[]], 0.0).objective, abs=1e-9)
+    # where costs differ, the ties never overrule them
+    cost = [np.array([[50.0, 50.001], [50.0, 50.0]])]
+    assert assign(cost, [[]], 0.0, ties).slot.tolist() == [0, 1]

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 import swarmsync as ss
 from factories import open_field
+from swarmsync.assignment import AssignmentOptions
 from swarmsync.decomposition import (
     coupled_groups,
     coupled_windows,
@@ -19,9 +22,14 @@ from swarmsync.trajopt import jerk_cost
 
 
 def _pair_and_bystander() -> ss.Scenario:
-    # D1 and D2 fly side by side to one goal (their reference trajectories meet on the way in);
-    # D3 flies far away from both
+    # D1 and D2 fly side by side to one goal; D3 flies far away from both
     return open_field([(50, 190), (50, 210), (30, 30)], [(350, 190), (370, 30)])
+
+
+#: The pair's two orders at the goal cost the same; left to the solver, the one taken makes
+#: their reference trajectories cross on the way in (the planner's tie-break uncrosses them,
+#: and no pair would need re-planning).  Every test using it asserts that the pair is coupled.
+CROSSED = PlannerOptions(assignment=AssignmentOptions(tie_share=0.0))
 
 
 def _converging() -> ss.Scenario:
@@ -68,7 +76,7 @@ def test_groups_are_the_components_of_violated_constraints() -> None:
 
 
 def test_a_drone_no_pair_constrains_keeps_its_own_optimum() -> None:
-    res = ss.plan_detailed(_pair_and_bystander())
+    res = ss.plan_detailed(_pair_and_bystander(), CROSSED)
     dec = res.decomposition
     assert dec is not None and dec.groups == [[0, 1]] and not dec.fallback
     assert res.plan.stats["solver"]["programs"] == 3 + 1  # one per drone, then the pair
@@ -106,7 +114,7 @@ def test_an_infeasible_group_falls_back_to_the_joint_program(monkeypatch) -> Non
 
     monkeypatch.setattr(pipeline, "solve_decomposed", failing)
     sc = _pair_and_bystander()
-    res = ss.plan_detailed(sc)
+    res = ss.plan_detailed(sc, CROSSED)
     assert res.decomposition is not None and res.decomposition.fallback
     assert res.plan.stats["decomposition"]["fallback_to_joint"] is True
     assert ss.verify_plan(sc, res.plan).ok
@@ -150,7 +158,7 @@ def test_windows_that_replan_one_drone_on_one_piece_go_in_different_waves() -> N
 
 def test_window_plans_keep_the_reference_outside_their_windows() -> None:
     sc = _pair_and_bystander()
-    res = ss.plan_detailed(sc, PlannerOptions(window_pad=2))
+    res = ss.plan_detailed(sc, replace(CROSSED, window_pad=2))
     dec = res.decomposition
     assert dec is not None and dec.windows >= 1 and not dec.fallback
     assert ss.verify_plan(sc, res.plan).ok  # C2 where windows meet the untouched pieces
@@ -176,3 +184,13 @@ def test_windows_in_waves_keep_constraints_left_at_zero_margin() -> None:
     res = ss.plan_detailed(sc)
     assert res.decomposition is not None and res.decomposition.windows > 0
     assert ss.verify_plan(sc, res.plan).ok
+
+
+def test_the_tie_break_uncrosses_the_pair_so_nobody_is_replanned() -> None:
+    # the same scenario with the planner's default tie-break: the pair takes the order in
+    # which it does not cross, and every drone keeps its own optimum
+    res = ss.plan_detailed(_pair_and_bystander())
+    assert res.decomposition is not None and res.decomposition.groups == []
+    assert res.plan.stats["solver"]["programs"] == 3
+    crossed = ss.plan_detailed(_pair_and_bystander(), CROSSED)
+    assert crossed.assignment.slot[:2].tolist() == res.assignment.slot[1::-1].tolist()

@@ -112,16 +112,17 @@ def test_a_finer_grid_never_costs_more_than_the_coarse_one(drone: int) -> None:
 
 
 def test_the_planners_solve_retries_with_refinement_when_iterations_run_out() -> None:
-    # The long fine grid of drone 9 above runs out of interior-point iterations without
-    # iterative refinement (the planner's default, half the time per iteration); the
-    # planner's solve then retries with refinement and finds the optimum.
+    # The long fine grid of drone 6 of the dense scenario of seed 1, built as above, runs out
+    # of interior-point iterations without iterative refinement (the planner's default, half
+    # the time per iteration); the planner's solve then retries with refinement and finds the
+    # optimum.
     import swarmsync as ss
     from swarmsync.decomposition import subproblem
     from swarmsync.generate import generate_scenario
     from swarmsync.pipeline import PlannerOptions, _solve_one
 
-    res = ss.plan_detailed(generate_scenario("dense", drones=16, goals=3, zones=30, seed=67))
-    coarse = replace(subproblem(res.problem, [9]), final_piece=None, jerk_reference=None)
+    res = ss.plan_detailed(generate_scenario("dense", drones=16, goals=3, zones=30, seed=1))
+    coarse = replace(subproblem(res.problem, [6]), final_piece=None, jerk_reference=None)
     g = coarse.grid
     fine = replace(coarse, grid=TimeGrid(g.arrival_time,
                                          np.linspace(0.0, g.arrival_time, 2 * g.n_pieces + 1),

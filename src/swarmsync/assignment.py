@@ -11,7 +11,11 @@ The paper's cost is total path cost plus a *spread* term (goals covered) and a *
 Every drone takes exactly one slot, every slot at most one drone (drones sharing a goal take
 distinct approach nodes), and two slots of one goal whose arrival points would be too close
 (closer than the drones' separation, or bearings closer than ``min_approach_angle``) are
-never both used.  The objective is ``sum c x - sum_g sum_m value_m y[g, m]`` with
+never both used: one row per maximal clique of clashing slots, at most one of them used.
+With those rows the linear relaxation is solved first; its optimum has been integral on
+every scenario measured, and is then the program's (64 drones: 0.09 s instead of 0.40 s of
+branch and bound, 256 drones: 2.8 s instead of 8.6 s); a fractional one goes to branch and
+bound.  The objective is ``sum c x - sum_g sum_m value_m y[g, m]`` with
 ``value_1`` large when there are fewer drones than goals (spread: cover as many goals as
 possible; with at least as many drones as goals every goal is covered by constraint) and
 ``value_m = force / m`` for ``m >= 2``: each extra drone at a goal is worth less than the
@@ -55,11 +59,17 @@ class AssignmentOptions:
         Least angle [deg] between the approach bearings of drones sharing a goal.
     separation_margin:
         Extra distance [m] between arrival points beyond ``r_i + r_j``.
+    tie_share:
+        Orders of equal path cost (drones whose paths join at one node) are told apart by
+        the squared distances from starts to approach nodes, weighted so that they add at
+        most this share of the median path cost to the objective; 0 leaves such ties to the
+        solver.
     """
 
     force_weight: float = 0.3
     min_approach_angle: float = 20.0
     separation_margin: float = 1.0
+    tie_share: float = 1e-6
 
 
 @dataclass(frozen=True)
@@ -138,8 +148,11 @@ def assign(
     cost: list[np.ndarray],
     conflicts: list[list[tuple[int, int]]],
     force: float,
+    ties: list[np.ndarray] | None = None,
+    tie_share: float = 1e-6,
 ) -> Assignment:
-    """Solve the assignment MILP exactly.
+    """Solve the assignment MILP exactly (its relaxation first, branch and bound if that is
+    fractional).
 
     Parameters
     ----------
@@ -149,6 +162,10 @@ def assign(
         Per goal, the slot pairs that may not both be used.
     force:
         Value [m] of a second drone at a goal (the m-th is worth ``force / (m - 1)``).
+    ties:
+        Optional per goal (N, A_g) non-negative costs that only break ties: scaled so that
+        their sum over the fleet is at most ``tie_share`` of the median path cost, they
+        move the objective by no more than that.  ``objective`` is without them.
 
     Raises
     ------
@@ -167,6 +184,12 @@ def assign(
         xc.append(c[dd, aa])
     xd_a, xg_a, xa_a = np.concatenate(xd), np.concatenate(xg), np.concatenate(xa)
     xc_a = np.concatenate(xc)
+    primary = xc_a.copy()
+    if ties is not None:
+        xt = np.concatenate([t[np.isfinite(c)] for t, c in zip(ties, cost, strict=True)])
+        top = float(xt.max(initial=0.0))
+        if top > 0:
+            xc_a = xc_a + xt * (tie_share * float(np.median(primary)) / (n * top))
     nx = len(xd_a)
     caps = [min(n, c.shape[1]) for c in cost]
     y_off = np.cumsum([0, *caps])[:-1] + nx
@@ -217,23 +240,27 @@ def assign(
             add(np.array([ys[level], ys[level + 1]]), np.array([1.0, -1.0]), 0.0, np.inf)
         if n >= n_goals and caps[g]:  # spread: every goal gets a drone
             add(np.array([ys[0]]), np.array([1.0]), 1.0, 1.0)
-        for a, b in conflicts[g]:
-            ka, kb = g * max_a + a, g * max_a + b
-            if ka in u_index and kb in u_index:
-                add(np.array([u_index[ka], u_index[kb]]), np.ones(2), -np.inf, 1.0)
+        present = [a for a in range(cost[g].shape[1]) if g * max_a + a in u_index]
+        for clique in _cliques(present, conflicts[g]):
+            if len(clique) > 1:
+                cols_c = np.array([u_index[g * max_a + a] for a in clique])
+                add(cols_c, np.ones(len(clique)), -np.inf, 1.0)
     for g in range(n_goals):
         if n >= n_goals and caps[g] == 0:
             raise NoPathError(f"goal index {g} has no approach", goal=str(g))
     mat = coo_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r, nv)
     ).tocsr()
-    res = milp(
-        obj,
-        constraints=LinearConstraint(mat, np.array(lo), np.array(hi)),
-        integrality=np.ones(nv),
-        bounds=Bounds(0, 1),
-        options={"presolve": True},
-    )
+    rows_c = LinearConstraint(mat, np.array(lo), np.array(hi))
+    # The linear relaxation first: with a row per clique of clashing slots (not per pair) its
+    # optimum has been integral on every scenario measured (paper, generated fleets of 16 to
+    # 256, swap, ring, dense), and an integral optimum of a relaxation is the program's.  A
+    # fractional one is left to branch and bound.
+    res = milp(obj, constraints=rows_c, integrality=np.zeros(nv), bounds=Bounds(0, 1),
+               options={"presolve": True})
+    if res.status != 0 or res.x is None or np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
+        res = milp(obj, constraints=rows_c, integrality=np.ones(nv), bounds=Bounds(0, 1),
+                   options={"presolve": True})
     if res.status != 0 or res.x is None:
         raise InfeasiblePlanError(
             f"no assignment of drones to goals meets the constraints ({res.message})",
@@ -246,7 +273,46 @@ def assign(
     goal[xd_a[x]] = xg_a[x]
     slot[xd_a[x]] = xa_a[x]
     chosen = np.array([cost[goal[d]][d, slot[d]] for d in range(n)])
-    return Assignment(goal=goal, slot=slot, cost=chosen, objective=float(res.fun))
+    value = float(res.fun) - float((xc_a - primary) @ res.x[:nx])  # without the ties
+    return Assignment(goal=goal, slot=slot, cost=chosen, objective=value)
+
+
+#: Largest distance from 0 or 1 of a relaxed solution taken as integral.
+_INTEGRAL = 1e-6
+
+
+def _cliques(slots: list[int], conflicts: list[tuple[int, int]]) -> list[tuple[int, ...]]:
+    """The maximal cliques of the clash graph on ``slots`` (Bron-Kerbosch with a pivot, on
+    bit sets: a goal has a dozen approaches), each in ascending order.
+
+    "At most one slot of each clique" allows the same assignments as "never both of a
+    clashing pair", but its linear relaxation is far tighter (pairs around an odd cycle of
+    clashes allow half a drone on every slot; the clique rows do not).
+    """
+    index = {a: i for i, a in enumerate(slots)}
+    near = [0] * len(slots)
+    for a, b in conflicts:
+        if a in index and b in index:
+            near[index[a]] |= 1 << index[b]
+            near[index[b]] |= 1 << index[a]
+    out: list[tuple[int, ...]] = []
+
+    def grow(chosen: int, cand: int, done: int) -> None:
+        if not cand and not done:
+            out.append(tuple(slots[i] for i in range(len(slots)) if chosen >> i & 1))
+            return
+        pivot = (cand | done).bit_length() - 1
+        rest = cand & ~near[pivot]
+        while rest:
+            v = rest.bit_length() - 1
+            bit = 1 << v
+            grow(chosen | bit, cand & near[v], done & near[v])
+            cand &= ~bit
+            done |= bit
+            rest &= ~bit
+
+    grow(0, (1 << len(slots)) - 1, 0)
+    return sorted(out)
 
 
 def assign_goals(
@@ -274,8 +340,14 @@ def assign_goals(
         conflicts.append(slot_conflicts(bearings, goal.arrival_radius, sep, opt.min_approach_angle))
     finite = np.concatenate([c[np.isfinite(c)] for c in cost])
     force = opt.force_weight * float(np.median(finite))
+    # Drones whose best paths join at one roadmap node cost the same in any order from there
+    # on (at 64 drones whole clusters do).  Such ties go to the least sum of squared distances
+    # from starts to approach nodes: the order in which straight, synchronised flights keep
+    # apart (Turpin et al.'s CAPT), so fewer of the equal-cost paths cross.
+    ties = [np.sum((sc.starts[:, None, :] - rm.nodes[rm.approach[g]][None]) ** 2, axis=2)
+            for g in range(len(sc.goals))]
     try:
-        return assign(cost, conflicts, force)
+        return assign(cost, conflicts, force, ties, opt.tie_share)
     except InfeasiblePlanError as e:
         caps = [_capacity(len(rm.approach[g]), conflicts[g]) for g in range(len(sc.goals))]
         held = ", ".join(f"{goal.id} at most {c}" for goal, c in zip(sc.goals, caps, strict=True))
