@@ -91,8 +91,8 @@ class PlannerOptions:
         The per-drone programs without relative constraints (stage 6) impose their speed
         and acceleration limits lazily (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`):
         solved first with the cones of the fast pieces only, then with those a solution
-        breaks; the optimum is the same.  At 64 drones a third of the time of that stage
-        is saved.  Coupled programs impose every cone: there one drone breaking a cone
+        breaks; the optimum is the same.  At 64 drones the stage takes a fifth less time
+        (0.54 -> 0.42 s).  Coupled programs impose every cone: there one drone breaking a cone
         makes the whole program solve again (at 64 drones the joint program takes 67
         iterations instead of 33).
     diagnosis_time_limit:

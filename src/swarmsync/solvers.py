@@ -153,7 +153,7 @@ def _rows_of(a: sp.csc_matrix, rows: np.ndarray) -> sp.csc_matrix:
 
 
 def _solve_clarabel(prob: ConeProblem, opt: SolverOptions) -> ConeSolution:
-    """One Clarabel solve of ``prob`` with every cone."""
+    """One Clarabel solve of ``prob`` as it is (every cone it lists)."""
     import clarabel
 
     settings = clarabel.DefaultSettings()
