@@ -265,7 +265,7 @@ def build_trajectory_qp(
     hj = hj * cost_scale
     # variable order inside a piece is (c, axis): the per-axis block is spread with stride 2
     blk = sp.csc_matrix(np.triu(np.kron(hj, np.eye(2))))
-    P = sp.kron(sp.identity(n_dr * k_pc, format="csc"), blk, format="csc")
+    P = _block_diagonal(blk, n_dr * k_pc)
     q = np.zeros(nv)
     if n_slack:
         P = sp.block_diag([P, sp.csc_matrix((n_slack, n_slack))], format="csc")
@@ -438,6 +438,17 @@ def build_trajectory_qp(
     return TrajectoryQP(problem=cone, shape=shape, centre=centre, scale=float(scale),
                         relative_rows=rel_first + eq.n, counts=counts,
                         likely_cones=np.concatenate(likely) if likely else None)
+
+
+def _block_diagonal(block: sp.csc_matrix, copies: int) -> sp.csc_matrix:
+    """``copies`` of a square CSC ``block`` down the diagonal (what ``sp.kron(I, block)``
+    gives, built from the block's arrays directly: a fifth of a small program's assembly)."""
+    size, nnz = block.shape[0], block.nnz
+    step = np.arange(copies)[:, None]
+    indptr = np.append((block.indptr[:-1][None, :] + nnz * step).ravel(), nnz * copies)
+    indices = (block.indices[None, :] + size * step).ravel()
+    return sp.csc_matrix((np.tile(block.data, copies), indices, indptr),
+                         shape=(size * copies, size * copies))
 
 
 def pinned_control_points(prob: TrajectoryProblem) -> np.ndarray:
