@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from swarmsync.geometry import ZoneSet
+from swarmsync.geometry import ZoneSet, segment_clearance
 from swarmsync.scenario import Scenario
 
 __all__ = ["NodeKind", "Roadmap", "RoadmapOptions", "build_roadmap"]
@@ -35,6 +35,10 @@ class NodeKind:
     APPROACH = 2
     START = 3
     GOAL = 4
+
+
+#: Most segment-zone pairs the roadmap's batched visibility tests take at once.
+_CLEARANCE_BATCH = 200_000
 
 
 @dataclass(frozen=True)
@@ -264,15 +268,27 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
     nodes_arr = np.vstack(all_nodes)
     tree = cKDTree(nodes_arr[: len(core)]) if len(core) else None
 
+    def nearest_visible_many(ps: np.ndarray, k: int,
+                             pool: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """For each point of ``ps``, up to ``k`` nearest core nodes visible from it (searching
+        its ``pool`` nearest) and their clearances: one tree query and one clearance test
+        for all the points (exact, as for each point alone)."""
+        if tree is None or len(ps) == 0:
+            return [(np.zeros(0, np.int64), np.zeros(0)) for _ in range(len(ps))]
+        _, found = tree.query(ps, k=min(pool, len(core)))
+        found = np.asarray(found).reshape(len(ps), -1)
+        a = np.repeat(ps, found.shape[1], axis=0)
+        b = nodes_arr[found.ravel()]
+        step = max(1, _CLEARANCE_BATCH // max(len(zones), 1))
+        clr = np.concatenate([segment_clearance(a[i : i + step], b[i : i + step],
+                                                zones.centers, zones.radii)
+                              for i in range(0, len(a), step)]).reshape(found.shape)
+        ok = clr >= 0
+        return [(found[r][ok[r]][:k], clr[r][ok[r]][:k]) for r in range(len(ps))]
+
     def nearest_visible(p: np.ndarray, k: int, pool: int) -> tuple[np.ndarray, np.ndarray]:
         """Up to ``k`` nearest core nodes visible from ``p`` (searching ``pool`` nearest)."""
-        if tree is None:
-            return np.zeros(0, np.int64), np.zeros(0)
-        _, found = tree.query(p, k=min(pool, len(core)))
-        near = np.atleast_1d(found)
-        clr = zones.segment_clearance(np.repeat(p[None], len(near), 0), nodes_arr[near])
-        ok = clr >= 0
-        return near[ok][:k], clr[ok][:k]
+        return nearest_visible_many(np.asarray(p, dtype=float)[None], k, pool)[0]
 
     # Ring nodes link to their neighbours on the ring and to nearby visible roadmap nodes.
     for idx in ring_of_goal:
@@ -281,11 +297,13 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
             edge_src.append(s)
             edge_dst.append(t)
             edge_clr.append(clr)
-        for v in idx:
-            nb, clr = nearest_visible(nodes_arr[v], opt.start_neighbours, 24)
-            edge_src.append(np.full(len(nb), v))
-            edge_dst.append(nb)
-            edge_clr.append(clr)
+    ring_all = np.concatenate(ring_of_goal) if ring_of_goal else np.zeros(0, np.int64)
+    for v, (nb, clr) in zip(ring_all.tolist(),
+                            nearest_visible_many(nodes_arr[ring_all], opt.start_neighbours, 24),
+                            strict=True):
+        edge_src.append(np.full(len(nb), v))
+        edge_dst.append(nb)
+        edge_clr.append(clr)
 
     # -- goals: ring nodes plus nearest visible roadmap nodes ---------------------------------
     goal_nodes = n_v + np.arange(len(goals))
@@ -314,8 +332,9 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
     n_v += len(starts)
     simplex = _containing_triangle(points, simplices, starts)
     all_ring = np.concatenate(ring_of_goal) if ring_of_goal else np.zeros(0, np.int64)
+    first_near = nearest_visible_many(starts, opt.start_neighbours, 16)
     for i in range(len(starts)):
-        cand_l = [nearest_visible(starts[i], opt.start_neighbours, 16)[0]]
+        cand_l = [first_near[i][0]]
         if simplex[i] >= 0:
             tn = tri_nodes[simplex[i]]
             cand_l.append(tn[tn >= 0])
