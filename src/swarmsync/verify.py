@@ -262,11 +262,13 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     radii = np.array([drones[d.id].radius for d in plan.drones])
     starts = np.array([drones[d.id].start for d in plan.drones])
     # -- boundary states and continuity --------------------------------------------------------
+    hulls = []  # per drone: control points of position, velocity, acceleration (used below too)
     for idx, d in enumerate(plan.drones):
         tr = d.trajectory
         # a Bezier curve and its derivatives start at their first control points and end at
         # their last ones (the endpoint property: exact, no basis to evaluate)
         derived = [tr.control_points, *(tr.derivative_control_points(k) for k in (1, 2))]
+        hulls.append(derived)
         p0, v0, a0 = (c[0, 0] for c in derived)
         p1, v1, a1 = (c[-1, -1] for c in derived)
         if np.linalg.norm(p0 - starts[idx]) > tol:
@@ -318,8 +320,7 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
                                              f"{dth:.1f} deg apart", (na, nb), T))
 
     # -- dense checks ---------------------------------------------------------------------------
-    vbound = np.array([np.linalg.norm(d.trajectory.derivative_control_points(1), axis=-1).max()
-                       for d in plan.drones])
+    vbound = np.array([np.linalg.norm(h[1], axis=-1).max() for h in hulls])
     t = np.arange(0.0, T + opt.dt, opt.dt)
     t[-1] = min(t[-1], T)
     t = np.unique(np.append(t, T))
@@ -422,7 +423,7 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
         # fine samples decide, widened by the derivative's own hull times half the step.
         half = (tf[1] - tf[0]) / 2 if len(tf) > 1 else 0.0
         v_hull = float(vbound[idx])
-        a_hull = float(np.linalg.norm(tr.derivative_control_points(2), axis=-1).max())
+        a_hull = float(np.linalg.norm(hulls[idx][2], axis=-1).max())
         j_hull = float(np.linalg.norm(tr.derivative_control_points(3), axis=-1).max())
         peak_v[idx], peak_a[idx] = float(sp_.max()), float(ac_.max())
         v_lim, a_lim = lim.max_speed * (1 + tol), lim.max_acceleration * (1 + tol)
