@@ -62,7 +62,7 @@ def cone_problem_to_npz(prob: ConeProblem, path: str, blocks: int) -> None:
         A_data=A.data, A_indices=A.indices, A_indptr=A.indptr, A_shape=np.array(A.shape),
         q=prob.q, b=prob.b,
         cones=np.array([prob.n_zero, prob.n_nonneg, prob.n_soc3]),
-        blocks=np.array([blocks]),
+        blocks=np.array([blocks]), cost_unit=np.array([prob.cost_unit]),
     )
 
 
@@ -75,7 +75,8 @@ def cone_problem_from_npz(path: str) -> tuple[ConeProblem, int]:
                           shape=tuple(f["A_shape"]))
         n_zero, n_nonneg, n_soc3 = (int(v) for v in f["cones"])
         prob = ConeProblem(P=P, q=np.array(f["q"]), A=A, b=np.array(f["b"]), n_zero=n_zero,
-                           n_nonneg=n_nonneg, n_soc3=n_soc3)
+                           n_nonneg=n_nonneg, n_soc3=n_soc3,
+                           cost_unit=float(f["cost_unit"][0]) if "cost_unit" in f else 1.0)
         return prob, int(f["blocks"][0])
 
 
@@ -172,7 +173,7 @@ def solve_with_cvxpy(prob: ConeProblem, blocks: int,
     t1 = time.perf_counter()
     problem.solve(
         solver=cp.CLARABEL,
-        tol_gap_abs=opt.tol_gap_abs,
+        tol_gap_abs=opt.tol_gap_abs * prob.cost_unit,
         tol_gap_rel=opt.tol_gap_rel,
         tol_feas=opt.tol_feas,
         max_iter=opt.max_iter,

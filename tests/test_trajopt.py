@@ -12,6 +12,7 @@ from swarmsync.safe_corridors import build_corridors
 from swarmsync.timing import TimeGrid, allocate_pieces
 from swarmsync.trajopt import (
     TrajectoryProblem,
+    TrajectoryQP,
     build_trajectory_qp,
     jerk_cost,
     solve_trajectory_qp,
@@ -111,15 +112,15 @@ def test_a_finer_grid_never_costs_more_than_the_coarse_one(drone: int) -> None:
     assert costs[1] <= costs[0] * 1.01
 
 
-def test_the_planners_solve_retries_with_refinement_when_iterations_run_out() -> None:
-    # The long fine grid of drone 6 of the dense scenario of seed 1, built as above, runs out
-    # of interior-point iterations without iterative refinement (the planner's default, half
-    # the time per iteration); the planner's solve then retries with refinement and finds the
-    # optimum.
+def _dense_fine_program(monkeypatch: pytest.MonkeyPatch | None = None,
+                        cap: float | None = None) -> tuple[TrajectoryProblem, TrajectoryQP]:
+    """Drone 6 of the dense scenario of seed 1 on a grid twice as fine (a long grid of short
+    pieces: a large jerk Hessian), built with the Hessian cap ``cap`` (default: the
+    module's)."""
     import swarmsync as ss
+    from swarmsync import trajopt
     from swarmsync.decomposition import subproblem
     from swarmsync.generate import generate_scenario
-    from swarmsync.pipeline import PlannerOptions, _solve_one
 
     res = ss.plan_detailed(generate_scenario("dense", drones=16, goals=3, zones=30, seed=1))
     coarse = replace(subproblem(res.problem, [6]), final_piece=None, jerk_reference=None)
@@ -128,9 +129,78 @@ def test_the_planners_solve_retries_with_refinement_when_iterations_run_out() ->
                                          np.linspace(0.0, g.arrival_time, 2 * g.n_pieces + 1),
                                          np.repeat(g.segment, 2, axis=1)),
                    pace=np.repeat(coarse.pace, 2, axis=1))
-    qp = build_trajectory_qp(fine)
-    opt = PlannerOptions()
-    assert not opt.solver.refine
-    assert solve_trajectory_qp(qp, opt.solver).raw_status == "MaxIterations"
-    cps, iterations, stalled = _solve_one(qp, opt)
-    assert cps is not None and not stalled and iterations > opt.solver.max_iter
+    if cap is not None and monkeypatch is not None:
+        monkeypatch.setattr(trajopt, "_HESSIAN_CAP", cap)
+    return fine, build_trajectory_qp(fine)
+
+
+def test_the_hessian_cap_solves_a_fine_grid_that_runs_out_of_iterations(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # Uncapped, the fine grid's jerk Hessian swamps the unit-scale rows: without iterative
+    # refinement (the planner's default) the solver runs out of iterations, with it it
+    # stalls, and with equilibration too it ends "almost solved".  Capped, the same program
+    # (its cost scaled) is solved without refinement, to a cost no higher.
+    from swarmsync.pipeline import PlannerOptions
+
+    opt = PlannerOptions().solver
+    assert not opt.refine
+    fine, uncapped = _dense_fine_program(monkeypatch, cap=np.inf)
+    assert uncapped.problem.cost_unit == 1.0
+    assert solve_trajectory_qp(uncapped, opt).raw_status == "MaxIterations"
+    assert solve_trajectory_qp(uncapped, replace(opt, refine=True)).status != "solved"
+    almost = solve_trajectory_qp(uncapped, replace(opt, refine=True, equilibrate=True))
+    assert almost.raw_status == "AlmostSolved"
+    monkeypatch.undo()
+    _, capped = _dense_fine_program()
+    assert capped.problem.cost_unit < 1.0
+    assert abs(capped.problem.P.data).max() <= 5e7 * (1 + 1e-12)
+    sol = solve_trajectory_qp(capped, opt)
+    assert sol.raw_status == "Solved" and sol.iterations < 40
+    h = fine.grid.piece_duration
+    assert jerk_cost(capped.control_points(sol.x), h) <= \
+        jerk_cost(uncapped.control_points(almost.x), h) * (1 + 1e-4)
+
+
+def test_the_planners_solve_walks_its_retries_after_a_stall(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # A stall is retried with refinement, then with every cone, then with equilibration
+    # toggled; the first setting that solves gives the answer.  A proof of infeasibility is
+    # not retried.
+    from swarmsync import pipeline
+    from swarmsync.pipeline import PlannerOptions, _retries, _solve_one
+    from swarmsync.solvers import ConeSolution
+
+    lazy = replace(PlannerOptions().solver, cone_rounds=3)
+    ladder = _retries(lazy)
+    assert [(s.refine, s.cone_rounds, s.equilibrate) for s in ladder] == [
+        (True, 3, False), (True, 0, False), (True, 0, True)]
+    assert [s.cone_rounds for s in _retries(replace(lazy, cone_rounds=0, refine=True))] == [0]
+    _, qp = _dense_fine_program()
+    real = pipeline.solve_trajectory_qp
+    optimum = real(qp, replace(lazy, refine=True))
+    seen: list[tuple[bool, int]] = []
+
+    def scripted(outcomes: list[str]):  # type: ignore[no-untyped-def]
+        def solve(qp_: TrajectoryQP, solver):  # type: ignore[no-untyped-def]
+            seen.append((solver.refine, solver.cone_rounds))
+            raw = outcomes[len(seen) - 1]
+            if raw == "Solved":
+                return optimum
+            return ConeSolution("infeasible" if "Infeasible" in raw else "failed", None,
+                                0.0, 7, 0.0, raw)
+        return solve
+
+    monkeypatch.setattr(pipeline, "solve_trajectory_qp",
+                        scripted(["InsufficientProgress", "NumericalError", "Solved"]))
+    cps, iterations, stalled = _solve_one(qp, PlannerOptions(solver=lazy))
+    assert cps is not None and not stalled
+    assert seen == [(False, 3), (True, 3), (True, 0)]
+    assert iterations == 14 + optimum.iterations
+    seen.clear()
+    monkeypatch.setattr(pipeline, "solve_trajectory_qp", scripted(["PrimalInfeasible"]))
+    cps, _, stalled = _solve_one(qp, PlannerOptions(solver=lazy))
+    assert cps is None and not stalled and len(seen) == 1
+    seen.clear()
+    monkeypatch.setattr(pipeline, "solve_trajectory_qp", scripted(["NumericalError"] * 4))
+    cps, _, stalled = _solve_one(qp, PlannerOptions(solver=lazy))
+    assert cps is None and stalled and len(seen) == 4

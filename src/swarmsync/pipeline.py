@@ -313,25 +313,47 @@ class _Programs:
 _EQUALITY_SLACK = 1e-5
 
 
+def _retries(solver: SolverOptions) -> list[SolverOptions]:
+    """Settings to try, in turn, after a numerical stall with ``solver``'s: iterative
+    refinement on; then every limit cone from the start; then equilibration toggled.
+
+    On grids of short pieces the programs are badly conditioned: at 160 pieces, 64 drones
+    (seed 15), two of 64 per-drone programs end "almost solved" off their equalities with
+    the lazy cones, and both the lazy and the full program with refinement; one is solved
+    by refinement alone, the other by the full program.  Equilibration (the single retry
+    before) stalls on both.
+    """
+    out = [replace(solver, refine=True)] if not solver.refine else []
+    if solver.cone_rounds > 0:
+        out.append(replace(solver, refine=True, cone_rounds=0))
+    out.append(replace(solver, equilibrate=not solver.equilibrate, refine=True, cone_rounds=0))
+    return out
+
+
+def _stalled(raw_status: str, solver: SolverOptions) -> bool:
+    """Whether a solve ended in a numerical stall (no proof either way)."""
+    return raw_status in ("InsufficientProgress", "NumericalError") or (
+        raw_status == "MaxIterations" and not solver.refine)
+
+
 def _solve_one(qp: TrajectoryQP, opt: PlannerOptions) -> tuple[np.ndarray | None, int, bool]:
     """Control points solving ``qp`` (or ``None``), the iterations spent, and whether a
-    failure was the solver's (a stall, not a proof of infeasibility)."""
-    sol = solve_trajectory_qp(qp, opt.solver)
-    iterations = sol.iterations
-    resid = None if sol.x is None else qp.equality_residual(sol.x)
-    off = resid is not None and _off_equalities(resid)
-    stalled = sol.raw_status in ("InsufficientProgress", "NumericalError") or (
-        sol.raw_status == "MaxIterations" and not opt.solver.refine)
-    if stalled or off:
-        # a numerical stall (not a proof of infeasibility): retry once with equilibration
-        # toggled and iterative refinement on
-        sol = solve_trajectory_qp(qp, replace(opt.solver, equilibrate=not opt.solver.equilibrate,
-                                              refine=True))
+    failure was the solver's (a stall, not a proof of infeasibility).
+
+    A stall, or an "almost solved" point off the equalities, is retried with the settings of
+    :func:`_retries`, in turn, until one solves; a proof of infeasibility, or a solve that
+    ran out of iterations with refinement on (or out of time), is not retried.
+    """
+    iterations = 0
+    for solver in [opt.solver, *_retries(opt.solver)]:
+        sol = solve_trajectory_qp(qp, solver)
         iterations += sol.iterations
         resid = None if sol.x is None else qp.equality_residual(sol.x)
-    if sol.x is None or resid is None or _off_equalities(resid):
-        return None, iterations, sol.status != "infeasible"
-    return qp.control_points(_meet_equalities(qp, sol.x, resid)), iterations, False
+        if sol.x is not None and resid is not None and not _off_equalities(resid):
+            return qp.control_points(_meet_equalities(qp, sol.x, resid)), iterations, False
+        if resid is None and not _stalled(sol.raw_status, solver):
+            break  # a proof of infeasibility, or a limit reached: no retry
+    return None, iterations, sol.status != "infeasible"
 
 
 def _off_equalities(resid: np.ndarray) -> bool:

@@ -63,6 +63,9 @@ class ConeProblem:
     n_zero, n_nonneg, n_soc3:
         Row counts: ``n_zero`` equality rows, then ``n_nonneg`` inequality rows, then
         ``n_soc3`` second-order cones of dimension 3.
+    cost_unit:
+        Scale of the cost relative to the one the tolerances were set for: the absolute
+        gap tolerance is multiplied by it.
     """
 
     P: sp.csc_matrix
@@ -72,6 +75,7 @@ class ConeProblem:
     n_zero: int
     n_nonneg: int
     n_soc3: int
+    cost_unit: float = 1.0
 
     @property
     def n_variables(self) -> int:
@@ -123,7 +127,8 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None,
     for _ in range(opt.cone_rounds):
         rows = np.concatenate([np.ones(n_lin, dtype=bool), np.repeat(keep, 3)])
         sub = ConeProblem(P=prob.P, q=prob.q, A=_rows_of(prob.A, rows), b=prob.b[rows],
-                          n_zero=prob.n_zero, n_nonneg=prob.n_nonneg, n_soc3=int(keep.sum()))
+                          n_zero=prob.n_zero, n_nonneg=prob.n_nonneg, n_soc3=int(keep.sum()),
+                          cost_unit=prob.cost_unit)
         sol = _solve_clarabel(sub, opt)
         spent, seconds = spent + sol.iterations, seconds + sol.seconds
         if sol.x is None:  # infeasible (a proof for prob), or failed: as prob would
@@ -158,7 +163,7 @@ def _solve_clarabel(prob: ConeProblem, opt: SolverOptions) -> ConeSolution:
 
     settings = clarabel.DefaultSettings()
     settings.verbose = opt.verbose
-    settings.tol_gap_abs = opt.tol_gap_abs
+    settings.tol_gap_abs = opt.tol_gap_abs * prob.cost_unit
     settings.tol_gap_rel = opt.tol_gap_rel
     settings.tol_feas = opt.tol_feas
     settings.max_iter = opt.max_iter

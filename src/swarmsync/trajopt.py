@@ -184,6 +184,12 @@ class TrajectoryQP:
 LIKELY_PACE = 0.6
 
 _LINE_COST = 0.1  # program cost of straight rest-to-rest lines (see build_trajectory_qp)
+#: Largest entry of a program's jerk Hessian.  Per-drone programs of 64 drones on a 160-piece
+#: grid (h = 1.3 s, T = 208 s) reach 8.8e8 at _LINE_COST: 22 of 64 end "almost solved" and 4
+#: off their equalities, in 2,467 iterations; with the Hessian a tenth as large, none, in
+#: 1,285.  First grids of the benchmark scenarios stay below the cap (paper 1.2e7, 64 drones
+#: 2.9e7, dense 24 drones 6.0e7 which it barely touches).
+_HESSIAN_CAP = 5e7
 
 
 class _Rows:
@@ -262,14 +268,18 @@ def build_trajectory_qp(
     # save few further iterations and make each one dearer (iterative refinement).
     j_ref = prob.jerk_reference if prob.jerk_reference is not None else jerk_reference(prob)
     cost_scale = 2.0 * _LINE_COST * scale**2 / (h**5 * j_ref)
-    hj = hj * cost_scale
+    # On fine grids of slow flights the Hessian grows like h^-5 and swamps the unit-scale
+    # rows: its largest entry is capped at _HESSIAN_CAP, and the absolute gap tolerance
+    # shrinks with the cost (ConeProblem.cost_unit), so the solve stops at the same accuracy
+    shrink = min(1.0, _HESSIAN_CAP / (cost_scale * float(np.abs(hj).max())))
+    hj = hj * (cost_scale * shrink)
     # variable order inside a piece is (c, axis): the per-axis block is spread with stride 2
     blk = sp.csc_matrix(np.triu(np.kron(hj, np.eye(2))))
     P = _block_diagonal(blk, n_dr * k_pc)
     q = np.zeros(nv)
     if n_slack:
         P = sp.block_diag([P, sp.csc_matrix((n_slack, n_slack))], format="csc")
-        q = np.concatenate([q, np.full(n_slack, 1e4)])
+        q = np.concatenate([q, np.full(n_slack, 1e4 * shrink)])
 
     # -- equalities ---------------------------------------------------------------------------
     eq = _Rows()
@@ -434,7 +444,7 @@ def build_trajectory_qp(
     )
     counts["equalities"] = eq.n
     cone = ConeProblem(P=P, q=q, A=A, b=np.concatenate([eb, ib, sb]), n_zero=eq.n,
-                       n_nonneg=ineq.n, n_soc3=n_soc)
+                       n_nonneg=ineq.n, n_soc3=n_soc, cost_unit=shrink)
     return TrajectoryQP(problem=cone, shape=shape, centre=centre, scale=float(scale),
                         relative_rows=rel_first + eq.n, counts=counts,
                         likely_cones=np.concatenate(likely) if likely else None)
