@@ -261,30 +261,31 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
     fixed[at] = True
     value[at] = np.cumsum(lengths)[:-1]
     # third differences d3 x (rows r: x[r + 3] - 3 x[r + 2] + 3 x[r + 1] - x[r]); least squares
-    # in the free samples: the normal matrix is banded (3 off-diagonals in sample order, and
-    # still at most 3 once the fixed samples are taken out)
+    # in the free samples.  Their normal matrix is the free rows and columns of d3' d3, which
+    # is banded (lags 0-3), and stays banded (lags 0-3) in the free samples' order
     taps = np.array([-1.0, 3.0, -3.0, 1.0])
     free = np.flatnonzero(~fixed)
-    d3_fixed = np.zeros(n - 2)
-    for t, w in enumerate(taps):
-        d3_fixed += w * np.where(fixed[t : n - 2 + t], value[t : n - 2 + t], 0.0)
-    rhs = -d3_fixed
-    # dense columns of d3 restricted to the free samples, as a (rows, 4) stencil per column
+    gram = np.zeros((4, n + 1))  # gram[l, i] = (d3' d3)[i, i + l]
+    for lag in range(4):
+        for t in range(4 - lag):  # row r = i - t meets sample i at tap t, i + lag at t + lag
+            gram[lag, t : n - 2 + t] += taps[t] * taps[t + lag]
     pos = np.full(n + 1, -1)
     pos[free] = np.arange(len(free))
     normal = np.zeros((4, len(free)))  # upper banded form for solveh_banded
-    grad = np.zeros(len(free))
+    for lag in range(4):
+        i = free[free + lag <= n]
+        j = i + lag
+        both = pos[j] >= 0
+        i, j = i[both], j[both]
+        normal[3 - (pos[j] - pos[i]), pos[j]] = gram[lag, i]
+    fixed_part = np.where(fixed, value, 0.0)
+    d3 = fixed_part[3:] - 3.0 * fixed_part[2:-1] + 3.0 * fixed_part[1:-2] - fixed_part[:-3]
+    back = np.zeros(n + 1)  # d3' d3 (fixed part)
     for t, w in enumerate(taps):
-        cols = pos[np.arange(n - 2) + t]
-        ok = cols >= 0
-        np.add.at(grad, cols[ok], w * rhs[ok])
-        for u in range(t, 4):
-            other = pos[np.arange(n - 2) + u]
-            both = ok & (other >= 0)
-            lag = other[both] - cols[both]  # 0..3: free samples keep their order
-            np.add.at(normal, (3 - lag, other[both]), w * taps[u])
+        back[t : n - 2 + t] += w * d3
+    grad = -back[free]
     x = value.copy()
-    x[free] = solveh_banded(normal, grad)
+    x[free] = solveh_banded(normal, grad, check_finite=False)
     prog = np.maximum.accumulate(x) + 1e-9 * np.arange(n + 1)  # monotone for the inverse
     arc = np.concatenate([[0.0], np.cumsum(lengths)])[seg] + frac * lengths[seg]
     return np.interp(arc, prog, (h / sub) * np.arange(n + 1))
