@@ -113,7 +113,8 @@ class PlannerOptions:
     solver:
         Clarabel settings of every program; the planner's default turns iterative
         refinement off (half the time per iteration) and retries a program that stalls or
-        runs out of iterations with it on.
+        runs out of iterations with it on, then with every limit cone, then with
+        equilibration toggled (:func:`_retries`).
     threads:
         Threads that solve independent programs (per drone, per group, and the
         deconfliction's reschedules) at once; ``None``:
