@@ -351,7 +351,10 @@ def deconflict_waypoints(
     if len(pts) == 0:
         return grid, 0
     reach = 2.0 * float(np.max(radii)) + step
-    pairs = cKDTree(pts).query_pairs(reach, output_type="ndarray")
+    uniform = bool(np.all(radii == radii[0]))
+    # close: nearer than r_i + r_j + step (strictly); with one radius that is the reach
+    pairs = cKDTree(pts).query_pairs(np.nextafter(reach, 0.0) if uniform else reach,
+                                     output_type="ndarray")
     if len(pairs) == 0:
         return grid, 0
     index = np.int32 if len(pts) < 1 << 31 else np.int64  # a fleet's pairs are many: halve them
@@ -359,10 +362,11 @@ def deconflict_waypoints(
     del pairs
     apart = owner[a] != owner[b]
     a, b = a[apart], b[apart]
-    gap = pts[a] - pts[b]
-    close = radii[owner[a]] + radii[owner[b]] + step
-    keep = np.einsum("ij,ij->i", gap, gap) < close * close
-    a, b = a[keep], b[keep]
+    if not uniform:
+        gap = pts[a] - pts[b]
+        close = radii[owner[a]] + radii[owner[b]] + step
+        keep = np.einsum("ij,ij->i", gap, gap) < close * close
+        a, b = a[keep], b[keep]
     # Prioritised: the drones with the longest paths (least slack) keep their schedule; each
     # later one is rescheduled only against those before it, so nothing oscillates.
     rank = np.argsort(-np.array([float(x.sum()) for x in lengths]), kind="stable")
