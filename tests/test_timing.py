@@ -273,7 +273,8 @@ def test_rescheduling_finds_the_least_cost_piece_counts(
     monkeypatch.setattr(timing, "_least_cost_counts", spy)
     new = timing._reschedule(counts, least, seg, frac, np.zeros(n), other, t_other, need, h)
     assert "program" in seen
-    program = seen["program"]
+    program, fixed = seen["program"][:10], seen["program"][10]
+    assert fixed is None
     floor = program[1]
     found = _schedule_cost(counts if new is None else new, *program)
     spreads = _every_spread(int(counts.sum() - floor.sum()), n_s)
@@ -282,3 +283,92 @@ def test_rescheduling_finds_the_least_cost_piece_counts(
     if new is not None:
         assert new.sum() == counts.sum() and (new >= floor).all()
         assert found < _schedule_cost(counts, *program)  # a change only when it pays
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_rescheduling_keeps_the_count_of_a_lane_segment(
+        seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """With one segment fixed (a narrow lane), the branch and bound returns the least-cost
+    counts among the spreads that leave that segment at its floor."""
+    rng = np.random.default_rng(100 + seed)
+    n_s, h = int(rng.integers(3, 6)), 1.0
+    counts = rng.integers(2, 8, size=n_s)
+    fixed = np.zeros(n_s, dtype=bool)
+    fixed[int(rng.integers(0, n_s))] = True
+    least = np.maximum(1, counts - rng.integers(0, 4, size=n_s))
+    least[fixed] = counts[fixed]
+    n = 120
+    seg, frac, other = rng.integers(0, n_s, size=n), rng.random(n), rng.integers(0, 5, size=n)
+    t_other = timing._passage_times(counts, seg, frac, h) + rng.normal(0.0, 3.0, size=n)
+    seen: dict[str, tuple] = {}
+    solve = timing._least_cost_counts
+
+    def spy(*args: np.ndarray) -> np.ndarray:
+        seen["program"] = args
+        return solve(*args)
+
+    monkeypatch.setattr(timing, "_least_cost_counts", spy)
+    new = timing._reschedule(counts, least, seg, frac, np.zeros(n), other, t_other,
+                             np.full(n, 2.5), h, fixed=fixed)
+    program = seen["program"][:10]
+    assert seen["program"][10] is fixed
+    floor = program[1]
+    found = counts if new is None else new
+    assert np.array_equal(found[fixed], counts[fixed])
+    spreads = [d for d in _every_spread(int(counts.sum() - floor.sum()), n_s)
+               if not d[fixed].any()]
+    best = min(_schedule_cost(floor + d, *program) for d in spreads)
+    assert _schedule_cost(found, *program) == pytest.approx(best, abs=1e-6)
+
+
+def test_drones_in_a_narrow_lane_cross_it_in_one_time_and_keep_their_order() -> None:
+    """Five drones queue through a lane too narrow to pass side by side (4 m): given the
+    corridor widths, each flies it in the same pieces (the fewest any of them may), so the
+    order in which they enter is the order in which they leave, and with the repair sweeps
+    every pair passes apart.  In a wide lane their counts stay their own."""
+    paths = _queue()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    radii = np.full(5, 3.0)
+    grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0)
+    h = grid.piece_duration
+    narrow = [np.array([50.0, 4.0, 50.0]) for _ in paths]
+    new, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3, widths=narrow)
+    fewest = int(np.ceil(500.0 / (0.8 * 15.0 * h) - 1e-9)) + 1
+    lane = [int(np.sum(new.segment[d] == 1)) for d in range(5)]
+    assert lane == [fewest] * 5
+    enter, leave = [], []
+    for d, p in enumerate(paths):
+        counts = np.bincount(new.segment[d], minlength=len(p) - 1)
+        t = _smooth_passage_times(counts, lengths[d], np.array([1, 1]), np.array([0.0, 1.0]), h)
+        enter.append(t[0])
+        leave.append(t[1])
+        assert np.all(np.diff(new.segment[d]) >= 0) and len(new.segment[d]) == grid.n_pieces
+    assert np.array_equal(np.argsort(enter), np.argsort(leave))
+    assert _closest_in_lane(paths, new, radii, 10.0) > 0
+    wide = [np.array([50.0, 50.0, 50.0]) for _ in paths]
+    free, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3, widths=wide)
+    assert len({int(np.sum(free.segment[d] == 1)) for d in range(5)}) > 1
+
+
+def test_a_lane_is_shared_end_to_end_in_one_direction() -> None:
+    """Only drones whose paths share a narrow segment end to end and in the same direction
+    are given one count on it; a drone alone in a narrow segment, or flying it the other
+    way, keeps its own."""
+    lane = [[200.0, 0.0], [700.0, 0.0]]
+    paths = [np.array([[0.0, -50.0], *lane, [900.0, -40.0]]),
+             np.array([[0.0, 60.0], *lane, [950.0, 50.0]]),
+             np.array([[900.0, 30.0], *lane[::-1], [0.0, 20.0]]),
+             np.array([[0.0, 300.0], [500.0, 300.0], [900.0, 320.0]])]
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    counts = [allocate_pieces(s, 80, last=2) for s in lengths]
+    counts = [np.bincount(c, minlength=len(s)) for c, s in zip(counts, lengths, strict=True)]
+    least = [np.ceil(s / (0.8 * 15.0 * 2.0)).astype(int) + 1 for s in lengths]
+    fixed = [np.zeros(len(c), dtype=bool) for c in counts]
+    widths = [np.full(len(s), 4.0) for s in lengths]
+    totals = [int(c.sum()) for c in counts]
+    timing._fix_lanes(paths, lengths, widths, counts, least, fixed, 12.0)
+    assert fixed[0].tolist() == [False, True, False] == fixed[1].tolist()
+    assert not fixed[2].any() and not fixed[3].any()
+    assert counts[0][1] == counts[1][1] == max(least[0][1], least[1][1])
+    assert [int(c.sum()) for c in counts] == totals
+    assert all((c >= lo).all() for c, lo in zip(counts, least, strict=True))

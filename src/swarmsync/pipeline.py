@@ -530,6 +530,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     goal_ids = [sc.goals[g].id for g in asg.goal]
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
     attempts: list[str] = []
+    widths = [np.linalg.norm(c.corners[:, 3] - c.corners[:, 0], axis=1) for c in corridors]
     capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations))
 
     def build(*args: Any, **kwargs: Any) -> TrajectoryQP:
@@ -550,7 +551,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         if opt.deconflict:
             grid, moved = deconflict_waypoints(paths, grid, sc.drone_radii,
                                                lim.cruise_speed, lim.max_speed, opt.threads,
-                                               sweeps=timing.repair_sweeps)
+                                               sweeps=timing.repair_sweeps, widths=widths)
             stats["rescheduled_drones"] = moved
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
                                               lim.max_speed)

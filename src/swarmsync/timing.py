@@ -299,6 +299,7 @@ def deconflict_waypoints(
     max_speed: float,
     threads: int | None = None,
     sweeps: int = 0,
+    widths: list[np.ndarray] | None = None,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -333,6 +334,11 @@ def deconflict_waypoints(
     (earlier or later), each seeing the latest schedules; the rounds stop early when one
     changes nothing.
 
+    ``widths`` (per drone, the (S_i,) width [m] of each segment's corridor across it) marks
+    narrow lanes, segments several drones share end to end in corridors narrower than
+    ``4 max(radii)``: their drones fly them in one count each, kept (:func:`_fix_lanes`), so
+    that nobody overtakes where no relative corridor can pass two side by side.
+
     Returns the new grid and the number of drones whose schedule changed.
     """
     h = grid.piece_duration
@@ -346,6 +352,9 @@ def deconflict_waypoints(
         lo = np.ceil(lengths[i] / (0.8 * max_speed * h) - 1e-9).astype(int) + 1
         lo[-1] = max(lo[-1] + 1, 2)
         least.append(lo)
+    fixed = [np.zeros(len(c), dtype=bool) for c in counts]
+    if widths is not None:
+        _fix_lanes(paths, lengths, widths, counts, least, fixed, 4.0 * float(np.max(radii)))
     step = 0.5 * float(np.min(radii)) if len(radii) else 1.0
     pts, owner, segs, fracs = _path_samples(paths, max(step, 1e-3))
     if len(pts) == 0:
@@ -423,7 +432,7 @@ def deconflict_waypoints(
         offset = t_all[mine] - _passage_times(counts[d], segs[mine], fracs[mine], h)
         return _reschedule(counts[d], least[d], segs[mine_own], fracs[mine_own],
                            offset[mine_own - mine.start], owner[mine_other],
-                           t_all[mine_other], need, h)
+                           t_all[mine_other], need, h, fixed=fixed[d])
 
     before = [c.copy() for c in counts]
     ready = [int(d) for d in rank if not waits[d]]
@@ -462,6 +471,53 @@ def deconflict_waypoints(
     return TimeGrid(grid.arrival_time, grid.breaks, segment), moved
 
 
+def _fix_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[np.ndarray],
+               counts: list[np.ndarray], least: list[np.ndarray], fixed: list[np.ndarray],
+               narrow: float) -> None:
+    """Give every drone of a narrow lane the same pieces on it, and keep them (in place).
+
+    A lane is a segment that several drones' paths share end to end (the same two
+    waypoints, in the same order) in a corridor narrower than ``narrow`` [m]: too narrow to
+    pass side by side.  Drones that fly it at different speeds overtake inside it, which no
+    relative corridor can separate; with one count each they cross it in the same time, so
+    the order in which they enter is the order in which they leave, and the deconfliction
+    only chooses when each enters.  The count is the largest of their least counts: the
+    lane is flown as fast as the slowest-allowed of them may (near 0.8 ``max_speed``), which
+    leaves each drone the most pieces to choose its entry with (at cruise speed instead, the
+    64-drone sample planned 18 / 20 instead of 19 / 20).  The other segments share the rest
+    of a drone's pieces in proportion to their lengths, above their least counts; a drone
+    whose other segments cannot take them keeps its own.
+    """
+    lanes: dict[tuple[float, ...], list[tuple[int, int]]] = {}
+    for i, p in enumerate(paths):
+        for k in range(len(p) - 1):
+            if widths[i][k] < narrow:
+                key = tuple(np.round(np.concatenate([p[k], p[k + 1]]), 3).tolist())
+                lanes.setdefault(key, []).append((i, k))
+    for users in lanes.values():
+        if len(users) < 2:
+            continue
+        c_lane = max(int(least[i][k]) for i, k in users)
+        for i, k in users:
+            want = counts[i].copy()
+            want[k] = c_lane
+            free = ~fixed[i]
+            free[k] = False
+            rest = int(counts[i].sum()) - int(want[~free].sum())
+            if not free.any() or rest < int(least[i][free].sum()):
+                continue
+            share = lengths[i][free] / max(float(lengths[i][free].sum()), 1e-9)
+            extra = rest - int(least[i][free].sum())
+            add = np.floor(share * extra).astype(int)
+            left = extra - int(add.sum())
+            order = np.argsort(-(share * extra - add), kind="stable")
+            add[order[:left]] += 1
+            want[free] = least[i][free] + add
+            counts[i][:] = want
+            least[i][k] = c_lane
+            fixed[i][k] = True
+
+
 #: Parts of a segment in each of which only the tightest pair of points gets a row.  (Four
 #: took a third less time with the same campaign results, but left the 64-drone benchmark
 #: scenario infeasible on its first grid.)
@@ -470,7 +526,8 @@ _CELLS = 8
 
 def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np.ndarray,
                 offset: np.ndarray, other: np.ndarray, t_other: np.ndarray,
-                need: np.ndarray, h: float, weight: float = 50.0) -> np.ndarray | None:
+                need: np.ndarray, h: float, weight: float = 50.0,
+                fixed: np.ndarray | None = None) -> np.ndarray | None:
     """Piece counts of one drone that keep its passages ``need`` [s] from the others'.
 
     Each row is a close pair of points: this drone's at fraction ``frac`` of segment ``seg``
@@ -518,7 +575,7 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     row_cost = weight / per[who]
     slot = np.where(zn, (sg > 0).astype(int), -1)  # -1: the row binds in either order
     new = _least_cost_counts(counts, floor, h, seg[rows], frac[rows], sg, active, row_cost,
-                             who, slot)
+                             who, slot, fixed)
     return None if np.array_equal(new, counts) else new
 
 
@@ -565,7 +622,8 @@ def _order_tables(h: float, floor: np.ndarray, spare: int, seg: np.ndarray, frac
 
 def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.ndarray,
                        frac: np.ndarray, sg: np.ndarray, active: np.ndarray,
-                       row_cost: np.ndarray, who: np.ndarray, slot: np.ndarray) -> np.ndarray:
+                       row_cost: np.ndarray, who: np.ndarray, slot: np.ndarray,
+                       fixed: np.ndarray | None = None) -> np.ndarray:
     """The optimum of :func:`_reschedule`'s program, by branch and bound over the orders.
 
     With every order fixed the cost is a sum along the segments, so the best counts are a
@@ -587,6 +645,8 @@ def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.
     ok = inside >= 0
     inside = np.maximum(inside, 0)
     moves = np.abs(floor[:, None] + s[None, :] - counts[:, None]).astype(float)
+    if fixed is not None:
+        moves[fixed, 1:] = np.inf  # a lane segment keeps its count (its floor)
     free = tables.min(axis=2)  # (n_s, n_w, S, S): each segment picks the order
 
     def path(step_cost: np.ndarray) -> np.ndarray:
