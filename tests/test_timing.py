@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from typing import Any
 
 import numpy as np
 import pytest
@@ -237,6 +238,23 @@ def _schedule_cost(c: np.ndarray, counts: np.ndarray, floor: np.ndarray, h: floa
     return cost
 
 
+def _rescheduled(monkeypatch: pytest.MonkeyPatch, *args: Any,
+                 **kwargs: Any) -> tuple[np.ndarray | None, tuple]:
+    """``timing._reschedule(*args, **kwargs)`` and the arguments it gave the branch and
+    bound (the program)."""
+    seen: dict[str, tuple] = {}
+    solve = timing._least_cost_counts
+
+    def spy(*program: np.ndarray) -> np.ndarray:
+        seen["program"] = program
+        return solve(*program)
+
+    monkeypatch.setattr(timing, "_least_cost_counts", spy)
+    new = timing._reschedule(*args, **kwargs)
+    assert "program" in seen
+    return new, seen["program"]
+
+
 def _every_spread(spare: int, parts: int) -> list[np.ndarray]:
     """Every way to spread ``spare`` pieces over ``parts`` segments (stars and bars)."""
     out = []
@@ -263,17 +281,9 @@ def test_rescheduling_finds_the_least_cost_piece_counts(
     own = timing._passage_times(counts, seg, frac, h)
     t_other = own + rng.normal(0.0, 3.0, size=n)
     need = np.full(n, 2.5)
-    seen: dict[str, tuple] = {}
-    solve = timing._least_cost_counts
-
-    def spy(*args: np.ndarray) -> np.ndarray:
-        seen["program"] = args
-        return solve(*args)
-
-    monkeypatch.setattr(timing, "_least_cost_counts", spy)
-    new = timing._reschedule(counts, least, seg, frac, np.zeros(n), other, t_other, need, h)
-    assert "program" in seen
-    program, fixed = seen["program"][:10], seen["program"][10]
+    new, captured = _rescheduled(monkeypatch, counts, least, seg, frac, np.zeros(n), other,
+                                 t_other, need, h)
+    program, fixed = captured[:10], captured[10]
     assert fixed is None
     floor = program[1]
     found = _schedule_cost(counts if new is None else new, *program)
@@ -300,18 +310,10 @@ def test_rescheduling_keeps_the_count_of_a_lane_segment(
     n = 120
     seg, frac, other = rng.integers(0, n_s, size=n), rng.random(n), rng.integers(0, 5, size=n)
     t_other = timing._passage_times(counts, seg, frac, h) + rng.normal(0.0, 3.0, size=n)
-    seen: dict[str, tuple] = {}
-    solve = timing._least_cost_counts
-
-    def spy(*args: np.ndarray) -> np.ndarray:
-        seen["program"] = args
-        return solve(*args)
-
-    monkeypatch.setattr(timing, "_least_cost_counts", spy)
-    new = timing._reschedule(counts, least, seg, frac, np.zeros(n), other, t_other,
-                             np.full(n, 2.5), h, fixed=fixed)
-    program = seen["program"][:10]
-    assert seen["program"][10] is fixed
+    new, captured = _rescheduled(monkeypatch, counts, least, seg, frac, np.zeros(n), other,
+                                 t_other, np.full(n, 2.5), h, fixed=fixed)
+    program = captured[:10]
+    assert captured[10] is fixed
     floor = program[1]
     found = counts if new is None else new
     assert np.array_equal(found[fixed], counts[fixed])
