@@ -352,8 +352,9 @@ def deconflict_waypoints(
         lo = np.ceil(lengths[i] / (0.8 * max_speed * h) - 1e-9).astype(int) + 1
         lo[-1] = max(lo[-1] + 1, 2)
         least.append(lo)
+    original = [c.copy() for c in counts]
     fixed = [np.zeros(len(c), dtype=bool) for c in counts]
-    if widths is not None:
+    if widths is not None and len(radii):
         _fix_lanes(paths, lengths, widths, counts, least, fixed, 4.0 * float(np.max(radii)))
     step = 0.5 * float(np.min(radii)) if len(radii) else 1.0
     pts, owner, segs, fracs = _path_samples(paths, max(step, 1e-3))
@@ -434,7 +435,6 @@ def deconflict_waypoints(
                            offset[mine_own - mine.start], owner[mine_other],
                            t_all[mine_other], need, h, fixed=fixed[d])
 
-    before = [c.copy() for c in counts]
     ready = [int(d) for d in rank if not waits[d]]
     running: dict[Future[np.ndarray | None], int] = {}
     workers = worker_threads(threads)
@@ -466,7 +466,7 @@ def deconflict_waypoints(
                 changed = True
         if not changed:
             break
-    moved = sum(not np.array_equal(c, b) for c, b in zip(counts, before, strict=True))
+    moved = sum(not np.array_equal(c, b) for c, b in zip(counts, original, strict=True))
     segment = np.stack([np.repeat(np.arange(len(c)), c) for c in counts])
     return TimeGrid(grid.arrival_time, grid.breaks, segment), moved
 
