@@ -297,9 +297,9 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
             edge_src.append(s)
             edge_dst.append(t)
             edge_clr.append(clr)
-    ring_all = np.concatenate(ring_of_goal) if ring_of_goal else np.zeros(0, np.int64)
-    for v, (nb, clr) in zip(ring_all.tolist(),
-                            nearest_visible_many(nodes_arr[ring_all], opt.start_neighbours, 24),
+    all_ring = np.concatenate(ring_of_goal) if ring_of_goal else np.zeros(0, np.int64)
+    for v, (nb, clr) in zip(all_ring.tolist(),
+                            nearest_visible_many(nodes_arr[all_ring], opt.start_neighbours, 24),
                             strict=True):
         edge_src.append(np.full(len(nb), v))
         edge_dst.append(nb)
@@ -331,7 +331,6 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
     start_nodes = n_v + np.arange(len(starts))
     n_v += len(starts)
     simplex = _containing_triangle(points, simplices, starts)
-    all_ring = np.concatenate(ring_of_goal) if ring_of_goal else np.zeros(0, np.int64)
     first_near = nearest_visible_many(starts, opt.start_neighbours, 16)
     for i in range(len(starts)):
         cand_l = [first_near[i][0]]

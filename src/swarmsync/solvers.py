@@ -126,9 +126,7 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None,
     spent, seconds = 0, 0.0
     for _ in range(opt.cone_rounds):
         rows = np.concatenate([np.ones(n_lin, dtype=bool), np.repeat(keep, 3)])
-        sub = ConeProblem(P=prob.P, q=prob.q, A=_rows_of(prob.A, rows), b=prob.b[rows],
-                          n_zero=prob.n_zero, n_nonneg=prob.n_nonneg, n_soc3=int(keep.sum()),
-                          cost_unit=prob.cost_unit)
+        sub = replace(prob, A=_rows_of(prob.A, rows), b=prob.b[rows], n_soc3=int(keep.sum()))
         sol = _solve_clarabel(sub, opt)
         spent, seconds = spent + sol.iterations, seconds + sol.seconds
         if sol.x is None:  # infeasible (a proof for prob), or failed: as prob would

@@ -134,15 +134,22 @@ def allocate_pieces(lengths: np.ndarray, n_pieces: int, last: int = 1) -> np.nda
     floor[-1] = max(1, last)
     if floor.sum() > n_pieces:
         raise ValueError("more segments than pieces")
-    total = lengths.sum()
+    return np.repeat(np.arange(m), _spread(lengths, floor, n_pieces))
+
+
+def _spread(lengths: np.ndarray, floor: np.ndarray, n_pieces: int) -> np.ndarray:
+    """Piece counts of segments: ``floor`` each, and the rest of ``n_pieces`` (at least
+    ``floor.sum()``) in proportion to ``lengths``, by largest remainders (ties to the
+    earlier segment, for determinism)."""
+    m = len(lengths)
+    total = float(lengths.sum())
     spare = n_pieces - int(floor.sum())
     share = lengths / total * spare if total > 0 else np.full(m, spare / m)
     count = floor + np.floor(share).astype(int)
     rest = n_pieces - count.sum()
-    # Largest remainders first; ties broken by segment order for determinism.
     order = np.lexsort((np.arange(m), -(share - np.floor(share))))
     count[order[:rest]] += 1
-    return np.repeat(np.arange(m), count)
+    return count
 
 
 def build_time_grid(
@@ -506,13 +513,7 @@ def _fix_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[
             rest = int(counts[i].sum()) - int(want[~free].sum())
             if not free.any() or rest < int(least[i][free].sum()):
                 continue
-            share = lengths[i][free] / max(float(lengths[i][free].sum()), 1e-9)
-            extra = rest - int(least[i][free].sum())
-            add = np.floor(share * extra).astype(int)
-            left = extra - int(add.sum())
-            order = np.argsort(-(share * extra - add), kind="stable")
-            add[order[:left]] += 1
-            want[free] = least[i][free] + add
+            want[free] = _spread(lengths[i][free], least[i][free], rest)
             counts[i][:] = want
             least[i][k] = c_lane
             fixed[i][k] = True
