@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
@@ -303,6 +303,8 @@ def test_unknown_suffix_is_refused(tmp_path: Path) -> None:
     zones=st.integers(min_value=0, max_value=120),
     seed=st.integers(min_value=0, max_value=2**32 - 1),
 )
+# a start jittered onto the east wall, which rounding to the centimetre put 0.5 cm past it
+@example(family="swap", drones=105, goals=1, zones=0, seed=699173)
 def test_random_requests_keep_the_promises(
     family: str, drones: int, goals: int, zones: int, seed: int
 ) -> None:

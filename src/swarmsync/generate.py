@@ -181,6 +181,19 @@ def _round(p: Array) -> Array:
     return np.round(np.asarray(p, dtype=float), _CM)
 
 
+def _round_inside(p: Array, lo: Array | tuple[float, float],
+                  hi: Array | tuple[float, float]) -> Array:
+    """``p`` rounded to the centimetre and kept within [lo, hi]: a point drawn at a bound
+    can round past it (by under half a centimetre), and the bound is then the nearest
+    centimetre inside."""
+    unit = 10.0**_CM
+    lo_c = np.ceil(np.asarray(lo, dtype=float) * unit - 1e-9) / unit
+    hi_c = np.floor(np.asarray(hi, dtype=float) * unit + 1e-9) / unit
+    lo_c = np.where(lo_c < lo, lo_c + 1.0 / unit, lo_c)  # float rounding of the bounds
+    hi_c = np.where(hi_c > hi, hi_c - 1.0 / unit, hi_c)
+    return np.clip(_round(p), lo_c, hi_c)
+
+
 def _side_block(rng: np.random.Generator, n: int, side: float, east: bool) -> Array:
     """``n`` starts [m] in columns along the west (or east) side, jittered, >= 4 r apart.
 
@@ -201,7 +214,8 @@ def _side_block(rng: np.random.Generator, n: int, side: float, east: bool) -> Ar
         y = side / 2.0 + (row - (in_col - 1) / 2.0) * pitch
         pts.append((side - x if east else x, y))
     p = np.asarray(pts, dtype=float) + rng.uniform(-jitter, jitter, size=(n, 2))
-    return _round(p)
+    wall = (_START_WALL, _START_WALL)
+    return _round_inside(p, wall, (side - _START_WALL, side - _START_WALL))
 
 
 def _scatter(
@@ -209,10 +223,12 @@ def _scatter(
     n: int,
     box: tuple[float, float, float, float],
     avoid: Array,
+    side: float,
 ) -> Array:
     """``n`` goals [m] uniform in ``box`` (xmin, ymin, xmax, ymax), by rejection.
 
-    Goals keep the goal spacing from each other and the goal-start spacing from ``avoid``.
+    Goals keep the goal spacing from each other and the goal-start spacing from ``avoid``,
+    and the goal wall from the bounds of a world of ``side`` [m].
     """
     xmin, ymin, xmax, ymax = box
     if not (xmin < xmax and ymin < ymax):
@@ -220,7 +236,8 @@ def _scatter(
     out: list[Array] = []
     for _ in range(n):
         for _round_no in range(_ROUNDS):
-            cand = _round(rng.uniform((xmin, ymin), (xmax, ymax), size=(_BATCH, 2)))
+            cand = _round_inside(rng.uniform((xmin, ymin), (xmax, ymax), size=(_BATCH, 2)),
+                                 (_GOAL_WALL, _GOAL_WALL), (side - _GOAL_WALL,) * 2)
             ok = np.ones(_BATCH, dtype=bool)
             if len(avoid):
                 ok &= _min_dist(cand, avoid) >= _GOAL_START_SPACING
@@ -257,7 +274,7 @@ def _layout_open(
 ) -> _Layout:
     starts = _side_block(rng, n, side, east=False)
     box = (0.6 * side, _GOAL_WALL, side - _GOAL_WALL, side - _GOAL_WALL)
-    goals = _scatter(rng, g, box, starts)
+    goals = _scatter(rng, g, box, starts, side)
     return _Layout(starts, goals, _box_sampler((0.0, 0.0, side, side)), side * side)
 
 
@@ -269,10 +286,12 @@ def _layout_swap(
     starts = np.vstack([west, east])
     # the west group's goals lie near the east side and the east group's near the west side
     east_goals = _scatter(
-        rng, (g + 1) // 2, (0.72 * side, _GOAL_WALL, 0.9 * side, side - _GOAL_WALL), starts
+        rng, (g + 1) // 2, (0.72 * side, _GOAL_WALL, 0.9 * side, side - _GOAL_WALL), starts,
+        side,
     )
     west_goals = _scatter(
-        rng, g // 2, (0.1 * side, _GOAL_WALL, 0.28 * side, side - _GOAL_WALL), starts
+        rng, g // 2, (0.1 * side, _GOAL_WALL, 0.28 * side, side - _GOAL_WALL), starts,
+        side,
     )
     goals = np.vstack([east_goals, west_goals])
     return _Layout(starts, goals, _box_sampler((0.0, 0.0, side, side)), side * side)
@@ -311,7 +330,7 @@ def _layout_dense(
     width = 0.18 * side - _GOAL_WALL
     height = max(field, 3.0 * g * _GOAL_SPACING**2 / max(width, 1.0))
     y0, y1 = max(_GOAL_WALL, c - height / 2.0), min(side - _GOAL_WALL, c + height / 2.0)
-    goals = _scatter(rng, g, (0.82 * side, y0, side - _GOAL_WALL, y1), starts)
+    goals = _scatter(rng, g, (0.82 * side, y0, side - _GOAL_WALL, y1), starts, side)
     box = (c - field / 2.0, c - field / 2.0, c + field / 2.0, c + field / 2.0)
     return _Layout(starts, goals, _box_sampler(box), field * field)
 
