@@ -7,12 +7,22 @@ import itertools
 import numpy as np
 import pytest
 
-from swarmsync.assignment import assign, assignment_objective, slot_conflicts
+from factories import open_field
+from swarmsync.assignment import (
+    assign,
+    assign_goals,
+    assignment_objective,
+    leg_conflicts,
+    slot_conflicts,
+)
 from swarmsync.errors import InfeasiblePlanError
+from swarmsync.geometry import point_segment_distance, segment_distance
+from swarmsync.roadmap import build_roadmap
+from swarmsync.search import search_paths
 
 
 def _brute_force(cost: list[np.ndarray], conflicts: list[list[tuple[int, int]]],
-                 force: float) -> float:
+                 force: float, cross: list[tuple[int, int, int, int]] = ()) -> float:
     n = cost[0].shape[0]
     slots = [(g, a) for g, c in enumerate(cost) for a in range(c.shape[1])]
     best = np.inf
@@ -31,6 +41,9 @@ def _brute_force(cost: list[np.ndarray], conflicts: list[list[tuple[int, int]]],
             used = set(slot[goal == g].tolist())
             if any(a in used and b in used for a, b in pairs):
                 bad = True
+        used_all = set(zip(goal.tolist(), slot.tolist(), strict=True))
+        if any((g, a) in used_all and (h, b) in used_all for g, a, h, b in cross):
+            bad = True
         if not bad:
             best = min(best, assignment_objective(cost, goal, slot, force))
     return best
@@ -137,3 +150,68 @@ def test_ties_go_to_the_least_squared_distances_and_leave_the_objective() -> Non
     # where costs differ, the ties never overrule them
     cost = [np.array([[50.0, 50.001], [50.0, 50.0]])]
     assert assign(cost, [[]], 0.0, ties).slot.tolist() == [0, 1]
+
+
+@pytest.mark.parametrize("seed", range(15))
+def test_milp_with_clashing_legs_of_two_goals_equals_brute_force(seed: int) -> None:
+    """Pairs of slots of two goals that may not both be used (approach legs side by side)
+    are met exactly."""
+    rng = np.random.default_rng(500 + seed)
+    n_drones = int(rng.integers(2, 5))
+    cost = [rng.uniform(10, 100, (n_drones, int(rng.integers(1, 4)))) for _ in range(2)]
+    cross = [(0, a, 1, b) for a in range(cost[0].shape[1]) for b in range(cost[1].shape[1])
+             if rng.uniform() < 0.5]
+    force = float(rng.uniform(0, 40))
+    expected = _brute_force(cost, [[], []], force, cross)
+    if np.isinf(expected):
+        with pytest.raises(InfeasiblePlanError):
+            assign(cost, [[], []], force, cross=cross)
+        return
+    res = assign(cost, [[], []], force, cross=cross)
+    assert res.objective == pytest.approx(expected, abs=1e-6)
+    used = set(zip(res.goal.tolist(), res.slot.tolist(), strict=True))
+    assert not any((g, a) in used and (h, b) in used for g, a, h, b in cross)
+
+
+def test_segment_distance_matches_dense_sampling() -> None:
+    """The exact distance between segments equals the least distance between densely
+    sampled points of one and the other segment (within the sampling step), and is zero
+    where they cross."""
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 1.0, 2001)[:, None]
+    for _ in range(40):
+        a0, a1, b0, b1 = rng.uniform(-10, 10, size=(4, 2))
+        exact = float(segment_distance(a0, a1, b0, b1))
+        pts = a0 + t * (a1 - a0)
+        sampled = float(point_segment_distance(pts, b0, b1).min())
+        assert exact <= sampled + 1e-9
+        assert sampled - exact < 0.02
+    assert segment_distance(np.array([0.0, -1.0]), np.array([0.0, 1.0]),
+                            np.array([-1.0, 0.0]), np.array([1.0, 0.0])) == 0.0
+
+
+def test_approach_legs_of_goals_facing_each_other_clash() -> None:
+    """Two goals 40 m apart: approach legs that run toward the other goal come within a
+    drone separation of that goal's legs and clash; two legs on the far sides never do, and
+    the assignment never uses two clashing legs at once."""
+    sc = open_field([(20, 150), (20, 250), (20, 200), (20, 100)], [(200, 200), (240, 200)],
+                    bounds=(0, 0, 400, 400))
+    rm = build_roadmap(sc)
+    sep = 2.0 * float(sc.drone_radii.max()) + 1.0
+    cross = leg_conflicts(sc, rm, sep, 30.0)
+    assert cross
+    gp = sc.goal_positions
+    for g, a, h, b in cross:
+        assert g != h
+        u = rm.nodes[rm.approach[g][a]] - gp[g]
+        v = rm.nodes[rm.approach[h][b]] - gp[h]
+        toward = (gp[h] - gp[g]) @ u > 0 or (gp[g] - gp[h]) @ v > 0
+        assert toward  # one of them faces the other goal
+    west = {a for a, node in enumerate(rm.approach[0]) if (rm.nodes[node] - gp[0])[0] < -20}
+    east = {b for b, node in enumerate(rm.approach[1]) if (rm.nodes[node] - gp[1])[0] > 20}
+    assert west and east
+    assert not any(a in west and b in east for g, a, h, b in cross if (g, h) == (0, 1))
+    table = search_paths(rm)
+    asg = assign_goals(sc, rm, table)
+    used = set(zip(asg.goal.tolist(), asg.slot.tolist(), strict=True))
+    assert not any((g, a) in used and (h, b) in used for g, a, h, b in cross)

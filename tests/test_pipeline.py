@@ -257,3 +257,43 @@ def test_lazy_limits_leave_the_per_drone_optima_unchanged(paper_result) -> None:
     speed = np.linalg.norm(prob.degree * np.diff(lazy, axis=2) / h, axis=-1)
     assert speed.max() <= prob.max_speed * (1 + 1e-6)
     assert speed.max() > 0.9 * prob.max_speed  # the limit binds somewhere: cones were added
+
+
+def test_a_crowded_lane_moves_on_to_the_next_attempt_without_solving(monkeypatch,
+                                                                       paper) -> None:
+    """When the deconfliction reports a narrow lane with more drones than entry pieces, the
+    attempt is given up before any trajectory program (the recovery names the lane's
+    drones), and the next attempts keep the lanes' shared entries; on the last attempt a
+    crowded lane is solved anyway."""
+    import swarmsync.pipeline as pipeline
+
+    real_deconflict, real_solve = pipeline.deconflict_waypoints, pipeline._solve_each
+    calls: list[str] = []
+
+    kept: list[bool] = []
+
+    def crowding(*args, crowded=None, keep_entries=False, **kwargs):
+        calls.append("deconflict")
+        kept.append(keep_entries)
+        if crowded is not None:
+            crowded.append([0, 1])
+        return real_deconflict(*args, crowded=crowded, keep_entries=keep_entries, **kwargs)
+
+    def solving(*args, **kwargs):
+        calls.append("solve")
+        return real_solve(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "deconflict_waypoints", crowding)
+    monkeypatch.setattr(pipeline, "_solve_each", solving)
+    res = pipeline.plan_detailed(paper)
+    assert calls[:3] == ["deconflict", "deconflict", "deconflict"]  # two attempts given up
+    assert calls[3] == "solve"
+    assert kept == [False, True, True]  # after a crowded lane, lane entries are kept
+    assert ss.verify_plan(paper, res.plan).ok
+    (first, second) = res.plan.stats["recovery"]
+    names = f"{paper.drones[0].id}, {paper.drones[1].id}"
+    assert f"a narrow lane of 2 drones ({names}) has fewer entry pieces" in first
+    assert "has fewer entry pieces" in second
+    calls.clear()
+    unchecked = pipeline.plan_detailed(paper, pipeline.PlannerOptions(lane_capacity_check=False))
+    assert calls[:2] == ["deconflict", "solve"] and unchecked.plan.stats["recovery"] == []

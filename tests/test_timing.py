@@ -327,7 +327,9 @@ def test_drones_in_a_narrow_lane_cross_it_in_one_time_and_keep_their_order() -> 
     """Five drones queue through a lane too narrow to pass side by side (4 m): given the
     corridor widths, each flies it in the same pieces (the fewest any of them may), so the
     order in which they enter is the order in which they leave, and with the repair sweeps
-    every pair passes apart.  In a wide lane their counts stay their own."""
+    every pair passes apart.  The lane's entries are shared out together: no two drones
+    enter it in the same piece, whether the entries are kept through the reschedules or
+    only start them.  In a wide lane their counts stay their own."""
     paths = _queue()
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
     radii = np.full(5, 3.0)
@@ -338,6 +340,12 @@ def test_drones_in_a_narrow_lane_cross_it_in_one_time_and_keep_their_order() -> 
     fewest = int(np.ceil(500.0 / (0.8 * 15.0 * h) - 1e-9)) + 1
     lane = [int(np.sum(new.segment[d] == 1)) for d in range(5)]
     assert lane == [fewest] * 5
+    kept, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3, widths=narrow,
+                                   keep_entries=True)
+    for schedule in (new, kept):
+        entries = sorted(int(np.sum(schedule.segment[d] == 0)) for d in range(5))
+        assert np.all(np.diff(entries) >= 1)  # shared out together: one drone per piece
+    assert [int(np.sum(kept.segment[d] == 1)) for d in range(5)] == [fewest] * 5
     enter, leave = [], []
     for d, p in enumerate(paths):
         counts = np.bincount(new.segment[d], minlength=len(p) - 1)
@@ -374,3 +382,86 @@ def test_a_lane_is_shared_end_to_end_in_one_direction() -> None:
     assert counts[0][1] == counts[1][1] == max(least[0][1], least[1][1])
     assert [int(c.sum()) for c in counts] == totals
     assert all((c >= lo).all() for c, lo in zip(counts, least, strict=True))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_lane_entries_are_the_nearest_spaced_slots(seed: int) -> None:
+    """A lane's drones get entry pieces inside their windows, ``gap`` apart, and no spaced
+    choice in the same order is nearer to where they wanted to enter (brute force); with
+    more drones than spaced slots there is none."""
+    rng = np.random.default_rng(200 + seed)
+    n, gap = int(rng.integers(2, 5)), int(rng.integers(1, 3))
+    want = np.sort(rng.integers(0, 12, size=n))
+    lo = np.maximum(0, want - rng.integers(0, 5, size=n))
+    hi = want + rng.integers(0, 5, size=n)
+    lo, hi = np.maximum.accumulate(lo), np.maximum.accumulate(hi)  # windows in want's order
+    got = timing._lane_entries(lo, hi, want, gap)
+    best = np.inf
+    for pick in itertools.product(*(range(a, b + 1) for a, b in zip(lo, hi, strict=True))):
+        e = np.array(pick)
+        if np.all(np.diff(e) >= gap):
+            best = min(best, float(np.abs(e - want).sum()))
+    if not np.isfinite(best):
+        assert got is None
+        return
+    assert got is not None
+    assert np.all((got >= lo) & (got <= hi))
+    assert np.all(np.abs(got[:, None] - got[None, :])[~np.eye(n, dtype=bool)] >= gap)
+    assert float(np.abs(got - want).sum()) == best
+    assert timing._lane_entries(np.zeros(3, int), np.ones(3, int), np.zeros(3, int), 1) is None
+
+
+def test_respread_keeps_lane_counts_entries_and_totals() -> None:
+    """Re-spreading a drone's pieces around fixed lane entries keeps the lane counts, meets
+    every entry, keeps the total and every least count, and spreads the rest by length."""
+    lengths = np.array([100.0, 300.0, 500.0, 200.0, 100.0])
+    least = np.array([1, 2, 8, 2, 2])
+    counts = np.array([4, 8, 8, 6, 4])
+    fixed = np.array([False, False, True, False, False])
+    entry = np.full(5, -1)
+    entry[2] = 6
+    out = timing._respread(counts, least, fixed, entry, lengths)
+    assert out[2] == 8 and out[:2].sum() == 6 and out.sum() == counts.sum()
+    assert (out >= least).all() and out[1] > out[0]
+    entry[2] = 2  # too few pieces before the lane for its least counts: unchanged
+    assert np.array_equal(timing._respread(counts, least, fixed, entry, lengths), counts)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_rescheduling_keeps_a_lane_entry(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """With a lane's count and entry fixed, the branch and bound returns the least-cost
+    counts among the spreads that keep both."""
+    rng = np.random.default_rng(300 + seed)
+    n_s, h = int(rng.integers(3, 6)), 1.0
+    counts = rng.integers(2, 8, size=n_s)
+    k = int(rng.integers(1, n_s))
+    fixed = np.zeros(n_s, dtype=bool)
+    fixed[k] = True
+    least = np.maximum(1, counts - rng.integers(0, 4, size=n_s))
+    least[fixed] = counts[fixed]
+    entry = np.full(n_s, -1)
+    entry[k] = int(counts[:k].sum())
+    n = 120
+    seg, frac, other = rng.integers(0, n_s, size=n), rng.random(n), rng.integers(0, 5, size=n)
+    t_other = timing._passage_times(counts, seg, frac, h) + rng.normal(0.0, 3.0, size=n)
+    new, captured = _rescheduled(monkeypatch, counts, least, seg, frac, np.zeros(n), other,
+                                 t_other, np.full(n, 2.5), h, fixed=fixed, entry=entry)
+    program = captured[:10]
+    assert captured[11] is entry
+    floor = program[1]
+    found = counts if new is None else new
+    assert found[k] == counts[k] and found[:k].sum() == entry[k]
+    spreads = [d for d in _every_spread(int(counts.sum() - floor.sum()), n_s)
+               if not d[k] and (floor + d)[:k].sum() == entry[k]]
+    best = min(_schedule_cost(floor + d, *program) for d in spreads)
+    assert _schedule_cost(found, *program) == pytest.approx(best, abs=1e-6)
+
+
+def test_an_overfull_lane_shares_the_fewest_entry_pieces() -> None:
+    """Five drones and three entry pieces: no spaced schedule exists, and with a cost on
+    sharing, exactly two drones enter in a piece already taken, each inside its window."""
+    lo, hi, want = np.zeros(5, int), np.array([1, 1, 2, 2, 2]), np.array([0, 0, 1, 1, 2])
+    assert timing._lane_entries(lo, hi, want, 1) is None
+    got = timing._lane_entries(lo, hi, want, 1, crowd=100.0)
+    assert got is not None and np.all((got >= lo) & (got <= hi))
+    assert len(got) - len(set(got.tolist())) == 2

@@ -12,6 +12,10 @@ Every drone takes exactly one slot, every slot at most one drone (drones sharing
 distinct approach nodes), and two slots of one goal whose arrival points would be too close
 (closer than the drones' separation, or bearings closer than ``min_approach_angle``) are
 never both used: one row per maximal clique of clashing slots, at most one of them used.
+Slots of two goals clash too when the ends of their approach legs run side by side closer
+than a separation (:func:`leg_conflicts`: goals a few dozen metres apart whose rings face
+each other; at 256 drones two such legs, 6.3 m apart and flown in the same last seconds,
+made the trajectory program infeasible); goals joined by such clashes share their cliques.
 With those rows the linear relaxation is solved first; its optimum has been integral on
 every scenario measured, and is then the program's (64 drones: 0.09 s instead of 0.40 s of
 branch and bound, 256 drones: 2.8 s instead of 8.6 s); a fractional one goes to branch and
@@ -30,8 +34,10 @@ import numpy as np
 from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from swarmsync.errors import InfeasiblePlanError, NoPathError
+from swarmsync.geometry import segment_distance
 from swarmsync.roadmap import Roadmap
 from swarmsync.scenario import Scenario
 from swarmsync.search import PathTable
@@ -42,6 +48,7 @@ __all__ = [
     "assign",
     "assign_goals",
     "assignment_objective",
+    "leg_conflicts",
     "slot_conflicts",
 ]
 
@@ -59,6 +66,10 @@ class AssignmentOptions:
         Least angle [deg] between the approach bearings of drones sharing a goal.
     separation_margin:
         Extra distance [m] between arrival points beyond ``r_i + r_j``.
+    leg_tail:
+        Length [m] of the last stretch of an approach leg, outside the arrival ring, that
+        may not come within ``2 max r + separation_margin`` of another goal's used leg (all
+        drones fly that stretch in the same last seconds).
     tie_share:
         Orders of equal path cost (drones whose paths join at one node) are told apart by
         the squared distances from starts to approach nodes, weighted so that they add at
@@ -70,6 +81,7 @@ class AssignmentOptions:
     min_approach_angle: float = 20.0
     separation_margin: float = 1.0
     tie_share: float = 1e-6
+    leg_tail: float = 30.0
 
 
 @dataclass(frozen=True)
@@ -121,6 +133,49 @@ def slot_conflicts(
     return out
 
 
+def leg_conflicts(sc: Scenario, rm: Roadmap, separation: float,
+                  tail: float) -> list[tuple[int, int, int, int]]:
+    """Pairs of approach slots of two different goals, ``(g, a, h, b)``, whose approach legs
+    come within ``separation`` [m] of each other near their goals.
+
+    Every drone flies the end of its approach leg in the same last seconds of the flight
+    (the arrival is synchronised, and the last states are pinned), so two such stretches
+    that run side by side closer than two drones' separation leave no room to pass, whatever
+    the schedule: goals a few dozen metres apart whose rings face each other.  The stretch
+    of a slot is its leg from the goal out to ``arrival_radius + tail`` (or to the approach
+    node, if nearer), which covers the arrival point whether the goal holds one drone (at
+    its centre) or several (on its ring).
+    """
+    owner, slot, near, far = [], [], [], []
+    for g, goal in enumerate(sc.goals):
+        gp = np.asarray(goal.position, dtype=float)
+        app = rm.nodes[rm.approach[g]] - gp
+        length = np.linalg.norm(app, axis=1)
+        unit = app / np.maximum(length, 1e-12)[:, None]
+        reach = np.minimum(length, goal.arrival_radius + tail)
+        owner.append(np.full(len(app), g))
+        slot.append(np.arange(len(app)))
+        near.append(np.repeat(gp[None], len(app), axis=0))
+        far.append(gp + unit * reach[:, None])
+    if not owner:
+        return []
+    g_of, a_of = np.concatenate(owner), np.concatenate(slot)
+    p0, p1 = np.vstack(near), np.vstack(far)
+    # candidates: stretches whose bounding discs come within the separation
+    mid, half = 0.5 * (p0 + p1), 0.5 * np.linalg.norm(p1 - p0, axis=1)
+    pairs = cKDTree(mid).query_pairs(2.0 * float(half.max(initial=0.0)) + separation,
+                                     output_type="ndarray")
+    if len(pairs) == 0:
+        return []
+    i, j = pairs[:, 0], pairs[:, 1]
+    keep = g_of[i] != g_of[j]
+    i, j = i[keep], j[keep]
+    close = segment_distance(p0[i], p1[i], p0[j], p1[j]) < separation
+    i, j = i[close], j[close]
+    return sorted((int(g_of[x]), int(a_of[x]), int(g_of[y]), int(a_of[y])) for x, y in
+                  zip(i, j, strict=True))
+
+
 def _values(n_drones: int, n_goals: int, cap: int, force: float) -> np.ndarray:
     """value[m-1] of having at least m drones at a goal, m = 1..cap."""
     v = np.zeros(cap)
@@ -150,6 +205,7 @@ def assign(
     force: float,
     ties: list[np.ndarray] | None = None,
     tie_share: float = 1e-6,
+    cross: list[tuple[int, int, int, int]] | None = None,
 ) -> Assignment:
     """Solve the assignment MILP exactly (its relaxation first, branch and bound if that is
     fractional).
@@ -166,6 +222,8 @@ def assign(
         Optional per goal (N, A_g) non-negative costs that only break ties: scaled so that
         their sum over the fleet is at most ``tie_share`` of the median path cost, they
         move the objective by no more than that.  ``objective`` is without them.
+    cross:
+        Pairs of slots of two goals, ``(g, a, h, b)``, that may not both be used.
 
     Raises
     ------
@@ -240,11 +298,30 @@ def assign(
             add(np.array([ys[level], ys[level + 1]]), np.array([1.0, -1.0]), 0.0, np.inf)
         if n >= n_goals and caps[g]:  # spread: every goal gets a drone
             add(np.array([ys[0]]), np.array([1.0]), 1.0, 1.0)
-        present = [a for a in range(cost[g].shape[1]) if g * max_a + a in u_index]
-        for clique in _cliques(present, conflicts[g]):
+    # clashes: within a goal, and between legs of goals near each other; one row per
+    # maximal clique of the clash graph of each set of goals that clashes join
+    joined = list(range(n_goals))
+
+    def root(g: int) -> int:
+        while joined[g] != g:
+            joined[g] = joined[joined[g]]
+            g = joined[g]
+        return g
+
+    for g, _, h, _ in cross or []:
+        joined[root(g)] = root(h)
+    clashes: dict[int, list[tuple[int, int]]] = {}
+    for g in range(n_goals):
+        clashes.setdefault(root(g), []).extend(
+            (g * max_a + a, g * max_a + b) for a, b in conflicts[g])
+    for g, a, h, b in cross or []:
+        clashes.setdefault(root(g), []).append((g * max_a + a, h * max_a + b))
+    for top in sorted(clashes):
+        present = [g * max_a + a for g in range(n_goals) if root(g) == top
+                   for a in range(cost[g].shape[1]) if g * max_a + a in u_index]
+        for clique in _cliques(present, clashes[top]):
             if len(clique) > 1:
-                cols_c = np.array([u_index[g * max_a + a] for a in clique])
-                add(cols_c, np.ones(len(clique)), -np.inf, 1.0)
+                add(np.array([u_index[k] for k in clique]), np.ones(len(clique)), -np.inf, 1.0)
     for g in range(n_goals):
         if n >= n_goals and caps[g] == 0:
             raise NoPathError(f"goal index {g} has no approach", goal=str(g))
@@ -338,6 +415,7 @@ def assign_goals(
         app = rm.nodes[rm.approach[g]] - np.asarray(goal.position)
         bearings = np.arctan2(app[:, 1], app[:, 0])
         conflicts.append(slot_conflicts(bearings, goal.arrival_radius, sep, opt.min_approach_angle))
+    cross = leg_conflicts(sc, rm, sep, opt.leg_tail)
     finite = np.concatenate([c[np.isfinite(c)] for c in cost])
     force = opt.force_weight * float(np.median(finite))
     # Drones whose best paths join at one roadmap node cost the same in any order from there
@@ -347,7 +425,7 @@ def assign_goals(
     ties = [np.sum((sc.starts[:, None, :] - rm.nodes[rm.approach[g]][None]) ** 2, axis=2)
             for g in range(len(sc.goals))]
     try:
-        return assign(cost, conflicts, force, ties, opt.tie_share)
+        return assign(cost, conflicts, force, ties, opt.tie_share, cross)
     except InfeasiblePlanError as e:
         caps = [_capacity(len(rm.approach[g]), conflicts[g]) for g in range(len(sc.goals))]
         held = ", ".join(f"{goal.id} at most {c}" for goal, c in zip(sc.goals, caps, strict=True))

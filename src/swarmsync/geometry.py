@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["ZoneSet", "point_segment_distance", "segment_clearance"]
+__all__ = ["ZoneSet", "point_segment_distance", "segment_clearance", "segment_distance"]
 
 
 def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -23,6 +23,22 @@ def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     t = np.clip(t, 0.0, 1.0)
     closest = a + t[..., None] * ab
     return np.linalg.norm(p - closest, axis=-1)
+
+
+def segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray,
+                     b1: np.ndarray) -> np.ndarray:
+    """Least distance [m] between segments ``a0``-``a1`` and ``b0``-``b1``; broadcasting
+    (..., 2) arrays (0 where they cross)."""
+    d = np.minimum(
+        np.minimum(point_segment_distance(a0, b0, b1), point_segment_distance(a1, b0, b1)),
+        np.minimum(point_segment_distance(b0, a0, a1), point_segment_distance(b1, a0, a1)))
+
+    def side(o: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        return ((p[..., 0] - o[..., 0]) * (q[..., 1] - o[..., 1])
+                - (p[..., 1] - o[..., 1]) * (q[..., 0] - o[..., 0]))
+
+    cross = (side(a0, a1, b0) * side(a0, a1, b1) < 0) & (side(b0, b1, a0) * side(b0, b1, a1) < 0)
+    return np.where(cross, 0.0, d)
 
 
 def segment_clearance(

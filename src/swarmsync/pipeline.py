@@ -103,6 +103,13 @@ class PlannerOptions:
         Solve the trajectory program in independent groups of drones
         (:mod:`swarmsync.decomposition`), falling back to the joint program when a group's
         program is infeasible; ``False`` always solves the joint program.
+    lane_capacity_check:
+        An attempt on which the drones of a narrow lane (a corridor too narrow to pass side
+        by side, shared end to end) have fewer entry pieces than drones
+        (:func:`swarmsync.timing.deconflict_waypoints`) goes on to the next attempt without
+        solving (two drones would enter the lane together); the last attempt always solves.
+        Whether or not it is on, every attempt after a crowded lane keeps the lanes' shared
+        entries (:attr:`~swarmsync.timing.TimingOptions.keep_lane_entries`).
     group_iterations:
         Interior-point iterations a group's program may take before the joint program is
         tried instead (feasible group programs take 20-40).
@@ -142,6 +149,7 @@ class PlannerOptions:
     diagnosis_time_limit: float = 10.0
     lazy_rounds: int = 3
     decompose: bool = True
+    lane_capacity_check: bool = True
     group_iterations: int = 60
     window_pad: int | None = 4
     threads: int | None = None
@@ -545,14 +553,32 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
 
     last_failure: _Failure | None = None
     decomposition: Decomposition | None = None
+    lanes_crowded = False
     for rung in range(opt.recovery_rungs):
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
+        crowded: list[list[int]] = []
         if opt.deconflict:
+            # once a lane has been crowded, its entries are shared out and kept: drones
+            # rescheduled one at a time crowd it again
             grid, moved = deconflict_waypoints(paths, grid, sc.drone_radii,
                                                lim.cruise_speed, lim.max_speed, opt.threads,
-                                               sweeps=timing.repair_sweeps, widths=widths)
+                                               sweeps=timing.repair_sweeps, widths=widths,
+                                               crowded=crowded,
+                                               keep_entries=timing.keep_lane_entries or
+                                               lanes_crowded)
             stats["rescheduled_drones"] = moved
+            lanes_crowded = lanes_crowded or bool(crowded)
+        if crowded and opt.lane_capacity_check and rung < opt.recovery_rungs - 1:
+            # drones would enter a narrow lane in the same piece: on to the next rung (more
+            # time) without the trajectory programs, which at 256 drones took minutes to fail
+            lane = _names([ids[d] for d in crowded[0]])
+            attempts.append(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
+                            f"entry pieces than drones on {grid.n_pieces} pieces, "
+                            f"T = {grid.arrival_time:.1f} s")
+            clock.lap("timing")
+            timing, arrival_time = _next_rung(rung, timing, grid, opt)
+            continue
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
                                               lim.max_speed)
         prob = TrajectoryProblem(

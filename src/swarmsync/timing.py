@@ -9,7 +9,9 @@ spread over its path segments in proportion to their lengths (largest-remainder 
 least one piece per segment), so corridor switches fall on grid points.  Drones that would pass
 the same place at the same time -- a shared node, or a crossing or merge of their paths inside
 a narrow gap -- are then staggered by moving whole pieces between their segments
-(:func:`deconflict_waypoints`).
+(:func:`deconflict_waypoints`).  Drones that share a lane too narrow to pass side by side
+fly it in one count, and the lane's entry pieces are shared out for all of them at once
+(:func:`_schedule_lanes`).
 """
 
 from __future__ import annotations
@@ -57,6 +59,11 @@ class TimingOptions:
         Rounds after the prioritised deconfliction in which every drone is rescheduled again
         against every drone it comes close to, earlier or later (see
         :func:`deconflict_waypoints`); the planner's recovery ladder turns them on.
+    keep_lane_entries:
+        Keep the entry pieces shared out to the drones of each narrow lane through the
+        rest of the deconfliction, instead of taking them as its starting schedule only
+        (see :func:`deconflict_waypoints`); the planner turns it on for every attempt after
+        one on which a lane was crowded.
     """
 
     piece_duration: float = 2.0
@@ -64,6 +71,7 @@ class TimingOptions:
     max_pieces: int = 80
     ramp: float = 2.0
     repair_sweeps: int = 0
+    keep_lane_entries: bool = False
 
 
 @dataclass(frozen=True)
@@ -307,6 +315,8 @@ def deconflict_waypoints(
     threads: int | None = None,
     sweeps: int = 0,
     widths: list[np.ndarray] | None = None,
+    crowded: list[list[int]] | None = None,
+    keep_entries: bool = False,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -344,7 +354,15 @@ def deconflict_waypoints(
     ``widths`` (per drone, the (S_i,) width [m] of each segment's corridor across it) marks
     narrow lanes, segments several drones share end to end in corridors narrower than
     ``4 max(radii)``: their drones fly them in one count each, kept (:func:`_fix_lanes`), so
-    that nobody overtakes where no relative corridor can pass two side by side.
+    that nobody overtakes where no relative corridor can pass two side by side.  The entries
+    of each lane's drones are then shared out together (:func:`_schedule_lanes`: distinct
+    entry pieces); a lane whose drones cannot all have one is *crowded*, and its drones are
+    appended to ``crowded`` (a list, when given).  The entries are the reschedules' starting
+    point; with ``keep_entries`` they are also kept (a drone's rows against the drones of
+    its lane, inside the lane, are then dropped: their entries keep them apart).  Kept
+    entries plan the 256-drone scenario, where drones taken one at a time crowd a lane; as
+    a starting point only they plan more of the 64-drone sample (40 / 40 against 37 / 40
+    kept, seeds 0-39), so the planner keeps them on its recovery attempts only.
 
     Returns the new grid and the number of drones whose schedule changed.
     """
@@ -361,8 +379,20 @@ def deconflict_waypoints(
         least.append(lo)
     original = [c.copy() for c in counts]
     fixed = [np.zeros(len(c), dtype=bool) for c in counts]
+    entry = [np.full(len(c), -1) for c in counts]
+    lane_of = [np.full(len(c), -1) for c in counts]
     if widths is not None and len(radii):
-        _fix_lanes(paths, lengths, widths, counts, least, fixed, 4.0 * float(np.max(radii)))
+        lanes = _fix_lanes(paths, lengths, widths, counts, least, fixed,
+                           4.0 * float(np.max(radii)))
+        full = _schedule_lanes(lanes, lengths, counts, least, fixed, entry)
+        if crowded is not None:
+            crowded.extend(full)
+        if not keep_entries:  # a starting schedule only: the reschedules may move them
+            entry = [np.full(len(c), -1) for c in counts]
+        for n_lane, users in enumerate(lanes):
+            for i, k in users:
+                if entry[i][k] >= 0:
+                    lane_of[i][k] = n_lane
     step = 0.5 * float(np.min(radii)) if len(radii) else 1.0
     pts, owner, segs, fracs = _path_samples(paths, max(step, 1e-3))
     if len(pts) == 0:
@@ -393,6 +423,9 @@ def deconflict_waypoints(
     # samples come drone by drone: drone i's are the slice span[i]
     first = np.searchsorted(owner, np.arange(len(paths) + 1))
     span = [slice(int(first[i]), int(first[i + 1])) for i in range(len(paths))]
+    has_lanes = any((e >= 0).any() for e in entry)
+    if has_lanes:  # the lane of every sample's segment (-1: none)
+        lane_flat = np.concatenate([lane_of[i][segs[span[i]]] for i in range(len(paths))])
 
     def smooth(i: int, c: np.ndarray) -> np.ndarray:
         return _smooth_passage_times(c, lengths[i], segs[span[i]], fracs[span[i]], h)
@@ -433,6 +466,13 @@ def deconflict_waypoints(
             rows = early[cut_early[d] : cut_early[d + 1]]
             mine_own = np.concatenate([mine_own, other[rows]])
             mine_other = np.concatenate([mine_other, own[rows]])
+        if has_lanes:
+            # two drones inside one lane are apart by their distinct entries
+            same = lane_of[d][segs[mine_own]]
+            keep = (same < 0) | (same != lane_flat[mine_other])
+            mine_own, mine_other = mine_own[keep], mine_other[keep]
+            if len(mine_own) == 0:
+                return None
         need = (radii[d] + radii[owner[mine_other]]) / cruise_speed + h
         # the program is linear in the counts: constant-speed times plus the smooth
         # model's correction at the current counts
@@ -440,7 +480,8 @@ def deconflict_waypoints(
         offset = t_all[mine] - _passage_times(counts[d], segs[mine], fracs[mine], h)
         return _reschedule(counts[d], least[d], segs[mine_own], fracs[mine_own],
                            offset[mine_own - mine.start], owner[mine_other],
-                           t_all[mine_other], need, h, fixed=fixed[d])
+                           t_all[mine_other], need, h, fixed=fixed[d],
+                           entry=entry[d] if has_lanes else None)
 
     ready = [int(d) for d in rank if not waits[d]]
     running: dict[Future[np.ndarray | None], int] = {}
@@ -480,7 +521,7 @@ def deconflict_waypoints(
 
 def _fix_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[np.ndarray],
                counts: list[np.ndarray], least: list[np.ndarray], fixed: list[np.ndarray],
-               narrow: float) -> None:
+               narrow: float) -> list[list[tuple[int, int]]]:
     """Give every drone of a narrow lane the same pieces on it, and keep them (in place).
 
     A lane is a segment that several drones' paths share end to end (the same two
@@ -493,9 +534,11 @@ def _fix_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[
     leaves each drone the most pieces to choose its entry with (at cruise speed instead, the
     64-drone sample planned 18 / 20 instead of 19 / 20).  The other segments share the rest
     of a drone's pieces in proportion to their lengths, above their least counts; a drone
-    whose other segments cannot take them keeps its own.
+    whose other segments cannot take them keeps its own.  Returns the lanes, each as its
+    drones' (drone, segment) pairs (only lanes that two drones or more fly in one count).
     """
     lanes: dict[tuple[float, ...], list[tuple[int, int]]] = {}
+    kept: list[list[tuple[int, int]]] = []
     for i, p in enumerate(paths):
         for k in range(len(p) - 1):
             if widths[i][k] < narrow:
@@ -505,6 +548,7 @@ def _fix_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[
         if len(users) < 2:
             continue
         c_lane = max(int(least[i][k]) for i, k in users)
+        mine = []
         for i, k in users:
             want = counts[i].copy()
             want[k] = c_lane
@@ -517,6 +561,149 @@ def _fix_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[
             counts[i][:] = want
             least[i][k] = c_lane
             fixed[i][k] = True
+            mine.append((i, k))
+        if len(mine) > 1:
+            kept.append(mine)
+    return kept
+
+
+def _schedule_lanes(lanes: list[list[tuple[int, int]]], lengths: list[np.ndarray],
+                    counts: list[np.ndarray], least: list[np.ndarray],
+                    fixed: list[np.ndarray], entry: list[np.ndarray]) -> list[list[int]]:
+    """Give the drones of every narrow lane distinct entry pieces, all at once (in place).
+
+    Drones of one lane fly it in one count (:func:`_fix_lanes`), so drones that enter it at
+    different pieces stay at least a piece apart all through it: one piece (two seconds or
+    more, tens of metres at lane speed) is far more than their separation.  What the
+    one-drone-at-a-time deconfliction cannot do is share a lane's entries out: the drones
+    taken first spread over the time window and later ones find no slot, or two are pushed
+    to the fastest flight and enter together.  Here every lane, the most used first, gets
+    an assignment of its drones to distinct entry pieces (``linear_sum_assignment``), each
+    within the pieces its other segments allow (their least counts, and the entries of
+    lanes it was given before), nearest to where its proportional schedule puts it.  The
+    entry is then kept by the deconfliction (``entry[i][k]``: the pieces drone ``i`` flies
+    before lane segment ``k``); its other segments share the rest of its pieces in
+    proportion to their lengths.  A lane with more drones than entry pieces for them gets
+    the schedule in which the fewest share a piece; such crowded lanes are returned (their
+    drones), the most used first.
+    """
+    crowded = []
+    for users in sorted(lanes, key=len, reverse=True):
+        lo, hi, want = [], [], []
+        for i, k in users:
+            a, b = _entry_window(counts[i], least[i], entry[i], k)
+            lo.append(a)
+            hi.append(b)
+            want.append(int(np.clip(counts[i][:k].sum(), a, max(a, b))))
+        lo_a, hi_a, want_a = np.array(lo), np.array(hi), np.array(want)
+        got = None
+        for gap in (2, 1):  # two pieces apart where the lane has room, else one
+            got = _lane_entries(lo_a, hi_a, want_a, gap)
+            if got is not None:
+                break
+        if got is None:  # too few pieces: the fewest drones share one
+            crowd = float(len(users) * (hi_a.max() - lo_a.min() + 1) + 1)
+            got = _lane_entries(lo_a, hi_a, want_a, 1, crowd=crowd)
+            crowded.append([i for i, _ in users])
+        if got is None:
+            continue
+        for (i, k), e in zip(users, got, strict=True):
+            entry[i][k] = int(e)
+            counts[i][:] = _respread(counts[i], least[i], fixed[i], entry[i], lengths[i])
+    return crowded
+
+
+def _lane_entries(lo: np.ndarray, hi: np.ndarray, want: np.ndarray, gap: int,
+                  crowd: float | None = None) -> np.ndarray | None:
+    """Entry pieces of a lane's drones, each within ``[lo, hi]``, any two at least ``gap``
+    apart, with the least total distance from ``want``; ``None`` when there are none.
+
+    The drones enter in the order of ``want`` (ties: the earlier deadline ``hi``, then the
+    index): with one order the program is a shortest path over (drone, entry piece).  With
+    ``crowd``, a drone may also enter in the piece of the one before it, at that cost: the
+    fewest drones share a piece when the lane has too few.
+    """
+    order = np.lexsort((np.arange(len(lo)), hi, want))
+    first, last = int(lo.min()), int(hi.max())
+    if last < first:
+        return None
+    slots = np.arange(first, last + 1)
+    n_s = len(slots)
+    value = np.full(n_s, np.inf)
+    came = np.zeros((len(order), n_s), dtype=int)
+    for r, d in enumerate(order):
+        own = np.where((slots >= lo[d]) & (slots <= hi[d]), np.abs(slots - want[d]), np.inf)
+        if r == 0:
+            value = own.astype(float)
+            continue
+        # best previous slot at most slot - gap: a running minimum, shifted by gap
+        best = np.minimum.accumulate(value)
+        new_low = np.r_[True, value[1:] < best[:-1]]
+        arg = np.maximum.accumulate(np.where(new_low, np.arange(n_s), 0))  # first argmin
+        prev = np.full(n_s, np.inf)
+        prev_at = np.zeros(n_s, dtype=int)
+        prev[gap:] = best[: n_s - gap]
+        prev_at[gap:] = arg[: n_s - gap]
+        if crowd is not None:  # or the same piece as the drone before, at a cost
+            same = value + crowd < prev
+            prev = np.where(same, value + crowd, prev)
+            prev_at = np.where(same, np.arange(n_s), prev_at)
+        value = own + prev
+        came[r] = prev_at
+    if not np.isfinite(value).any():
+        return None
+    at = int(np.argmin(value))
+    out = np.empty(len(order), dtype=int)
+    for r in range(len(order) - 1, -1, -1):
+        out[order[r]] = slots[at]
+        at = int(came[r, at])
+    return out
+
+
+def _entry_window(counts: np.ndarray, least: np.ndarray, entry: np.ndarray,
+                  k: int) -> tuple[int, int]:
+    """Fewest and most pieces a drone can fly before segment ``k``: its least counts, its
+    fixed counts (``least`` holds them) and the entries already fixed on other segments."""
+    total = int(counts.sum())
+    before = [j for j in range(k) if entry[j] >= 0]
+    after = [j for j in range(k + 1, len(counts)) if entry[j] >= 0]
+    if before:
+        j = before[-1]
+        lo = int(entry[j]) + int(counts[j]) + int(least[j + 1 : k].sum())
+    else:
+        lo = int(least[:k].sum())
+    if after:
+        j = after[0]
+        hi = int(entry[j]) - int(least[k + 1 : j].sum()) - int(counts[k])
+    else:
+        hi = total - int(counts[k]) - int(least[k + 1 :].sum())
+    return lo, hi
+
+
+def _respread(counts: np.ndarray, least: np.ndarray, fixed: np.ndarray, entry: np.ndarray,
+              lengths: np.ndarray) -> np.ndarray:
+    """Counts with the fixed segments kept and every fixed entry met: between consecutive
+    entries the free segments share the pieces left in proportion to their lengths, above
+    their least counts.  The counts stay as they are where that is impossible."""
+    out = counts.copy()
+    marks = [j for j in range(len(counts)) if entry[j] >= 0]
+    edges = [0, *marks, len(counts)]
+    starts = [0, *(int(entry[j]) for j in marks)]
+    for r in range(len(edges) - 1):
+        a = edges[r] if r == 0 else edges[r] + 1  # a marked segment keeps its own count
+        b = edges[r + 1]
+        at = starts[r] if r == 0 else starts[r] + int(counts[edges[r]])
+        end = int(entry[b]) if b < len(counts) else int(counts.sum())
+        part = slice(a, b)
+        free = ~fixed[part]
+        rest = end - at - int(counts[part][~free].sum())
+        if rest < int(least[part][free].sum()) or (not free.any() and rest != 0):
+            return counts
+        if free.any():
+            seg = out[part]
+            seg[free] = _spread(lengths[part][free], least[part][free], rest)
+            out[part] = seg
+    return out
 
 
 #: Parts of a segment in each of which only the tightest pair of points gets a row.  (Four
@@ -528,7 +715,8 @@ _CELLS = 8
 def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np.ndarray,
                 offset: np.ndarray, other: np.ndarray, t_other: np.ndarray,
                 need: np.ndarray, h: float, weight: float = 50.0,
-                fixed: np.ndarray | None = None) -> np.ndarray | None:
+                fixed: np.ndarray | None = None,
+                entry: np.ndarray | None = None) -> np.ndarray | None:
     """Piece counts of one drone that keep its passages ``need`` [s] from the others'.
 
     Each row is a close pair of points: this drone's at fraction ``frac`` of segment ``seg``
@@ -576,7 +764,7 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     row_cost = weight / per[who]
     slot = np.where(zn, (sg > 0).astype(int), -1)  # -1: the row binds in either order
     new = _least_cost_counts(counts, floor, h, seg[rows], frac[rows], sg, active, row_cost,
-                             who, slot, fixed)
+                             who, slot, fixed, entry)
     return None if np.array_equal(new, counts) else new
 
 
@@ -624,7 +812,8 @@ def _order_tables(h: float, floor: np.ndarray, spare: int, seg: np.ndarray, frac
 def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.ndarray,
                        frac: np.ndarray, sg: np.ndarray, active: np.ndarray,
                        row_cost: np.ndarray, who: np.ndarray, slot: np.ndarray,
-                       fixed: np.ndarray | None = None) -> np.ndarray:
+                       fixed: np.ndarray | None = None,
+                       entry: np.ndarray | None = None) -> np.ndarray:
     """The optimum of :func:`_reschedule`'s program, by branch and bound over the orders.
 
     With every order fixed the cost is a sum along the segments, so the best counts are a
@@ -634,7 +823,9 @@ def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.
     whose mixed orders cost the most is branched on (before, after), best bound first.
     ``who`` numbers the other drone of each row, ``slot`` is the order that makes the row
     bind (1 after, 0 before, -1 both).  After ``_NODES`` nodes the best schedule found is
-    kept.  Ties go to the current counts.
+    kept.  Ties go to the current counts.  ``entry`` (>= 0 where fixed) is the number of
+    pieces before a segment that every schedule must keep (a lane's entry); the current
+    counts must keep them.
     """
     n_s, spare = len(counts), int(counts.sum() - floor.sum())
     tables = _order_tables(h, floor, spare, seg, frac, sg, active, row_cost, who, slot)
@@ -650,6 +841,14 @@ def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.
         moves[fixed, 1:] = np.inf  # a lane segment keeps its count (its floor)
     free = tables.min(axis=2)  # (n_s, n_w, S, S): each segment picks the order
 
+    # a fixed entry leaves one state (spare pieces before the segment) open
+    gate = None
+    if entry is not None and (entry[1:] >= 0).any():
+        gate = np.zeros((n_s, spare + 1))
+        spare_before = entry - (np.cumsum(floor) - floor)
+        for k in np.flatnonzero(entry >= 0):
+            gate[k] = np.where(s == spare_before[k], 0.0, np.inf)
+
     def path(step_cost: np.ndarray) -> np.ndarray:
         """Spare pieces of each segment on the least-cost path; step_cost (n_s, S, S)."""
         value = np.full(spare + 1, np.inf)
@@ -659,6 +858,8 @@ def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.
             total = np.where(ok, value[:, None] + step_cost[k][before_of, inside], np.inf)
             came[k + 1] = np.argmin(total, axis=0)
             value = total[came[k + 1], s]
+            if gate is not None:
+                value = value + gate[k + 1]
         d = np.zeros(n_s, dtype=int)
         at = int(np.argmin(value + step_cost[n_s - 1][s, spare - s]))  # the last takes the rest
         d[n_s - 1] = spare - at
