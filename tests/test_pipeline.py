@@ -209,7 +209,7 @@ def test_the_64_drone_benchmark_scenario_plans_on_its_first_grid() -> None:
 def test_128_drones_plan_after_the_deconfliction_is_repaired() -> None:
     """128 drones, 28 goals, 77 zones (the benchmark's): drones from one start area share
     lanes, the prioritised deconfliction leaves some no slot (a group of drones cannot be
-    separated on the first grid), and the recovery rung plans them all.  Before drones in a
+    separated on the first grid), and the recovery rungs plan them all.  Before drones in a
     narrow lane were given one count on it, only the rung's repair sweeps did; now the
     ladder plans the scenario without them too."""
     from swarmsync.pipeline import PlannerOptions
@@ -217,7 +217,7 @@ def test_128_drones_plan_after_the_deconfliction_is_repaired() -> None:
     sc = generate_scenario("open", drones=128, goals=28, zones=77, seed=0)
     plan = ss.plan(sc)
     assert ss.verify_plan(sc, plan).ok
-    (first,) = plan.stats["recovery"]
+    first = plan.stats["recovery"][0]  # the second or third attempt plans
     assert "cannot all be separated on 80 pieces" in first
     unswept = ss.plan(sc, PlannerOptions(recovery_sweeps=0))
     assert ss.verify_plan(sc, unswept).ok

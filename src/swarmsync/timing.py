@@ -359,10 +359,13 @@ def deconflict_waypoints(
     entry pieces); a lane whose drones cannot all have one is *crowded*, and its drones are
     appended to ``crowded`` (a list, when given).  The entries are the reschedules' starting
     point; with ``keep_entries`` they are also kept (a drone's rows against the drones of
-    its lane, inside the lane, are then dropped: their entries keep them apart).  Kept
-    entries plan the 256-drone scenario, where drones taken one at a time crowd a lane; as
-    a starting point only they plan more of the 64-drone sample (40 / 40 against 37 / 40
-    kept, seeds 0-39), so the planner keeps them on its recovery attempts only.
+    its lane, inside the lane, are then dropped: their entries keep them apart).  As a
+    starting point only, they plan more of the 64-drone sample (seeds 0-39: 40 / 40, kept
+    37 / 40, neither 39 / 40): the reschedules trade a lane entry against the drones that
+    join the lane mid-segment or cross it.  The planner keeps them on the attempts after one
+    with a crowded lane, where one drone at a time would crowd it again (256 drones, second
+    attempt: 10 drones of the three busiest lanes share an entry piece with free entries,
+    none with kept ones).
 
     Returns the new grid and the number of drones whose schedule changed.
     """
