@@ -215,3 +215,32 @@ def test_approach_legs_of_goals_facing_each_other_clash() -> None:
     asg = assign_goals(sc, rm, table)
     used = set(zip(asg.goal.tolist(), asg.slot.tolist(), strict=True))
     assert not any((g, a) in used and (h, b) in used for g, a, h, b in cross)
+
+
+def test_a_fractional_relaxation_is_settled_by_the_small_program(monkeypatch) -> None:
+    """Where the relaxation is fractional, branch and bound over the drones with fractional
+    choices (the others keep theirs) is accepted only when its objective is within the
+    optimality gap of the relaxation's bound; every answer stays within that gap of brute
+    force, and some instances need no branch and bound over the whole program."""
+    import swarmsync.assignment as asg
+
+    settled = {"small": 0, "whole": 0}
+    real = asg.milp
+
+    def counted(*args, **kwargs):
+        if kwargs["integrality"].any():
+            whole = np.all(kwargs["bounds"].lb == 0) and np.all(kwargs["bounds"].ub == 1)
+            settled["whole" if whole else "small"] += 1
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(asg, "milp", counted)
+    cycle = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 4)]
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        n_drones = int(rng.integers(2, 4))
+        cost = [rng.uniform(10, 100, (n_drones, 5)), rng.uniform(10, 100, (n_drones, 2))]
+        force = float(rng.uniform(0, 60))
+        best = _brute_force(cost, [cycle, []], force)
+        res = assign(cost, [cycle, []], force)
+        assert res.objective <= best + asg._MIP_GAP * abs(best) + 1e-9
+    assert settled["small"] > 0

@@ -17,9 +17,13 @@ than a separation (:func:`leg_conflicts`: goals a few dozen metres apart whose r
 each other; at 256 drones two such legs, 6.3 m apart and flown in the same last seconds,
 made the trajectory program infeasible); goals joined by such clashes share their cliques.
 With those rows the linear relaxation is solved first; its optimum has been integral on
-every scenario measured, and is then the program's (64 drones: 0.09 s instead of 0.40 s of
-branch and bound, 256 drones: 2.8 s instead of 8.6 s); a fractional one goes to branch and
-bound.  The objective is ``sum c x - sum_g sum_m value_m y[g, m]`` with
+every scenario measured without clashes between goals, and is then the program's (64
+drones: 0.09 s instead of 0.40 s of branch and bound, 256 drones: 2.8 s instead of 8.6 s).
+The clashes between goals can leave it fractional (the 64-drone benchmark: 63 fractional
+variables): branch and bound over those drones alone, the others kept, settles it when its
+objective is within the optimality gap of the relaxation's (0.4 s instead of 1.9 s over
+the whole program); otherwise branch and bound runs over everything.  The objective is
+``sum c x - sum_g sum_m value_m y[g, m]`` with
 ``value_1`` large when there are fewer drones than goals (spread: cover as many goals as
 possible; with at least as many drones as goals every goal is covered by constraint) and
 ``value_m = force / m`` for ``m >= 2``: each extra drone at a goal is worth less than the
@@ -29,6 +33,7 @@ previous one, so extra drones spread over goals unless paths say otherwise.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import Bounds, LinearConstraint, milp
@@ -330,11 +335,15 @@ def assign(
     ).tocsr()
     rows_c = LinearConstraint(mat, np.array(lo), np.array(hi))
     # The linear relaxation first: with a row per clique of clashing slots (not per pair) its
-    # optimum has been integral on every scenario measured (paper, generated fleets of 16 to
-    # 256, swap, ring, dense), and an integral optimum of a relaxation is the program's.  A
-    # fractional one is left to branch and bound.
+    # optimum has been integral on every scenario measured without clashes between goals
+    # (paper, generated fleets of 16 to 256, swap, ring, dense), and an integral optimum of a
+    # relaxation is the program's.  A fractional one goes to branch and bound over its
+    # fractional drones, then if need be over everything.
     res = milp(obj, constraints=rows_c, integrality=np.zeros(nv), bounds=Bounds(0, 1),
                options={"presolve": True})
+    if res.status == 0 and res.x is not None and \
+            np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
+        res = _round_fractional(obj, rows_c, res, xd_a, nx)
     if res.status != 0 or res.x is None or np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
         res = milp(obj, constraints=rows_c, integrality=np.ones(nv), bounds=Bounds(0, 1),
                    options={"presolve": True})
@@ -356,6 +365,37 @@ def assign(
 
 #: Largest distance from 0 or 1 of a relaxed solution taken as integral.
 _INTEGRAL = 1e-6
+
+#: Relative gap at which an assignment is taken as optimal (HiGHS's default ``mip_rel_gap``,
+#: where its branch and bound stops).
+_MIP_GAP = 1e-4
+
+
+def _round_fractional(obj: np.ndarray, rows: LinearConstraint, relaxed: Any,
+                      drone_of: np.ndarray, nx: int) -> Any:
+    """The program's optimum from a fractional relaxed one, when a small program proves it.
+
+    The drones whose choices are all integral in the relaxation keep them, and branch and
+    bound runs over the others only.  Its optimum is feasible for the whole program, and
+    when its objective is within ``_MIP_GAP`` (relative) of the relaxation's, a lower bound
+    of the whole program's, it is as good a certificate as branch and bound on everything
+    gives (HiGHS stops there at the same relative gap); otherwise the relaxed result is
+    returned unchanged and the caller runs branch and bound on everything.  At 64 drones the
+    clash rows between goals leave 63 fractional variables; the small program takes 0.4 s
+    instead of 1.9 s, to the same assignment (objective 70,814.5, relaxation 70,812.4).
+    """
+    x = relaxed.x
+    frac = np.abs(x[:nx] - np.round(x[:nx])) > _INTEGRAL
+    free = np.isin(drone_of, np.unique(drone_of[frac]))
+    lo, hi = np.zeros(len(x)), np.ones(len(x))
+    lo[:nx][~free] = hi[:nx][~free] = np.round(x[:nx][~free])
+    res = milp(obj, constraints=rows, integrality=np.ones(len(x)), bounds=Bounds(lo, hi),
+               options={"presolve": True})
+    if res.status != 0 or res.x is None:
+        return relaxed
+    if res.fun > relaxed.fun + _MIP_GAP * max(1.0, abs(res.fun)):
+        return relaxed
+    return res
 
 
 def _cliques(slots: list[int], conflicts: list[tuple[int, int]]) -> list[tuple[int, ...]]:
