@@ -86,6 +86,19 @@ def test_goal_capacity_is_the_largest_conflict_free_set_of_approaches() -> None:
     assert _capacity(12, slot_conflicts(bearings, 6.0, 7.0, 15.0)) == 4  # needs 90 deg steps
 
 
+def _odd_cycle_instances() -> list[tuple[list[np.ndarray], list[list[tuple[int, int]]], float]]:
+    """Forty small programs whose first goal's five approaches clash around a cycle (the
+    relaxation can put half a drone on every slot)."""
+    cycle = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 4)]
+    out = []
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        n_drones = int(rng.integers(2, 4))
+        cost = [rng.uniform(10, 100, (n_drones, 5)), rng.uniform(10, 100, (n_drones, 2))]
+        out.append((cost, [cycle, []], float(rng.uniform(0, 60))))
+    return out
+
+
 def test_odd_cycles_of_clashes_are_solved_exactly(monkeypatch) -> None:
     # Five approaches clashing around a cycle: the relaxation can put half a drone on every
     # slot, so some instances need branch and bound; every answer equals brute force.
@@ -99,13 +112,7 @@ def test_odd_cycles_of_clashes_are_solved_exactly(monkeypatch) -> None:
         return real(*args, **kwargs)
 
     monkeypatch.setattr(asg, "milp", counted)
-    cycle = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 4)]
-    for seed in range(40):
-        rng = np.random.default_rng(seed)
-        n_drones = int(rng.integers(2, 4))
-        cost = [rng.uniform(10, 100, (n_drones, 5)), rng.uniform(10, 100, (n_drones, 2))]
-        force = float(rng.uniform(0, 60))
-        conflicts = [cycle, []]
+    for cost, conflicts, force in _odd_cycle_instances():
         res = assign(cost, conflicts, force)
         assert res.objective == pytest.approx(_brute_force(cost, conflicts, force), abs=1e-6)
     assert calls["relaxed"] == 40
@@ -234,13 +241,8 @@ def test_a_fractional_relaxation_is_settled_by_the_small_program(monkeypatch) ->
         return real(*args, **kwargs)
 
     monkeypatch.setattr(asg, "milp", counted)
-    cycle = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 4)]
-    for seed in range(40):
-        rng = np.random.default_rng(seed)
-        n_drones = int(rng.integers(2, 4))
-        cost = [rng.uniform(10, 100, (n_drones, 5)), rng.uniform(10, 100, (n_drones, 2))]
-        force = float(rng.uniform(0, 60))
-        best = _brute_force(cost, [cycle, []], force)
-        res = assign(cost, [cycle, []], force)
+    for cost, conflicts, force in _odd_cycle_instances():
+        best = _brute_force(cost, conflicts, force)
+        res = assign(cost, conflicts, force)
         assert res.objective <= best + asg._MIP_GAP * abs(best) + 1e-9
     assert settled["small"] > 0
