@@ -413,7 +413,8 @@ def test_lane_entries_are_the_nearest_spaced_slots(seed: int) -> None:
 
 def test_respread_keeps_lane_counts_entries_and_totals() -> None:
     """Re-spreading a drone's pieces around fixed lane entries keeps the lane counts, meets
-    every entry, keeps the total and every least count, and spreads the rest by length."""
+    every entry, keeps the total and every least count, and spreads the rest by length; an
+    entry that the least counts before it cannot meet is refused."""
     lengths = np.array([100.0, 300.0, 500.0, 200.0, 100.0])
     least = np.array([1, 2, 8, 2, 2])
     counts = np.array([4, 8, 8, 6, 4])
@@ -421,10 +422,10 @@ def test_respread_keeps_lane_counts_entries_and_totals() -> None:
     entry = np.full(5, -1)
     entry[2] = 6
     out = timing._respread(counts, least, fixed, entry, lengths)
-    assert out[2] == 8 and out[:2].sum() == 6 and out.sum() == counts.sum()
+    assert out is not None and out[2] == 8 and out[:2].sum() == 6 and out.sum() == counts.sum()
     assert (out >= least).all() and out[1] > out[0]
-    entry[2] = 2  # too few pieces before the lane for its least counts: unchanged
-    assert np.array_equal(timing._respread(counts, least, fixed, entry, lengths), counts)
+    entry[2] = 2  # too few pieces before the lane for its least counts: impossible
+    assert timing._respread(counts, least, fixed, entry, lengths) is None
 
 
 @pytest.mark.parametrize("seed", range(6))

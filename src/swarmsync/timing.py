@@ -612,7 +612,11 @@ def _schedule_lanes(lanes: list[list[tuple[int, int]]], lengths: list[np.ndarray
             continue
         for (i, k), e in zip(users, got, strict=True):
             entry[i][k] = int(e)
-            counts[i][:] = _respread(counts[i], least[i], fixed[i], entry[i], lengths[i])
+            spread = _respread(counts[i], least[i], fixed[i], entry[i], lengths[i])
+            if spread is None:  # cannot be met (not within its window): not kept
+                entry[i][k] = -1
+            else:
+                counts[i][:] = spread
     return crowded
 
 
@@ -684,10 +688,10 @@ def _entry_window(counts: np.ndarray, least: np.ndarray, entry: np.ndarray,
 
 
 def _respread(counts: np.ndarray, least: np.ndarray, fixed: np.ndarray, entry: np.ndarray,
-              lengths: np.ndarray) -> np.ndarray:
+              lengths: np.ndarray) -> np.ndarray | None:
     """Counts with the fixed segments kept and every fixed entry met: between consecutive
     entries the free segments share the pieces left in proportion to their lengths, above
-    their least counts.  The counts stay as they are where that is impossible."""
+    their least counts; ``None`` where that is impossible."""
     out = counts.copy()
     marks = [j for j in range(len(counts)) if entry[j] >= 0]
     edges = [0, *marks, len(counts)]
@@ -701,7 +705,7 @@ def _respread(counts: np.ndarray, least: np.ndarray, fixed: np.ndarray, entry: n
         free = ~fixed[part]
         rest = end - at - int(counts[part][~free].sum())
         if rest < int(least[part][free].sum()) or (not free.any() and rest != 0):
-            return counts
+            return None
         if free.any():
             seg = out[part]
             seg[free] = _spread(lengths[part][free], least[part][free], rest)
