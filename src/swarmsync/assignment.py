@@ -33,10 +33,9 @@ previous one, so extra drones spread over goals unless paths say otherwise.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
-from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.optimize import Bounds, LinearConstraint, OptimizeResult, milp
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
@@ -304,7 +303,8 @@ def assign(
         if n >= n_goals and caps[g]:  # spread: every goal gets a drone
             add(np.array([ys[0]]), np.array([1.0]), 1.0, 1.0)
     # clashes: within a goal, and between legs of goals near each other; one row per
-    # maximal clique of the clash graph of each set of goals that clashes join
+    # maximal clique of the clash graph of each set of goals that clashes join (the sets
+    # by union-find, in the order of their roots: the row order decides HiGHS's ties)
     joined = list(range(n_goals))
 
     def root(g: int) -> int:
@@ -316,15 +316,16 @@ def assign(
     for g, _, h, _ in cross or []:
         joined[root(g)] = root(h)
     clashes: dict[int, list[tuple[int, int]]] = {}
+    present: dict[int, list[int]] = {}
     for g in range(n_goals):
-        clashes.setdefault(root(g), []).extend(
-            (g * max_a + a, g * max_a + b) for a, b in conflicts[g])
+        top = root(g)
+        clashes.setdefault(top, []).extend((g * max_a + a, g * max_a + b) for a, b in conflicts[g])
+        present.setdefault(top, []).extend(g * max_a + a for a in range(cost[g].shape[1])
+                                           if g * max_a + a in u_index)
     for g, a, h, b in cross or []:
-        clashes.setdefault(root(g), []).append((g * max_a + a, h * max_a + b))
+        clashes[root(g)].append((g * max_a + a, h * max_a + b))
     for top in sorted(clashes):
-        present = [g * max_a + a for g in range(n_goals) if root(g) == top
-                   for a in range(cost[g].shape[1]) if g * max_a + a in u_index]
-        for clique in _cliques(present, clashes[top]):
+        for clique in _cliques(present[top], clashes[top]):
             if len(clique) > 1:
                 add(np.array([u_index[k] for k in clique]), np.ones(len(clique)), -np.inf, 1.0)
     for g in range(n_goals):
@@ -371,8 +372,8 @@ _INTEGRAL = 1e-6
 _MIP_GAP = 1e-4
 
 
-def _round_fractional(obj: np.ndarray, rows: LinearConstraint, relaxed: Any,
-                      drone_of: np.ndarray, nx: int) -> Any:
+def _round_fractional(obj: np.ndarray, rows: LinearConstraint, relaxed: OptimizeResult,
+                      drone_of: np.ndarray, nx: int) -> OptimizeResult:
     """The program's optimum from a fractional relaxed one, when a small program proves it.
 
     The drones whose choices are all integral in the relaxation keep them, and branch and

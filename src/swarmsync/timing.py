@@ -581,12 +581,12 @@ def _schedule_lanes(lanes: list[list[tuple[int, int]]], lengths: list[np.ndarray
     one-drone-at-a-time deconfliction cannot do is share a lane's entries out: the drones
     taken first spread over the time window and later ones find no slot, or two are pushed
     to the fastest flight and enter together.  Here every lane, the most used first, gets
-    an assignment of its drones to distinct entry pieces (``linear_sum_assignment``), each
-    within the pieces its other segments allow (their least counts, and the entries of
-    lanes it was given before), nearest to where its proportional schedule puts it.  The
-    entry is then kept by the deconfliction (``entry[i][k]``: the pieces drone ``i`` flies
-    before lane segment ``k``); its other segments share the rest of its pieces in
-    proportion to their lengths.  A lane with more drones than entry pieces for them gets
+    distinct entry pieces for its drones (:func:`_lane_entries`), each within the pieces
+    its other segments allow (their least counts, and the entries of lanes it was given
+    before), nearest to where its proportional schedule puts it: ``entry[i][k]``, the
+    pieces drone ``i`` flies before lane segment ``k``, which the deconfliction starts
+    from (or keeps); its other segments share the rest of its pieces in proportion to their
+    lengths.  A lane with more drones than entry pieces for them gets
     the schedule in which the fewest share a piece; such crowded lanes are returned (their
     drones), the most used first.
     """
