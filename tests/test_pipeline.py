@@ -271,10 +271,12 @@ def test_a_crowded_lane_moves_on_to_the_next_attempt_without_solving(monkeypatch
     calls: list[str] = []
 
     kept: list[bool] = []
+    stops: list[bool] = []
 
     def crowding(*args, crowded=None, keep_entries=False, **kwargs):
         calls.append("deconflict")
         kept.append(keep_entries)
+        stops.append(kwargs.get("stop_when_crowded", False))
         if crowded is not None:
             crowded.append([0, 1])
         return real_deconflict(*args, crowded=crowded, keep_entries=keep_entries, **kwargs)
@@ -289,6 +291,7 @@ def test_a_crowded_lane_moves_on_to_the_next_attempt_without_solving(monkeypatch
     assert calls[:3] == ["deconflict", "deconflict", "deconflict"]  # two attempts given up
     assert calls[3] == "solve"
     assert kept == [False, True, True]  # after a crowded lane, lane entries are kept
+    assert stops == [True, True, False]  # the reschedules are skipped where unused
     assert ss.verify_plan(paper, res.plan).ok
     (first, second) = res.plan.stats["recovery"]
     names = f"{paper.drones[0].id}, {paper.drones[1].id}"
@@ -297,3 +300,52 @@ def test_a_crowded_lane_moves_on_to_the_next_attempt_without_solving(monkeypatch
     calls.clear()
     unchecked = pipeline.plan_detailed(paper, pipeline.PlannerOptions(lane_capacity_check=False))
     assert calls[:2] == ["deconflict", "solve"] and unchecked.plan.stats["recovery"] == []
+    assert stops[3] is False
+
+
+def test_group_programs_are_bounded_by_iterations_not_time(monkeypatch) -> None:
+    """The group and window programs run without a time limit (their iterations bound them),
+    so a plan does not depend on the machine's load; the per-drone programs keep the
+    solver's time limit."""
+    import swarmsync.pipeline as pipeline
+
+    real = pipeline._solve_one
+    seen: list[tuple[int, float]] = []
+
+    def spy(qp, opt):
+        seen.append((opt.solver.max_iter, opt.solver.time_limit))
+        return real(qp, opt)
+
+    monkeypatch.setattr(pipeline, "_solve_one", spy)
+    sc = generate_scenario("open", drones=16, goals=6, zones=30, seed=0)
+    opt = pipeline.PlannerOptions()
+    res = pipeline.plan_detailed(sc, opt)
+    assert ss.verify_plan(sc, res.plan).ok
+    groups = [limit for iters, limit in seen if iters == opt.group_iterations]
+    alone = [limit for iters, limit in seen if iters == opt.solver.max_iter]
+    assert groups and all(limit == float("inf") for limit in groups)
+    assert len(alone) >= len(sc.drones) and all(limit == opt.solver.time_limit for limit in alone)
+
+
+def test_the_projection_onto_the_equalities_is_the_least_norm_step(paper_result) -> None:
+    """The continuity projection moves a point by the least-norm step onto the equality
+    rows (checked against a dense least-squares solve), whether the factorisation is new or
+    reused from another drone on the same grid; drones on one grid share one factorisation."""
+    import swarmsync.pipeline as pipeline
+    from swarmsync.decomposition import subproblem
+    from swarmsync.trajopt import build_trajectory_qp
+
+    prob = paper_result.problem
+    rng = np.random.default_rng(3)
+    pipeline._GRAM_FACTORS.clear()
+    for d in range(prob.n_drones):
+        qp = build_trajectory_qp(subproblem(prob, [d]))
+        a_eq, b_eq = qp.equalities
+        x = rng.normal(size=qp.problem.n_variables)
+        resid = qp.equality_residual(x)
+        moved = pipeline._meet_equalities(qp, x, resid)
+        dense = a_eq.toarray()
+        step = np.linalg.lstsq(dense, resid, rcond=None)[0]  # least norm: a_eq' (a_eq a_eq')^-1
+        assert np.allclose(moved, x + step, atol=1e-9)
+        assert np.abs(dense @ moved - b_eq).max() < 1e-9
+    assert 1 <= len(pipeline._GRAM_FACTORS) < prob.n_drones

@@ -360,6 +360,31 @@ def test_drones_in_a_narrow_lane_cross_it_in_one_time_and_keep_their_order() -> 
     assert len({int(np.sum(free.segment[d] == 1)) for d in range(5)}) > 1
 
 
+def test_a_crowded_lane_can_end_the_deconfliction_before_the_reschedules() -> None:
+    """On 45 pieces of 2 s, four of the five queueing drones cannot all enter the 4 m lane in
+    pieces of their own.  The lane is reported crowded either way; asked to stop there, the
+    call returns the grid it was given (nothing rescheduled), and otherwise the
+    reschedules run."""
+    paths = _queue()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    radii = np.full(5, 3.0)
+    grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0, 90.0)
+    narrow = [np.array([50.0, 4.0, 50.0]) for _ in paths]
+    crowded: list[list[int]] = []
+    full, moved = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3,
+                                       widths=narrow, crowded=crowded)
+    assert moved > 0 and not np.array_equal(full.segment, grid.segment)
+    stopped: list[list[int]] = []
+    same, none = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3, widths=narrow,
+                                      crowded=stopped, stop_when_crowded=True)
+    assert stopped == crowded and len(crowded[0]) == 4
+    assert none == 0 and same is grid
+    free, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3,
+                                   widths=[np.full(3, 50.0) for _ in paths],
+                                   stop_when_crowded=True)
+    assert not np.array_equal(free.segment, grid.segment)  # no lane: the reschedules ran
+
+
 def test_a_lane_is_shared_end_to_end_in_one_direction() -> None:
     """Only drones whose paths share a narrow segment end to end and in the same direction
     are given one count on it; a drone alone in a narrow segment, or flying it the other

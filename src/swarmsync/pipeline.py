@@ -12,6 +12,8 @@ returned.
 from __future__ import annotations
 
 import logging
+import math
+import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -113,6 +115,13 @@ class PlannerOptions:
     group_iterations:
         Interior-point iterations a group's program may take before the joint program is
         tried instead (feasible group programs take 20-40).
+    group_time_limit:
+        Time [s] a group's or window's program may take (Clarabel's ``time_limit``); by
+        default none, so that the plan does not depend on the machine's speed or load: the
+        iterations bound these programs.  (At 256 drones the largest window program, 72,048
+        variables, takes 31 iterations of about a second; under the solver's 30 s limit it
+        ended "almost solved" after 30 on a quiet machine, and on a loaded one earlier and
+        worse.)  The per-drone and joint programs keep ``solver.time_limit``.
     window_pad:
         Groups are first re-planned only in time windows around the constraints their
         reference trajectories break, this many pieces either side (the rest of each flight
@@ -151,6 +160,7 @@ class PlannerOptions:
     decompose: bool = True
     lane_capacity_check: bool = True
     group_iterations: int = 60
+    group_time_limit: float = math.inf
     window_pad: int | None = 4
     threads: int | None = None
 
@@ -417,15 +427,38 @@ def _meet_equalities(qp: TrajectoryQP, x: np.ndarray, resid: np.ndarray) -> np.n
     an "almost solved" status); the least-norm correction ``A' (A A')^-1 (b - A x)`` makes
     continuity exact while moving control points by far less than the planning margins.
     """
-    from scipy.sparse.linalg import splu
-
     a_eq, _ = qp.equalities
     nv = a_eq.shape[1]
     if np.abs(resid).max(initial=0.0) < 1e-13:
         return x[:nv]
-    gram = (a_eq @ a_eq.T).tocsc()
-    step = a_eq.T @ splu(gram).solve(resid)
+    factor = _gram_factor(a_eq)
+    with _GRAM_LOCK:  # SuperLU does not promise that concurrent solves are safe
+        step = a_eq.T @ factor.solve(resid)
     return x[:nv] + step
+
+
+#: Factorisations of ``A_eq A_eq'`` by the exact bytes of ``A_eq``: the equality rows of
+#: every drone on one grid are the same matrix (only the pinned values differ, in ``b``), so
+#: a plan factors a few of them instead of one per program.
+_GRAM_FACTORS: dict[bytes, Any] = {}
+_GRAM_LOCK = threading.Lock()
+_GRAM_CACHED = 64
+
+
+def _gram_factor(a_eq: Any) -> Any:
+    """The sparse LU factorisation of ``a_eq a_eq'`` (cached, see :data:`_GRAM_FACTORS`)."""
+    from scipy.sparse.linalg import splu
+
+    key = b"".join([np.asarray(a_eq.shape, dtype=np.int64).tobytes(), a_eq.indptr.tobytes(),
+                    a_eq.indices.tobytes(), a_eq.data.tobytes()])
+    factor = _GRAM_FACTORS.get(key)
+    if factor is None:
+        factor = splu((a_eq @ a_eq.T).tocsc())
+        with _GRAM_LOCK:
+            if len(_GRAM_FACTORS) >= _GRAM_CACHED:
+                _GRAM_FACTORS.clear()
+            _GRAM_FACTORS[key] = factor
+    return factor
 
 
 def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | None = None,
@@ -539,7 +572,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
     attempts: list[str] = []
     widths = [np.linalg.norm(c.corners[:, 3] - c.corners[:, 0], axis=1) for c in corridors]
-    capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations))
+    capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations,
+                                         time_limit=opt.group_time_limit))
 
     def build(*args: Any, **kwargs: Any) -> TrajectoryQP:
         qp = build_trajectory_qp(*args, **kwargs)
@@ -558,6 +592,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
         crowded: list[list[int]] = []
+        # a crowded lane ends this rung (below), except the last
+        lane_check = opt.lane_capacity_check and rung < opt.recovery_rungs - 1
         if opt.deconflict:
             # once a lane has been crowded, its entries are shared out and kept: drones
             # rescheduled one at a time crowd it again
@@ -566,10 +602,11 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                                                sweeps=timing.repair_sweeps, widths=widths,
                                                crowded=crowded,
                                                keep_entries=timing.keep_lane_entries or
-                                               lanes_crowded)
+                                               lanes_crowded,
+                                               stop_when_crowded=lane_check)
             stats["rescheduled_drones"] = moved
             lanes_crowded = lanes_crowded or bool(crowded)
-        if crowded and opt.lane_capacity_check and rung < opt.recovery_rungs - 1:
+        if crowded and lane_check:
             # drones would enter a narrow lane in the same piece: on to the next rung (more
             # time) without the trajectory programs, which at 256 drones took minutes to fail
             lane = _names([ids[d] for d in crowded[0]])

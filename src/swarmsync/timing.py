@@ -317,6 +317,7 @@ def deconflict_waypoints(
     widths: list[np.ndarray] | None = None,
     crowded: list[list[int]] | None = None,
     keep_entries: bool = False,
+    stop_when_crowded: bool = False,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -365,7 +366,9 @@ def deconflict_waypoints(
     join the lane mid-segment or cross it.  The planner keeps them on the attempts after one
     with a crowded lane, where one drone at a time would crowd it again (256 drones, second
     attempt: 10 drones of the three busiest lanes share an entry piece with free entries,
-    none with kept ones).
+    none with kept ones).  With ``stop_when_crowded``, a crowded lane ends the call there,
+    before the reschedules, with ``grid`` unchanged (for a caller that will not use a grid
+    with a crowded lane: at 256 drones the reschedules take seconds).
 
     Returns the new grid and the number of drones whose schedule changed.
     """
@@ -390,6 +393,8 @@ def deconflict_waypoints(
         full = _schedule_lanes(lanes, lengths, counts, least, fixed, entry)
         if crowded is not None:
             crowded.extend(full)
+        if full and stop_when_crowded:
+            return grid, 0
         if not keep_entries:  # a starting schedule only: the reschedules may move them
             entry = [np.full(len(c), -1) for c in counts]
         for n_lane, users in enumerate(lanes):
@@ -745,7 +750,7 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     # No move shifts a passage by more than the pieces that can move: pairs further apart in
     # time than that keep their order and their distance, and need no row at all.
     shift = h * float(np.sum(counts - floor))
-    keep = np.abs(gap) < need + shift
+    keep = np.flatnonzero(np.abs(gap) < need + shift)  # indices: one search for 8 arrays
     seg, frac, offset, other, t_other, need, t_own, gap = (
         x[keep] for x in (seg, frac, offset, other, t_other, need, t_own, gap))
     near = np.abs(gap) < need + horizon / 4  # orders that moves could change
@@ -806,10 +811,14 @@ def _order_tables(h: float, floor: np.ndarray, spare: int, seg: np.ndarray, frac
     step = max(1, _CHUNK // (spare + 1) ** 2)
     for lo in range(0, len(rows), step):
         mine, keys = rows[lo : lo + step], key[lo : lo + step]
-        k = seg[mine, None, None]
-        t = h * (base[k] + steps[None, :, None] + frac[mine, None, None]
-                 * (floor[k] + steps[None, None, :]))
-        short = np.maximum(0.0, active[mine, None, None] - sg[mine, None, None] * t)
+        k = seg[mine]
+        # cost * max(0, active - sg t), t = h (C_k + s_before + f (c_k + s_in)), in place and
+        # in the same floating-point operations (sg = +-1: its products are exact)
+        short = (base[k][:, None] + steps)[:, :, None] + (
+            frac[mine, None] * (floor[k][:, None] + steps))[:, None, :]
+        short *= (-h * sg[mine])[:, None, None]
+        short += active[mine, None, None]
+        np.maximum(short, 0.0, out=short)
         short *= row_cost[mine, None, None]
         starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
         tables[keys[starts]] += np.add.reduceat(short, starts, axis=0)

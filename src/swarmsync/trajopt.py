@@ -20,7 +20,7 @@ block of COO triplets.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -272,10 +272,7 @@ def build_trajectory_qp(
     # rows: its largest entry is capped at _HESSIAN_CAP, and the absolute gap tolerance
     # shrinks with the cost (ConeProblem.cost_unit), so the solve stops at the same accuracy
     shrink = min(1.0, _HESSIAN_CAP / (cost_scale * float(np.abs(hj).max())))
-    hj = hj * (cost_scale * shrink)
-    # variable order inside a piece is (c, axis): the per-axis block is spread with stride 2
-    blk = sp.csc_matrix(np.triu(np.kron(hj, np.eye(2))))
-    P = _block_diagonal(blk, n_dr * k_pc)
+    P = _jerk_hessian(deg, n_dr * k_pc, cost_scale * shrink)
     q = np.zeros(nv)
     if n_slack:
         P = sp.block_diag([P, sp.csc_matrix((n_slack, n_slack))], format="csc")
@@ -448,6 +445,25 @@ def build_trajectory_qp(
     return TrajectoryQP(problem=cone, shape=shape, centre=centre, scale=float(scale),
                         relative_rows=rel_first + eq.n, counts=counts,
                         likely_cones=np.concatenate(likely) if likely else None)
+
+
+def _jerk_hessian(degree: int, copies: int, factor: float) -> sp.csc_matrix:
+    """Upper triangle of the program's jerk Hessian: ``factor`` times the squared-jerk block
+    of one piece, once per (drone, piece) down the diagonal.  The variable order inside a
+    piece is (control point, axis), so the per-axis block is spread with stride 2."""
+    pattern = _jerk_pattern(degree, copies)
+    return sp.csc_matrix((pattern.data * factor, pattern.indices, pattern.indptr),
+                         shape=pattern.shape)
+
+
+@lru_cache(maxsize=32)
+def _jerk_pattern(degree: int, copies: int) -> sp.csc_matrix:
+    """:func:`_jerk_hessian` with ``factor`` 1 (cached: one per grid and drone count)."""
+    block = sp.csc_matrix(np.triu(np.kron(jerk_cost_matrix(degree), np.eye(2))))
+    out = _block_diagonal(block, copies)
+    for arr in (out.data, out.indices, out.indptr):
+        arr.setflags(write=False)
+    return out
 
 
 def _block_diagonal(block: sp.csc_matrix, copies: int) -> sp.csc_matrix:
