@@ -194,3 +194,65 @@ def test_the_tie_break_uncrosses_the_pair_so_nobody_is_replanned() -> None:
     assert res.plan.stats["solver"]["programs"] == 3
     crossed = ss.plan_detailed(_pair_and_bystander(), CROSSED)
     assert crossed.assignment.slot[:2].tolist() == res.assignment.slot[1::-1].tolist()
+
+
+def _spy_loose(monkeypatch, fail_split: bool) -> list[int]:
+    """Record how many half-planes of every group program are splits of its loose pairs;
+    with ``fail_split``, every program built with such splits is reported failed."""
+    import swarmsync.decomposition as dec
+    import swarmsync.pipeline as pipeline
+
+    real_program, real_solve_all = dec._group_program, pipeline._solve_all
+    counts: list[int] = []
+    split_programs: set[int] = set()
+
+    def program(*args, **kwargs):
+        qp, n_split, n_loose = real_program(*args, **kwargs)
+        counts.append(n_loose)
+        if n_loose:
+            split_programs.add(id(qp))
+        return qp, n_split, n_loose
+
+    def solve_all(qps, opt, log=None):
+        out = real_solve_all(qps, opt, log)
+        return [None if fail_split and id(q) in split_programs else x
+                for q, x in zip(qps, out, strict=True)]
+
+    monkeypatch.setattr(dec, "_group_program", program)
+    monkeypatch.setattr(pipeline, "_solve_all", solve_all)
+    return counts
+
+
+def test_loose_pairs_of_large_programs_are_split_and_the_plan_stays_safe(monkeypatch) -> None:
+    """With every program counted large, the pairs its reference meets with room to spare
+    are split into a half-plane per drone: fewer joint rows, and the plan still verifies and
+    costs at least as much as with every pair joint (a split is a restriction)."""
+    sc = _pair_and_bystander()
+    joint = ss.plan_detailed(sc, CROSSED)
+    counts = _spy_loose(monkeypatch, fail_split=False)
+    lax = replace(CROSSED, loose_split=0.0, loose_drones=2)
+    split = ss.plan_detailed(sc, lax)
+    assert any(counts), "no loose pair was split"
+    assert ss.verify_plan(sc, split.plan).ok
+    assert split.problem.grid.n_pieces == joint.problem.grid.n_pieces
+    costs = [jerk_cost(np.stack([d.trajectory.control_points for d in r.plan.drones]),
+                       r.grid.piece_duration) for r in (joint, split)]
+    assert costs[1] >= costs[0] * (1 - 1e-6)
+    counts.clear()
+    ss.plan_detailed(sc, CROSSED)
+    assert counts and not any(counts)  # small programs keep every pair joint
+
+
+def test_a_program_that_fails_with_its_loose_pairs_split_is_solved_joint(monkeypatch) -> None:
+    """When the program with the loose pairs split fails, the same program with all its
+    pairs joint is solved instead: the plan is that of the joint programs."""
+    sc = _pair_and_bystander()
+    joint = ss.plan_detailed(sc, CROSSED)
+    counts = _spy_loose(monkeypatch, fail_split=True)
+    res = ss.plan_detailed(sc, replace(CROSSED, loose_split=0.0, loose_drones=2))
+    assert any(counts) and 0 in counts  # split first, then rebuilt joint
+    assert ss.verify_plan(sc, res.plan).ok
+    assert res.decomposition is not None and not res.decomposition.fallback
+    assert np.allclose(np.stack([d.trajectory.control_points for d in res.plan.drones]),
+                       np.stack([d.trajectory.control_points for d in joint.plan.drones]),
+                       atol=1e-9)

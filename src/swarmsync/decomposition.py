@@ -39,6 +39,19 @@ unchanged, and the verifier checks the result as always.
    does), so whatever held before a wave holds after it; each breach is met jointly by the
    window that owns its cells, and waves before it leave it alone.
 
+5. **Loose pairs inside a large program.**  Joint rows couple the drones' variables, and
+   the factorisation of an interior-point step fills in with them, faster than linearly
+   in the drones coupled at once: at 256 drones a window of 76 drones over 79 pieces with
+   2,354 relative constraints takes 1.2 s per iteration, 0.1 s without them, while 128
+   drones' windows of 32-41 drones over 160 pieces take 0.16 s.  In a program of at
+   least ``loose_drones`` drones, the constraints its reference meets with ``loose`` [m]
+   to spare or more are split at the midpoint (fact 1) like those against outside
+   drones, and only the tighter ones stay joint (that window: 5.4 s instead of 39.7 s,
+   0.008 % more jerk).  A split is a restriction (the 32-drone window at 128 drones is
+   infeasible with its loose pairs split, and the 76-drone one when split from 2 m): a
+   program that fails with its loose pairs split is solved again with all of them
+   joint.
+
 The split is a restriction of the joint program: a group program can be infeasible where the
 joint one is not.  :func:`solve_decomposed` then returns ``None`` and the pipeline falls back
 to the joint program.  Far constraints left out at first (``RelativeConstraints.split_far``)
@@ -47,6 +60,7 @@ come back lazily, as split half-planes on the re-planned drones that come close 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -280,8 +294,8 @@ def _group_program(
     prob: TrajectoryProblem, members: list[int], imposed: RelativeConstraints,
     reference: np.ndarray, busy: np.ndarray, build: Callable[..., TrajectoryQP],
     window: tuple[int, int], owner: np.ndarray | None = None,
-    deferred: np.ndarray | None = None,
-) -> tuple[TrajectoryQP, int]:
+    deferred: np.ndarray | None = None, loose: _Loose | None = None,
+) -> tuple[TrajectoryQP, int, int]:
     """The program of one group: joint RSFC inside, fixed half-planes against the rest.
 
     Against a drone that keeps its reference trajectory on that piece while this program is
@@ -290,8 +304,11 @@ def _group_program(
     Constraints with one end outside are met by the reference (broken ones join their ends
     in a window, which owns them).
     The group is re-planned on pieces ``window = (first, stop)`` only (see
-    :func:`window_problem`), with the constraints of those pieces.
-    Returns the built program and its number of half-planes.
+    :func:`window_problem`), with the constraints of those pieces.  With ``loose``, in a
+    program of at least ``loose.drones`` drones, the constraints inside that the reference
+    meets by ``loose.room`` [m] or more are midpoint splits too (fact 5 of the module).
+    Returns the built program, its number of half-planes and how many of them are such
+    splits.
     """
     first, stop = window
     index = np.full(prob.n_drones, -1, dtype=np.int64)
@@ -308,16 +325,31 @@ def _group_program(
     imposed = replace(imposed, piece=imposed.piece - first)
     in_i, in_j = in_i[keep], in_j[keep]
     reference_w = reference[:, first:stop]
+    inside = in_i & in_j
+    lax = np.zeros(len(imposed), dtype=bool)
+    if loose is not None and len(members) >= loose.drones:
+        lax[inside] = imposed.select(inside).margins(reference_w) >= loose.room
     parts = []
     for side, mine, other in (("i", in_i & ~in_j, imposed.j), ("j", in_j & ~in_i, imposed.i)):
         share = np.where(busy[other[mine], imposed.piece[mine] + first], 0.5, 1.0)
         parts.append(split_halfplanes(imposed.select(mine), reference_w, side, share))
+    for side in ("i", "j"):
+        parts.append(split_halfplanes(imposed.select(lax), reference_w, side, 0.5))
     hp = HalfPlanes(index[np.concatenate([p.drone for p in parts])],
                     np.concatenate([p.piece for p in parts]),
                     np.vstack([p.normal for p in parts]), np.vstack([p.bound for p in parts]))
     qp = build(window_problem(prob, members, first, stop, reference),
-               group_constraints(imposed, members, prob.n_drones), halfplanes=hp)
-    return qp, len(hp)
+               group_constraints(imposed.select(~lax), members, prob.n_drones), halfplanes=hp)
+    return qp, len(hp), 2 * int(lax.sum())
+
+
+@dataclass(frozen=True)
+class _Loose:
+    """Which pairs inside a program :func:`_group_program` splits: those the reference meets
+    by ``room`` [m] or more, in programs of at least ``drones`` drones."""
+
+    room: float
+    drones: int
 
 
 def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
@@ -335,6 +367,7 @@ def solve_decomposed(
     prob: TrajectoryProblem, initial: np.ndarray, near: RelativeConstraints,
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
     margin: float, lazy_rounds: int, lookahead: float = 3.0, pad: int | None = 4,
+    loose: float = math.inf, loose_drones: int = 48,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
     """Control points of the whole fleet from per-group programs, or ``None`` if one fails.
 
@@ -353,10 +386,14 @@ def solve_decomposed(
     failed window's own constraints are proven infeasible over whole flights (then so is
     every program that contains them, and the report says so).
 
+    ``loose`` and ``loose_drones`` split the loose pairs of large programs (fact 5 above;
+    ``math.inf`` never does).
+
     Returns the control points, the constraints imposed in the end and a report; when a
     group fails, the report says which, and whether its own constraints are provably
     infeasible (then so is the joint program).
     """
+    lax = _Loose(loose, loose_drones)
     margins = near.margins(initial)
     violated = margins < 0.0
     groups = coupled_groups(prob.n_drones, near, violated)
@@ -371,7 +408,7 @@ def solve_decomposed(
         for _ in range(_GROWTHS + 1):
             cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                     margin, lazy_rounds, lookahead, units,
-                                                    tally, owner)
+                                                    tally, owner, lax)
             if cps is not None:
                 return cps, imposed, replace(report, groups=groups, windows=len(units))
             if failed is None:
@@ -389,7 +426,7 @@ def solve_decomposed(
     whole = (0, prob.grid.n_pieces)
     units = [(members, whole) for members in groups]
     cps, imposed, report, _ = _attempt(prob, initial, near, far, solve, build, margin,
-                                       lazy_rounds, lookahead, units, tally, None)
+                                       lazy_rounds, lookahead, units, tally, None, lax)
     report = replace(report, groups=groups)
     if report.failed is not None:
         report = replace(report, proven_infeasible=_proven_infeasible(
@@ -419,7 +456,7 @@ def _attempt(
     prob: TrajectoryProblem, initial: np.ndarray, near: RelativeConstraints,
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
     margin: float, lazy_rounds: int, lookahead: float, units: list[_Unit],
-    tally: list, owner: np.ndarray | None,
+    tally: list, owner: np.ndarray | None, loose: _Loose | None = None,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition, int | None]:
     """One decomposed solve of :func:`solve_decomposed`: one program per unit, in waves.
 
@@ -461,10 +498,19 @@ def _attempt(
                 members, (first, stop) = units[u]
                 busy[members, first:stop] = True
             deferred = wave > r  # solved (again) in a later wave
-            built = [_group_program(prob, units[u][0], imposed, cps, busy, build,
-                                    units[u][1], owner, deferred) for u in todo]
-            sols = solve([qp for qp, _ in built])
-            for qp, n_split in built:
+            built = [_group_program(prob, units[u][0], imposed, cps, busy, build, units[u][1],
+                                    owner, deferred, loose) for u in todo]
+            sols = solve([qp for qp, _, _ in built])
+            # a program whose loose pairs were split and that failed: all of them joint
+            again = [at for at, sol in enumerate(sols) if sol is None and built[at][2]]
+            if again:
+                tally[0] += len(again)
+                rebuilt = [_group_program(prob, units[todo[at]][0], imposed, cps, busy, build,
+                                          units[todo[at]][1], owner, deferred) for at in again]
+                for at, sol, b in zip(again, solve([qp for qp, _, _ in rebuilt]), rebuilt,
+                                      strict=True):
+                    sols[at], built[at] = sol, b
+            for qp, n_split, _ in built:
                 tally[0] += 1
                 tally[1] = max(tally[1], (qp.problem.n_variables, qp.problem.n_constraints))
                 split += n_split

@@ -122,6 +122,15 @@ class PlannerOptions:
         variables, takes 31 iterations of about a second; under the solver's 30 s limit it
         ended "almost solved" after 30 on a quiet machine, and on a loaded one earlier and
         worse.)  The per-drone and joint programs keep ``solver.time_limit``.
+    loose_split, loose_drones:
+        Inside a group or window program of at least ``loose_drones`` drones, the relative
+        constraints its reference meets by ``loose_split`` [m] or more are split into a
+        fixed half-plane per drone (at the midpoint, as against drones outside), so that
+        fewer joint rows couple the program (:mod:`swarmsync.decomposition`, fact 5): at 256
+        drones the largest window (76 drones) takes 5.4 s instead of 39.7 s.  Split from
+        2 m that window is infeasible; a program that fails with its loose pairs split is
+        solved again with them joint.  ``math.inf`` never splits.  No program up to 128
+        drones (at most 41 drones) is affected.
     window_pad:
         Groups are first re-planned only in time windows around the constraints their
         reference trajectories break, this many pieces either side (the rest of each flight
@@ -161,6 +170,8 @@ class PlannerOptions:
     lane_capacity_check: bool = True
     group_iterations: int = 60
     group_time_limit: float = math.inf
+    loose_split: float = 5.0
+    loose_drones: int = 48
     window_pad: int | None = 4
     threads: int | None = None
 
@@ -647,7 +658,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         if opt.decompose:
             cps, rel_dec, decomposition = solve_decomposed(
                 prob, initial, rel, deferred, solve, build, opt.rsfc.margin, opt.lazy_rounds,
-                pad=opt.window_pad)
+                pad=opt.window_pad, loose=opt.loose_split,
+                loose_drones=opt.loose_drones)
             clock.lap("qp_solve")
             if cps is not None:
                 rel = rel_dec
