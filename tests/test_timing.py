@@ -200,7 +200,8 @@ def test_dense_scenarios_with_braided_lanes_plan(drones: int, goals: int, zones:
 def test_threads_give_the_serial_schedule() -> None:
     """Eight drones whose straight paths all cross the centre at mid-flight, at spread
     bearings: reschedules that wait only for the drones they come close to, on two threads,
-    give the grid of one-after-the-other, and every pair passes the centre apart."""
+    give the grid of one-after-the-other, and every pair passes the centre apart; so do the
+    repair rounds, here and in a queue through a narrow lane."""
     centre = np.array([300.0, 300.0])
     paths = []
     for k in range(8):
@@ -213,6 +214,15 @@ def test_threads_give_the_serial_schedule() -> None:
     threaded, moved2 = deconflict_waypoints(paths, grid, radii, CRUISE, VMAX, threads=2)
     assert moved >= 4 and moved2 == moved
     assert np.array_equal(serial.segment, threaded.segment)
+    # the repair rounds too: each drone waits for its earlier-ranked neighbours only
+    queue = _queue()
+    narrow = [np.array([50.0, 4.0, 50.0]) for _ in queue]
+    q_grid = timing.build_time_grid([np.linalg.norm(np.diff(p, axis=0), axis=1)
+                                     for p in queue], 10.0, 15.0, 4.0)
+    for case, g, w, r in ((paths, grid, None, radii), (queue, q_grid, narrow, np.full(5, 3.0))):
+        one, _ = deconflict_waypoints(case, g, r, CRUISE, VMAX, threads=1, sweeps=3, widths=w)
+        two, _ = deconflict_waypoints(case, g, r, CRUISE, VMAX, threads=2, sweeps=3, widths=w)
+        assert np.array_equal(one.segment, two.segment)
     times = [_passage(paths, serial, d, centre) for d in range(8)]
     gaps = np.diff(np.sort(times))
     assert gaps.min() >= 6.0 / CRUISE + serial.piece_duration - 1e-6

@@ -348,9 +348,9 @@ def deconflict_waypoints(
     The prioritised pass can leave a drone no room: in a lane that a dozen drones from one
     start area share, the drones taken first spread over the time window and the last one
     finds every slot taken.  Each of ``sweeps`` repair rounds then reschedules every drone
-    again, in the same order and one after the other, against every drone it comes close to
-    (earlier or later), each seeing the latest schedules; the rounds stop early when one
-    changes nothing.
+    again, in the same order, against every drone it comes close to (earlier or later), each
+    seeing the latest schedules (on threads too, with the result of one after the other);
+    the rounds stop early when one changes nothing.
 
     ``widths`` (per drone, the (S_i,) width [m] of each segment's corridor across it) marks
     narrow lanes, segments several drones share end to end in corridors narrower than
@@ -491,36 +491,48 @@ def deconflict_waypoints(
                            t_all[mine_other], need, h, fixed=fixed[d],
                            entry=entry[d] if has_lanes else None)
 
-    ready = [int(d) for d in rank if not waits[d]]
-    running: dict[Future[np.ndarray | None], int] = {}
     workers = worker_threads(threads)
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        while ready or running:
-            for d in ready:  # all inputs of d are final: read them now
-                running[pool.submit(task, d) if cut[d + 1] > cut[d] else _done(None)] = d
-            ready = []
-            finished, _ = wait(running, return_when=FIRST_COMPLETED)
-            for fut in sorted(finished, key=lambda f: pos[running[f]]):
-                d = running.pop(fut)
-                new = fut.result()
-                if new is not None:
-                    counts[d] = new
-                    t_all[span[d]] = smooth(d, new)
-                for e in unblocks[d]:
-                    waits[e].discard(d)
-                    if not waits[e]:
-                        ready.append(e)
-    for _ in range(sweeps):
+    rows_of = cut[1:] > cut[:-1]  # drones with rows against earlier-ranked ones
+    if sweeps:
+        rows_both = rows_of | (cut_early[1:] > cut_early[:-1])
+
+    def run(both: bool) -> bool:
+        """One pass over every drone in rank order (the prioritised pass, or with ``both``
+        a repair round), on threads; whether any schedule changed.
+
+        Drone d reads the schedules of the drones it comes close to: of the earlier-ranked
+        ones as this pass leaves them, of the later-ranked ones as the pass before left
+        them (in a repair round; the prioritised pass does not read them).  So d waits for
+        its earlier-ranked neighbours and nothing else, and the later-ranked ones wait for
+        it: the result is that of the serial order.
+        """
+        pending = [set(w) for w in waits]
+        has_rows = rows_both if both else rows_of
+        ready = [int(d) for d in rank if not pending[d]]
+        running: dict[Future[np.ndarray | None], int] = {}
         changed = False
-        for d in rank:
-            if cut[d + 1] == cut[d] and cut_early[d + 1] == cut_early[d]:
-                continue
-            new = task(int(d), both=True)
-            if new is not None:
-                counts[d] = new
-                t_all[span[d]] = smooth(d, new)
-                changed = True
-        if not changed:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            while ready or running:
+                for d in ready:  # all inputs of d are final: read them now
+                    running[pool.submit(task, d, both) if has_rows[d] else _done(None)] = d
+                ready = []
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in sorted(finished, key=lambda f: pos[running[f]]):
+                    d = running.pop(fut)
+                    new = fut.result()
+                    if new is not None:
+                        counts[d] = new
+                        t_all[span[d]] = smooth(d, new)
+                        changed = True
+                    for e in unblocks[d]:
+                        pending[e].discard(d)
+                        if not pending[e]:
+                            ready.append(e)
+        return changed
+
+    run(False)
+    for _ in range(sweeps):
+        if not run(True):
             break
     moved = sum(not np.array_equal(c, b) for c, b in zip(counts, original, strict=True))
     segment = np.stack([np.repeat(np.arange(len(c)), c) for c in counts])
