@@ -474,20 +474,24 @@ def deconflict_waypoints(
             rows = early[cut_early[d] : cut_early[d + 1]]
             mine_own = np.concatenate([mine_own, other[rows]])
             mine_other = np.concatenate([mine_other, own[rows]])
+        seg_own = segs[mine_own]
         if has_lanes:
             # two drones inside one lane are apart by their distinct entries
-            same = lane_of[d][segs[mine_own]]
-            keep = (same < 0) | (same != lane_flat[mine_other])
-            mine_own, mine_other = mine_own[keep], mine_other[keep]
-            if len(mine_own) == 0:
+            same = lane_of[d][seg_own]
+            keep = np.flatnonzero((same < 0) | (same != lane_flat[mine_other]))
+            if len(keep) == 0:
                 return None
-        need = (radii[d] + radii[owner[mine_other]]) / cruise_speed + h
+            if len(keep) < len(mine_own):
+                mine_own, mine_other, seg_own = mine_own[keep], mine_other[keep], seg_own[keep]
+        who = owner[mine_other]
+        need = (np.full(len(who), (radii[d] + radii[0]) / cruise_speed + h) if uniform
+                else (radii[d] + radii[who]) / cruise_speed + h)
         # the program is linear in the counts: constant-speed times plus the smooth
         # model's correction at the current counts
         mine = span[d]
         offset = t_all[mine] - _passage_times(counts[d], segs[mine], fracs[mine], h)
-        return _reschedule(counts[d], least[d], segs[mine_own], fracs[mine_own],
-                           offset[mine_own - mine.start], owner[mine_other],
+        return _reschedule(counts[d], least[d], seg_own, fracs[mine_own],
+                           offset[mine_own - mine.start], who,
                            t_all[mine_other], need, h, fixed=fixed[d],
                            entry=entry[d] if has_lanes else None)
 
