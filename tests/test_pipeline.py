@@ -327,10 +327,13 @@ def test_group_programs_are_bounded_by_iterations_not_time(monkeypatch) -> None:
     assert len(alone) >= len(sc.drones) and all(limit == opt.solver.time_limit for limit in alone)
 
 
-def test_the_projection_onto_the_equalities_is_the_least_norm_step(paper_result) -> None:
+@pytest.mark.parametrize("cache", [True, False])
+def test_the_projection_onto_the_equalities_is_the_least_norm_step(paper_result, monkeypatch,
+                                                                   cache) -> None:
     """The continuity projection moves a point by the least-norm step onto the equality
     rows (checked against a dense least-squares solve), whether the factorisation is new or
-    reused from another drone on the same grid; drones on one grid share one factorisation."""
+    reused from another drone on the same grid; drones on one grid share one factorisation,
+    and programs above the size limit are not kept."""
     import swarmsync.pipeline as pipeline
     from swarmsync.decomposition import subproblem
     from swarmsync.trajopt import build_trajectory_qp
@@ -338,6 +341,8 @@ def test_the_projection_onto_the_equalities_is_the_least_norm_step(paper_result)
     prob = paper_result.problem
     rng = np.random.default_rng(3)
     pipeline._GRAM_FACTORS.clear()
+    if not cache:
+        monkeypatch.setattr(pipeline, "_GRAM_MAX_VARIABLES", 0)
     for d in range(prob.n_drones):
         qp = build_trajectory_qp(subproblem(prob, [d]))
         a_eq, b_eq = qp.equalities
@@ -348,4 +353,7 @@ def test_the_projection_onto_the_equalities_is_the_least_norm_step(paper_result)
         step = np.linalg.lstsq(dense, resid, rcond=None)[0]  # least norm: a_eq' (a_eq a_eq')^-1
         assert np.allclose(moved, x + step, atol=1e-9)
         assert np.abs(dense @ moved - b_eq).max() < 1e-9
-    assert 1 <= len(pipeline._GRAM_FACTORS) < prob.n_drones
+    if cache:
+        assert 1 <= len(pipeline._GRAM_FACTORS) < prob.n_drones
+    else:
+        assert not pipeline._GRAM_FACTORS

@@ -450,16 +450,21 @@ def _meet_equalities(qp: TrajectoryQP, x: np.ndarray, resid: np.ndarray) -> np.n
 
 #: Factorisations of ``A_eq A_eq'`` by the exact bytes of ``A_eq``: the equality rows of
 #: every drone on one grid are the same matrix (only the pinned values differ, in ``b``), so
-#: a plan factors a few of them instead of one per program.
+#: a plan factors a few of them instead of one per program.  Only programs of at most
+#: ``_GRAM_MAX_VARIABLES`` are kept (per-drone ones: a group's rows are its own, and its
+#: factorisation large), at most ``_GRAM_CACHED`` of them.
 _GRAM_FACTORS: dict[bytes, Any] = {}
 _GRAM_LOCK = threading.Lock()
 _GRAM_CACHED = 64
+_GRAM_MAX_VARIABLES = 10_000
 
 
 def _gram_factor(a_eq: Any) -> Any:
     """The sparse LU factorisation of ``a_eq a_eq'`` (cached, see :data:`_GRAM_FACTORS`)."""
     from scipy.sparse.linalg import splu
 
+    if a_eq.shape[1] > _GRAM_MAX_VARIABLES:
+        return splu((a_eq @ a_eq.T).tocsc())
     key = b"".join([np.asarray(a_eq.shape, dtype=np.int64).tobytes(), a_eq.indptr.tobytes(),
                     a_eq.indices.tobytes(), a_eq.data.tobytes()])
     factor = _GRAM_FACTORS.get(key)
