@@ -458,10 +458,8 @@ def deconflict_waypoints(
         early = early.astype(np.int32) if len(other) < 1 << 31 else early
         cut_early = np.concatenate([[0], np.cumsum(np.bincount(whose, minlength=len(paths)))])
         del whose
-    # Drone d waits for the earlier-ranked drones it comes close to, and for nothing else:
-    # drones whose waits are over are rescheduled at once, on threads (numpy releases the
-    # GIL in the large table operations).  Each reads only final schedules, so the result
-    # is that of the serial order.
+    # the earlier-ranked drones each drone comes close to, which it waits for in every pass
+    # (see run below), and the reverse
     waits = [set(owner[other[cut[d] : cut[d + 1]]].tolist()) for d in range(len(paths))]
     unblocks: list[list[int]] = [[] for _ in paths]
     for d, w in enumerate(waits):
@@ -502,7 +500,8 @@ def deconflict_waypoints(
 
     def run(both: bool) -> bool:
         """One pass over every drone in rank order (the prioritised pass, or with ``both``
-        a repair round), on threads; whether any schedule changed.
+        a repair round), on threads (numpy releases the GIL in the large table operations);
+        whether any schedule changed.
 
         Drone d reads the schedules of the drones it comes close to: of the earlier-ranked
         ones as this pass leaves them, of the later-ranked ones as the pass before left

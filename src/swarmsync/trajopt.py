@@ -449,32 +449,22 @@ def build_trajectory_qp(
 
 def _jerk_hessian(degree: int, copies: int, factor: float) -> sp.csc_matrix:
     """Upper triangle of the program's jerk Hessian: ``factor`` times the squared-jerk block
-    of one piece, once per (drone, piece) down the diagonal.  The variable order inside a
-    piece is (control point, axis), so the per-axis block is spread with stride 2."""
-    pattern = _jerk_pattern(degree, copies)
-    return sp.csc_matrix((pattern.data * factor, pattern.indices, pattern.indptr),
-                         shape=pattern.shape)
-
-
-@lru_cache(maxsize=32)
-def _jerk_pattern(degree: int, copies: int) -> sp.csc_matrix:
-    """:func:`_jerk_hessian` with ``factor`` 1 (cached: one per grid and drone count)."""
-    block = sp.csc_matrix(np.triu(np.kron(jerk_cost_matrix(degree), np.eye(2))))
-    out = _block_diagonal(block, copies)
-    for arr in (out.data, out.indices, out.indptr):
-        arr.setflags(write=False)
-    return out
-
-
-def _block_diagonal(block: sp.csc_matrix, copies: int) -> sp.csc_matrix:
-    """``copies`` of a square CSC ``block`` down the diagonal (what ``sp.kron(I, block)``
+    of one piece, once per (drone, piece) down the diagonal (what ``sp.kron(I, block)``
     gives, built from the block's arrays directly: a fifth of a small program's assembly)."""
+    block = _jerk_block(degree)
     size, nnz = block.shape[0], block.nnz
     step = np.arange(copies)[:, None]
     indptr = np.append((block.indptr[:-1][None, :] + nnz * step).ravel(), nnz * copies)
     indices = (block.indices[None, :] + size * step).ravel()
-    return sp.csc_matrix((np.tile(block.data, copies), indices, indptr),
+    return sp.csc_matrix((np.tile(block.data, copies) * factor, indices, indptr),
                          shape=(size * copies, size * copies))
+
+
+@lru_cache(maxsize=8)
+def _jerk_block(degree: int) -> sp.csc_matrix:
+    """Upper triangle of one piece's squared-jerk block in the variable order (control
+    point, axis): the per-axis block spread with stride 2 (cached; do not modify)."""
+    return sp.csc_matrix(np.triu(np.kron(jerk_cost_matrix(degree), np.eye(2))))
 
 
 def pinned_control_points(prob: TrajectoryProblem) -> np.ndarray:
