@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -116,3 +118,100 @@ def test_stepped_normals_meet_the_pinned_control_points() -> None:
     assert pinned_margins(blind).min() < -1.0
     told = build_relative_constraints(cps, radii, corners, bounds, pinned=pinned)
     assert len(told) == 3 and pinned_margins(told).min() > 0.0
+
+
+def _rectangle(rng: np.random.Generator) -> np.ndarray:
+    """A random rectangle (4, 2): centre within 20 m, sides 1-60 m, any angle."""
+    c, (w, h), a = rng.uniform(-20, 20, 2), rng.uniform(1, 60, 2), rng.uniform(0, np.pi)
+    u, v = np.array([np.cos(a), np.sin(a)]), np.array([-np.sin(a), np.cos(a)])
+    return np.array([c - w * u / 2 - h * v / 2, c + w * u / 2 - h * v / 2,
+                     c + w * u / 2 + h * v / 2, c - w * u / 2 + h * v / 2])
+
+
+def test_wedge_room_is_the_linear_programs_optimum() -> None:
+    """max over p = a - b (a, b in two rectangles) of min(n_a . p, n_b . p), by linprog over
+    the convex weights of the corners, for random rectangles and every step size."""
+    from scipy.optimize import linprog
+
+    from swarmsync.relative_corridors import _directions, _wedge_room
+
+    rng = np.random.default_rng(3)
+    _, dirs = _directions(72)
+    ci, cj = np.stack([_rectangle(rng) for _ in range(6)]), np.stack([_rectangle(rng)
+                                                                      for _ in range(6)])
+    room = _wedge_room(ci, cj, dirs, 9)
+    for n in range(6):
+        for shift in (-9, -4, 0, 3, 9):
+            for d in rng.integers(0, 72, 3):
+                n_a, n_b = dirs[(d - shift) % 72], dirs[d]
+                # variables: 4 weights of a, 4 of b, t; maximise t <= n . (a - b)
+                pts = np.vstack([ci[n], -cj[n]])  # (8, 2)
+                rows = [np.append(-(pts @ nn), 1.0) for nn in (n_a, n_b)]
+                eq = np.array([[1.0] * 4 + [0.0] * 4 + [0.0], [0.0] * 4 + [1.0] * 4 + [0.0]])
+                res = linprog(np.append(np.zeros(8), -1.0), A_ub=np.array(rows), b_ub=[0, 0],
+                              A_eq=eq, b_eq=[1, 1], bounds=[(0, None)] * 8 + [(None, None)])
+                assert room[n, shift + 9, d] == pytest.approx(-res.fun, abs=1e-7)
+
+
+def test_displacement_is_the_distance_to_the_half_plane_inside_the_corridor() -> None:
+    """Against a dense sampling of the line n . p = offset inside the relative corridor (the
+    hull of the corner differences), for points inside the corridor."""
+    from scipy.spatial import ConvexHull
+
+    from swarmsync.relative_corridors import _directions, _displacement, _edge_form
+
+    rng = np.random.default_rng(5)
+    _, dirs = _directions(72)
+    for _ in range(4):
+        ci, cj = _rectangle(rng), _rectangle(rng)
+        hull = ConvexHull((ci[:, None, :] - cj[None, :, :]).reshape(-1, 2))
+        eqs = hull.equations
+        verts = hull.points[hull.vertices]
+        w = rng.dirichlet(np.ones(len(verts)), 6)  # points inside the corridor
+        rel = (w @ verts)[None]  # (1, 6, 2)
+        normals, heights = _edge_form(ci[None], cj[None])
+        got = _displacement(rel, dirs, np.array([6.1]), normals, heights)[0]
+        t = np.linspace(-200, 200, 80001)
+        for d in rng.integers(0, 72, 6):
+            n, tang = dirs[d], np.array([-dirs[d, 1], dirs[d, 0]])
+            line = 6.1 * n + t[:, None] * tang
+            inside = line[(line @ eqs[:, :2].T + eqs[:, 2] <= 1e-9).all(axis=1)]
+            if len(inside) == 0:
+                assert np.isinf(got[d])
+                continue
+            far = max(0.0 if p @ n >= 6.1 else np.linalg.norm(inside - p, axis=1).min()
+                      for p in rel[0])
+            assert got[d] == pytest.approx(far, abs=0.01)
+
+
+def test_no_overtaking_is_asked_in_a_lane_narrower_than_the_separation() -> None:
+    """Two drones in one lane 4 m wide and a kilometre long (axis 7.5 degrees), where the
+    reference has them overtake each other (drone 0 goes from 20 m behind to 20 m ahead).
+    Every piece has room on its own for normals a little off the lane's normal (the lane is
+    long), but two drones 6 m apart cannot swap ends of a 4 m lane: the normals keep one
+    order all through (the sign of their component along the lane), and every junction's
+    two half-planes meet inside the lane."""
+    from swarmsync.relative_corridors import _directions, _wedge_room
+
+    m, k_pc = 6, 12
+    axis = np.array([np.cos(np.radians(7.5)), np.sin(np.radians(7.5))])
+    side = np.array([-axis[1], axis[0]])
+    along = np.linspace(-20.0, 20.0, k_pc * (m - 1) + 1)
+    rel = np.stack([along[k * (m - 1) : k * (m - 1) + m] for k in range(k_pc)])  # (K, m)
+    cps = np.zeros((2, k_pc, m, 2))
+    cps[1] = 400.0 * axis + 0.5 * side
+    cps[0] = cps[1] + rel[..., None] * axis - 1.0 * side
+    lane = np.array([-2.0 * side, 1000 * axis - 2.0 * side, 1000 * axis + 2.0 * side,
+                     2.0 * side])
+    corners = np.broadcast_to(lane, (2, k_pc, 4, 2))
+    rc = build_relative_constraints(cps, np.array([3.0, 3.0]), corners, (-10, -10, 1010, 200))
+    assert len(rc) == k_pc
+    order = np.sign(rc.normal @ axis)
+    assert (order == order[0]).all() and (np.abs(rc.normal @ axis) > 0.05).all()
+    _, dirs = _directions(72)
+    step = 2 * np.pi / 72
+    idx = np.round(np.arctan2(rc.normal[:, 1], rc.normal[:, 0]) / step).astype(int) % 72
+    room = _wedge_room(corners[0, :1], corners[1, :1], dirs, 9)[0]
+    for a, b in itertools.pairwise(idx):
+        shift = (b - a + 36) % 72 - 36
+        assert room[shift + 9, b] >= rc.offset[0]

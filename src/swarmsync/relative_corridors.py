@@ -34,7 +34,20 @@ paper's delay heuristic becomes unnecessary).  We measured the alternatives
 (``benchmarks/rsfc_strategies.py``: 24 generated swap, ring and dense scenarios, first attempt
 only, no recovery ladder): normals along the reference relative position (RBP's choice)
 verified 21, per-piece max-margin normals 22, the stepped least-cost sequence 23, and it was
-the fastest (failed attempts cost the most).  On a head-on swap along one line the relative-
+the fastest (failed attempts cost the most).
+
+Narrow lanes.  A lane narrower than ``r_i + r_j`` (a sliver corridor between two keep-out
+zones) lets two drones fly it in file, never side by side, so never past each other.  The
+room of each direction on its own does not show it: a kilometre-long lane has room for
+normals a few degrees off its own normal (one drone far ahead), and the sequence could turn
+from "behind" to "ahead" in such steps, while the control point two pieces share must meet
+both half-planes, which in the lane means side by side.  Where a pair's relative corridor is
+narrow, a step of the normal is therefore allowed only if the wedge of the two half-planes
+meets it (:func:`_wedge_room`), and the cost of a direction is how far the reference must
+move *inside* the corridor to meet it (:func:`_displacement`), not to the half-plane: a
+normal nearly square to the lane costs the distance to one drone well ahead.  At 128 drones
+(seed 0, repair rounds on) a pair whose reference overtook in a 4.3 m lane made the first
+attempt infeasible; with both rules it plans on that attempt.  On a head-on swap along one line the relative-
 position normals are infeasible outright and the stepped ones are not
 (``tests/test_relative_corridors.py``).  The time grid matters as much as the normals: with
 4 s pieces instead of 2 s the same three verified 14, 16 and 16 of 24.
@@ -227,11 +240,54 @@ def _pinned_breach(along: np.ndarray, pinned: np.ndarray, offset: np.ndarray) ->
     return along.min(axis=1) < offset[:, None] - 1e-9
 
 
-def _viterbi(cost: np.ndarray, max_step: int) -> np.ndarray:
+def _wedge_room(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndarray,
+                max_step: int) -> np.ndarray:
+    """(J, S, D) room ``max min(n_a . p, n_b . p)`` [m] over the relative corridor of each
+    junction, for every step of the normal from ``n_a = dirs[d - shift]`` to ``n_b = dirs[d]``
+    (``shift`` from ``-max_step`` to ``max_step``, as in :func:`_viterbi`).
+
+    The control point two pieces share must meet both pieces' half-planes: the step is
+    possible only if the wedge ``n_a . p >= r, n_b . p >= r`` meets the relative corridor
+    ``p_i - p_j``.  Each half-plane may have room on its own where the wedge has none: in a
+    long lane narrower than ``r``, normals a little off the lane's axis have room (the lane
+    is long), but a step from behind to ahead needs the two drones side by side at the
+    junction.  By duality the room is ``min over lambda in [0, 1]`` of the support of the
+    relative corridor in ``lambda n_a + (1 - lambda) n_b``: piecewise linear in lambda, with
+    its corners where that direction is square to a rectangle's edge, so the minimum is
+    among those lambdas and the two ends.  ``corners_*`` are (J, 4, 2) rectangles.
+    """
+    n_dir = len(dirs)
+    shifts = np.arange(-max_step, max_step + 1)
+    n_b = dirs  # (D, 2)
+    diff = dirs[None, :, :] - dirs[(np.arange(n_dir)[None, :] - shifts[:, None]) % n_dir]
+    # a rectangle's support is u . centre + |u . e1| / 2 + |u . e2| / 2 (e1, e2 its edges),
+    # the relative corridor's the sum of one's and the other's mirror image's
+    centre = corners_i.mean(axis=1) - corners_j.mean(axis=1)  # (J, 2)
+    halves = 0.5 * np.concatenate([np.diff(corners_i[:, :3], axis=1),
+                                   np.diff(corners_j[:, :3], axis=1)], axis=1)  # (J, 4, 2)
+    # u = n_b - lambda diff: every product is b - lambda a
+    b_c, a_c = centre @ n_b.T, np.einsum("jk,sdk->jsd", centre, diff)  # (J, D), (J, S, D)
+    b_e = np.einsum("jek,dk->jed", halves, n_b)[:, None]  # (J, 1, 4, D)
+    a_e = np.einsum("jek,sdk->jsed", halves, diff)  # (J, S, 4, D)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corner = np.where(np.abs(a_e) > 1e-12, b_e / a_e, 0.0)  # u square to an edge
+    best = np.full(a_c.shape, np.inf)
+    ends = [np.zeros(a_c.shape), np.ones(a_c.shape)]
+    for lam in ends + [np.clip(corner[:, :, e], 0.0, 1.0) for e in range(4)]:  # (J, S, D)
+        h = b_c[:, None, :] - lam * a_c + np.abs(b_e - lam[:, :, None, :] * a_e).sum(axis=2)
+        np.minimum(best, h, out=best)
+    return best
+
+
+def _viterbi(cost: np.ndarray, max_step: int, step_cost: np.ndarray | None = None,
+             ) -> np.ndarray:
     """Least-cost cyclic direction sequence: (L, D) costs, steps of at most ``max_step``.
 
     Returns the (L,) direction indices minimising the summed cost subject to consecutive
-    directions differing by at most ``max_step`` grid steps (cyclically).
+    directions differing by at most ``max_step`` grid steps (cyclically).  ``step_cost``
+    (L - 1, S, D), optional, adds the cost of each step into direction ``d`` at piece
+    ``k + 1`` from direction ``d - shift`` (``S`` shifts from ``-max_step`` to
+    ``max_step``).
     """
     n_steps, n_dir = cost.shape
     shifts = np.arange(-max_step, max_step + 1)
@@ -241,6 +297,8 @@ def _viterbi(cost: np.ndarray, max_step: int) -> np.ndarray:
     back = np.zeros((n_steps, n_dir), dtype=np.int64)
     for k in range(1, n_steps):
         cand = value[came_from]  # cand[a, d] = value[d - shift_a]
+        if step_cost is not None:
+            cand = cand + step_cost[k - 1]
         a = np.argmin(cand, axis=0)
         back[k] = came_from[a, cols]
         value = cand[a, cols] + cost[k]
@@ -249,6 +307,82 @@ def _viterbi(cost: np.ndarray, max_step: int) -> np.ndarray:
     for k in range(n_steps - 1, 0, -1):
         out[k - 1] = back[k, out[k]]
     return out
+
+
+def _edge_form(corners_i: np.ndarray, corners_j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The relative corridor ``{p_i - p_j}`` of (L, 4, 2) rectangles as ``normals . p <=
+    heights``: (L, 8, 2) unit normals and (L, 8) heights.
+
+    The set is the Minkowski sum of one rectangle and the other's mirror image, whose edges
+    are theirs: its normals are the rectangles' edge normals, each at its support.  The
+    least height is the least support of the set in any direction (the angular grid can miss
+    it: along a lane a kilometre long and a few metres wide, a direction 2.5 degrees off its
+    normal has a support of tens of metres).
+    """
+    edges = np.concatenate([np.diff(corners_i[:, :3], axis=1),
+                            np.diff(corners_j[:, :3], axis=1)], axis=1)
+    normals = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
+    normals /= np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-12)
+    normals = np.concatenate([normals, -normals], axis=1)
+    heights = (np.einsum("lek,lck->lec", normals, corners_i).max(axis=2)
+               + np.einsum("lek,lck->lec", normals, -corners_j).max(axis=2))
+    return normals, heights
+
+
+def _displacement(rel: np.ndarray, dirs: np.ndarray, offset: np.ndarray, normals: np.ndarray,
+                  heights: np.ndarray) -> np.ndarray:
+    """(L, D) how far [m] the relative control points ``rel`` (L, m, 2) must move, inside the
+    relative corridor (``normals``, ``heights``: :func:`_edge_form`), to meet each
+    direction's half-plane ``n . p >= offset`` (the farthest control point; ``inf`` where the
+    half-plane misses the corridor).
+
+    Each point is in the corridor (the reference flies its corridors), so its nearest point
+    of the half-plane's part of the corridor lies on the line ``n . p = offset``, in the
+    stretch of that line inside the corridor.  Across a wide corridor that is the distance
+    to the line; along a narrow lane it is far more: a normal nearly square to the lane is
+    met only where one drone is well ahead of the other.
+    """
+    tang = np.stack([-dirs[:, 1], dirs[:, 0]], axis=1)  # (D, 2)
+    # the line p = offset n + t tang meets row e where t (e . tang) <= height - offset e . n
+    en = normals @ dirs.T  # (L, 8, D)
+    et = normals @ tang.T
+    room = heights[:, :, None] - offset[:, None, None] * en
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = room / et
+    lo = np.where(et < -1e-12, bound, -np.inf).max(axis=1)  # (L, D)
+    hi = np.where(et > 1e-12, bound, np.inf).min(axis=1)
+    empty = (lo > hi) | ((np.abs(et) <= 1e-12) & (room < 0)).any(axis=1)
+    along = rel @ dirs.T  # (L, m, D)
+    across = rel @ tang.T
+    t = np.clip(across, lo[:, None, :], hi[:, None, :])
+    gap = np.where(along < offset[:, None, None], np.hypot(offset[:, None, None] - along,
+                                                         across - t), 0.0)
+    return np.where(empty, np.inf, gap.max(axis=1))
+
+
+def _step_cost(corners: np.ndarray, i: np.ndarray, j: np.ndarray, k: np.ndarray,
+               dirs: np.ndarray, max_step: int, need: np.ndarray,
+               narrow: np.ndarray) -> np.ndarray | None:
+    """(L - 1, S, D) cost of each step of a chain's normal (:func:`_viterbi`): 1e6 where
+    the junction's wedge has less than ``need`` [m] of room in either piece's relative
+    corridor (:func:`_wedge_room`), else 0; ``None`` when no step lacks room.
+
+    Only junctions next to a ``narrow`` piece are checked: a piece whose relative corridor
+    has a support of at least ``1.1 need`` all round holds the disc of that radius, and with
+    it the corner of every wedge of a turn up to 45 degrees (at ``need / cos(22.5 deg)``
+    from the origin).
+    """
+    tight = np.flatnonzero(narrow[:-1] | narrow[1:])
+    if len(tight) == 0:
+        return None
+    steps = np.zeros((len(i) - 1, 2 * max_step + 1, len(dirs)))
+    lacking = np.zeros((len(tight), *steps.shape[1:]), dtype=bool)
+    for side in (0, 1):  # the junction lies in both pieces' corridors
+        at = tight + side
+        room = _wedge_room(corners[i[at], k[at]], corners[j[at], k[at]], dirs, max_step)
+        lacking |= room < need[at, None, None]
+    steps[tight] = 1e6 * lacking
+    return steps
 
 
 def build_relative_constraints(
@@ -332,10 +466,21 @@ def build_relative_constraints(
             no_room = support < offset[s:e, None] + opt.room
             if pinned is not None:
                 no_room |= _pinned_breach(along, pinned[k[s:e]], offset[s:e])
+            # where the relative corridor is narrow somewhere (a lane), the reference moves
+            # inside it, not straight to the half-plane, and a step of the normal needs room
+            # at the junction as well
+            normals, heights = _edge_form(corners[i[s:e], k[s:e]], corners[j[s:e], k[s:e]])
+            need = offset[s:e] + opt.room
+            narrow = heights.min(axis=1) < 1.1 * need
+            if narrow.any():
+                deficit[narrow] = np.minimum(_displacement(
+                    rel[s:e][narrow], dirs, offset[s:e][narrow], normals[narrow],
+                    heights[narrow]), 1e5)
             # Lexicographic in practice: room first, then how far the reference must move,
             # then (tie-break) the largest margin at the reference.
             cost = 1e6 * no_room + deficit - 1e-3 * scores
-            ang[s:e] = th[_viterbi(cost, step)]
+            ang[s:e] = th[_viterbi(cost, step, _step_cost(corners, i[s:e], j[s:e], k[s:e],
+                                                           dirs, step, need, narrow))]
     normal = np.column_stack([np.cos(ang), np.sin(ang)])
     return RelativeConstraints(i=i, j=j, piece=k, normal=normal, offset=offset,
                                reference_margin=score - offset)
