@@ -209,35 +209,45 @@ def test_the_64_drone_benchmark_scenario_plans_on_its_first_grid() -> None:
 def test_128_drones_plan_after_the_deconfliction_is_repaired() -> None:
     """128 drones, 28 goals, 77 zones (the benchmark's): drones from one start area share
     lanes, the prioritised deconfliction leaves some no slot (a group of drones cannot be
-    separated on the first grid), and the recovery rungs plan them all.  Before drones in a
-    narrow lane were given one count on it, only the rung's repair sweeps did; now the
-    ladder plans the scenario without them too."""
+    separated on the first grid), and the second attempt, at the same arrival time with the
+    repair rounds, plans them all.  Without the rounds the ladder needs more time: the
+    third attempt (a longer arrival time) or the fourth (a finer grid) plans."""
     from swarmsync.pipeline import PlannerOptions
 
     sc = generate_scenario("open", drones=128, goals=28, zones=77, seed=0)
     plan = ss.plan(sc)
     assert ss.verify_plan(sc, plan).ok
-    first = plan.stats["recovery"][0]  # the second or third attempt plans
+    (first,) = plan.stats["recovery"]
     assert "cannot all be separated on 80 pieces" in first
+    assert f"T = {plan.arrival_time:.1f} s" in first  # the time is kept
     unswept = ss.plan(sc, PlannerOptions(recovery_sweeps=0))
     assert ss.verify_plan(sc, unswept).ok
-    assert unswept.stats["recovery"]
+    assert unswept.arrival_time > 1.2 * plan.arrival_time
 
 
-def test_the_ladder_repairs_the_schedule_on_the_second_attempt_only() -> None:
-    """The attempt with the longer arrival time reschedules every drone against all the
-    others (repair sweeps); the finer grid goes back to what the caller asked for."""
+def test_the_ladder_repairs_the_schedule_at_the_same_time_then_with_more() -> None:
+    """After drones that could not be separated, the second attempt keeps the arrival time
+    and reschedules every drone against all the others (repair rounds); after a failure
+    that needs more time it is skipped; the third has the longer arrival time with the
+    rounds, and the finer grid goes back to what the caller asked for."""
     from swarmsync.pipeline import PlannerOptions, _next_rung
     from swarmsync.timing import TimeGrid, TimingOptions
 
     grid = TimeGrid(100.0, np.linspace(0.0, 100.0, 51), np.zeros((1, 50), dtype=int))
-    for asked in (0, 5):
-        opt = PlannerOptions(timing=TimingOptions(repair_sweeps=asked), recovery_sweeps=3)
-        second, t2 = _next_rung(0, opt.timing, grid, opt)
-        third, t3 = _next_rung(1, second, grid, opt)
-        assert second.repair_sweeps == max(asked, 3) and t2 == pytest.approx(125.0)
-        assert third.repair_sweeps == asked and third.max_pieces == 2 * second.max_pieces
-        assert t3 == pytest.approx(grid.arrival_time)  # the finer grid keeps the time
+    opt = PlannerOptions(recovery_sweeps=3)
+    rung, same, t1 = _next_rung(0, opt.timing, grid, opt)
+    assert (rung, same.repair_sweeps, t1) == (1, 3, pytest.approx(100.0))
+    rung, longer, t2 = _next_rung(1, same, grid, opt)
+    assert (rung, longer.repair_sweeps, t2) == (2, 3, pytest.approx(125.0))
+    assert _next_rung(0, opt.timing, grid, opt, retime=True)[::2] == (2, pytest.approx(125.0))
+    rung, finer, t3 = _next_rung(2, longer, grid, opt)
+    assert (rung, finer.repair_sweeps, finer.max_pieces) == (3, 0, 2 * longer.max_pieces)
+    assert t3 == pytest.approx(grid.arrival_time)  # the finer grid keeps the time
+    # a caller's own rounds, as many: the same-time attempt would repeat the first
+    asked = PlannerOptions(timing=TimingOptions(repair_sweeps=5), recovery_sweeps=3)
+    rung, longer, t2 = _next_rung(0, asked.timing, grid, asked)
+    assert (rung, longer.repair_sweeps, t2) == (2, 5, pytest.approx(125.0))
+    assert _next_rung(2, longer, grid, asked)[1].repair_sweeps == 5
 
 
 def test_lazy_limits_leave_the_per_drone_optima_unchanged(paper_result) -> None:

@@ -83,10 +83,11 @@ class PlannerOptions:
     time_stretch:
         Factor applied to the arrival time at each later rung of the recovery ladder.
     recovery_rungs:
-        Attempts in all: as planned, with a longer arrival time, then also on a twice finer
-        grid.
+        Attempts at most: as planned; the same arrival time with the deconfliction's repair
+        rounds (only after drones that could not be separated); a longer arrival time with
+        them; then a twice finer grid as well (:func:`_next_rung`).
     recovery_sweeps:
-        Repair rounds of the deconfliction on the attempt with the longer arrival time
+        Repair rounds of the deconfliction on the second and third attempts
         (:attr:`~swarmsync.timing.TimingOptions.repair_sweeps`): drones that share a lane
         with a dozen others can be left no slot by the prioritised pass alone.
     initial_cone_rounds:
@@ -161,7 +162,7 @@ class PlannerOptions:
     deconflict: bool = True
     approach_speed: float = 3.0
     time_stretch: float = 1.25
-    recovery_rungs: int = 3
+    recovery_rungs: int = 4
     recovery_sweeps: int = 3
     initial_cone_rounds: int = 3
     diagnosis_time_limit: float = 10.0
@@ -604,7 +605,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     last_failure: _Failure | None = None
     decomposition: Decomposition | None = None
     lanes_crowded = False
-    for rung in range(opt.recovery_rungs):
+    rung = 0
+    while rung < opt.recovery_rungs:
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
         crowded: list[list[int]] = []
@@ -627,10 +629,9 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             # time) without the trajectory programs, which at 256 drones took minutes to fail
             lane = _names([ids[d] for d in crowded[0]])
             attempts.append(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
-                            f"entry pieces than drones on {grid.n_pieces} pieces, "
-                            f"T = {grid.arrival_time:.1f} s")
+                            f"entry pieces than drones on {_attempt(grid, timing)}")
             clock.lap("timing")
-            timing, arrival_time = _next_rung(rung, timing, grid, opt)
+            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True)
             continue
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
                                               lim.max_speed)
@@ -648,11 +649,11 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             names = _names([ids[d] for d in lonely])
             what = (f"the solver stalled on the programs of {names}" if stalled
                     else f"{names} cannot follow the corridors")
-            attempts.append(f"{what} on {grid.n_pieces} pieces, T = {grid.arrival_time:.1f} s")
+            attempts.append(f"{what} on {_attempt(grid, timing)}")
             if last_failure is None or last_failure.relative is None:
                 # a pair to blame is kept
                 last_failure = _Failure(prob, None, grid, lonely, stalled=stalled)
-            timing, arrival_time = _next_rung(rung, timing, grid, opt)
+            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
         rel_all = build_relative_constraints(initial, sc.drone_radii, corners, sc.bounds,
@@ -673,9 +674,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 group = decomposition.failed or []
                 last_failure = _Failure(prob, rel_dec, grid, [], group)
                 attempts.append(f"drones {_names([ids[d] for d in group])} cannot all be "
-                                f"separated on {grid.n_pieces} pieces, T = "
-                                f"{grid.arrival_time:.1f} s")
-                timing, arrival_time = _next_rung(rung, timing, grid, opt)
+                                f"separated on {_attempt(grid, timing)}")
+                rung, timing, arrival_time = _next_rung(rung, timing, grid, opt)
                 continue
         if cps is None:
             cps, rel = _solve_lazily(prob, rel, deferred, opt, clock, log)
@@ -683,9 +683,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 decomposition = replace(decomposition, fallback=True)
         if cps is None:
             last_failure = _Failure(prob, rel, grid, [])
-            attempts.append(f"joint program infeasible on {grid.n_pieces} pieces, T = "
-                            f"{grid.arrival_time:.1f} s")
-            timing, arrival_time = _next_rung(rung, timing, grid, opt)
+            attempts.append(f"joint program infeasible on {_attempt(grid, timing)}")
+            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt)
             continue
         for _ in range(opt.relinearise):
             rel2 = build_relative_constraints(cps, sc.drone_radii, corners, sc.bounds, opt.rsfc,
@@ -696,7 +695,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 break
             cps, rel = cps2, rel2
         break
-    else:
+    else:  # every rung failed
         raise _infeasible(sc, attempts, last_failure, opt)
     base_t = sc.arrival_time if sc.arrival_time is not None else \
         max(float(s.sum()) for s in lengths) / lim.cruise_speed
@@ -750,18 +749,37 @@ def _names(names: list[str], most: int = 6) -> str:
     return f"{', '.join(names[:most])} and {len(names) - most} more"
 
 
-def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid,
-               opt: PlannerOptions) -> tuple[TimingOptions, float | None]:
-    """Recovery ladder: a longer arrival time with the deconfliction's repair rounds, then a
-    grid twice as fine as well (without them: on twice the pieces they cost twice as much,
-    and at 256 drones they led the decomposition to the whole-fleet program instead of a
-    proof of infeasibility, 326 s instead of 113 s)."""
+def _attempt(grid: TimeGrid, timing: TimingOptions) -> str:
+    """An attempt in the recovery log: ``"80 pieces, T = 228.6 s"``, and whether the
+    deconfliction's repair rounds ran."""
+    rounds = ", with repair rounds" if timing.repair_sweeps else ""
+    return f"{grid.n_pieces} pieces, T = {grid.arrival_time:.1f} s{rounds}"
+
+
+def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOptions,
+               retime: bool = False) -> tuple[int, TimingOptions, float | None]:
+    """The recovery ladder after a failed attempt on rung ``rung``: the next rung, its
+    timing options and its arrival time.
+
+    1. The same arrival time with the deconfliction's repair rounds, after drones that could
+       not be separated (the prioritised pass can leave drones of one stream no slot); it is
+       skipped after a failure that needs more time (``retime``: a crowded lane, a drone
+       that cannot follow its corridors), and when the caller's rounds are as many already
+       (it would repeat the attempt).
+    2. A longer arrival time, with the repair rounds.
+    3. A grid twice as fine as well, without them (on twice the pieces they cost twice as
+       much, and at 256 drones they led the decomposition to the whole-fleet program
+       instead of a proof of infeasibility, 326 s instead of 113 s).
+    """
     base = opt.timing.repair_sweeps  # what the caller asked for on every attempt
-    if rung == 0:
-        timing = replace(timing, repair_sweeps=max(base, opt.recovery_sweeps))
-        return timing, grid.arrival_time * opt.time_stretch
-    return replace(timing, piece_duration=timing.piece_duration / 2,
-                   max_pieces=timing.max_pieces * 2, repair_sweeps=base), grid.arrival_time
+    sweeps = max(base, opt.recovery_sweeps)
+    if rung == 0 and not retime and sweeps > base:
+        return 1, replace(timing, repair_sweeps=sweeps), grid.arrival_time
+    if rung <= 1:
+        return 2, replace(timing, repair_sweeps=sweeps), grid.arrival_time * opt.time_stretch
+    return rung + 1, replace(timing, piece_duration=timing.piece_duration / 2,
+                             max_pieces=timing.max_pieces * 2,
+                             repair_sweeps=base), grid.arrival_time
 
 
 def _infeasible(sc: Scenario, attempts: list[str],

@@ -34,7 +34,10 @@ paper's delay heuristic becomes unnecessary).  We measured the alternatives
 (``benchmarks/rsfc_strategies.py``: 24 generated swap, ring and dense scenarios, first attempt
 only, no recovery ladder): normals along the reference relative position (RBP's choice)
 verified 21, per-piece max-margin normals 22, the stepped least-cost sequence 23, and it was
-the fastest (failed attempts cost the most).
+the fastest (failed attempts cost the most).  On a head-on swap along one line the relative-
+position normals are infeasible outright and the stepped ones are not
+(``tests/test_relative_corridors.py``).  The time grid matters as much as the normals: with
+4 s pieces instead of 2 s the same three verified 14, 16 and 16 of 24.
 
 Narrow lanes.  A lane narrower than ``r_i + r_j`` (a sliver corridor between two keep-out
 zones) lets two drones fly it in file, never side by side, so never past each other.  The
@@ -47,10 +50,7 @@ meets it (:func:`_wedge_room`), and the cost of a direction is how far the refer
 move *inside* the corridor to meet it (:func:`_displacement`), not to the half-plane: a
 normal nearly square to the lane costs the distance to one drone well ahead.  At 128 drones
 (seed 0, repair rounds on) a pair whose reference overtook in a 4.3 m lane made the first
-attempt infeasible; with both rules it plans on that attempt.  On a head-on swap along one line the relative-
-position normals are infeasible outright and the stepped ones are not
-(``tests/test_relative_corridors.py``).  The time grid matters as much as the normals: with
-4 s pieces instead of 2 s the same three verified 14, 16 and 16 of 24.
+attempt infeasible; with both rules it plans on that attempt.
 
 After a solve, the pipeline can re-linearise (``PlannerOptions.relinearise``): normals rebuilt
 from the solution itself make every piece good, the previous solution stays feasible, and the
