@@ -375,13 +375,13 @@ def _step_cost(corners: np.ndarray, i: np.ndarray, j: np.ndarray, k: np.ndarray,
     tight = np.flatnonzero(narrow[:-1] | narrow[1:])
     if len(tight) == 0:
         return None
+    # the junction lies in both pieces' corridors: each piece next to one, once
+    pieces = np.union1d(tight, tight + 1)
+    short = _wedge_room(corners[i[pieces], k[pieces]], corners[j[pieces], k[pieces]], dirs,
+                        max_step) < need[pieces, None, None]
     steps = np.zeros((len(i) - 1, 2 * max_step + 1, len(dirs)))
-    lacking = np.zeros((len(tight), *steps.shape[1:]), dtype=bool)
-    for side in (0, 1):  # the junction lies in both pieces' corridors
-        at = tight + side
-        room = _wedge_room(corners[i[at], k[at]], corners[j[at], k[at]], dirs, max_step)
-        lacking |= room < need[at, None, None]
-    steps[tight] = 1e6 * lacking
+    at = np.searchsorted(pieces, tight)
+    steps[tight] = 1e6 * (short[at] | short[at + 1])
     return steps
 
 
