@@ -215,3 +215,32 @@ def test_no_overtaking_is_asked_in_a_lane_narrower_than_the_separation() -> None
     for a, b in itertools.pairwise(idx):
         shift = (b - a + 36) % 72 - 36
         assert room[shift + 9, b] >= rc.offset[0]
+
+
+def test_in_a_lane_too_narrow_to_pass_the_first_drone_in_stays_ahead() -> None:
+    """Two drones fly one lane 4 m wide (the same rectangle) that drone 1 enters a piece
+    before drone 0; both leave it in that order.  The reference has drone 0 ahead for most
+    of the lane (their least-jerk profiles overtake): the normals still keep drone 1 ahead
+    on every piece in the lane, since neither can pass the other in it."""
+    m, k_pc = 6, 14
+    axis = np.array([1.0, 0.0])
+    lane = np.array([[0.0, -2.0], [1000.0, -2.0], [1000.0, 2.0], [0.0, 2.0]])
+    approach = np.array([[-100.0, -30.0], [0.0, -30.0], [0.0, 30.0], [-100.0, 30.0]])
+    corners = np.empty((2, k_pc, 4, 2))
+    corners[:] = lane
+    corners[0, :2] = approach  # drone 0 enters on piece 2, drone 1 on piece 1
+    corners[1, :1] = approach
+    ahead = np.concatenate([np.linspace(-20.0, 20.0, 4 * (m - 1) + 1),
+                            np.full((k_pc - 4) * (m - 1), 20.0)])  # drone 0 minus drone 1
+    cps = np.zeros((2, k_pc, m, 2))
+    for k in range(k_pc):
+        x1 = 60.0 * k + 12.0 * np.arange(m)
+        cps[1, k, :, 0] = x1
+        cps[0, k, :, 0] = x1 + ahead[k * (m - 1) : k * (m - 1) + m]
+    cps[..., 1] = 0.5
+    cps[0, ..., 1] = -0.5
+    rc = build_relative_constraints(cps, np.array([3.0, 3.0]), corners, (-200, -100, 1100, 100))
+    in_lane = rc.piece >= 2
+    assert in_lane.sum() >= 8
+    # normal . (p0 - p1) >= offset with drone 1 ahead: the normal points backwards
+    assert (rc.normal[in_lane] @ axis < 0.0).all()

@@ -50,7 +50,10 @@ meets it (:func:`_wedge_room`), and the cost of a direction is how far the refer
 move *inside* the corridor to meet it (:func:`_displacement`), not to the half-plane: a
 normal nearly square to the lane costs the distance to one drone well ahead.  At 128 drones
 (seed 0, repair rounds on) a pair whose reference overtook in a 4.3 m lane made the first
-attempt infeasible; with both rules it plans on that attempt.
+attempt infeasible; with both rules it plans on that attempt.  Which order, too, is not the
+reference's to say: two drones in one such lane (the same corridor) leave it in the order
+they came in, so the one whose first piece in it is earlier is ahead on every piece
+(:func:`_in_file`), wherever the two least-jerk references put them.
 
 After a solve, the pipeline can re-linearise (``PlannerOptions.relinearise``): normals rebuilt
 from the solution itself make every piece good, the previous solution stays feasible, and the
@@ -385,6 +388,34 @@ def _step_cost(corners: np.ndarray, i: np.ndarray, j: np.ndarray, k: np.ndarray,
     return steps
 
 
+def _in_file(corners: np.ndarray, i: np.ndarray, j: np.ndarray, k: np.ndarray,
+             offset: np.ndarray) -> np.ndarray:
+    """(M, 2) the direction, along their lane, in which drone ``i`` of each row is ahead of
+    drone ``j``; zero where the order is free.
+
+    Two drones in one corridor (the same rectangle: the same path segment) narrower than
+    their offset fly it in file, never side by side, so they leave it in the order they
+    came in: the one that entered it on an earlier piece is ahead all through it.  The
+    reference does not always say so (two least-jerk profiles through a long lane can
+    overtake each other in it: at 256 drones, seed 1, a pair in a lane 4.8 m wide and
+    1.7 km long did twice, and the normals that followed the reference's majority asked
+    the later drone to lead from its first piece in the lane: infeasible).  The lane's
+    direction is its rectangle's first edge, along the segment.
+    """
+    ci, cj = corners[i, k], corners[j, k]
+    edge, side = ci[:, 1] - ci[:, 0], ci[:, 3] - ci[:, 0]
+    narrow = (np.linalg.norm(side, axis=1) < offset) & np.all(ci == cj, axis=(1, 2))
+    # the first piece of the run of pieces each drone spends in the same rectangle
+    n_dr, k_pc = corners.shape[:2]
+    change = np.any(corners[:, 1:] != corners[:, :-1], axis=(2, 3))
+    first = np.maximum.accumulate(np.concatenate(
+        [np.zeros((n_dr, 1), dtype=np.int64), np.where(change, np.arange(1, k_pc), 0)],
+        axis=1), axis=1)
+    lead = np.sign(first[j, k] - first[i, k]) * narrow  # +1: i came in first
+    unit = edge / np.maximum(np.linalg.norm(edge, axis=1, keepdims=True), 1e-12)
+    return unit * lead[:, None]
+
+
 def build_relative_constraints(
     control_points: np.ndarray,
     radii: np.ndarray,
@@ -456,6 +487,7 @@ def build_relative_constraints(
         new_chain[1:] = (i[1:] != i[:-1]) | (j[1:] != j[:-1]) | (k[1:] != k[:-1] + 1)
         starts = np.flatnonzero(new_chain)
         ends = np.append(starts[1:], len(i))
+        ahead = _in_file(corners, i, j, k, offset)
         for s, e in zip(starts, ends, strict=True):
             if good[s:e].all():
                 continue
@@ -466,6 +498,7 @@ def build_relative_constraints(
             no_room = support < offset[s:e, None] + opt.room
             if pinned is not None:
                 no_room |= _pinned_breach(along, pinned[k[s:e]], offset[s:e])
+            no_room |= ahead[s:e] @ dirs.T < 0.0  # in file: the first in stays ahead
             # where the relative corridor is narrow somewhere (a lane), the reference moves
             # inside it, not straight to the half-plane, and a step of the normal needs room
             # at the junction as well
