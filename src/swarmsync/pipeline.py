@@ -629,7 +629,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             # time) without the trajectory programs, which at 256 drones took minutes to fail
             lane = _names([ids[d] for d in crowded[0]])
             attempts.append(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
-                            f"entry pieces than drones on {_attempt(grid, timing)}")
+                            f"entry pieces than drones on {_attempt_label(grid, timing)}")
             clock.lap("timing")
             rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True)
             continue
@@ -649,7 +649,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             names = _names([ids[d] for d in lonely])
             what = (f"the solver stalled on the programs of {names}" if stalled
                     else f"{names} cannot follow the corridors")
-            attempts.append(f"{what} on {_attempt(grid, timing)}")
+            attempts.append(f"{what} on {_attempt_label(grid, timing)}")
             if last_failure is None or last_failure.relative is None:
                 # a pair to blame is kept
                 last_failure = _Failure(prob, None, grid, lonely, stalled=stalled)
@@ -674,7 +674,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 group = decomposition.failed or []
                 last_failure = _Failure(prob, rel_dec, grid, [], group)
                 attempts.append(f"drones {_names([ids[d] for d in group])} cannot all be "
-                                f"separated on {_attempt(grid, timing)}")
+                                f"separated on {_attempt_label(grid, timing)}")
                 rung, timing, arrival_time = _next_rung(rung, timing, grid, opt)
                 continue
         if cps is None:
@@ -683,7 +683,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 decomposition = replace(decomposition, fallback=True)
         if cps is None:
             last_failure = _Failure(prob, rel, grid, [])
-            attempts.append(f"joint program infeasible on {_attempt(grid, timing)}")
+            attempts.append(f"joint program infeasible on {_attempt_label(grid, timing)}")
             rung, timing, arrival_time = _next_rung(rung, timing, grid, opt)
             continue
         for _ in range(opt.relinearise):
@@ -749,7 +749,7 @@ def _names(names: list[str], most: int = 6) -> str:
     return f"{', '.join(names[:most])} and {len(names) - most} more"
 
 
-def _attempt(grid: TimeGrid, timing: TimingOptions) -> str:
+def _attempt_label(grid: TimeGrid, timing: TimingOptions) -> str:
     """An attempt in the recovery log: ``"80 pieces, T = 228.6 s"``, and whether the
     deconfliction's repair rounds ran."""
     rounds = ", with repair rounds" if timing.repair_sweeps else ""
