@@ -311,6 +311,12 @@ def test_a_crowded_lane_moves_on_to_the_next_attempt_without_solving(monkeypatch
     unchecked = pipeline.plan_detailed(paper, pipeline.PlannerOptions(lane_capacity_check=False))
     assert calls[:2] == ["deconflict", "solve"] and unchecked.plan.stats["recovery"] == []
     assert stops[3] is False
+    # with two attempts, the second is the last: the skipped step does not count
+    calls.clear()
+    del stops[:]
+    two = pipeline.plan_detailed(paper, pipeline.PlannerOptions(recovery_rungs=2))
+    assert calls[:3] == ["deconflict", "deconflict", "solve"] and stops == [True, False]
+    assert ss.verify_plan(paper, two.plan).ok
 
 
 def test_group_programs_are_bounded_by_iterations_not_time(monkeypatch) -> None:

@@ -83,9 +83,11 @@ class PlannerOptions:
     time_stretch:
         Factor applied to the arrival time at each later rung of the recovery ladder.
     recovery_rungs:
-        Attempts at most: as planned; the same arrival time with the deconfliction's repair
-        rounds (only after drones that could not be separated); a longer arrival time with
-        them; then a twice finer grid as well (:func:`_next_rung`).
+        Attempts at most, along the ladder: as planned; the same arrival time with the
+        deconfliction's repair rounds (only after drones that could not be separated); a
+        longer arrival time with them; then a twice finer grid as well
+        (:func:`_next_rung`).  A step that is skipped is not an attempt; the ladder ends
+        after the finer grid.
     recovery_sweeps:
         Repair rounds of the deconfliction on the second and third attempts
         (:attr:`~swarmsync.timing.TimingOptions.repair_sweeps`): drones that share a lane
@@ -605,13 +607,14 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     last_failure: _Failure | None = None
     decomposition: Decomposition | None = None
     lanes_crowded = False
-    rung = 0
-    while rung < opt.recovery_rungs:
+    rung = made = 0  # the ladder's step (_next_rung), and the attempts made
+    while made < opt.recovery_rungs and rung <= _FINER:
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
         crowded: list[list[int]] = []
-        # a crowded lane ends this rung (below), except the last
-        lane_check = opt.lane_capacity_check and rung < opt.recovery_rungs - 1
+        made += 1
+        # a crowded lane ends this attempt (below), except the last
+        lane_check = opt.lane_capacity_check and made < opt.recovery_rungs and rung < _FINER
         if opt.deconflict:
             # once a lane has been crowded, its entries are shared out and kept: drones
             # rescheduled one at a time crowd it again
@@ -756,6 +759,10 @@ def _attempt_label(grid: TimeGrid, timing: TimingOptions) -> str:
     return f"{grid.n_pieces} pieces, T = {grid.arrival_time:.1f} s{rounds}"
 
 
+#: The last step of the recovery ladder (:func:`_next_rung`): the finer grid.
+_FINER = 3
+
+
 def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOptions,
                retime: bool = False) -> tuple[int, TimingOptions, float | None]:
     """The recovery ladder after a failed attempt on rung ``rung``: the next rung, its
@@ -777,9 +784,9 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
         return 1, replace(timing, repair_sweeps=sweeps), grid.arrival_time
     if rung <= 1:
         return 2, replace(timing, repair_sweeps=sweeps), grid.arrival_time * opt.time_stretch
-    return rung + 1, replace(timing, piece_duration=timing.piece_duration / 2,
-                             max_pieces=timing.max_pieces * 2,
-                             repair_sweeps=base), grid.arrival_time
+    return rung + 1, replace(
+        timing, piece_duration=timing.piece_duration / 2, max_pieces=timing.max_pieces * 2,
+        repair_sweeps=base), grid.arrival_time
 
 
 def _infeasible(sc: Scenario, attempts: list[str],
