@@ -393,7 +393,7 @@ def solve_decomposed(
     group fails, the report says which, and whether its own constraints are provably
     infeasible (then so is the joint program).
     """
-    lax = _Loose(loose, loose_drones)
+    lax = _Loose(loose, loose_drones) if math.isfinite(loose) else None
     margins = near.margins(initial)
     violated = margins < 0.0
     groups = coupled_groups(prob.n_drones, near, violated)

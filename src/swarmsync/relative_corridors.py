@@ -243,6 +243,13 @@ def _pinned_breach(along: np.ndarray, pinned: np.ndarray, offset: np.ndarray) ->
     return along.min(axis=1) < offset[:, None] - 1e-9
 
 
+def _edges(corners_i: np.ndarray, corners_j: np.ndarray) -> np.ndarray:
+    """(L, 4, 2) the two edge vectors of each of two (L, 4, 2) rectangles (along their
+    segment, then across)."""
+    return np.concatenate([np.diff(corners_i[:, :3], axis=1),
+                           np.diff(corners_j[:, :3], axis=1)], axis=1)
+
+
 def _wedge_room(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndarray,
                 max_step: int) -> np.ndarray:
     """(J, S, D) room ``max min(n_a . p, n_b . p)`` [m] over the relative corridor of each
@@ -266,8 +273,7 @@ def _wedge_room(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndarray,
     # a rectangle's support is u . centre + |u . e1| / 2 + |u . e2| / 2 (e1, e2 its edges),
     # the relative corridor's the sum of one's and the other's mirror image's
     centre = corners_i.mean(axis=1) - corners_j.mean(axis=1)  # (J, 2)
-    halves = 0.5 * np.concatenate([np.diff(corners_i[:, :3], axis=1),
-                                   np.diff(corners_j[:, :3], axis=1)], axis=1)  # (J, 4, 2)
+    halves = 0.5 * _edges(corners_i, corners_j)  # (J, 4, 2)
     # u = n_b - lambda diff: every product is b - lambda a
     b_c, a_c = centre @ n_b.T, np.einsum("jk,sdk->jsd", centre, diff)  # (J, D), (J, S, D)
     b_e = np.einsum("jek,dk->jed", halves, n_b)[:, None]  # (J, 1, 4, D)
@@ -322,8 +328,7 @@ def _edge_form(corners_i: np.ndarray, corners_j: np.ndarray) -> tuple[np.ndarray
     it: along a lane a kilometre long and a few metres wide, a direction 2.5 degrees off its
     normal has a support of tens of metres).
     """
-    edges = np.concatenate([np.diff(corners_i[:, :3], axis=1),
-                            np.diff(corners_j[:, :3], axis=1)], axis=1)
+    edges = _edges(corners_i, corners_j)
     normals = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
     normals /= np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-12)
     normals = np.concatenate([normals, -normals], axis=1)
@@ -363,12 +368,12 @@ def _displacement(rel: np.ndarray, dirs: np.ndarray, offset: np.ndarray, normals
     return np.where(empty, np.inf, gap.max(axis=1))
 
 
-def _step_cost(corners: np.ndarray, i: np.ndarray, j: np.ndarray, k: np.ndarray,
-               dirs: np.ndarray, max_step: int, need: np.ndarray,
-               narrow: np.ndarray) -> np.ndarray | None:
+def _step_cost(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndarray,
+               max_step: int, need: np.ndarray, narrow: np.ndarray) -> np.ndarray | None:
     """(L - 1, S, D) cost of each step of a chain's normal (:func:`_viterbi`): 1e6 where
     the junction's wedge has less than ``need`` [m] of room in either piece's relative
-    corridor (:func:`_wedge_room`), else 0; ``None`` when no step lacks room.
+    corridor (:func:`_wedge_room`; ``corners_*`` the chain's (L, 4, 2) rectangles), else 0;
+    ``None`` when no step lacks room.
 
     Only junctions next to a ``narrow`` piece are checked: a piece whose relative corridor
     has a support of at least ``1.1 need`` all round holds the disc of that radius, and with
@@ -380,18 +385,30 @@ def _step_cost(corners: np.ndarray, i: np.ndarray, j: np.ndarray, k: np.ndarray,
         return None
     # the junction lies in both pieces' corridors: each piece next to one, once
     pieces = np.union1d(tight, tight + 1)
-    short = _wedge_room(corners[i[pieces], k[pieces]], corners[j[pieces], k[pieces]], dirs,
+    short = _wedge_room(corners_i[pieces], corners_j[pieces], dirs,
                         max_step) < need[pieces, None, None]
-    steps = np.zeros((len(i) - 1, 2 * max_step + 1, len(dirs)))
+    steps = np.zeros((len(need) - 1, 2 * max_step + 1, len(dirs)))
     at = np.searchsorted(pieces, tight)
     steps[tight] = 1e6 * (short[at] | short[at + 1])
     return steps
 
 
-def _in_file(corners: np.ndarray, i: np.ndarray, j: np.ndarray, k: np.ndarray,
-             offset: np.ndarray) -> np.ndarray:
-    """(M, 2) the direction, along their lane, in which drone ``i`` of each row is ahead of
-    drone ``j``; zero where the order is free.
+def _run_starts(corners: np.ndarray) -> np.ndarray:
+    """(N, K) the first piece of the run of pieces each drone spends in the rectangle of
+    each of its pieces (``corners`` (N, K, 4, 2))."""
+    n_dr, k_pc = corners.shape[:2]
+    change = np.any(corners[:, 1:] != corners[:, :-1], axis=(2, 3))
+    return np.maximum.accumulate(np.concatenate(
+        [np.zeros((n_dr, 1), dtype=np.int64), np.where(change, np.arange(1, k_pc), 0)],
+        axis=1), axis=1)
+
+
+def _in_file(corners_i: np.ndarray, corners_j: np.ndarray, first_i: np.ndarray,
+             first_j: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """(L, 2) the direction, along their lane, in which drone ``i`` of each row is ahead of
+    drone ``j``; zero where the order is free.  ``corners_*`` are the rows' (L, 4, 2)
+    rectangles, ``first_*`` the first piece of each drone's run in them
+    (:func:`_run_starts`).
 
     Two drones in one corridor (the same rectangle: the same path segment) narrower than
     their offset fly it in file, never side by side, so they leave it in the order they
@@ -402,16 +419,10 @@ def _in_file(corners: np.ndarray, i: np.ndarray, j: np.ndarray, k: np.ndarray,
     the later drone to lead from its first piece in the lane: infeasible).  The lane's
     direction is its rectangle's first edge, along the segment.
     """
-    ci, cj = corners[i, k], corners[j, k]
+    ci, cj = corners_i, corners_j
     edge, side = ci[:, 1] - ci[:, 0], ci[:, 3] - ci[:, 0]
     narrow = (np.linalg.norm(side, axis=1) < offset) & np.all(ci == cj, axis=(1, 2))
-    # the first piece of the run of pieces each drone spends in the same rectangle
-    n_dr, k_pc = corners.shape[:2]
-    change = np.any(corners[:, 1:] != corners[:, :-1], axis=(2, 3))
-    first = np.maximum.accumulate(np.concatenate(
-        [np.zeros((n_dr, 1), dtype=np.int64), np.where(change, np.arange(1, k_pc), 0)],
-        axis=1), axis=1)
-    lead = np.sign(first[j, k] - first[i, k]) * narrow  # +1: i came in first
+    lead = np.sign(first_j - first_i) * narrow  # +1: i came in first
     unit = edge / np.maximum(np.linalg.norm(edge, axis=1, keepdims=True), 1e-12)
     return unit * lead[:, None]
 
@@ -487,23 +498,25 @@ def build_relative_constraints(
         new_chain[1:] = (i[1:] != i[:-1]) | (j[1:] != j[:-1]) | (k[1:] != k[:-1] + 1)
         starts = np.flatnonzero(new_chain)
         ends = np.append(starts[1:], len(i))
-        ahead = _in_file(corners, i, j, k, offset)
+        first = _run_starts(corners)
         for s, e in zip(starts, ends, strict=True):
             if good[s:e].all():
                 continue
+            ci, cj = corners[i[s:e], k[s:e]], corners[j[s:e], k[s:e]]
+            need = offset[s:e] + opt.room
             along = rel[s:e] @ dirs.T  # (L, m, D): each control point along each direction
             scores = along.min(axis=1)  # normal_scores of the chain
-            support = relative_support(corners[i[s:e], k[s:e]], corners[j[s:e], k[s:e]], dirs)
             deficit = np.maximum(0.0, offset[s:e, None] - scores)
-            no_room = support < offset[s:e, None] + opt.room
+            no_room = relative_support(ci, cj, dirs) < need[:, None]
             if pinned is not None:
                 no_room |= _pinned_breach(along, pinned[k[s:e]], offset[s:e])
-            no_room |= ahead[s:e] @ dirs.T < 0.0  # in file: the first in stays ahead
+            # in file: the first in stays ahead
+            no_room |= _in_file(ci, cj, first[i[s:e], k[s:e]], first[j[s:e], k[s:e]],
+                                offset[s:e]) @ dirs.T < 0.0
             # where the relative corridor is narrow somewhere (a lane), the reference moves
             # inside it, not straight to the half-plane, and a step of the normal needs room
             # at the junction as well
-            normals, heights = _edge_form(corners[i[s:e], k[s:e]], corners[j[s:e], k[s:e]])
-            need = offset[s:e] + opt.room
+            normals, heights = _edge_form(ci, cj)
             narrow = heights.min(axis=1) < 1.1 * need
             if narrow.any():
                 deficit[narrow] = np.minimum(_displacement(
@@ -512,8 +525,7 @@ def build_relative_constraints(
             # Lexicographic in practice: room first, then how far the reference must move,
             # then (tie-break) the largest margin at the reference.
             cost = 1e6 * no_room + deficit - 1e-3 * scores
-            ang[s:e] = th[_viterbi(cost, step, _step_cost(corners, i[s:e], j[s:e], k[s:e],
-                                                           dirs, step, need, narrow))]
+            ang[s:e] = th[_viterbi(cost, step, _step_cost(ci, cj, dirs, step, need, narrow))]
     normal = np.column_stack([np.cos(ang), np.sin(ang)])
     return RelativeConstraints(i=i, j=j, piece=k, normal=normal, offset=offset,
                                reference_margin=score - offset)
