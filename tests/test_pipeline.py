@@ -373,3 +373,50 @@ def test_the_projection_onto_the_equalities_is_the_least_norm_step(paper_result,
         assert 1 <= len(pipeline._GRAM_FACTORS) < prob.n_drones
     else:
         assert not pipeline._GRAM_FACTORS
+
+
+def test_references_that_overtake_in_a_narrow_lane_are_replanned_in_its_order() -> None:
+    """Drone 0 enters a 4 m lane (radii 3 m: no passing) three pieces before drone 1 and
+    leaves it three before; drone 1 comes from far behind at speed, and the two least-jerk
+    references overtake inside the lane.  The pair is re-planned with its own relative
+    corridors: the new references keep drone 0 ahead all through the lane, by at least
+    the pair's separation along it."""
+    from swarmsync.pipeline import PlannerOptions, _lane_order, _solve_each
+    from swarmsync.relative_corridors import lane_reversals
+    from swarmsync.safe_corridors import Corridors
+    from swarmsync.timing import TimeGrid
+    from swarmsync.trajopt import TrajectoryProblem
+
+    bounds = (-600.0, -100.0, 1000.0, 100.0)
+
+    def rect(x0: float, x1: float, y0: float, y1: float) -> tuple[np.ndarray, ...]:
+        corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+        a = np.array([[0, -1], [1, 0], [0, 1], [-1, 0], [-1, 0], [0, -1], [1, 0], [0, 1]],
+                     dtype=float)
+        b = np.array([-y0, x1, y1, -x0, -bounds[0], -bounds[1], bounds[2], bounds[3]])
+        return corners, a, b
+
+    rects = [rect(-600, 2, -40, 40), rect(0, 600, -2, 2), rect(598, 1000, -40, 40)]
+    cor = Corridors(A=np.stack([r[1] for r in rects]), b=np.stack([r[2] for r in rects]),
+                    corners=np.stack([r[0] for r in rects]))
+    seg = np.array([[0] * 2 + [1] * 14 + [2] * 8, [0] * 5 + [1] * 13 + [2] * 6])
+    grid = TimeGrid(96.0, np.linspace(0.0, 96.0, 25), seg)
+    prob = TrajectoryProblem(
+        starts=np.array([[-40.0, 0.0], [-500.0, 0.0]]),
+        arrivals=np.array([[700.0, 20.0], [700.0, -20.0]]), grid=grid, corridors=[cor, cor],
+        degree=5, max_speed=40.0, max_acceleration=5.0, bounds=bounds)
+    opt = PlannerOptions(threads=1)
+    initial, _, _ = _solve_each(prob, opt)
+    corners = np.stack([cor.corners[seg[i]] for i in range(2)])
+    radii = np.array([3.0, 3.0])
+    assert lane_reversals(initial, radii, corners, bounds) == [(0, 1)]
+    lead = initial[0, 2:16, :, 0] - initial[1, 2:16, :, 0]
+    assert lead.min() < -50.0  # drone 1 passes drone 0 by tens of metres
+    fixed, moved = _lane_order(prob, initial, radii, corners, bounds, opt)
+    assert moved == [0, 1]
+    assert lane_reversals(fixed, radii, corners, bounds) == []
+    both = slice(5, 16)  # the pieces both fly the lane
+    lead = fixed[0, both, :, 0] - fixed[1, both, :, 0]
+    gap = fixed[0, both, :, :] - fixed[1, both, :, :]
+    assert (lead > 0).all()
+    assert np.hypot(gap[..., 0], gap[..., 1]).min() >= 6.0 - 1e-6

@@ -217,21 +217,17 @@ def test_no_overtaking_is_asked_in_a_lane_narrower_than_the_separation() -> None
         assert room[shift + 9, b] >= rc.offset[0]
 
 
-def test_in_a_lane_too_narrow_to_pass_the_first_drone_in_stays_ahead() -> None:
-    """Two drones fly one lane 4 m wide (the same rectangle) that drone 1 enters a piece
-    before drone 0; both leave it in that order.  The reference has drone 0 ahead for most
-    of the lane (their least-jerk profiles overtake): the normals still keep drone 1 ahead
-    on every piece in the lane, since neither can pass the other in it."""
+def _lane_pair(entry_1: int, ahead: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two drones in one lane 4 m wide along x (the same rectangle) from piece 2 on; drone 1
+    enters it on piece ``entry_1``; ``ahead`` is drone 0 minus drone 1 along the lane at
+    every control point.  Returns the (2, K, m, 2) control points and (2, K, 4, 2) corners."""
     m, k_pc = 6, 14
-    axis = np.array([1.0, 0.0])
     lane = np.array([[0.0, -2.0], [1000.0, -2.0], [1000.0, 2.0], [0.0, 2.0]])
     approach = np.array([[-100.0, -30.0], [0.0, -30.0], [0.0, 30.0], [-100.0, 30.0]])
     corners = np.empty((2, k_pc, 4, 2))
     corners[:] = lane
-    corners[0, :2] = approach  # drone 0 enters on piece 2, drone 1 on piece 1
-    corners[1, :1] = approach
-    ahead = np.concatenate([np.linspace(-20.0, 20.0, 4 * (m - 1) + 1),
-                            np.full((k_pc - 4) * (m - 1), 20.0)])  # drone 0 minus drone 1
+    corners[0, :2] = approach
+    corners[1, :entry_1] = approach
     cps = np.zeros((2, k_pc, m, 2))
     for k in range(k_pc):
         x1 = 60.0 * k + 12.0 * np.arange(m)
@@ -239,8 +235,54 @@ def test_in_a_lane_too_narrow_to_pass_the_first_drone_in_stays_ahead() -> None:
         cps[0, k, :, 0] = x1 + ahead[k * (m - 1) : k * (m - 1) + m]
     cps[..., 1] = 0.5
     cps[0, ..., 1] = -0.5
+    return cps, corners
+
+
+def test_in_a_lane_too_narrow_to_pass_the_first_drone_in_stays_ahead() -> None:
+    """Two drones fly one lane 4 m wide (the same rectangle) that drone 1 enters a piece
+    before drone 0; both leave it in that order.  The reference has drone 0 ahead for most
+    of the lane (their least-jerk profiles overtake): the normals still keep drone 1 ahead
+    on every piece in the lane, since neither can pass the other in it."""
+    m, k_pc = 6, 14
+    axis = np.array([1.0, 0.0])
+    ahead = np.concatenate([np.linspace(-20.0, 20.0, 4 * (m - 1) + 1),
+                            np.full((k_pc - 4) * (m - 1), 20.0)])  # drone 0 minus drone 1
+    cps, corners = _lane_pair(1, ahead)
     rc = build_relative_constraints(cps, np.array([3.0, 3.0]), corners, (-200, -100, 1100, 100))
     in_lane = rc.piece >= 2
     assert in_lane.sum() >= 8
     # normal . (p0 - p1) >= offset with drone 1 ahead: the normal points backwards
     assert (rc.normal[in_lane] @ axis < 0.0).all()
+
+
+def test_of_two_drones_entering_a_narrow_lane_together_the_one_ahead_there_stays_ahead(
+) -> None:
+    """Both drones enter the 4 m lane on piece 2; the reference has drone 1 ahead there and
+    drone 0 ahead for most of the lane after (their profiles overtake).  The order at the
+    entry is the one they can keep: the normals keep drone 1 ahead on every piece in the
+    lane, not the reference's majority."""
+    m, k_pc = 6, 14
+    ahead = np.concatenate([np.linspace(-20.0, 20.0, 4 * (m - 1) + 1),
+                            np.full((k_pc - 4) * (m - 1), 20.0)])
+    cps, corners = _lane_pair(2, np.concatenate([np.full(2 * (m - 1), -20.0), ahead])[
+        : k_pc * (m - 1) + 1])
+    rc = build_relative_constraints(cps, np.array([3.0, 3.0]), corners, (-200, -100, 1100, 100))
+    in_lane = rc.piece >= 2
+    assert in_lane.sum() >= 8
+    assert (rc.normal[in_lane] @ np.array([1.0, 0.0]) < 0.0).all()
+
+
+def test_lane_reversals_are_the_pairs_whose_reference_overtakes_against_the_lane_order(
+) -> None:
+    """Drone 1 enters the lane a piece before drone 0: a reference with drone 0 ahead in
+    the lane is reversed, one with drone 1 ahead throughout is not."""
+    from swarmsync.relative_corridors import lane_reversals
+
+    m, k_pc = 6, 14
+    n_c = k_pc * (m - 1) + 1
+    bounds = (-200, -100, 1100, 100)
+    radii = np.array([3.0, 3.0])
+    overtakes, corners = _lane_pair(1, np.linspace(-20.0, 20.0, n_c))
+    assert lane_reversals(overtakes, radii, corners, bounds) == [(0, 1)]
+    in_order, _ = _lane_pair(1, np.full(n_c, -20.0))
+    assert lane_reversals(in_order, radii, corners, bounds) == []

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from swarmsync.assignment import Assignment, AssignmentOptions, assign_goals
 from swarmsync.bezier import BezierTrajectory
@@ -37,6 +39,7 @@ from swarmsync.relative_corridors import (
     RelativeConstraints,
     RsfcOptions,
     build_relative_constraints,
+    lane_reversals,
 )
 from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
 from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
@@ -501,6 +504,50 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
     return np.stack([cps[0] for cps, _ in outcomes if cps is not None]), [], False
 
 
+def _lane_order(prob: TrajectoryProblem, initial: np.ndarray, radii: np.ndarray,
+                corners: np.ndarray, bounds: tuple[float, float, float, float],
+                opt: PlannerOptions, log: _Programs | None = None,
+                ) -> tuple[np.ndarray, list[int]]:
+    """References that agree with the order of every narrow lane, and the drones re-planned.
+
+    Pairs whose references overtake in a lane too narrow to pass
+    (:func:`~swarmsync.relative_corridors.lane_reversals`) are re-planned together with
+    their own relative corridors (which keep the drone that came in first ahead), one
+    program per connected set of such pairs, and take the solution as their reference:
+    the normals of every other pair are then chosen from positions that respect the
+    lane's order.  Where such a program fails, the drones keep their references (the
+    trajectory program is what decides feasibility; this only chooses normals).  A
+    re-planned reference is no longer its drone's optimum alone, only a feasible flight
+    of its corridors; the decomposition treats it as any other reference.
+    """
+    pairs = np.array(lane_reversals(initial, radii, corners, bounds, opt.rsfc),
+                     dtype=np.int64).reshape(-1, 2)
+    if len(pairs) == 0:
+        return initial, []
+    n = prob.n_drones
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    groups = [np.flatnonzero(label == c).tolist() for c in np.unique(label[pairs[:, 0]])]
+    pinned = pinned_control_points(prob)
+
+    def program(members: list[int]) -> Callable[[], TrajectoryQP]:
+        def build() -> TrajectoryQP:
+            rel = build_relative_constraints(initial[members], radii[members],
+                                             corners[members], bounds, opt.rsfc,
+                                             pinned=pinned)
+            return build_trajectory_qp(subproblem(prob, members), rel)
+        return build
+
+    lazy = replace(opt, solver=replace(opt.solver, cone_rounds=opt.initial_cone_rounds))
+    out, moved = initial.copy(), []
+    for members, cps in zip(groups, _solve_all([program(g) for g in groups], lazy, log),
+                            strict=True):
+        if cps is not None:
+            out[members] = cps
+            moved.extend(members)
+    return out, sorted(moved)
+
+
 def _solve_lazily(
     prob: TrajectoryProblem, rel: RelativeConstraints, deferred: RelativeConstraints,
     opt: PlannerOptions, clock: _Clock, log: _Programs,
@@ -659,6 +706,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
+        initial, in_order = _lane_order(prob, initial, sc.drone_radii, corners, sc.bounds,
+                                        opt, log)
+        stats["lane_order_repaired"] = [ids[d] for d in in_order]
+        clock.lap("initial")
         rel_all = build_relative_constraints(initial, sc.drone_radii, corners, sc.bounds,
                                              opt.rsfc, pinned=pinned_control_points(prob))
         rel, deferred = rel_all.split_far(opt.rsfc.reach)

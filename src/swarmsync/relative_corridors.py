@@ -53,7 +53,13 @@ normal nearly square to the lane costs the distance to one drone well ahead.  At
 attempt infeasible; with both rules it plans on that attempt.  Which order, too, is not the
 reference's to say: two drones in one such lane (the same corridor) leave it in the order
 they came in, so the one whose first piece in it is earlier is ahead on every piece
-(:func:`_in_file`), wherever the two least-jerk references put them.
+(:func:`_in_file`; of two that enter on the same piece, the one the reference has ahead
+there), wherever the two least-jerk references put them.  A third drone's normals, though,
+follow the references: one crossing the lane between two references that overtake is
+asked to be ahead of one and behind the other while those two keep their order, a cycle
+(256 drones, seed 1: two such triples).  So the pipeline first re-plans the pairs whose
+references overtake against the lane's order (:func:`lane_reversals`) together, and
+chooses every normal from references that agree with it.
 
 After a solve, the pipeline can re-linearise (``PlannerOptions.relinearise``): normals rebuilt
 from the solution itself make every piece good, the previous solution stays feasible, and the
@@ -72,6 +78,7 @@ __all__ = [
     "build_relative_constraints",
     "candidate_pieces",
     "corridor_boxes",
+    "lane_reversals",
     "normal_scores",
     "relative_support",
 ]
@@ -404,17 +411,19 @@ def _run_starts(corners: np.ndarray) -> np.ndarray:
 
 
 def _in_file(corners_i: np.ndarray, corners_j: np.ndarray, first_i: np.ndarray,
-             first_j: np.ndarray, offset: np.ndarray) -> np.ndarray:
+             first_j: np.ndarray, offset: np.ndarray, entry: np.ndarray) -> np.ndarray:
     """(L, 2) the direction, along their lane, in which drone ``i`` of each row is ahead of
     drone ``j``; zero where the order is free.  ``corners_*`` are the rows' (L, 4, 2)
     rectangles, ``first_*`` the first piece of each drone's run in them
-    (:func:`_run_starts`).
+    (:func:`_run_starts`), ``entry`` (L, 2) the reference's ``p_i - p_j`` on the later of
+    the two (the mean of its control points).
 
     Two drones in one corridor (the same rectangle: the same path segment) narrower than
     their offset fly it in file, never side by side, so they leave it in the order they
-    came in: the one that entered it on an earlier piece is ahead all through it.  The
-    reference does not always say so (two least-jerk profiles through a long lane can
-    overtake each other in it: at 256 drones, seed 1, a pair in a lane 4.8 m wide and
+    came in: the one that entered it on an earlier piece is ahead all through it, and of
+    two that entered on the same piece the one the reference has ahead there.  The
+    reference does not always say so later on (two least-jerk profiles through a long lane
+    can overtake each other in it: at 256 drones, seed 1, a pair in a lane 4.8 m wide and
     1.7 km long did twice, and the normals that followed the reference's majority asked
     the later drone to lead from its first piece in the lane: infeasible).  The lane's
     direction is its rectangle's first edge, along the segment.
@@ -422,9 +431,60 @@ def _in_file(corners_i: np.ndarray, corners_j: np.ndarray, first_i: np.ndarray,
     ci, cj = corners_i, corners_j
     edge, side = ci[:, 1] - ci[:, 0], ci[:, 3] - ci[:, 0]
     narrow = (np.linalg.norm(side, axis=1) < offset) & np.all(ci == cj, axis=(1, 2))
-    lead = np.sign(first_j - first_i) * narrow  # +1: i came in first
     unit = edge / np.maximum(np.linalg.norm(edge, axis=1, keepdims=True), 1e-12)
-    return unit * lead[:, None]
+    lead = np.sign(first_j - first_i)  # +1: i came in first
+    tied = lead == 0
+    lead[tied] = np.sign(np.einsum("ld,ld->l", entry[tied], unit[tied]))
+    return unit * (lead * narrow)[:, None]
+
+
+def _entry_offsets(control_points: np.ndarray, i: np.ndarray, j: np.ndarray,
+                   first_i: np.ndarray, first_j: np.ndarray) -> np.ndarray:
+    """(L, 2) the reference's ``p_i - p_j`` (mean of the control points) on the later of
+    each row's two run starts (the ``entry`` of :func:`_in_file`)."""
+    at = np.maximum(first_i, first_j)
+    return (control_points[i, at] - control_points[j, at]).mean(axis=1)
+
+
+def _offsets(control_points: np.ndarray, radii: np.ndarray, i: np.ndarray, j: np.ndarray,
+             margin: float) -> np.ndarray:
+    """(M,) distance [m] pairs ``(i, j)`` keep along their normals: ``r_i + r_j`` plus
+    ``margin``, less where their starts or arrival points are closer than that."""
+    d0 = np.linalg.norm(control_points[i, 0, 0] - control_points[j, 0, 0], axis=1)
+    d1 = np.linalg.norm(control_points[i, -1, -1] - control_points[j, -1, -1], axis=1)
+    base = radii[i] + radii[j]
+    return base + np.clip(np.minimum(np.minimum(d0, d1) - base, margin), 0.0, None)
+
+
+def lane_reversals(control_points: np.ndarray, radii: np.ndarray, corners: np.ndarray,
+                   bounds: tuple[float, float, float, float],
+                   options: RsfcOptions | None = None) -> list[tuple[int, int]]:
+    """Pairs ``(i, j)`` (i < j) whose references overtake in a lane too narrow to pass:
+    on some piece both fly the same corridor narrower than their offset, and the reference
+    has the one that came in later ahead (:func:`_in_file`).
+
+    The stepped normals keep such a pair in the order it came in, whatever the reference
+    says; the normals of any third drone crossing the lane between them follow the
+    reference's order, and the three sets together ask for a cycle (ahead of one, behind
+    the other, who is behind the first).  At 256 drones (seed 1) two such triples made a
+    group of 29 drones inseparable.  The pipeline re-plans these pairs' references
+    together so that they agree with the lane's order before any normal is chosen.
+    Arguments as for :func:`build_relative_constraints`.
+    """
+    opt = options or RsfcOptions()
+    i, j, k = candidate_pieces(corridor_boxes(corners, bounds), radii)
+    same = np.all(corners[i, k] == corners[j, k], axis=(1, 2))
+    i, j, k = i[same], j[same], k[same]
+    if len(i) == 0:
+        return []
+    first = _run_starts(corners)
+    fi, fj = first[i, k], first[j, k]
+    ahead = _in_file(corners[i, k], corners[j, k], fi, fj,
+                     _offsets(control_points, radii, i, j, opt.margin),
+                     _entry_offsets(control_points, i, j, fi, fj))
+    mid = (control_points[i, k] - control_points[j, k]).mean(axis=1)
+    behind = np.einsum("md,md->m", mid, ahead) < 0.0
+    return sorted({(int(a), int(b)) for a, b in zip(i[behind], j[behind], strict=True)})
 
 
 def build_relative_constraints(
@@ -484,10 +544,7 @@ def build_relative_constraints(
         best[c0 : c0 + _CHUNK] = np.argmax(sc_, axis=1)
         score[c0 : c0 + _CHUNK] = sc_[np.arange(len(sc_)), best[c0 : c0 + _CHUNK]]
     ang = th[best]
-    d0 = np.linalg.norm(control_points[:, 0, 0][i] - control_points[:, 0, 0][j], axis=1)
-    d1 = np.linalg.norm(control_points[:, -1, -1][i] - control_points[:, -1, -1][j], axis=1)
-    base = radii[i] + radii[j]
-    offset = base + np.clip(np.minimum(np.minimum(d0, d1) - base, opt.margin), 0.0, None)
+    offset = _offsets(control_points, radii, i, j, opt.margin)
     good = score >= offset
     if strategy == "relative-position":
         mid = rel.mean(axis=1)
@@ -511,8 +568,9 @@ def build_relative_constraints(
             if pinned is not None:
                 no_room |= _pinned_breach(along, pinned[k[s:e]], offset[s:e])
             # in file: the first in stays ahead
-            no_room |= _in_file(ci, cj, first[i[s:e], k[s:e]], first[j[s:e], k[s:e]],
-                                offset[s:e]) @ dirs.T < 0.0
+            fi, fj = first[i[s:e], k[s:e]], first[j[s:e], k[s:e]]
+            no_room |= _in_file(ci, cj, fi, fj, offset[s:e], _entry_offsets(
+                control_points, i[s:e], j[s:e], fi, fj)) @ dirs.T < 0.0
             # where the relative corridor is narrow somewhere (a lane), the reference moves
             # inside it, not straight to the half-plane, and a step of the normal needs room
             # at the junction as well
