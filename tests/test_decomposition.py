@@ -256,3 +256,32 @@ def test_a_program_that_fails_with_its_loose_pairs_split_is_solved_joint(monkeyp
     assert np.allclose(np.stack([d.trajectory.control_points for d in res.plan.drones]),
                        np.stack([d.trajectory.control_points for d in joint.plan.drones]),
                        atol=1e-9)
+
+
+def test_a_group_whose_limits_alone_rule_it_out_is_proven_infeasible() -> None:
+    """A drone must fly 300 m in 12 s (12 pieces of 1 s) with a speed limit of 15 m/s: its
+    corridors and rest states alone are feasible (the linear rows), the speed cones are
+    not (300 m needs more than 25 m/s on average).  The linear check cannot tell; with the
+    cones the group's program has a certificate of infeasibility."""
+    from swarmsync.decomposition import _proven_infeasible
+    from swarmsync.safe_corridors import build_corridors
+    from swarmsync.timing import TimeGrid, allocate_pieces
+    from swarmsync.trajopt import TrajectoryProblem, build_trajectory_qp
+
+    bounds = (-50.0, -100.0, 350.0, 100.0)
+    starts, arrivals = np.array([[0.0, 0.0]]), np.array([[300.0, 0.0]])
+    cor = build_corridors([np.vstack([starts[0], arrivals[0]])], np.array([3.0]),
+                          np.zeros((0, 2)), np.zeros(0), bounds, 0.25)
+    grid = TimeGrid(12.0, np.linspace(0.0, 12.0, 13), allocate_pieces(np.array([300.0]), 12)[None])
+    none = _constraints(np.zeros(0, dtype=int), np.zeros(0, dtype=int), np.zeros(0, dtype=int),
+                        np.zeros((0, 2)), np.zeros(0))
+
+    def problem(max_speed: float) -> TrajectoryProblem:
+        return TrajectoryProblem(starts=starts, arrivals=arrivals, grid=grid, corridors=cor,
+                                 degree=5, max_speed=max_speed, max_acceleration=20.0,
+                                 bounds=bounds)
+
+    slow = problem(15.0)
+    assert not _proven_infeasible(slow, [0], none, build_trajectory_qp)
+    assert _proven_infeasible(slow, [0], none, build_trajectory_qp, cones=True)
+    assert not _proven_infeasible(problem(60.0), [0], none, build_trajectory_qp, cones=True)

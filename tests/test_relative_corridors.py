@@ -286,3 +286,30 @@ def test_lane_reversals_are_the_pairs_whose_reference_overtakes_against_the_lane
     assert lane_reversals(overtakes, radii, corners, bounds) == [(0, 1)]
     in_order, _ = _lane_pair(1, np.full(n_c, -20.0))
     assert lane_reversals(in_order, radii, corners, bounds) == []
+
+
+def test_normals_keep_to_the_axis_of_a_lane_too_narrow_to_pass_in() -> None:
+    """Two drones in one lane 5.8 m wide (radii 3 m: no passing), each in a corridor of its
+    own (collinear rectangles of two path segments), and references that close to within
+    3 m of each other.  A normal at 70 degrees to the axis would meet the reference with
+    less displacement, by using the lane's width, which a third drone in file could then
+    not use as well; every normal stays within LANE_TILT of the axis."""
+    from swarmsync.relative_corridors import LANE_TILT
+
+    m, k_pc = 6, 12
+    lane0 = np.array([[0.0, -2.9], [1000.0, -2.9], [1000.0, 2.9], [0.0, 2.9]])
+    lane1 = np.array([[-200.0, -2.9], [800.0, -2.9], [800.0, 2.9], [-200.0, 2.9]])
+    corners = np.empty((2, k_pc, 4, 2))
+    corners[0], corners[1] = lane0, lane1
+    ahead = np.concatenate([np.linspace(-15.0, 3.0, 6 * (m - 1) + 1),
+                            np.linspace(3.0, -15.0, 6 * (m - 1) + 1)[1:]])
+    cps = np.zeros((2, k_pc, m, 2))
+    for k in range(k_pc):
+        x1 = 100.0 + 50.0 * k + 10.0 * np.arange(m)
+        cps[1, k, :, 0] = x1
+        cps[0, k, :, 0] = x1 + ahead[k * (m - 1) : k * (m - 1) + m]
+    cps[1, ..., 1], cps[0, ..., 1] = 1.0, -1.0
+    rc = build_relative_constraints(cps, np.array([3.0, 3.0]), corners, (-300, -100, 1100, 100))
+    assert len(rc) == k_pc
+    assert (np.abs(rc.normal[:, 0]) >= np.cos(np.radians(LANE_TILT)) - 1e-9).all()
+    assert (rc.normal[:, 0] < 0).all()  # drone 0 behind, as the reference has it

@@ -69,9 +69,15 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from swarmsync.relative_corridors import RelativeConstraints
-from swarmsync.solvers import solve_linear_part
+from swarmsync.solvers import SolverOptions, solve_linear_part
 from swarmsync.timing import TimeGrid
-from swarmsync.trajopt import HalfPlanes, TrajectoryProblem, TrajectoryQP, jerk_reference
+from swarmsync.trajopt import (
+    HalfPlanes,
+    TrajectoryProblem,
+    TrajectoryQP,
+    jerk_reference,
+    solve_trajectory_qp,
+)
 
 __all__ = [
     "Decomposition",
@@ -353,14 +359,32 @@ class _Loose:
 
 
 def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
-                       imposed: RelativeConstraints, build: Callable[..., TrajectoryQP]) -> bool:
-    """Whether the group's own constraints (no half-planes) have no solution at all.
+                       imposed: RelativeConstraints, build: Callable[..., TrajectoryQP],
+                       cones: bool = False) -> bool:
+    """Whether the group's own constraints (no half-planes) have no solution at all: a
+    proof that the joint program, which contains them, is infeasible too.
 
-    Checked on the linear rows alone (a relaxation, by the simplex method): a proof that
-    the joint program, which contains these rows, is infeasible too.
+    Checked on the linear rows alone (a relaxation, by the simplex method), and with
+    ``cones``, if those have a solution, with the speed and acceleration cones as well
+    (Clarabel's certificate of primal infeasibility; at most :data:`_PROOF_SECONDS`).  The
+    cones matter: at 256 drones (seed 1) a group of 22 whose linear rows are feasible has
+    no solution within the limits (the certificate in 2.3 s), and without the proof the
+    planner went on to the joint program of all 256 drones, which cannot be solved within
+    its time limit at that size.  The full check is for a group that failed over whole
+    flights (the joint program comes next); a failed window's drones, whose whole-flight
+    groups usually solve, get the linear one only.
     """
     qp = build(subproblem(prob, members), group_constraints(imposed, members, prob.n_drones))
-    return solve_linear_part(qp.problem).status == "infeasible"
+    if solve_linear_part(qp.problem).status == "infeasible":
+        return True
+    if not cones:
+        return False
+    sol = solve_trajectory_qp(qp, SolverOptions(time_limit=_PROOF_SECONDS))
+    return sol.raw_status == "PrimalInfeasible"
+
+
+#: Time [s] the conic check of :func:`_proven_infeasible` may take.
+_PROOF_SECONDS = 30.0
 
 
 def solve_decomposed(
@@ -430,7 +454,7 @@ def solve_decomposed(
     report = replace(report, groups=groups)
     if report.failed is not None:
         report = replace(report, proven_infeasible=_proven_infeasible(
-            prob, report.failed, imposed, build))
+            prob, report.failed, imposed, build, cones=True))
     return cps, imposed, report
 
 

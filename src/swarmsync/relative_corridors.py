@@ -59,7 +59,10 @@ follow the references: one crossing the lane between two references that overtak
 asked to be ahead of one and behind the other while those two keep their order, a cycle
 (256 drones, seed 1: two such triples).  So the pipeline first re-plans the pairs whose
 references overtake against the lane's order (:func:`lane_reversals`) together, and
-chooses every normal from references that agree with it.
+chooses every normal from references that agree with it.  Last, in a piece the pair
+cannot pass in (whether or not their corridors are the same rectangle), a normal keeps
+within :data:`LANE_TILT` of the lane's axis (:func:`_across_lane`): a tilted one spends
+the lane's width on one pair, and a third drone in file finds none left.
 
 After a solve, the pipeline can re-linearise (``PlannerOptions.relinearise``): normals rebuilt
 from the solution itself make every piece good, the previous solution stays feasible, and the
@@ -400,6 +403,36 @@ def _step_cost(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndarray,
     return steps
 
 
+#: Largest angle [deg] between a pair's normal and the axis of a lane too narrow for the
+#: pair to pass in (:func:`_across_lane`).
+LANE_TILT = 22.5
+
+
+def _across_lane(normals: np.ndarray, heights: np.ndarray, offset: np.ndarray,
+                 dirs: np.ndarray) -> np.ndarray:
+    """(L, D) whether each direction is more than :data:`LANE_TILT` off the axis of a lane
+    the pair cannot pass in: a piece whose relative corridor (:func:`_edge_form`) spans
+    less than the ``offset`` either way across one of its edge directions (the lateral
+    one), so that the two fly it in file.
+
+    A tilted normal uses the lane's width: ``n . (p_i - p_j) >= offset`` with ``n`` at
+    angle ``a`` to the axis lets the pair be closer along it by ``tan a`` times its
+    lateral offset.  Two drones may, but a third in file with them cannot then keep its
+    own pairs' half-planes as well: at 256 drones (seed 1) three drones in a 5.8 m lane,
+    one of them in a collinear corridor of its own, were each asked to be to one side of
+    the next at 70 degrees to the axis, which the lane's width cannot give to both pairs.
+    """
+    n_e = normals.shape[1] // 2  # normals[:, e + n_e] is -normals[:, e]
+    blocked = (heights[:, :n_e] < offset[:, None]) & (heights[:, n_e:] < offset[:, None])
+    out = np.zeros((len(offset), len(dirs)), dtype=bool)
+    rows = np.flatnonzero(blocked.any(axis=1))
+    if len(rows) == 0:
+        return out
+    lateral = normals[rows, np.argmax(blocked[rows], axis=1)]  # (R, 2)
+    out[rows] = np.abs(lateral @ dirs.T) > np.sin(np.radians(LANE_TILT)) + 1e-9
+    return out
+
+
 def _run_starts(corners: np.ndarray) -> np.ndarray:
     """(N, K) the first piece of the run of pieces each drone spends in the rectangle of
     each of its pieces (``corners`` (N, K, 4, 2))."""
@@ -575,6 +608,7 @@ def build_relative_constraints(
             # inside it, not straight to the half-plane, and a step of the normal needs room
             # at the junction as well
             normals, heights = _edge_form(ci, cj)
+            no_room |= _across_lane(normals, heights, offset[s:e], dirs)
             narrow = heights.min(axis=1) < 1.1 * need
             if narrow.any():
                 deficit[narrow] = np.minimum(_displacement(
