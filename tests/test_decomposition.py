@@ -120,6 +120,29 @@ def test_an_infeasible_group_falls_back_to_the_joint_program(monkeypatch) -> Non
     assert ss.verify_plan(sc, res.plan).ok
 
 
+def test_a_fleet_beyond_joint_drones_goes_to_its_next_attempt_instead(monkeypatch) -> None:
+    """The same failing groups with ``joint_drones`` below the fleet: the joint program is
+    never tried, and the planner goes on along its ladder (a later attempt, with more
+    time, needs no group program), saying so in its recovery log."""
+    import swarmsync.pipeline as pipeline
+
+    real = pipeline.solve_decomposed
+
+    def failing(prob, initial, near, far, solve, build, margin, lazy_rounds, **kwargs):
+        return real(prob, initial, near, far, lambda qps: [None] * len(qps), build,
+                    margin, lazy_rounds, **kwargs)
+
+    def no_joint(*args, **kwargs):
+        raise AssertionError("the joint program was tried")
+
+    monkeypatch.setattr(pipeline, "solve_decomposed", failing)
+    monkeypatch.setattr(pipeline, "_solve_lazily", no_joint)
+    sc = _pair_and_bystander()
+    res = ss.plan_detailed(sc, replace(CROSSED, joint_drones=2))
+    assert "the joint program of 3 drones is not tried" in res.plan.stats["recovery"][0]
+    assert ss.verify_plan(sc, res.plan).ok
+
+
 def test_paper_plan_needs_no_joint_program(paper_result) -> None:
     # the paper's reference trajectories violate no relative constraint: one program per drone
     st = paper_result.plan.stats

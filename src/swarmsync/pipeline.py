@@ -141,6 +141,13 @@ class PlannerOptions:
         Groups are first re-planned only in time windows around the constraints their
         reference trajectories break, this many pieces either side (the rest of each flight
         keeps its reference); ``None`` re-plans groups over the whole flight at once.
+    joint_drones:
+        The most drones whose joint program is tried when a group's program fails without
+        a proof that the joint one is infeasible too; a larger fleet goes on to its next
+        attempt instead.  At 256 drones one interior-point iteration of the joint program
+        takes about 14 s, so it ended at its time limit (30 s) every time, after minutes of
+        lazy rounds and retries (seed 1: two attempts ended so, 461 s of solves in all); at
+        128 drones it takes 0.5 s.
     solver:
         Clarabel settings of every program; the planner's default turns iterative
         refinement off (half the time per iteration) and retries a program that stalls or
@@ -179,6 +186,7 @@ class PlannerOptions:
     loose_split: float = 5.0
     loose_drones: int = 48
     window_pad: int | None = 4
+    joint_drones: int = 160
     threads: int | None = None
 
 
@@ -723,12 +731,16 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             clock.lap("qp_solve")
             if cps is not None:
                 rel = rel_dec
-            elif decomposition.proven_infeasible:
-                # the group's own constraints have no solution: neither has the joint program
+            elif decomposition.proven_infeasible or len(ids) > opt.joint_drones:
+                # the group's own constraints have no solution: neither has the joint
+                # program; or the joint program is beyond reach
                 group = decomposition.failed or []
                 last_failure = _Failure(prob, rel_dec, grid, [], group)
-                attempts.append(f"drones {_names([ids[d] for d in group])} cannot all be "
-                                f"separated on {_attempt_label(grid, timing)}")
+                why = ("cannot all be separated" if decomposition.proven_infeasible else
+                       f"could not be separated (the joint program of {len(ids)} drones "
+                       "is not tried)")
+                attempts.append(f"drones {_names([ids[d] for d in group])} {why} on "
+                                f"{_attempt_label(grid, timing)}")
                 rung, timing, arrival_time = _next_rung(rung, timing, grid, opt)
                 continue
         if cps is None:
@@ -737,7 +749,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 decomposition = replace(decomposition, fallback=True)
         if cps is None:
             last_failure = _Failure(prob, rel, grid, [])
-            attempts.append(f"joint program infeasible on {_attempt_label(grid, timing)}")
+            attempts.append(f"joint program not solved on {_attempt_label(grid, timing)}")
             rung, timing, arrival_time = _next_rung(rung, timing, grid, opt)
             continue
         for _ in range(opt.relinearise):
