@@ -143,6 +143,33 @@ def test_a_fleet_beyond_joint_drones_goes_to_its_next_attempt_instead(monkeypatc
     assert ss.verify_plan(sc, res.plan).ok
 
 
+def test_a_whole_flight_group_that_fails_takes_in_its_close_neighbours(monkeypatch) -> None:
+    """D1 and D2 cross (one group); D3 flies within a separation of them without a breach.
+    With programs of fewer than three drones made to fail, the pair's whole-flight program
+    fails, the group grows to take in D3, and its program of three solves: no joint
+    program, no later attempt."""
+    import swarmsync.pipeline as pipeline
+
+    real = pipeline.solve_decomposed
+    solved: list[list[int]] = []
+
+    def picky(prob, initial, near, far, solve, build, margin, lazy_rounds, **kwargs):
+        def only_three(qps):
+            solved.append([qp.shape[0] for qp in qps])
+            return [None if qp.shape[0] < 3 else cps
+                    for qp, cps in zip(qps, solve(qps), strict=True)]
+        return real(prob, initial, near, far, only_three, build, margin, lazy_rounds,
+                    **kwargs)
+
+    monkeypatch.setattr(pipeline, "solve_decomposed", picky)
+    sc = open_field([(50, 190), (50, 210), (60, 170)], [(350, 200), (350, 170)])
+    res = ss.plan_detailed(sc, replace(CROSSED, window_pad=None))
+    assert solved == [[2], [3]]
+    assert res.decomposition is not None and not res.decomposition.fallback
+    assert res.plan.stats["recovery"] == []
+    assert ss.verify_plan(sc, res.plan).ok
+
+
 def test_paper_plan_needs_no_joint_program(paper_result) -> None:
     # the paper's reference trajectories violate no relative constraint: one program per drone
     st = paper_result.plan.stats

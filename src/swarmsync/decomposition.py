@@ -408,7 +408,11 @@ def solve_decomposed(
     separation to one of its drones on its pieces) and the solve is repeated, up to
     ``_GROWTHS`` times; then the groups are re-planned over the whole flight, unless the
     failed window's own constraints are proven infeasible over whole flights (then so is
-    every program that contains them, and the report says so).
+    every program that contains them, and the report says so).  A whole-flight group that
+    fails grows the same way (merging the groups it meets), up to ``_GROWTHS`` times,
+    unless its own linear rows are infeasible: at 256 drones (seed 1) a pair failed
+    against the half-planes of its neighbours, and the joint program of the whole fleet
+    is too large to be the next step.
 
     ``loose`` and ``loose_drones`` split the loose pairs of large programs (fact 5 above;
     ``math.inf`` never does).
@@ -449,8 +453,16 @@ def solve_decomposed(
                                           proven_infeasible=True)
     whole = (0, prob.grid.n_pieces)
     units = [(members, whole) for members in groups]
-    cps, imposed, report, _ = _attempt(prob, initial, near, far, solve, build, margin,
-                                       lazy_rounds, lookahead, units, tally, None, lax)
+    for _ in range(_GROWTHS + 1):
+        cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
+                                                margin, lazy_rounds, lookahead, units, tally,
+                                                None, lax)
+        if cps is not None or failed is None:
+            break
+        grown = _grown(units[failed], near, margins)
+        if grown is None or _proven_infeasible(prob, units[failed][0], imposed, build):
+            break
+        units = _absorb(units, failed, grown[0])
     report = replace(report, groups=groups)
     if report.failed is not None:
         report = replace(report, proven_infeasible=_proven_infeasible(
@@ -460,6 +472,22 @@ def solve_decomposed(
 
 #: How many times a failed window may take in its close neighbours before whole flights.
 _GROWTHS = 3
+
+
+def _absorb(units: list[_Unit], failed: int, members: list[int]) -> list[_Unit]:
+    """Whole-flight ``units`` with unit ``failed`` grown to ``members``, and every other
+    unit that shares a drone with it merged into it (whole-flight groups do not overlap)."""
+    mine = set(members)
+    rest = [u for at, u in enumerate(units) if at != failed]
+    merged = True
+    while merged:
+        merged = False
+        for u in list(rest):
+            if mine & set(u[0]):
+                mine |= set(u[0])
+                rest.remove(u)
+                merged = True
+    return [(sorted(mine), units[failed][1]), *rest]
 
 
 def _grown(unit: _Unit, near: RelativeConstraints, margins: np.ndarray) -> _Unit | None:
