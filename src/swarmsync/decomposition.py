@@ -410,9 +410,9 @@ def solve_decomposed(
     failed window's own constraints are proven infeasible over whole flights (then so is
     every program that contains them, and the report says so).  A whole-flight group that
     fails grows the same way (merging the groups it meets), up to ``_GROWTHS`` times,
-    unless its own linear rows are infeasible: at 256 drones (seed 1) a pair failed
-    against the half-planes of its neighbours, and the joint program of the whole fleet
-    is too large to be the next step.
+    unless its own linear rows are infeasible or it has more than ``_GROW_MOST`` drones:
+    at 256 drones (seed 1) a pair failed against the half-planes of its neighbours, and
+    the joint program of the whole fleet is too large to be the next step.
 
     ``loose`` and ``loose_drones`` split the loose pairs of large programs (fact 5 above;
     ``math.inf`` never does).
@@ -459,6 +459,8 @@ def solve_decomposed(
                                                 None, lax)
         if cps is not None or failed is None:
             break
+        if len(units[failed][0]) > _GROW_MOST:
+            break
         grown = _grown(units[failed], near, margins)
         if grown is None or _proven_infeasible(prob, units[failed][0], imposed, build):
             break
@@ -472,6 +474,11 @@ def solve_decomposed(
 
 #: How many times a failed window may take in its close neighbours before whole flights.
 _GROWTHS = 3
+
+#: The most drones of a failed whole-flight group that grows (a larger one goes straight to
+#: the fallback: at 256 drones, seed 1, a failed group of 94 grew to 113, whose program
+#: took minutes to fail again).
+_GROW_MOST = 24
 
 
 def _absorb(units: list[_Unit], failed: int, members: list[int]) -> list[_Unit]:
