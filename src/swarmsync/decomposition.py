@@ -360,15 +360,17 @@ class _Loose:
 
 def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
                        imposed: RelativeConstraints, build: Callable[..., TrajectoryQP],
-                       cones: bool = False) -> bool:
+                       cones: bool = False, iterations: int = 60) -> bool:
     """Whether the group's own constraints (no half-planes) have no solution at all: a
     proof that the joint program, which contains them, is infeasible too.
 
     Checked on the linear rows alone (a relaxation, by the simplex method), and with
     ``cones``, if those have a solution, with the speed and acceleration cones as well
-    (Clarabel's certificate of primal infeasibility; at most :data:`_PROOF_SECONDS`).  The
-    cones matter: at 256 drones (seed 1) a group of 22 whose linear rows are feasible has
-    no solution within the limits (the certificate in 2.3 s), and without the proof the
+    (Clarabel's certificate of primal infeasibility, within ``iterations``: bounded by
+    iterations, not time, like the group programs, so that the outcome does not depend on
+    the machine's load).  The cones matter: at 256 drones (seed 1) a group of 22 whose
+    linear rows are feasible has no solution within the limits (the certificate in 40
+    iterations, 2.3 s), and without the proof the
     planner went on to the joint program of all 256 drones, which cannot be solved within
     its time limit at that size.  The full check is for a group that failed over whole
     flights (the joint program comes next); a failed window's drones, whose whole-flight
@@ -379,19 +381,16 @@ def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
         return True
     if not cones:
         return False
-    sol = solve_trajectory_qp(qp, SolverOptions(time_limit=_PROOF_SECONDS))
+    sol = solve_trajectory_qp(qp, SolverOptions(max_iter=iterations, time_limit=math.inf))
     return sol.raw_status == "PrimalInfeasible"
 
-
-#: Time [s] the conic check of :func:`_proven_infeasible` may take.
-_PROOF_SECONDS = 30.0
 
 
 def solve_decomposed(
     prob: TrajectoryProblem, initial: np.ndarray, near: RelativeConstraints,
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
     margin: float, lazy_rounds: int, lookahead: float = 3.0, pad: int | None = 4,
-    loose: float = math.inf, loose_drones: int = 48,
+    loose: float = math.inf, loose_drones: int = 48, proof_iterations: int = 60,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
     """Control points of the whole fleet from per-group programs, or ``None`` if one fails.
 
@@ -415,7 +414,8 @@ def solve_decomposed(
     the joint program of the whole fleet is too large to be the next step.
 
     ``loose`` and ``loose_drones`` split the loose pairs of large programs (fact 5 above;
-    ``math.inf`` never does).
+    ``math.inf`` never does).  ``proof_iterations`` bounds the conic check of a failed
+    whole-flight group (:func:`_proven_infeasible`).
 
     Returns the control points, the constraints imposed in the end and a report; when a
     group fails, the report says which, and whether its own constraints are provably
@@ -468,7 +468,7 @@ def solve_decomposed(
     report = replace(report, groups=groups)
     if report.failed is not None:
         report = replace(report, proven_infeasible=_proven_infeasible(
-            prob, report.failed, imposed, build, cones=True))
+            prob, report.failed, imposed, build, cones=True, iterations=proof_iterations))
     return cps, imposed, report
 
 
