@@ -491,6 +491,12 @@ def _gram_factor(a_eq: Any) -> Any:
     return factor
 
 
+def _lazy_limits(opt: PlannerOptions) -> PlannerOptions:
+    """``opt`` with the limit cones generated lazily (``initial_cone_rounds``), as the
+    per-drone programs and the lane re-plans (:func:`_lane_order`) solve them."""
+    return replace(opt, solver=replace(opt.solver, cone_rounds=opt.initial_cone_rounds))
+
+
 def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | None = None,
                 ) -> tuple[np.ndarray | None, list[int], bool]:
     """Every drone's program without relative constraints, solved on its own.
@@ -504,7 +510,7 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
     def program(d: int) -> Callable[[], TrajectoryQP]:
         return lambda: build_trajectory_qp(subproblem(prob, [d]))
 
-    lazy = replace(opt, solver=replace(opt.solver, cone_rounds=opt.initial_cone_rounds))
+    lazy = _lazy_limits(opt)
     outcomes = _solve_all_outcomes([program(d) for d in range(prob.n_drones)], lazy, log)
     failed = [d for d, (cps, _) in enumerate(outcomes) if cps is None]
     if failed:
@@ -546,7 +552,7 @@ def _lane_order(prob: TrajectoryProblem, initial: np.ndarray, radii: np.ndarray,
             return build_trajectory_qp(subproblem(prob, members), rel)
         return build
 
-    lazy = replace(opt, solver=replace(opt.solver, cone_rounds=opt.initial_cone_rounds))
+    lazy = _lazy_limits(opt)
     out, moved = initial.copy(), []
     for members, cps in zip(groups, _solve_all([program(g) for g in groups], lazy, log),
                             strict=True):
