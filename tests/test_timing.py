@@ -197,11 +197,14 @@ def test_dense_scenarios_with_braided_lanes_plan(drones: int, goals: int, zones:
     assert report.ok and report.min_separation_ratio >= 1.0
 
 
-def test_threads_give_the_serial_schedule() -> None:
+def test_threads_give_the_serial_schedule(monkeypatch: pytest.MonkeyPatch) -> None:
     """Eight drones whose straight paths all cross the centre at mid-flight, at spread
     bearings: reschedules that wait only for the drones they come close to, on two threads,
     give the grid of one-after-the-other, and every pair passes the centre apart; so do the
-    repair rounds, here and in a queue through a narrow lane."""
+    repair rounds, here and in a queue through a narrow lane.  (Fleets this small are
+    rescheduled on one thread whatever ``threads`` says: the threshold is lowered so that
+    the threaded path runs.)"""
+    monkeypatch.setattr(timing, "_THREADED_DRONES", 1)
     centre = np.array([300.0, 300.0])
     paths = []
     for k in range(8):

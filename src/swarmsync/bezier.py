@@ -27,10 +27,28 @@ __all__ = [
 
 def bernstein(n: int, tau: np.ndarray) -> np.ndarray:
     """Bernstein basis of degree ``n`` at ``tau`` in [0, 1]: (len(tau), n + 1) array."""
-    tau = np.asarray(tau, dtype=float).reshape(-1, 1)
-    i = np.arange(n + 1)
-    binom = np.array([comb(n, k) for k in i], dtype=float)
-    return binom * tau**i * (1.0 - tau) ** (n - i)
+    tau = np.asarray(tau, dtype=float).ravel()
+    rest = 1.0 - tau
+    # column by column (n + 1 products of the whole vector), not ``tau ** i``: a power per
+    # entry is ten times slower; the table is built transposed and returned as a view
+    out = np.empty((n + 1, len(tau)))
+    out[0] = 1.0
+    for i in range(1, n + 1):
+        np.multiply(out[i - 1], tau, out=out[i])
+    falling = np.ones(len(tau))
+    for i in range(n - 1, -1, -1):
+        falling *= rest
+        out[i] *= falling
+    out *= _binomials(n)[:, None]
+    return out.T
+
+
+@lru_cache(maxsize=64)
+def _binomials(n: int) -> np.ndarray:
+    """(n + 1,) binomial coefficients ``C(n, i)`` (cached; do not modify)."""
+    out = np.array([comb(n, k) for k in range(n + 1)], dtype=float)
+    out.setflags(write=False)
+    return out
 
 
 @lru_cache(maxsize=64)

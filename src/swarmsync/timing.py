@@ -306,6 +306,12 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
     return np.interp(arc, prog, (h / sub) * np.arange(n + 1))
 
 
+#: Fleets smaller than this are rescheduled on one thread: their programs are too small for
+#: the thread pool's hand-offs to pay (5 drones: 3.6 ms on one thread, 4.0 ms on two; 24
+#: drones: the same on both).
+_THREADED_DRONES = 32
+
+
 def deconflict_waypoints(
     paths: list[np.ndarray],
     grid: TimeGrid,
@@ -343,7 +349,8 @@ def deconflict_waypoints(
 
     Drones that do not come close wait for each other's schedule only through the drones
     between them; independent ones are rescheduled on ``threads`` threads (default: one per
-    CPU, at most 8) with the same result as one after the other.
+    CPU, at most 8; fleets of fewer than :data:`_THREADED_DRONES` on one) with the same
+    result as one after the other.
 
     The prioritised pass can leave a drone no room: in a lane that a dozen drones from one
     start area share, the drones taken first spread over the time window and the last one
@@ -509,11 +516,19 @@ def deconflict_waypoints(
         its earlier-ranked neighbours and nothing else, and the later-ranked ones wait for
         it: the result is that of the serial order.
         """
-        pending = [set(w) for w in waits]
         has_rows = rows_both if both else rows_of
+        changed = False
+        if workers <= 1 or len(paths) < _THREADED_DRONES:  # the serial order itself
+            for d in rank:
+                new = task(int(d), both) if has_rows[d] else None
+                if new is not None:
+                    counts[d] = new
+                    t_all[span[d]] = smooth(d, new)
+                    changed = True
+            return changed
+        pending = [set(w) for w in waits]
         ready = [int(d) for d in rank if not pending[d]]
         running: dict[Future[np.ndarray | None], int] = {}
-        changed = False
         with ThreadPoolExecutor(max_workers=workers) as pool:
             while ready or running:
                 for d in ready:  # all inputs of d are final: read them now
