@@ -787,12 +787,16 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     # Rows: for each other drone, segment and part of a segment, only the tightest pair of
     # points "after" (and "before"); near pairs get both, whose order z chooses.
     cell = np.minimum((frac * _CELLS).astype(int), _CELLS - 1)
-    # one integer per (segment, cell, other drone, near), in the same lexicographic order
-    code = ((seg.astype(np.int64) * _CELLS + cell) * (int(other.max()) + 1) + other) * 2 + near
-    by_code = np.argsort(code, kind="stable")
+    # one integer per (segment, cell, other drone, near), in the same lexicographic order;
+    # the other drones numbered among those present, in order, so that the codes are few
+    present = np.zeros(int(other.max()) + 1, dtype=np.int64)
+    present[other] = 1
+    rank = np.cumsum(present) - 1
+    code = ((seg.astype(np.int64) * _CELLS + cell) * int(present.sum()) + rank[other]) * 2 + near
+    size = int(code.max()) + 1
     deficit = t_other + need - t_own  # how much later this drone would have to pass
-    after = _tightest(by_code, code, deficit, near | (gap >= 0))
-    before = _tightest(by_code, code, -deficit + 2 * need, near | (gap < 0))
+    after = _tightest(code, deficit, near | (gap >= 0), size)
+    before = _tightest(code, -deficit + 2 * need, near | (gap < 0), size)
     rows = np.concatenate([after, before])
     sg = np.concatenate([np.ones(len(after)), -np.ones(len(before))])
     zn = near[rows]
@@ -965,15 +969,21 @@ def _done(value: np.ndarray | None) -> Future[np.ndarray | None]:
     return fut
 
 
-def _tightest(order: np.ndarray, key: np.ndarray, score: np.ndarray,
-              mask: np.ndarray) -> np.ndarray:
+def _tightest(key: np.ndarray, score: np.ndarray, mask: np.ndarray, size: int) -> np.ndarray:
     """Indices of the rows of ``mask`` with the highest ``score`` in each ``key`` group (the
-    last such row on ties), in ascending key order; ``order`` sorts ``key`` (stably)."""
-    idx = order[mask[order]]
+    last such row on ties), in ascending key order; keys are in ``[0, size)``.
+
+    Tables over the keys, not a sort of the rows: in the repair rounds at 256 drones a drone
+    has 160,000 rows on average and a few thousand keys, and the sort was a tenth of the
+    deconfliction's time.
+    """
+    idx = np.flatnonzero(mask)
     if len(idx) == 0:
         return idx
     k, sc = key[idx], score[idx]
-    starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
-    top = np.repeat(np.maximum.reduceat(sc, starts), np.diff(np.r_[starts, len(k)]))
-    at = np.where(sc == top, np.arange(len(k)), -1)
-    return idx[np.maximum.reduceat(at, starts)]
+    top = np.full(size, -np.inf)
+    np.maximum.at(top, k, sc)
+    tied = sc == top[k]
+    last = np.full(size, -1)
+    np.maximum.at(last, k[tied], idx[tied])
+    return last[last >= 0]
