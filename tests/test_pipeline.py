@@ -420,3 +420,13 @@ def test_references_that_overtake_in_a_narrow_lane_are_replanned_in_its_order() 
     gap = fixed[0, both, :, :] - fixed[1, both, :, :]
     assert (lead > 0).all()
     assert np.hypot(gap[..., 0], gap[..., 1]).min() >= 6.0 - 1e-6
+
+
+def test_plans_do_not_depend_on_the_thread_count(paper, paper_result) -> None:
+    """The per-drone programs are built on the calling thread and solved on the workers, at
+    most two per worker ahead: one, two and three threads give the same control points for
+    the paper's five drones (more programs than the window, which exercises its hand-off)."""
+    for threads in (1, 2, 3):
+        plan = ss.plan(paper, ss.PlannerOptions(threads=threads))
+        for mine, ref in zip(plan.drones, paper_result.plan.drones, strict=True):
+            assert np.array_equal(mine.trajectory.control_points, ref.trajectory.control_points)

@@ -15,8 +15,9 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -426,18 +427,40 @@ def _solve_all(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]], opt: Pl
 
 def _solve_all_outcomes(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
                         opt: PlannerOptions, log: _Programs | None = None,
+                        build_ahead: bool = False,
                         ) -> list[tuple[np.ndarray | None, bool]]:
-    """:func:`_solve_all`, with whether each failure was a solver stall."""
+    """:func:`_solve_all`, with whether each failure was a solver stall.
+
+    With ``build_ahead`` the programs given as functions are built on this thread, one at a
+    time, while the workers solve the ones before (for many small programs, see below).
+    """
+    def built(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> TrajectoryQP:
+        return item if isinstance(item, TrajectoryQP) else item()
+
     def run(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> tuple[TrajectoryQP, Any]:
-        qp = item if isinstance(item, TrajectoryQP) else item()
+        qp = built(item)
         return qp, _solve_one(qp, opt)
 
     threads = worker_threads(opt.threads)
     if threads <= 1 or len(qps) <= 1:
         results = [run(item) for item in qps]
-    else:
+    elif not build_ahead:
         with ThreadPoolExecutor(max_workers=threads) as pool:
             results = list(pool.map(run, qps))
+    else:
+        # The assembly of a small program holds the GIL for about as long as its solve
+        # does not: built on the workers, the first programs were built side by side at
+        # half speed each, and the first solve started late (paper: the per-drone
+        # programs took about 25 ms instead of 22).  At most ``2 threads`` built programs
+        # wait, so that a fleet's programs are not all in memory at once.
+        results = []
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            waiting: deque[Future[tuple[TrajectoryQP, Any]]] = deque()
+            for item in qps:
+                waiting.append(pool.submit(run, built(item)))
+                if len(waiting) >= 2 * threads:
+                    results.append(waiting.popleft().result())
+            results.extend(f.result() for f in waiting)
     if log is not None:
         for qp, (_, iterations, _) in results:
             log.add(qp, iterations)
@@ -511,7 +534,8 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
         return lambda: build_trajectory_qp(subproblem(prob, [d]))
 
     lazy = _lazy_limits(opt)
-    outcomes = _solve_all_outcomes([program(d) for d in range(prob.n_drones)], lazy, log)
+    outcomes = _solve_all_outcomes([program(d) for d in range(prob.n_drones)], lazy, log,
+                                   build_ahead=True)
     failed = [d for d, (cps, _) in enumerate(outcomes) if cps is None]
     if failed:
         return None, failed, all(outcomes[d][1] for d in failed)
