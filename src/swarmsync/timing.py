@@ -780,9 +780,8 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     # No move shifts a passage by more than the pieces that can move: pairs further apart in
     # time than that keep their order and their distance, and need no row at all.
     shift = h * float(np.sum(counts - floor))
-    keep = np.flatnonzero(np.abs(gap) < need + shift)  # indices: one search for 8 arrays
-    seg, frac, offset, other, t_other, need, t_own, gap = (
-        x[keep] for x in (seg, frac, offset, other, t_other, need, t_own, gap))
+    # (a mask on the rows, not a copy of them: at 256 drones 95 % of the rows stay)
+    keep = np.abs(gap) < need + shift
     near = np.abs(gap) < need + horizon / 4  # orders that moves could change
     # Rows: for each other drone, segment and part of a segment, only the tightest pair of
     # points "after" (and "before"); near pairs get both, whose order z chooses.
@@ -795,8 +794,8 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     code = ((seg.astype(np.int64) * _CELLS + cell) * int(present.sum()) + rank[other]) * 2 + near
     size = int(code.max()) + 1
     deficit = t_other + need - t_own  # how much later this drone would have to pass
-    after = _tightest(code, deficit, near | (gap >= 0), size)
-    before = _tightest(code, -deficit + 2 * need, near | (gap < 0), size)
+    after = _tightest(code, deficit, keep & (near | (gap >= 0)), size)
+    before = _tightest(code, -deficit + 2 * need, keep & (near | (gap < 0)), size)
     rows = np.concatenate([after, before])
     sg = np.concatenate([np.ones(len(after)), -np.ones(len(before))])
     zn = near[rows]
