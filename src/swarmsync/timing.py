@@ -479,26 +479,25 @@ def deconflict_waypoints(
             rows = early[cut_early[d] : cut_early[d + 1]]
             mine_own = np.concatenate([mine_own, other[rows]])
             mine_other = np.concatenate([mine_other, own[rows]])
-        seg_own = segs[mine_own]
+        mine = span[d]
+        local = mine_own - mine.start  # this drone's sample of each row
         if has_lanes:
             # two drones inside one lane are apart by their distinct entries
-            same = lane_of[d][seg_own]
+            same = lane_of[d][segs[mine]][local]
             keep = np.flatnonzero((same < 0) | (same != lane_flat[mine_other]))
             if len(keep) == 0:
                 return None
-            if len(keep) < len(mine_own):
-                mine_own, mine_other, seg_own = mine_own[keep], mine_other[keep], seg_own[keep]
+            if len(keep) < len(local):
+                local, mine_other = local[keep], mine_other[keep]
         who = owner[mine_other]
         need = (np.full(len(who), (radii[d] + radii[0]) / cruise_speed + h) if uniform
                 else (radii[d] + radii[who]) / cruise_speed + h)
         # the program is linear in the counts: constant-speed times plus the smooth
         # model's correction at the current counts
-        mine = span[d]
         offset = t_all[mine] - _passage_times(counts[d], segs[mine], fracs[mine], h)
-        return _reschedule(counts[d], least[d], seg_own, fracs[mine_own],
-                           offset[mine_own - mine.start], who,
-                           t_all[mine_other], need, h, fixed=fixed[d],
-                           entry=entry[d] if has_lanes else None)
+        return _reschedule_samples(counts[d], least[d], segs[mine], fracs[mine], offset, local,
+                                   who, t_all[mine_other], need, h, fixed=fixed[d],
+                                   entry=entry[d] if has_lanes else None)
 
     workers = worker_threads(threads)
     rows_of = cut[1:] > cut[:-1]  # drones with rows against earlier-ranked ones
@@ -771,7 +770,22 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     time keep their order.  What cannot be met costs ``weight`` per second of shortfall.
     Returns ``None`` when nothing should change.
     """
-    t_own = _passage_times(counts, seg, frac, h) + offset
+    return _reschedule_samples(counts, least, seg, frac, offset, np.arange(len(seg)), other,
+                               t_other, need, h, weight, fixed, entry)
+
+
+def _reschedule_samples(counts: np.ndarray, least: np.ndarray, seg: np.ndarray,
+                        frac: np.ndarray, offset: np.ndarray, local: np.ndarray,
+                        other: np.ndarray, t_other: np.ndarray, need: np.ndarray, h: float,
+                        weight: float = 50.0, fixed: np.ndarray | None = None,
+                        entry: np.ndarray | None = None) -> np.ndarray | None:
+    """:func:`_reschedule` with this drone's side of the rows given per sample: ``seg``,
+    ``frac`` and ``offset`` are its samples', and row r is at sample ``local[r]``.
+
+    A drone of a 256-drone fleet has a few thousand samples and 160,000 rows on average:
+    its passage times and cells are computed per sample and read per row once.
+    """
+    t_own = (_passage_times(counts, seg, frac, h) + offset)[local]
     gap = t_own - t_other
     if not (np.abs(gap) < need - 1e-9).any():
         return None
@@ -791,7 +805,8 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     present = np.zeros(int(other.max()) + 1, dtype=np.int64)
     present[other] = 1
     rank = np.cumsum(present) - 1
-    code = ((seg.astype(np.int64) * _CELLS + cell) * int(present.sum()) + rank[other]) * 2 + near
+    place = (seg.astype(np.int64) * _CELLS + cell)[local]
+    code = (place * int(present.sum()) + rank[other]) * 2 + near
     size = int(code.max()) + 1
     deficit = t_other + need - t_own  # how much later this drone would have to pass
     after = _tightest(code, deficit, keep & (near | (gap >= 0)), size)
@@ -801,14 +816,15 @@ def _reschedule(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np
     zn = near[rows]
     # sg * h * (sum_{s<k} c_s + f c_k) + shortfall >= sg * t_other + need, for "after" rows
     # (sg = 1) when this drone passes after the other (z = 1), "before" rows when before
-    active = sg * (t_other[rows] - offset[rows]) + need[rows]
+    at = local[rows]
+    active = sg * (t_other[rows] - offset[at]) + need[rows]
     # shortfall is averaged over each other drone's rows, so a long shared stretch weighs no
     # more than a single crossing
     _, who, per = np.unique(other[rows], return_inverse=True, return_counts=True)
     who = who.ravel()
     row_cost = weight / per[who]
     slot = np.where(zn, (sg > 0).astype(int), -1)  # -1: the row binds in either order
-    new = _least_cost_counts(counts, floor, h, seg[rows], frac[rows], sg, active, row_cost,
+    new = _least_cost_counts(counts, floor, h, seg[at], frac[at], sg, active, row_cost,
                              who, slot, fixed, entry)
     return None if np.array_equal(new, counts) else new
 
