@@ -307,9 +307,11 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
 
 
 #: Fleets smaller than this are rescheduled on one thread: their programs are too small for
-#: the thread pool's hand-offs to pay (5 drones: 3.6 ms on one thread, 4.0 ms on two; 24
-#: drones: the same on both).
-_THREADED_DRONES = 32
+#: the thread pool's hand-offs to pay.  Measured on two cores, one thread against two: 5
+#: drones 3.6 against 4.0 ms; 64 drones (the benchmark's first attempt) 214-234 against
+#: 305-356 ms, and with three repair rounds 631 against 855 ms; 128 drones 1.05 against
+#: 1.16 s, and 2.95 against 3.09 s; 256 drones, three repair rounds, 27-28 against 22.7 s.
+_THREADED_DRONES = 192
 
 
 def deconflict_waypoints(
