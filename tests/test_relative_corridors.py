@@ -313,3 +313,15 @@ def test_normals_keep_to_the_axis_of_a_lane_too_narrow_to_pass_in() -> None:
     assert len(rc) == k_pc
     assert (np.abs(rc.normal[:, 0]) >= np.cos(np.radians(LANE_TILT)) - 1e-9).all()
     assert (rc.normal[:, 0] < 0).all()  # drone 0 behind, as the reference has it
+
+
+def test_normal_scores_are_the_least_margin_over_the_control_points() -> None:
+    """Each direction's score is the least of its dot products with the piece's relative
+    control points, computed one by one."""
+    from swarmsync.relative_corridors import _directions, normal_scores
+
+    rng = np.random.default_rng(5)
+    rel = rng.normal(size=(50, 6, 2)) * 20.0
+    _, dirs = _directions(72)
+    expected = np.array([[min(float(d @ c) for c in piece) for d in dirs] for piece in rel])
+    np.testing.assert_allclose(normal_scores(rel, dirs), expected, rtol=0, atol=1e-12)

@@ -504,3 +504,21 @@ def test_an_overfull_lane_shares_the_fewest_entry_pieces() -> None:
     got = timing._lane_entries(lo, hi, want, 1, crowd=100.0)
     assert got is not None and np.all((got >= lo) & (got <= hi))
     assert len(got) - len(set(got.tolist())) == 2
+
+
+def test_tightest_rows_are_the_last_best_of_each_key() -> None:
+    """The tables over keys pick, for every key present among the masked rows, the row with
+    the highest score and the last one on ties, keys ascending: what a scan of the rows
+    finds (scores on a coarse grid so that ties are common)."""
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        n = int(rng.integers(1, 300))
+        key = rng.integers(0, 40, n)
+        score = np.round(rng.normal(size=n), 1)
+        mask = rng.random(n) < 0.6
+        expected = []
+        for k in sorted(set(key[mask].tolist())):
+            rows = [r for r in range(n) if mask[r] and key[r] == k]
+            top = max(score[r] for r in rows)
+            expected.append(max(r for r in rows if score[r] == top))
+        assert timing._tightest(key, score, mask, 40).tolist() == expected
