@@ -424,13 +424,17 @@ def deconflict_waypoints(
     index = np.int32 if len(pts) < 1 << 31 else np.int64  # a fleet's pairs are many: halve them
     a, b = pairs[:, 0].astype(index), pairs[:, 1].astype(index)
     del pairs
-    apart = owner[a] != owner[b]
-    a, b = a[apart], b[apart]
+    # the owners of both ends, read once, as small integers (tens of millions of pairs)
+    small = len(paths) < 1 << 15
+    owner_small = owner.astype(np.int16) if small else owner
+    oa, ob = owner_small[a], owner_small[b]
+    apart = oa != ob
+    a, b, oa, ob = a[apart], b[apart], oa[apart], ob[apart]
     if not uniform:
         gap = pts[a] - pts[b]
-        close = radii[owner[a]] + radii[owner[b]] + step
+        close = radii[oa] + radii[ob] + step
         keep = np.einsum("ij,ij->i", gap, gap) < close * close
-        a, b = a[keep], b[keep]
+        a, b, oa, ob = a[keep], b[keep], oa[keep], ob[keep]
     # Prioritised: the drones with the longest paths (least slack) keep their schedule; each
     # later one is rescheduled only against those before it, so nothing oscillates.
     rank = np.argsort(-np.array([float(x.sum()) for x in lengths]), kind="stable")
@@ -450,19 +454,23 @@ def deconflict_waypoints(
     t_all = np.concatenate([smooth(i, counts[i]) for i in range(len(paths))])  # by owner
     # each close pair once, from the later-ranked drone's side, grouped by that drone (the
     # pairs whose first end is the later one first, each group in pair order)
-    first_later = pos[owner[a]] > pos[owner[b]]
+    pos_small = pos.astype(np.int16) if small else pos
+    first_later = pos_small[oa] > pos_small[ob]
     own, other = np.where(first_later, a, b), np.where(first_later, b, a)
-    key = 2 * owner[own] + ~first_later
+    owner_own = np.where(first_later, oa, ob)
+    del a, b, oa, ob
     # a stable sort of small integers is a radix sort: ten times faster on a million pairs
-    by_drone = np.argsort(key.astype(np.uint16) if len(paths) < 1 << 15 else key, kind="stable")
+    key = (owner_own.astype(np.uint16) * np.uint16(2) + ~first_later if small
+           else 2 * owner_own + ~first_later)
+    by_drone = np.argsort(key, kind="stable")
     own, other = own[by_drone], other[by_drone]
-    cut = np.searchsorted(owner[own], np.arange(len(paths) + 1))
-    del a, b
+    cut = np.searchsorted(owner_own[by_drone], np.arange(len(paths) + 1))
+    del key, owner_own, first_later
     if sweeps:
         # the repair rounds read every close pair from both ends: the pairs above from their
         # earlier-ranked end as well, grouped by that drone (as indices into them: at fleet
         # scale these are tens of millions)
-        whose = (owner.astype(np.int16) if len(paths) < 1 << 15 else owner)[other]
+        whose = owner_small[other]
         early = np.argsort(whose, kind="stable")
         early = early.astype(np.int32) if len(other) < 1 << 31 else early
         cut_early = np.concatenate([[0], np.cumsum(np.bincount(whose, minlength=len(paths)))])
