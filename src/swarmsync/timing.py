@@ -477,7 +477,9 @@ def deconflict_waypoints(
         del whose
     # the earlier-ranked drones each drone comes close to, which it waits for in every pass
     # (see run below), and the reverse
-    waits = [set(owner[other[cut[d] : cut[d + 1]]].tolist()) for d in range(len(paths))]
+    waits = [set(np.flatnonzero(np.bincount(owner_small[other[cut[d] : cut[d + 1]]],
+                                            minlength=len(paths))).tolist())
+             for d in range(len(paths))]
     unblocks: list[list[int]] = [[] for _ in paths]
     for d, w in enumerate(waits):
         for e in w:
