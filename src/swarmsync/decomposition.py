@@ -385,7 +385,6 @@ def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
     return sol.raw_status == "PrimalInfeasible"
 
 
-
 def solve_decomposed(
     prob: TrajectoryProblem, initial: np.ndarray, near: RelativeConstraints,
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
@@ -453,6 +452,7 @@ def solve_decomposed(
                                           proven_infeasible=True)
     whole = (0, prob.grid.n_pieces)
     units = [(members, whole) for members in groups]
+    proven = False  # the failed group's linear rows already proven infeasible
     for _ in range(_GROWTHS + 1):
         cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                 margin, lazy_rounds, lookahead, units, tally,
@@ -462,12 +462,15 @@ def solve_decomposed(
         if len(units[failed][0]) > _GROW_MOST:
             break
         grown = _grown(units[failed], near, margins)
-        if grown is None or _proven_infeasible(prob, units[failed][0], imposed, build):
+        if grown is None:
+            break
+        if _proven_infeasible(prob, units[failed][0], imposed, build):
+            proven = True
             break
         units = _absorb(units, failed, grown[0])
     report = replace(report, groups=groups)
     if report.failed is not None:
-        report = replace(report, proven_infeasible=_proven_infeasible(
+        report = replace(report, proven_infeasible=proven or _proven_infeasible(
             prob, report.failed, imposed, build, cones=True, iterations=proof_iterations))
     return cps, imposed, report
 

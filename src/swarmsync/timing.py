@@ -529,13 +529,17 @@ def deconflict_waypoints(
         """
         has_rows = rows_both if both else rows_of
         changed = False
+
+        def settle(d: int, new: np.ndarray | None) -> None:
+            nonlocal changed
+            if new is not None:
+                counts[d] = new
+                t_all[span[d]] = smooth(d, new)
+                changed = True
+
         if workers <= 1 or len(paths) < _THREADED_DRONES:  # the serial order itself
-            for d in rank:
-                new = task(int(d), both) if has_rows[d] else None
-                if new is not None:
-                    counts[d] = new
-                    t_all[span[d]] = smooth(d, new)
-                    changed = True
+            for d in rank.tolist():
+                settle(d, task(d, both) if has_rows[d] else None)
             return changed
         pending = [set(w) for w in waits]
         ready = [int(d) for d in rank if not pending[d]]
@@ -548,11 +552,7 @@ def deconflict_waypoints(
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
                 for fut in sorted(finished, key=lambda f: pos[running[f]]):
                     d = running.pop(fut)
-                    new = fut.result()
-                    if new is not None:
-                        counts[d] = new
-                        t_all[span[d]] = smooth(d, new)
-                        changed = True
+                    settle(d, fut.result())
                     for e in unblocks[d]:
                         pending[e].discard(d)
                         if not pending[e]:
