@@ -229,7 +229,8 @@ def test_the_ladder_repairs_the_schedule_at_the_same_time_then_with_more() -> No
     """After drones that could not be separated, the second attempt keeps the arrival time
     and reschedules every drone against all the others (repair rounds); after a failure
     that needs more time it is skipped; the third has the longer arrival time with the
-    rounds, and the finer grid goes back to what the caller asked for."""
+    rounds (after a crowded lane, first without them), and the finer grid goes back to what
+    the caller asked for."""
     from swarmsync.pipeline import PlannerOptions, _next_rung
     from swarmsync.timing import TimeGrid, TimingOptions
 
@@ -240,6 +241,15 @@ def test_the_ladder_repairs_the_schedule_at_the_same_time_then_with_more() -> No
     rung, longer, t2 = _next_rung(1, same, grid, opt)
     assert (rung, longer.repair_sweeps, t2) == (2, 3, pytest.approx(125.0))
     assert _next_rung(0, opt.timing, grid, opt, retime=True)[::2] == (2, pytest.approx(125.0))
+    # after a crowded lane the longer time comes without the rounds (the lane's entries are
+    # kept instead), and drones that cannot be separated there get them at that time
+    rung, lanes, t2 = _next_rung(0, opt.timing, grid, opt, retime=True, crowded=True)
+    assert (rung, lanes.repair_sweeps, t2) == (2, 0, pytest.approx(125.0))
+    rung, swept, t_same = _next_rung(2, lanes, grid, opt)
+    assert (rung, swept.repair_sweeps, t_same) == (2, 3, pytest.approx(grid.arrival_time))
+    assert _next_rung(2, swept, grid, opt)[:2] == (3, replace(swept, repair_sweeps=0,
+                                                              piece_duration=1.0,
+                                                              max_pieces=160))
     rung, finer, t3 = _next_rung(2, longer, grid, opt)
     assert (rung, finer.repair_sweeps, finer.max_pieces) == (3, 0, 2 * longer.max_pieces)
     assert t3 == pytest.approx(grid.arrival_time)  # the finer grid keeps the time

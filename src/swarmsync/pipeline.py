@@ -89,7 +89,8 @@ class PlannerOptions:
     recovery_rungs:
         Attempts at most, along the ladder: as planned; the same arrival time with the
         deconfliction's repair rounds (only after drones that could not be separated); a
-        longer arrival time with them; then a twice finer grid as well
+        longer arrival time with them (after a crowded lane, first without them: its
+        entries are kept instead); then a twice finer grid as well
         (:func:`_next_rung`).  A step that is skipped is not an attempt; the ladder ends
         after the finer grid.
     recovery_sweeps:
@@ -719,7 +720,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             attempts.append(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
                             f"entry pieces than drones on {_attempt_label(grid, timing)}")
             clock.lap("timing")
-            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True)
+            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True,
+                                                    crowded=True)
             continue
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
                                               lim.max_speed)
@@ -857,7 +859,8 @@ _FINER = 3
 
 
 def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOptions,
-               retime: bool = False) -> tuple[int, TimingOptions, float | None]:
+               retime: bool = False, crowded: bool = False
+               ) -> tuple[int, TimingOptions, float | None]:
     """The recovery ladder after a failed attempt on rung ``rung``: the next rung, its
     timing options and its arrival time.
 
@@ -866,17 +869,23 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
        skipped after a failure that needs more time (``retime``: a crowded lane, a drone
        that cannot follow its corridors), and when the caller's rounds are as many already
        (it would repeat the attempt).
-    2. A longer arrival time, with the repair rounds.
+    2. A longer arrival time, with the repair rounds; after a ``crowded`` lane without them
+       first: the lane's entries are then shared out and kept, which is what the rounds
+       would otherwise have to find one drone at a time, and at 256 drones the rounds were
+       60 % of the deconfliction (11.5 of 19.2 s) on an attempt that plans without them.
+       If that attempt fails on drones that cannot be separated, step 1 adds the rounds at
+       its arrival time.
     3. A grid twice as fine as well, without them (on twice the pieces they cost twice as
        much, and at 256 drones they led the decomposition to the whole-fleet program
        instead of a proof of infeasibility, 326 s instead of 113 s).
     """
     base = opt.timing.repair_sweeps  # what the caller asked for on every attempt
     sweeps = max(base, opt.recovery_sweeps)
-    if rung == 0 and not retime and sweeps > base:
-        return 1, replace(timing, repair_sweeps=sweeps), grid.arrival_time
+    if rung < _FINER and not retime and timing.repair_sweeps < sweeps:
+        return max(rung, 1), replace(timing, repair_sweeps=sweeps), grid.arrival_time
     if rung <= 1:
-        return 2, replace(timing, repair_sweeps=sweeps), grid.arrival_time * opt.time_stretch
+        rounds = timing.repair_sweeps if crowded else sweeps
+        return 2, replace(timing, repair_sweeps=rounds), grid.arrival_time * opt.time_stretch
     return rung + 1, replace(
         timing, piece_duration=timing.piece_duration / 2, max_pieces=timing.max_pieces * 2,
         repair_sweeps=base), grid.arrival_time
