@@ -335,3 +335,80 @@ def test_a_group_whose_limits_alone_rule_it_out_is_proven_infeasible() -> None:
     assert not _proven_infeasible(slow, [0], none, build_trajectory_qp)
     assert _proven_infeasible(slow, [0], none, build_trajectory_qp, cones=True)
     assert not _proven_infeasible(problem(60.0), [0], none, build_trajectory_qp, cones=True)
+
+
+def _breached_far(res) -> RelativeConstraints:
+    """A far constraint between drone 0 (re-planned) and the bystander (drone 2) that the
+    reference meets and the decomposed solution breaks: on the piece where drone 0 moves
+    most, against the way it moves, halfway between the two."""
+    cps = np.stack([d.trajectory.control_points for d in res.plan.drones])
+    moved = (cps[0] - res.initial[0]).mean(axis=1)  # (K, 2)
+    k = int(np.argmax(np.linalg.norm(moved, axis=1)))
+    normal = -moved[k] / np.linalg.norm(moved[k])
+    before = float(np.min((res.initial[0, k] - res.initial[2, k]) @ normal))
+    after = float(np.min((cps[0, k] - cps[2, k]) @ normal))
+    return _constraints([0], [2], [k], normal[None, :], [(before + after) / 2])
+
+
+def _decompose(res, far, monkeypatch, fail_patches: bool = False):
+    """``solve_decomposed`` on a plan's problem with ``far`` deferred; the units and patch
+    windows it builds programs for (drones, window), in order."""
+    import swarmsync.decomposition as dec
+    from swarmsync.pipeline import _solve
+    from swarmsync.trajopt import build_trajectory_qp
+
+    built: list[tuple[tuple[int, ...], tuple[int, int], bool]] = []
+    real_program, real_patch = dec._group_program, dec._patch
+    patching = [False]
+
+    def program(prob, members, *args, **kwargs):
+        built.append((tuple(members), args[4], patching[0]))
+        return real_program(prob, members, *args, **kwargs)
+
+    def patch(*args, **kwargs):
+        patching[0] = True
+        try:
+            out = real_patch(*args, **kwargs)
+        finally:
+            patching[0] = False
+        return None if fail_patches else out
+
+    monkeypatch.setattr(dec, "_group_program", program)
+    monkeypatch.setattr(dec, "_patch", patch)
+    near = res.relative
+    solve = lambda qps: [_solve(qp, CROSSED) for qp in qps]  # noqa: E731
+    cps, imposed, report = dec.solve_decomposed(
+        res.problem, res.initial, near, far, solve, build_trajectory_qp, margin=0.1,
+        lazy_rounds=3, pad=2)
+    return cps, imposed, report, built
+
+
+def test_a_far_constraint_broken_after_the_solve_is_mended_by_a_window_of_its_own(
+        monkeypatch) -> None:
+    """A lazy round's breach gets its own window on top of the solution: the units solved
+    first are not solved again, and the result meets every constraint imposed."""
+    res = ss.plan_detailed(_pair_and_bystander(), CROSSED)
+    far = _breached_far(res)
+    assert far.margins(res.initial)[0] > 0.0
+    cps, imposed, report, built = _decompose(res, far, monkeypatch)
+    assert cps is not None and report.lazy_added == 1
+    first = [b for b in built if not b[2]]
+    patches = [b for b in built if b[2]]
+    assert patches and all({0, 2} <= set(d) for d, _, _ in patches)
+    assert len(first) == len(built) - len(patches)  # the units once each, before the patch
+    assert all(w[1] - w[0] < res.grid.n_pieces for _, w, _ in patches)
+    assert imposed.margins(cps).min() >= -1e-6
+    assert far.margins(cps)[0] >= -1e-6
+
+
+def test_a_patch_that_fails_gives_way_to_solving_the_units_again(monkeypatch) -> None:
+    """When a patch fails the round re-solves the units the breach touches, with it
+    imposed: the result meets every constraint all the same."""
+    res = ss.plan_detailed(_pair_and_bystander(), CROSSED)
+    far = _breached_far(res)
+    cps, imposed, report, built = _decompose(res, far, monkeypatch, fail_patches=True)
+    assert cps is not None and report.lazy_added == 1
+    units = [b[:2] for b in built if not b[2]]
+    assert len(units) == 2 and units[0] == units[1]  # the pair's unit, solved again
+    assert imposed.margins(cps).min() >= -1e-6
+    assert far.margins(cps)[0] >= -1e-6

@@ -435,7 +435,7 @@ def solve_decomposed(
         for _ in range(_GROWTHS + 1):
             cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                     margin, lazy_rounds, lookahead, units,
-                                                    tally, owner, lax)
+                                                    tally, owner, lax, pad)
             if cps is not None:
                 return cps, imposed, replace(report, groups=groups, windows=len(units))
             if failed is None:
@@ -456,7 +456,7 @@ def solve_decomposed(
     for _ in range(_GROWTHS + 1):
         cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                 margin, lazy_rounds, lookahead, units, tally,
-                                                None, lax)
+                                                None, lax, pad)
         if cps is not None or failed is None:
             break
         if len(units[failed][0]) > _GROW_MOST:
@@ -519,6 +519,7 @@ def _attempt(
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
     margin: float, lazy_rounds: int, lookahead: float, units: list[_Unit],
     tally: list, owner: np.ndarray | None, loose: _Loose | None = None,
+    patch_pad: int | None = None,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition, int | None]:
     """One decomposed solve of :func:`solve_decomposed`: one program per unit, in waves.
 
@@ -528,8 +529,15 @@ def _attempt(
     each breach is met jointly by its own window (``owner``: (N, K) unit of each breach's
     cells, -1 elsewhere; ``None``: every unit owns the breaches between its drones), so
     safety does not depend on the order.
-    A lazy round re-solves the units that far constraints came close to, and every unit of
-    the later waves (their references change).  The last item is the unit that failed.
+    A lazy round brings back the far constraints the solution comes close to.  With
+    ``patch_pad``, the breaches among them are mended first by a wave of their own windows
+    (``patch_pad`` pieces around each, see :func:`_patch`) on top of the solution, which
+    keeps everything else it meets; if one of those fails, or without ``patch_pad``, the
+    round re-solves the units that the far constraints came close to (and those that
+    earlier patches mended), and every unit of the later waves (their references change).
+    At 256 drones the one lazy round re-solved a window of 76 drones over the whole flight
+    (4.6 s), for 32 breaches between a few drones each.  The last item is the unit that
+    failed.
     """
     rounds = waves(units)
     wave = np.zeros(len(units), dtype=int)
@@ -537,50 +545,28 @@ def _attempt(
         wave[us] = r
     results: dict[int, np.ndarray] = {}
     imposed = near
-    lazy_added = split = 0
+    lazy_added = 0
+    split = [0]
     pending = set(range(len(units)))
+    mended: set[tuple[int, int]] = set()  # (drone, piece) ends of the breaches patches met
+    cps = initial.copy()
 
     def report(failed: list[int] | None = None) -> Decomposition:
-        return Decomposition([], split, lazy_added, tally[0], tally[1], failed=failed)
-
-    def place(cps: np.ndarray, u: int) -> None:
-        members, (first, stop) = units[u]
-        cps[members, first:stop] = results[u]
+        return Decomposition([], split[0], lazy_added, tally[0], tally[1], failed=failed)
 
     for _ in range(lazy_rounds + 1):
-        start = int(min((wave[u] for u in pending), default=len(rounds)))
-        cps = initial.copy()
-        for u in sorted(results, key=lambda v: wave[v]):  # what the re-solve starts from
-            if wave[u] < start or (wave[u] == start and u not in pending):
-                place(cps, u)
-        for r in range(start, len(rounds)):
-            todo = [u for u in rounds[r] if r > start or u in pending]
-            busy = np.zeros(cps.shape[:2], dtype=bool)  # re-planned while these are solved
-            for u in todo:
-                members, (first, stop) = units[u]
-                busy[members, first:stop] = True
-            deferred = wave > r  # solved (again) in a later wave
-            built = [_group_program(prob, units[u][0], imposed, cps, busy, build, units[u][1],
-                                    owner, deferred, loose) for u in todo]
-            sols = solve([qp for qp, _, _ in built])
-            # a program whose loose pairs were split and that failed: all of them joint
-            again = [at for at, sol in enumerate(sols) if sol is None and built[at][2]]
-            if again:
-                tally[0] += len(again)
-                rebuilt = [_group_program(prob, units[todo[at]][0], imposed, cps, busy, build,
-                                          units[todo[at]][1], owner, deferred) for at in again]
-                for at, sol, b in zip(again, solve([qp for qp, _, _ in rebuilt]), rebuilt,
-                                      strict=True):
-                    sols[at], built[at] = sol, b
-            for qp, n_split, _ in built:
-                tally[0] += 1
-                tally[1] = max(tally[1], (qp.problem.n_variables, qp.problem.n_constraints))
-                split += n_split
-            for u, sol in zip(todo, sols, strict=True):
-                if sol is None:
-                    return None, imposed, report(units[u][0]), u
-                results[u] = sol
-                place(cps, u)
+        if pending:
+            start = int(min(wave[u] for u in pending))
+            cps = initial.copy()
+            for u in sorted(results, key=lambda v: wave[v]):  # what the re-solve starts from
+                if wave[u] < start or (wave[u] == start and u not in pending):
+                    _place(cps, units[u], results[u])
+            todo = [[u for u in rounds[r] if r > start or u in pending]
+                    for r in range(start, len(rounds))]
+            failed = _solve_waves(prob, units, todo, start, wave, cps, imposed, owner, solve,
+                                  build, tally, split, loose, results)
+            if failed is not None:
+                return None, imposed, report(units[failed][0]), failed
         left = far.margins(cps) if len(far) else np.zeros(0)
         if not (left < margin).any():
             return cps, imposed, report(), None
@@ -594,9 +580,91 @@ def _attempt(
         pieces = added.piece.tolist()
         ends = set(zip(added.i.tolist(), pieces, strict=True)) | set(
             zip(added.j.tolist(), pieces, strict=True))
+        patched = None if patch_pad is None else _patch(prob, cps, imposed, solve, build,
+                                                        patch_pad, tally, split, loose)
+        if patched is not None:
+            cps, pending = patched, set()
+            mended |= ends
+            continue
+        ends |= mended
+        mended = set()
         pending = {u for u, (members, (first, stop)) in enumerate(units)
                    if any(d in members and first <= k < stop for d, k in ends)}
     return None, imposed, report(), None
+
+
+def _place(cps: np.ndarray, unit: _Unit, result: np.ndarray) -> None:
+    """Write a unit's solution into the fleet's control points."""
+    members, (first, stop) = unit
+    cps[members, first:stop] = result
+
+
+def _solve_waves(
+    prob: TrajectoryProblem, units: list[_Unit], todo: list[list[int]], start: int,
+    wave: np.ndarray, cps: np.ndarray, imposed: RelativeConstraints,
+    owner: np.ndarray | None, solve: Solver, build: Callable[..., TrajectoryQP],
+    tally: list, split: list[int], loose: _Loose | None, results: dict[int, np.ndarray],
+) -> int | None:
+    """Solve the units ``todo[r]`` of waves ``start + r`` in turn, each against ``cps`` as
+    the waves before left it (updated in place, and ``results`` per unit); the unit that
+    failed, or ``None``."""
+    for r, now in enumerate(todo, start=start):
+        busy = np.zeros(cps.shape[:2], dtype=bool)  # re-planned while these are solved
+        for u in now:
+            members, (first, stop) = units[u]
+            busy[members, first:stop] = True
+        deferred = wave > r  # solved (again) in a later wave
+        built = [_group_program(prob, units[u][0], imposed, cps, busy, build, units[u][1],
+                                owner, deferred, loose) for u in now]
+        sols = solve([qp for qp, _, _ in built])
+        # a program whose loose pairs were split and that failed: all of them joint
+        again = [at for at, sol in enumerate(sols) if sol is None and built[at][2]]
+        if again:
+            tally[0] += len(again)
+            rebuilt = [_group_program(prob, units[now[at]][0], imposed, cps, busy, build,
+                                      units[now[at]][1], owner, deferred) for at in again]
+            for at, sol, b in zip(again, solve([qp for qp, _, _ in rebuilt]), rebuilt,
+                                  strict=True):
+                sols[at], built[at] = sol, b
+        for qp, n_split, _ in built:
+            tally[0] += 1
+            tally[1] = max(tally[1], (qp.problem.n_variables, qp.problem.n_constraints))
+            split[0] += n_split
+        for u, sol in zip(now, sols, strict=True):
+            if sol is None:
+                return u
+            results[u] = sol
+            _place(cps, units[u], sol)
+    return None
+
+
+def _patch(prob: TrajectoryProblem, cps: np.ndarray, imposed: RelativeConstraints,
+           solve: Solver, build: Callable[..., TrajectoryQP], pad: int, tally: list,
+           split: list[int], loose: _Loose | None) -> np.ndarray | None:
+    """``cps`` with the breaches of ``imposed`` mended, or ``None`` if a program fails.
+
+    The breaches get windows of their own (:func:`coupled_windows`, ``pad`` pieces, with the
+    drones that come closer than their separation on their pieces), solved in waves on top
+    of ``cps`` like the first windows on top of the reference: each keeps every constraint
+    ``cps`` meets, so the result meets all of ``imposed``.
+    """
+    margins = imposed.margins(cps)
+    windows = coupled_windows(prob.n_drones, prob.grid.n_pieces, imposed, margins < 0.0, pad)
+    if not windows:
+        return cps
+    units: list[_Unit] = [(w.drones, (w.first, w.stop)) for w in windows]
+    owner = np.full((prob.n_drones, prob.grid.n_pieces), -1, dtype=np.int64)
+    for u, w in enumerate(windows):
+        owner[w.cells[:, 0], w.cells[:, 1]] = u
+    units = [_grown(unit, imposed, margins) or unit for unit in units]
+    rounds = waves(units)
+    wave = np.zeros(len(units), dtype=int)
+    for r, us in enumerate(rounds):
+        wave[us] = r
+    out = cps.copy()
+    failed = _solve_waves(prob, units, rounds, 0, wave, out, imposed, owner, solve, build,
+                          tally, split, loose, {})
+    return None if failed is not None else out
 
 
 def concat_constraints(a: RelativeConstraints, b: RelativeConstraints) -> RelativeConstraints:
