@@ -412,3 +412,56 @@ def test_a_patch_that_fails_gives_way_to_solving_the_units_again(monkeypatch) ->
     assert len(units) == 2 and units[0] == units[1]  # the pair's unit, solved again
     assert imposed.margins(cps).min() >= -1e-6
     assert far.margins(cps)[0] >= -1e-6
+
+
+def test_a_failed_window_whose_drones_are_proven_infeasible_is_not_grown(monkeypatch) -> None:
+    """Three drones whose breaches make windows of two, with programs of fewer than three
+    drones made to fail, and a failed window made to grow by the third drone (stubbed).
+    When the failed window's own constraints are proven infeasible over whole flights
+    (stubbed), nothing that contains them can be solved: the decomposition stops at the
+    first failure and says so, without growing the window or trying whole flights; without
+    the proof the window grows and solves."""
+    import swarmsync.decomposition as dec
+    from swarmsync.pipeline import _solve
+    from swarmsync.trajopt import build_trajectory_qp
+
+    sc = open_field([(50, 190), (50, 210), (80, 200)], [(350, 200), (350, 185)])
+    res = ss.plan_detailed(sc, replace(CROSSED, decompose=False))
+    near = res.relative
+    none = near.select(np.zeros(len(near), dtype=bool))
+    real_attempt = dec._attempt
+
+    def run(proof: bool) -> tuple:
+        proofs: list[list[int]] = []
+        solved: list[list[int]] = []
+        attempts: list[int] = []
+
+        def attempt(*args, **kwargs):
+            attempts.append(len(args[9]))
+            return real_attempt(*args, **kwargs)
+
+        def grow(unit, near, margins):  # only a failed unit grows (after an attempt)
+            return ([0, 1, 2], unit[1]) if attempts and len(unit[0]) < 3 else None
+
+        def proven(prob, members, imposed, build, cones=False, iterations=60):
+            proofs.append(list(members))
+            return proof
+
+        def only_three(qps):
+            solved.append([qp.shape[0] for qp in qps])
+            return [None if qp.shape[0] < 3 else _solve(qp, CROSSED) for qp in qps]
+
+        monkeypatch.setattr(dec, "_attempt", attempt)
+        monkeypatch.setattr(dec, "_grown", grow)
+        monkeypatch.setattr(dec, "_proven_infeasible", proven)
+        cps, _, report = dec.solve_decomposed(res.problem, res.initial, near, none, only_three,
+                                              build_trajectory_qp, margin=0.1, lazy_rounds=3,
+                                              pad=2)
+        return cps, report, attempts, proofs, solved
+
+    cps, report, attempts, _, _ = run(False)  # the failed window of two grows and solves
+    assert cps is not None and len(attempts) > 1
+    cps, report, attempts, proofs, solved = run(True)
+    assert cps is None and report.proven_infeasible
+    assert len(solved) == 1 and len(attempts) == 1
+    assert len(proofs) == 1 and len(proofs[0]) == 2

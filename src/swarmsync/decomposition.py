@@ -404,13 +404,14 @@ def solve_decomposed(
     far smaller programs.  A window can be too tight where a drone it does not re-plan
     passes close by: a window that fails takes in those drones (closer than their
     separation to one of its drones on its pieces) and the solve is repeated, up to
-    ``_GROWTHS`` times; then the groups are re-planned over the whole flight, unless the
-    failed window's own constraints are proven infeasible over whole flights (then so is
-    every program that contains them, and the report says so).  A whole-flight group that
-    fails grows the same way (merging the groups it meets), up to ``_GROWTHS`` times,
-    unless its own linear rows are infeasible or it has more than ``_GROW_MOST`` drones:
-    at 256 drones (seed 1) a pair failed against the half-planes of its neighbours, and
-    the joint program of the whole fleet is too large to be the next step.
+    ``_GROWTHS`` times, unless the failed window's own constraints are proven infeasible
+    over whole flights (checked at each failure: then so is every program that contains
+    them, and the report says so); then the groups are re-planned over the whole flight.
+    A whole-flight group that fails grows the same way (merging the groups it meets), up to
+    ``_GROWTHS`` times, unless its own linear rows are infeasible or it has more than
+    ``_GROW_MOST`` drones: at 256 drones (seed 1) a pair failed against the half-planes of
+    its neighbours, and the joint program of the whole fleet is too large to be the next
+    step.
 
     ``loose`` and ``loose_drones`` split the loose pairs of large programs (fact 5 above;
     ``math.inf`` never does).  ``proof_iterations`` bounds the conic check of a failed
@@ -440,16 +441,18 @@ def solve_decomposed(
                 return cps, imposed, replace(report, groups=groups, windows=len(units))
             if failed is None:
                 break
+            if _proven_infeasible(prob, report.failed or [], imposed, build):
+                # the window's drones cannot be separated even over whole flights: neither
+                # can a grown window, their group, nor the joint program (at 256 drones a
+                # group of 201 would take its time limit to say so; at 128 drones, seed 0,
+                # the first window of 12 is proven so in 0.35 s, where growing it to 23
+                # and 31 drones took 4.6 s before the same proof on 31 drones, 2.8 s)
+                return None, imposed, replace(report, groups=groups, windows=len(units),
+                                              proven_infeasible=True)
             grown = _grown(units[failed], near, margins)
             if grown is None:
                 break
             units[failed] = grown
-        if report.failed is not None and _proven_infeasible(prob, report.failed, imposed, build):
-            # the window's drones cannot be separated even over whole flights: neither can
-            # their group, nor the joint program (at 256 drones a group of 201 would take
-            # its time limit to say so)
-            return None, imposed, replace(report, groups=groups, windows=len(units),
-                                          proven_infeasible=True)
     whole = (0, prob.grid.n_pieces)
     units = [(members, whole) for members in groups]
     proven = False  # the failed group's linear rows already proven infeasible
