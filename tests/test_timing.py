@@ -125,6 +125,15 @@ def test_repair_sweeps_find_a_slot_the_prioritised_pass_left_taken() -> None:
     assert moved >= 1 and repaired.n_pieces == grid.n_pieces
     for d in range(len(paths)):  # pieces are only moved between segments
         assert np.all(np.diff(repaired.segment[d]) >= 0)
+    # the rounds started from the prioritised pass given (as the planner's second attempt
+    # does) end where the whole call ends; and from another start, elsewhere
+    resumed, moved_too = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3,
+                                              prioritised=passed)
+    np.testing.assert_array_equal(resumed.segment, repaired.segment)
+    assert moved_too == moved
+    other, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=1, prioritised=grid)
+    swept_once, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=1)
+    assert not np.array_equal(other.segment, swept_once.segment)
 
 
 def test_deconfliction_keeps_the_grid_valid_and_flyable() -> None:

@@ -694,6 +694,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     decomposition: Decomposition | None = None
     lanes_crowded = False
     rung = made = 0  # the ladder's step (_next_rung), and the attempts made
+    # the last deconfliction without repair rounds: its inputs and its grid
+    passed: tuple[tuple[TimingOptions, bool], TimeGrid, TimeGrid] | None = None
     while made < opt.recovery_rungs and rung <= _FINER:
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
@@ -704,13 +706,21 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         if opt.deconflict:
             # once a lane has been crowded, its entries are shared out and kept: drones
             # rescheduled one at a time crowd it again
+            keep = timing.keep_lane_entries or lanes_crowded
+            # an attempt at the same arrival time with repair rounds after one without them
+            # starts from that one's prioritised pass (the same inputs, the same pass)
+            same = (replace(timing, repair_sweeps=0), keep)
+            start = None
+            if passed is not None and passed[0] == same and _same_grid(passed[1], grid):
+                start = passed[2]
+            given = grid
             grid, moved = deconflict_waypoints(paths, grid, sc.drone_radii,
                                                lim.cruise_speed, lim.max_speed, opt.threads,
                                                sweeps=timing.repair_sweeps, widths=widths,
-                                               crowded=crowded,
-                                               keep_entries=timing.keep_lane_entries or
-                                               lanes_crowded,
-                                               stop_when_crowded=lane_check)
+                                               crowded=crowded, keep_entries=keep,
+                                               stop_when_crowded=lane_check,
+                                               prioritised=start)
+            passed = (same, given, grid) if timing.repair_sweeps == 0 and not crowded else None
             stats["rescheduled_drones"] = moved
             lanes_crowded = lanes_crowded or bool(crowded)
         if crowded and lane_check:
@@ -828,6 +838,12 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     return PlanResult(plan=plan_obj, roadmap=rm, assignment=asg, paths=paths,
                       corridors=corridors, grid=grid, initial=initial, relative=rel,
                       problem=prob, decomposition=decomposition, report=report)
+
+
+def _same_grid(a: TimeGrid, b: TimeGrid) -> bool:
+    """Whether two time grids are the same (breaks and pieces' segments)."""
+    return (a.arrival_time == b.arrival_time and np.array_equal(a.breaks, b.breaks)
+            and np.array_equal(a.segment, b.segment))
 
 
 def _pace(lengths: list[np.ndarray], grid: TimeGrid) -> np.ndarray:

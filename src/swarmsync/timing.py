@@ -326,6 +326,7 @@ def deconflict_waypoints(
     crowded: list[list[int]] | None = None,
     keep_entries: bool = False,
     stop_when_crowded: bool = False,
+    prioritised: TimeGrid | None = None,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -378,6 +379,12 @@ def deconflict_waypoints(
     none with kept ones).  With ``stop_when_crowded``, a crowded lane ends the call there,
     before the reschedules, with ``grid`` unchanged (for a caller that will not use a grid
     with a crowded lane: at 256 drones the reschedules take seconds).
+
+    ``prioritised`` is the grid this function returned without repair rounds for the same
+    paths, grid, radii, speeds, ``widths`` and ``keep_entries``: the prioritised pass is
+    then taken from it instead of being run again, and only the repair rounds run (the
+    planner's attempt at the same arrival time with them; the pass is half of the
+    deconfliction's time, 3.7 of 7.5 s at 256 drones).
 
     Returns the new grid and the number of drones whose schedule changed.
     """
@@ -559,7 +566,12 @@ def deconflict_waypoints(
                             ready.append(e)
         return changed
 
-    run(False)
+    if prioritised is None:
+        run(False)
+    else:  # its result, as given: the same counts, and the times they give
+        for i in range(len(paths)):
+            counts[i] = np.bincount(prioritised.segment[i], minlength=n_seg[i])
+        t_all = np.concatenate([smooth(i, counts[i]) for i in range(len(paths))])
     for _ in range(sweeps):
         if not run(True):
             break
