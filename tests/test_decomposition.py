@@ -465,3 +465,52 @@ def test_a_failed_window_whose_drones_are_proven_infeasible_is_not_grown(monkeyp
     assert cps is None and report.proven_infeasible
     assert len(solved) == 1 and len(attempts) == 1
     assert len(proofs) == 1 and len(proofs[0]) == 2
+
+
+def test_a_split_program_whose_drones_are_proven_infeasible_is_not_solved_joint(
+        monkeypatch) -> None:
+    """Every program counted large and its loose pairs split, and every split program made
+    to fail: with its drones' own constraints proven infeasible over whole flights
+    (stubbed), the joint retry is skipped (nothing containing them can be solved), and the
+    proof, made once, ends the decomposition; without the proof the retry is solved."""
+    import swarmsync.decomposition as dec
+    from swarmsync.pipeline import _solve
+    from swarmsync.trajopt import build_trajectory_qp
+
+    res = ss.plan_detailed(_pair_and_bystander(), replace(CROSSED, decompose=False))
+    near = res.relative
+    none = near.select(np.zeros(len(near), dtype=bool))
+    real_program = dec._group_program
+
+    def run(proof: bool) -> tuple:
+        split_ids: set[int] = set()
+        built: list[int] = []
+        proofs: list[list[int]] = []
+
+        def program(*args, **kwargs):
+            qp, n_split, n_loose = real_program(*args, **kwargs)
+            built.append(n_loose)
+            if n_loose:
+                split_ids.add(id(qp))
+            return qp, n_split, n_loose
+
+        def proven(prob, members, imposed, build, cones=False, iterations=60):
+            proofs.append(list(members))
+            return proof
+
+        def solve(qps):
+            return [None if id(qp) in split_ids else _solve(qp, CROSSED) for qp in qps]
+
+        monkeypatch.setattr(dec, "_group_program", program)
+        monkeypatch.setattr(dec, "_proven_infeasible", proven)
+        cps, _, report = dec.solve_decomposed(res.problem, res.initial, near, none, solve,
+                                              build_trajectory_qp, margin=0.1, lazy_rounds=3,
+                                              pad=2, loose=0.0, loose_drones=2)
+        return cps, report, built, proofs
+
+    cps, report, built, proofs = run(False)
+    assert cps is not None and built[0] > 0 and 0 in built  # split, then rebuilt joint
+    cps, report, built, proofs = run(True)
+    assert cps is None and report.proven_infeasible
+    assert built[0] > 0 and 0 not in built  # never rebuilt joint
+    assert len(proofs) == 1

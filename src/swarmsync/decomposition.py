@@ -358,6 +358,25 @@ class _Loose:
     drones: int
 
 
+class _Proofs:
+    """The linear proofs of infeasibility (:func:`_proven_infeasible`) of one decomposed
+    solve, each made once per set of drones and constraints: a failed program's drones are
+    checked before its joint retry (:func:`_solve_waves`) and again when the attempt fails."""
+
+    def __init__(self, prob: TrajectoryProblem, build: Callable[..., TrajectoryQP]) -> None:
+        self.prob, self.build = prob, build
+        self.made: dict[tuple[int, ...], tuple[RelativeConstraints, bool]] = {}
+
+    def __call__(self, members: list[int], imposed: RelativeConstraints) -> bool:
+        key = tuple(members)
+        hit = self.made.get(key)
+        if hit is not None and hit[0] is imposed:
+            return hit[1]
+        out = _proven_infeasible(self.prob, members, imposed, self.build)
+        self.made[key] = (imposed, out)
+        return out
+
+
 def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
                        imposed: RelativeConstraints, build: Callable[..., TrajectoryQP],
                        cones: bool = False, iterations: int = 60) -> bool:
@@ -422,6 +441,7 @@ def solve_decomposed(
     infeasible (then so is the joint program).
     """
     lax = _Loose(loose, loose_drones) if math.isfinite(loose) else None
+    proofs = _Proofs(prob, build)
     margins = near.margins(initial)
     violated = margins < 0.0
     groups = coupled_groups(prob.n_drones, near, violated)
@@ -436,12 +456,12 @@ def solve_decomposed(
         for _ in range(_GROWTHS + 1):
             cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                     margin, lazy_rounds, lookahead, units,
-                                                    tally, owner, lax, pad)
+                                                    tally, owner, lax, pad, proofs)
             if cps is not None:
                 return cps, imposed, replace(report, groups=groups, windows=len(units))
             if failed is None:
                 break
-            if _proven_infeasible(prob, report.failed or [], imposed, build):
+            if proofs(report.failed or [], imposed):
                 # the window's drones cannot be separated even over whole flights: neither
                 # can a grown window, their group, nor the joint program (at 256 drones a
                 # group of 201 would take its time limit to say so; at 128 drones, seed 0,
@@ -459,7 +479,7 @@ def solve_decomposed(
     for _ in range(_GROWTHS + 1):
         cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                 margin, lazy_rounds, lookahead, units, tally,
-                                                None, lax, pad)
+                                                None, lax, pad, proofs)
         if cps is not None or failed is None:
             break
         if len(units[failed][0]) > _GROW_MOST:
@@ -467,7 +487,7 @@ def solve_decomposed(
         grown = _grown(units[failed], near, margins)
         if grown is None:
             break
-        if _proven_infeasible(prob, units[failed][0], imposed, build):
+        if proofs(units[failed][0], imposed):
             proven = True
             break
         units = _absorb(units, failed, grown[0])
@@ -522,7 +542,7 @@ def _attempt(
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
     margin: float, lazy_rounds: int, lookahead: float, units: list[_Unit],
     tally: list, owner: np.ndarray | None, loose: _Loose | None = None,
-    patch_pad: int | None = None,
+    patch_pad: int | None = None, proofs: _Proofs | None = None,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition, int | None]:
     """One decomposed solve of :func:`solve_decomposed`: one program per unit, in waves.
 
@@ -567,7 +587,7 @@ def _attempt(
             todo = [[u for u in rounds[r] if r > start or u in pending]
                     for r in range(start, len(rounds))]
             failed = _solve_waves(prob, units, todo, start, wave, cps, imposed, owner, solve,
-                                  build, tally, split, loose, results)
+                                  build, tally, split, loose, results, proofs)
             if failed is not None:
                 return None, imposed, report(units[failed][0]), failed
         left = far.margins(cps) if len(far) else np.zeros(0)
@@ -584,7 +604,7 @@ def _attempt(
         ends = set(zip(added.i.tolist(), pieces, strict=True)) | set(
             zip(added.j.tolist(), pieces, strict=True))
         patched = None if patch_pad is None else _patch(prob, cps, imposed, solve, build,
-                                                        patch_pad, tally, split, loose)
+                                                        patch_pad, tally, split, loose, proofs)
         if patched is not None:
             cps, pending = patched, set()
             mended |= ends
@@ -607,10 +627,18 @@ def _solve_waves(
     wave: np.ndarray, cps: np.ndarray, imposed: RelativeConstraints,
     owner: np.ndarray | None, solve: Solver, build: Callable[..., TrajectoryQP],
     tally: list, split: list[int], loose: _Loose | None, results: dict[int, np.ndarray],
+    proofs: _Proofs | None = None,
 ) -> int | None:
     """Solve the units ``todo[r]`` of waves ``start + r`` in turn, each against ``cps`` as
     the waves before left it (updated in place, and ``results`` per unit); the unit that
-    failed, or ``None``."""
+    failed, or ``None``.
+
+    A program that fails with its loose pairs split is solved again with all of them joint,
+    unless ``proofs`` shows the drones of one such program infeasible over whole flights
+    (their own constraints): then nothing containing them can be solved, and that unit is
+    the one that failed (at 256 drones, seed 4, a window of 62 drones over the whole flight
+    is proven infeasible in 16 s by the linear rows; its joint retry took 75 s to say so as
+    well, on each of two attempts)."""
     for r, now in enumerate(todo, start=start):
         busy = np.zeros(cps.shape[:2], dtype=bool)  # re-planned while these are solved
         for u in now:
@@ -622,6 +650,11 @@ def _solve_waves(
         sols = solve([qp for qp, _, _ in built])
         # a program whose loose pairs were split and that failed: all of them joint
         again = [at for at, sol in enumerate(sols) if sol is None and built[at][2]]
+        # one of them proven infeasible dooms the attempt: no retry, that unit failed
+        doomed = next((at for at in again
+                       if proofs is not None and proofs(units[now[at]][0], imposed)), None)
+        if doomed is not None:
+            again = []
         if again:
             tally[0] += len(again)
             rebuilt = [_group_program(prob, units[now[at]][0], imposed, cps, busy, build,
@@ -633,6 +666,8 @@ def _solve_waves(
             tally[0] += 1
             tally[1] = max(tally[1], (qp.problem.n_variables, qp.problem.n_constraints))
             split[0] += n_split
+        if doomed is not None:
+            return now[doomed]
         for u, sol in zip(now, sols, strict=True):
             if sol is None:
                 return u
@@ -643,7 +678,8 @@ def _solve_waves(
 
 def _patch(prob: TrajectoryProblem, cps: np.ndarray, imposed: RelativeConstraints,
            solve: Solver, build: Callable[..., TrajectoryQP], pad: int, tally: list,
-           split: list[int], loose: _Loose | None) -> np.ndarray | None:
+           split: list[int], loose: _Loose | None,
+           proofs: _Proofs | None = None) -> np.ndarray | None:
     """``cps`` with the breaches of ``imposed`` mended, or ``None`` if a program fails.
 
     The breaches get windows of their own (:func:`coupled_windows`, ``pad`` pieces, with the
@@ -666,7 +702,7 @@ def _patch(prob: TrajectoryProblem, cps: np.ndarray, imposed: RelativeConstraint
         wave[us] = r
     out = cps.copy()
     failed = _solve_waves(prob, units, rounds, 0, wave, out, imposed, owner, solve, build,
-                          tally, split, loose, {})
+                          tally, split, loose, {}, proofs)
     return None if failed is not None else out
 
 
