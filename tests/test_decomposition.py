@@ -246,13 +246,12 @@ def test_the_tie_break_uncrosses_the_pair_so_nobody_is_replanned() -> None:
     assert crossed.assignment.slot[:2].tolist() == res.assignment.slot[1::-1].tolist()
 
 
-def _spy_loose(monkeypatch, fail_split: bool) -> list[int]:
-    """Record how many half-planes of every group program are splits of its loose pairs;
-    with ``fail_split``, every program built with such splits is reported failed."""
+def _record_splits(monkeypatch) -> tuple[list[int], set[int]]:
+    """Record how many half-planes of every group program are splits of its loose pairs,
+    in order, and the ids of the programs built with such splits."""
     import swarmsync.decomposition as dec
-    import swarmsync.pipeline as pipeline
 
-    real_program, real_solve_all = dec._group_program, pipeline._solve_all
+    real_program = dec._group_program
     counts: list[int] = []
     split_programs: set[int] = set()
 
@@ -263,12 +262,23 @@ def _spy_loose(monkeypatch, fail_split: bool) -> list[int]:
             split_programs.add(id(qp))
         return qp, n_split, n_loose
 
+    monkeypatch.setattr(dec, "_group_program", program)
+    return counts, split_programs
+
+
+def _spy_loose(monkeypatch, fail_split: bool) -> list[int]:
+    """:func:`_record_splits`; with ``fail_split``, every program built with such splits is
+    reported failed."""
+    import swarmsync.pipeline as pipeline
+
+    real_solve_all = pipeline._solve_all
+    counts, split_programs = _record_splits(monkeypatch)
+
     def solve_all(qps, opt, log=None):
         out = real_solve_all(qps, opt, log)
         return [None if fail_split and id(q) in split_programs else x
                 for q, x in zip(qps, out, strict=True)]
 
-    monkeypatch.setattr(dec, "_group_program", program)
     monkeypatch.setattr(pipeline, "_solve_all", solve_all)
     return counts
 
@@ -480,19 +490,10 @@ def test_a_split_program_whose_drones_are_proven_infeasible_is_not_solved_joint(
     res = ss.plan_detailed(_pair_and_bystander(), replace(CROSSED, decompose=False))
     near = res.relative
     none = near.select(np.zeros(len(near), dtype=bool))
-    real_program = dec._group_program
-
     def run(proof: bool) -> tuple:
-        split_ids: set[int] = set()
-        built: list[int] = []
+        monkeypatch.undo()
+        built, split_ids = _record_splits(monkeypatch)
         proofs: list[list[int]] = []
-
-        def program(*args, **kwargs):
-            qp, n_split, n_loose = real_program(*args, **kwargs)
-            built.append(n_loose)
-            if n_loose:
-                split_ids.add(id(qp))
-            return qp, n_split, n_loose
 
         def proven(prob, members, imposed, build, cones=False, iterations=60):
             proofs.append(list(members))
@@ -501,7 +502,6 @@ def test_a_split_program_whose_drones_are_proven_infeasible_is_not_solved_joint(
         def solve(qps):
             return [None if id(qp) in split_ids else _solve(qp, CROSSED) for qp in qps]
 
-        monkeypatch.setattr(dec, "_group_program", program)
         monkeypatch.setattr(dec, "_proven_infeasible", proven)
         cps, _, report = dec.solve_decomposed(res.problem, res.initial, near, none, solve,
                                               build_trajectory_qp, margin=0.1, lazy_rounds=3,
