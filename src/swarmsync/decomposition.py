@@ -359,27 +359,32 @@ class _Loose:
 
 
 class _Proofs:
-    """The linear proofs of infeasibility (:func:`_proven_infeasible`) of one decomposed
-    solve, each made once per set of drones and constraints: a failed program's drones are
-    checked before its joint retry (:func:`_solve_waves`) and again when the attempt fails."""
+    """The proofs of infeasibility (:func:`_proven_infeasible`) of one decomposed solve; the
+    linear one is made once per set of drones and constraints (a failed program's drones are
+    checked before its joint retry, :func:`_solve_waves`, and again when the attempt fails),
+    and a check with the cones makes only the conic part after it."""
 
     def __init__(self, prob: TrajectoryProblem, build: Callable[..., TrajectoryQP]) -> None:
         self.prob, self.build = prob, build
         self.made: dict[tuple[int, ...], tuple[RelativeConstraints, bool]] = {}
 
-    def __call__(self, members: list[int], imposed: RelativeConstraints) -> bool:
+    def __call__(self, members: list[int], imposed: RelativeConstraints,
+                 cones: bool = False, iterations: int = 60) -> bool:
         key = tuple(members)
         hit = self.made.get(key)
-        if hit is not None and hit[0] is imposed:
+        if hit is None or hit[0] is not imposed:
+            hit = (imposed, _proven_infeasible(self.prob, members, imposed, self.build))
+            self.made[key] = hit
+        if hit[1] or not cones:
             return hit[1]
-        out = _proven_infeasible(self.prob, members, imposed, self.build)
-        self.made[key] = (imposed, out)
-        return out
+        return _proven_infeasible(self.prob, members, imposed, self.build, cones=True,
+                                  iterations=iterations, linear=False)
 
 
 def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
                        imposed: RelativeConstraints, build: Callable[..., TrajectoryQP],
-                       cones: bool = False, iterations: int = 60) -> bool:
+                       cones: bool = False, iterations: int = 60,
+                       linear: bool = True) -> bool:
     """Whether the group's own constraints (no half-planes) have no solution at all: a
     proof that the joint program, which contains them, is infeasible too.
 
@@ -393,10 +398,11 @@ def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
     planner went on to the joint program of all 256 drones, which cannot be solved within
     its time limit at that size.  The full check is for a group that failed over whole
     flights (the joint program comes next); a failed window's drones, whose whole-flight
-    groups usually solve, get the linear one only.
+    groups usually solve, get the linear one only.  ``linear=False`` skips the linear
+    check (its rows are known to have a solution).
     """
     qp = build(subproblem(prob, members), group_constraints(imposed, members, prob.n_drones))
-    if solve_linear_part(qp.problem).status == "infeasible":
+    if linear and solve_linear_part(qp.problem).status == "infeasible":
         return True
     if not cones:
         return False
@@ -447,12 +453,7 @@ def solve_decomposed(
     groups = coupled_groups(prob.n_drones, near, violated)
     tally = [0, (0, 0)]  # programs solved and the largest, over every attempt
     if pad is not None and groups:
-        windows = coupled_windows(prob.n_drones, prob.grid.n_pieces, near, violated, pad)
-        units: list[_Unit] = [(w.drones, (w.first, w.stop)) for w in windows]
-        owner = np.full((prob.n_drones, prob.grid.n_pieces), -1, dtype=np.int64)
-        for u, w in enumerate(windows):
-            owner[w.cells[:, 0], w.cells[:, 1]] = u
-        units = [_grown(unit, near, margins) or unit for unit in units]
+        units, owner = _window_units(prob, near, margins, pad)
         for _ in range(_GROWTHS + 1):
             cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                     margin, lazy_rounds, lookahead, units,
@@ -475,7 +476,6 @@ def solve_decomposed(
             units[failed] = grown
     whole = (0, prob.grid.n_pieces)
     units = [(members, whole) for members in groups]
-    proven = False  # the failed group's linear rows already proven infeasible
     for _ in range(_GROWTHS + 1):
         cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                 margin, lazy_rounds, lookahead, units, tally,
@@ -485,16 +485,13 @@ def solve_decomposed(
         if len(units[failed][0]) > _GROW_MOST:
             break
         grown = _grown(units[failed], near, margins)
-        if grown is None:
-            break
-        if proofs(units[failed][0], imposed):
-            proven = True
+        if grown is None or proofs(units[failed][0], imposed):
             break
         units = _absorb(units, failed, grown[0])
     report = replace(report, groups=groups)
     if report.failed is not None:
-        report = replace(report, proven_infeasible=proven or _proven_infeasible(
-            prob, report.failed, imposed, build, cones=True, iterations=proof_iterations))
+        report = replace(report, proven_infeasible=proofs(
+            report.failed, imposed, cones=True, iterations=proof_iterations))
     return cps, imposed, report
 
 
@@ -562,10 +559,7 @@ def _attempt(
     (4.6 s), for 32 breaches between a few drones each.  The last item is the unit that
     failed.
     """
-    rounds = waves(units)
-    wave = np.zeros(len(units), dtype=int)
-    for r, us in enumerate(rounds):
-        wave[us] = r
+    rounds, wave = _waves_of(units)
     results: dict[int, np.ndarray] = {}
     imposed = near
     lazy_added = 0
@@ -614,6 +608,28 @@ def _attempt(
         pending = {u for u, (members, (first, stop)) in enumerate(units)
                    if any(d in members and first <= k < stop for d, k in ends)}
     return None, imposed, report(), None
+
+
+def _window_units(prob: TrajectoryProblem, rel: RelativeConstraints, margins: np.ndarray,
+                  pad: int) -> tuple[list[_Unit], np.ndarray]:
+    """The windows of the breaches of ``rel`` (``margins`` below zero; :func:`coupled_windows`)
+    as units, each with the drones that come closer than their separation on its pieces
+    (:func:`_grown`), and the (N, K) window that owns each breach's cell (-1 elsewhere)."""
+    windows = coupled_windows(prob.n_drones, prob.grid.n_pieces, rel, margins < 0.0, pad)
+    owner = np.full((prob.n_drones, prob.grid.n_pieces), -1, dtype=np.int64)
+    for u, w in enumerate(windows):
+        owner[w.cells[:, 0], w.cells[:, 1]] = u
+    units: list[_Unit] = [(w.drones, (w.first, w.stop)) for w in windows]
+    return [_grown(unit, rel, margins) or unit for unit in units], owner
+
+
+def _waves_of(units: list[_Unit]) -> tuple[list[list[int]], np.ndarray]:
+    """:func:`waves` of ``units``, and the wave of each unit."""
+    rounds = waves(units)
+    wave = np.zeros(len(units), dtype=int)
+    for r, us in enumerate(rounds):
+        wave[us] = r
+    return rounds, wave
 
 
 def _place(cps: np.ndarray, unit: _Unit, result: np.ndarray) -> None:
@@ -687,19 +703,10 @@ def _patch(prob: TrajectoryProblem, cps: np.ndarray, imposed: RelativeConstraint
     of ``cps`` like the first windows on top of the reference: each keeps every constraint
     ``cps`` meets, so the result meets all of ``imposed``.
     """
-    margins = imposed.margins(cps)
-    windows = coupled_windows(prob.n_drones, prob.grid.n_pieces, imposed, margins < 0.0, pad)
-    if not windows:
+    units, owner = _window_units(prob, imposed, imposed.margins(cps), pad)
+    if not units:
         return cps
-    units: list[_Unit] = [(w.drones, (w.first, w.stop)) for w in windows]
-    owner = np.full((prob.n_drones, prob.grid.n_pieces), -1, dtype=np.int64)
-    for u, w in enumerate(windows):
-        owner[w.cells[:, 0], w.cells[:, 1]] = u
-    units = [_grown(unit, imposed, margins) or unit for unit in units]
-    rounds = waves(units)
-    wave = np.zeros(len(units), dtype=int)
-    for r, us in enumerate(rounds):
-        wave[us] = r
+    rounds, wave = _waves_of(units)
     out = cps.copy()
     failed = _solve_waves(prob, units, rounds, 0, wave, out, imposed, owner, solve, build,
                           tally, split, loose, {}, proofs)

@@ -570,8 +570,10 @@ def deconflict_waypoints(
         run(False)
     else:  # its result, as given: the same counts, and the times they give
         for i in range(len(paths)):
-            counts[i] = np.bincount(prioritised.segment[i], minlength=n_seg[i])
-        t_all = np.concatenate([smooth(i, counts[i]) for i in range(len(paths))])
+            given = np.bincount(prioritised.segment[i], minlength=n_seg[i])
+            if not np.array_equal(given, counts[i]):
+                counts[i] = given
+                t_all[span[i]] = smooth(i, given)
     for _ in range(sweeps):
         if not run(True):
             break
