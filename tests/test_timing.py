@@ -531,3 +531,46 @@ def test_tightest_rows_are_the_last_best_of_each_key() -> None:
             top = max(score[r] for r in rows)
             expected.append(max(r for r in rows if score[r] == top))
         assert timing._tightest(key, score, mask, 40).tolist() == expected
+
+
+def _random_paths(rng: np.random.Generator, drones: int) -> list[np.ndarray]:
+    """Polylines in a 60 m square, some sharing roadmap edges (the same waypoints, in either
+    direction) and some crossing, as a fleet's paths do."""
+    nodes = rng.uniform(0.0, 60.0, size=(12, 2))
+    paths = []
+    for _ in range(drones):
+        visit = rng.choice(len(nodes), size=int(rng.integers(2, 6)), replace=False)
+        paths.append(nodes[visit])
+    return paths
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_close_runs_are_exactly_the_close_points(seed: int) -> None:
+    """The runs of close points found per segment pair hold every pair of points of two
+    drones nearer than r_i + r_j + step, and only those, each once: the same pairs as a
+    brute-force check of every pair of points, with one radius and with several."""
+    rng = np.random.default_rng(seed)
+    paths = _random_paths(rng, int(rng.integers(3, 9)))
+    radii = (np.full(len(paths), 1.5) if seed % 2 == 0
+             else rng.uniform(0.5, 2.5, size=len(paths)))
+    step = 0.5 * float(radii.min())
+    pts, owner, segs, _, parts = timing._path_samples(paths, step)
+    at, seg, lo, hi = timing._close_runs(paths, pts, owner, segs, parts, radii, step)
+    assert (lo <= hi).all()
+    n_run = hi - lo + 1
+    found = np.repeat(at, n_run) * len(pts) + (
+        np.repeat(lo - np.cumsum(n_run) + n_run, n_run) + np.arange(int(n_run.sum())))
+    assert len(np.unique(found)) == len(found)  # each pair once per direction
+    # a run lies on one segment of the drone it names, and the runs come drone by drone
+    seg_owner = np.concatenate([np.full(len(p) - 1, i) for i, p in enumerate(paths)])
+    assert (owner[lo] == seg_owner[seg]).all() and (owner[hi] == seg_owner[seg]).all()
+    assert (np.diff(owner[at]) >= 0).all()
+    d2 = np.sum((pts[:, None, :] - pts[None, :, :]) ** 2, axis=2)
+    reach = 2.0 * float(radii.max()) + step
+    bound = (np.full(d2.shape, np.nextafter(reach, 0.0) ** 2) if seed % 2 == 0
+             else (radii[owner][:, None] + radii[owner][None, :] + step) ** 2)
+    close = (d2 <= bound) if seed % 2 == 0 else (d2 < bound)
+    close &= owner[:, None] != owner[None, :]
+    i, j = np.nonzero(close)
+    assert len(i) > 0
+    np.testing.assert_array_equal(np.sort(found), np.sort(i * len(pts) + j))

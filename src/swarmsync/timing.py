@@ -17,6 +17,7 @@ fly it in one count, and the lane's entry pieces are shared out for all of them 
 from __future__ import annotations
 
 import heapq
+import itertools
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
@@ -223,13 +224,16 @@ def _path_samples(paths: list[np.ndarray], step: float) -> tuple[np.ndarray, ...
     """Points every ``step`` [m] (or closer) along every path, start and arrival excluded.
 
     Returns (P, 2) points, (P,) owner drone, (P,) segment index and (P,) fraction of the
-    segment's length at which each point lies.
+    segment's length at which each point lies, and the number of parts each segment is cut
+    into (drone by drone, segment by segment): the points of a segment of ``n`` parts lie at
+    fractions ``q / n``, ``q = 1, ..., n`` (``n - 1`` on the last segment), in order.
     """
-    pts, owner, segs, fracs = [], [], [], []
+    pts, owner, segs, fracs, parts = [], [], [], [], []
     for i, p in enumerate(paths):
         for k in range(len(p) - 1):
             length = float(np.linalg.norm(p[k + 1] - p[k]))
             n = max(1, int(np.ceil(length / step)))
+            parts.append(n)
             f = np.arange(n + 1) / n
             if k > 0:
                 f = f[1:]  # the waypoint itself is the end of the segment before
@@ -242,7 +246,180 @@ def _path_samples(paths: list[np.ndarray], step: float) -> tuple[np.ndarray, ...
             segs.append(np.full(len(f), k))
             fracs.append(f)
     return (np.vstack(pts) if pts else np.zeros((0, 2)), np.concatenate(owner).astype(int),
-            np.concatenate(segs).astype(int), np.concatenate(fracs))
+            np.concatenate(segs).astype(int), np.concatenate(fracs), np.array(parts, dtype=int))
+
+
+def _interval(c0: np.ndarray, c1: np.ndarray, lo: np.ndarray | float,
+              hi: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """The interval of ``u`` where ``lo <= c0 + c1 u <= hi``, elementwise (empty: low > high)."""
+    flat = np.abs(c1) < 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u1, u2 = (lo - c0) / c1, (hi - c0) / c1
+    inside = (c0 >= lo) & (c0 <= hi)
+    low = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(u1, u2))
+    high = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(u1, u2))
+    return low, high
+
+
+def _disk_interval(rel: np.ndarray, d: np.ndarray, r2: np.ndarray | float,
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The interval of ``u`` where ``|rel + u d|^2 < r2``, row by row (empty: low > high)."""
+    a = np.einsum("ij,ij->i", d, d)
+    b = np.einsum("ij,ij->i", rel, d)
+    c = np.einsum("ij,ij->i", rel, rel) - r2
+    disc = b * b - a * c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        low, high = (-b - root) / a, (-b + root) / a
+    still = a <= 0.0  # no motion: everywhere or nowhere
+    low = np.where(still, np.where(c < 0.0, -np.inf, np.inf), low)
+    high = np.where(still, np.where(c < 0.0, np.inf, -np.inf), high)
+    empty = (disc < 0.0) & ~still
+    return np.where(empty, np.inf, low), np.where(empty, -np.inf, high)
+
+
+#: Points tried at once by :func:`_close_runs` (its arrays then stay small).
+_RUN_CHUNK = 1 << 19
+
+#: How near [points] a root of :func:`_close_runs` must come to a whole point for the point
+#: itself to be measured.  Rounding moves a root by about 1e-8 at worst (a tangent, where
+#: the root's square root is small); a reach of 2.5 steps makes roots fall within a hundredth
+#: of a point of whole ones at every shared roadmap edge (the points of one segment lie
+#: almost exactly 5 points apart on the other's), so a wider doubt measures half the runs.
+_ROOT_DOUBT = 1e-4
+
+
+def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, segs: np.ndarray,
+                parts: np.ndarray, radii: np.ndarray, step: float,
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The close points of other drones of every path point, as runs along their segments.
+
+    A point of drone ``i`` and one of drone ``j != i`` (of :func:`_path_samples`, with its
+    ``parts``) are close when they are nearer than ``r_i + r_j + step``.  Along one segment
+    of ``j`` the points close to a given point are consecutive (the distance to a point
+    moving along a line is convex): each (point, segment of another drone) is one run, its
+    first and last close point.  Segments that come within reach of each other are found by
+    a coarse search, and on each such pair only the points of one segment near the other are
+    tried (the line through it meets the other's reach in one interval), so the close pairs
+    themselves are never listed: at 256 drones they are 26 million, their runs a tenth.
+
+    Returns (R,) arrays: the point, the other drone's segment (numbered over every drone's
+    segments in order), and the first and last point of the run (indices into ``pts``),
+    in the order of the point's segment, the other segment, then the point (so drone by
+    drone).
+    """
+    none = np.zeros(0, dtype=np.int64)
+    reach = 2.0 * float(np.max(radii)) + step
+    uniform = bool(np.all(radii == radii[0]))
+    # the segments, numbered over the drones in order; segment g holds the points
+    # first[g] + q - 1 at fractions q / parts[g], q = 1 .. count[g]
+    seg_owner = np.concatenate([np.full(len(p) - 1, i) for i, p in enumerate(paths)])
+    seg_start = np.concatenate([p[:-1] for p in paths])
+    seg_along = np.concatenate([np.diff(p, axis=0) for p in paths])
+    n_seg = len(seg_owner)
+    base = np.concatenate([[0], np.cumsum([len(p) - 1 for p in paths])])
+    seg_of = base[owner] + segs
+    first = np.searchsorted(seg_of, np.arange(n_seg))
+    count = np.bincount(seg_of, minlength=n_seg)
+    # coarse points at most `reach` apart along each segment with points: two points nearer
+    # than the reach lie within half of that from coarse ones nearer than twice the reach
+    used = np.flatnonzero(count > 0)
+    length = np.linalg.norm(seg_along[used], axis=1)
+    cuts = np.maximum(1, np.ceil(length / reach).astype(int))
+    label = np.repeat(used, cuts + 1)
+    at = np.arange(len(label)) - np.repeat(np.cumsum(cuts + 1) - (cuts + 1), cuts + 1)
+    frac = at / np.repeat(cuts, cuts + 1)
+    coarse = seg_start[label] + frac[:, None] * seg_along[label]
+    pairs = cKDTree(coarse).query_pairs(2.0 * reach, output_type="ndarray")
+    if len(pairs) == 0:
+        return none, none, none, none
+    g1, g2 = label[pairs[:, 0]], label[pairs[:, 1]]
+    apart = seg_owner[g1] != seg_owner[g2]
+    g1, g2 = np.minimum(g1[apart], g2[apart]), np.maximum(g1[apart], g2[apart])
+    both = np.unique(g1 * n_seg + g2)
+    g1, g2 = both // n_seg, both % n_seg
+    # each pair both ways, by the first segment (so the runs come drone by drone)
+    own, oth = np.concatenate([g1, g2]), np.concatenate([g2, g1])
+    by_own = np.argsort(own * n_seg + oth)
+    own, oth = own[by_own], oth[by_own]
+    # the part of `own` within the reach of segment `oth` (a capsule: a strip and two
+    # disks), as an interval of its fraction; then its points, one more either side
+    a0, d = seg_start[own], seg_along[own]
+    b0, e = seg_start[oth], seg_along[oth]
+    e_len = np.linalg.norm(e, axis=1)
+    t = e / np.maximum(e_len, 1e-12)[:, None]
+    nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    rel = a0 - b0
+    lo1, hi1 = _interval(np.einsum("ij,ij->i", rel, t), np.einsum("ij,ij->i", d, t), 0.0, e_len)
+    lo2, hi2 = _interval(np.einsum("ij,ij->i", rel, nrm), np.einsum("ij,ij->i", d, nrm),
+                         -reach, reach)
+    strip_lo, strip_hi = np.maximum(lo1, lo2), np.minimum(hi1, hi2)
+    lo3, hi3 = _disk_interval(rel, d, reach * reach)
+    lo4, hi4 = _disk_interval(rel - e, d, reach * reach)
+    lows = np.stack([strip_lo, lo3, lo4])
+    highs = np.stack([strip_hi, hi3, hi4])
+    hit = lows <= highs
+    u_lo = np.where(hit, lows, np.inf).min(axis=0)
+    u_hi = np.where(hit, highs, -np.inf).max(axis=0)
+    keep = np.isfinite(u_lo) & (u_lo <= 1.0) & (u_hi >= 0.0)
+    own, oth, u_lo, u_hi = own[keep], oth[keep], u_lo[keep], u_hi[keep]
+    if len(own) == 0:
+        return none, none, none, none
+    q_lo = np.maximum(np.floor(np.maximum(u_lo, 0.0) * parts[own]).astype(np.int64), 1)
+    q_hi = np.minimum(np.ceil(np.minimum(u_hi, 1.0) * parts[own]).astype(np.int64) + 1,
+                      count[own])
+    n_try = np.maximum(q_hi - q_lo + 1, 0)
+    origin = first[own] + q_lo - 1  # the first point of own to try
+    a_len = np.einsum("ij,ij->i", seg_along, seg_along)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = parts / a_len
+    index = np.int32 if len(pts) < 1 << 31 else np.int64
+
+    def runs_of(pair: slice) -> tuple[np.ndarray, ...]:
+        """The runs of the segment pairs ``pair`` (a slice of them, in order)."""
+        tries = n_try[pair]
+        point = (np.repeat(origin[pair], tries) + np.arange(int(tries.sum()))
+                 - np.repeat(np.cumsum(tries) - tries, tries))
+        other = np.repeat(oth[pair], tries)
+        # the close points of other: q = parts v at the roots v of |rel - v e|^2 = bound; a
+        # root within _ROOT_DOUBT of a whole q is settled on the points themselves
+        bound = (np.full(len(point), np.nextafter(reach, 0.0) ** 2) if uniform
+                 else (radii[owner[point]] + radii[seg_owner[other]] + step) ** 2)
+        rx = pts[point, 0] - seg_start[other, 0]
+        ry = pts[point, 1] - seg_start[other, 1]
+        b = rx * seg_along[other, 0] + ry * seg_along[other, 1]
+        c = rx * rx + ry * ry - bound
+        disc = b * b - a_len[other] * c
+        ok = disc >= 0.0
+        point, other, bound, b, c, disc = point[ok], other[ok], bound[ok], b[ok], c[ok], disc[ok]
+        root = np.sqrt(disc)
+        lo_q = (b - root) * scale[other]
+        hi_q = (b + root) * scale[other]
+        still = a_len[other] <= 0.0  # a segment of no length: its point is close or not
+        if still.any():
+            lo_q[still] = np.where(c[still] < 0.0, 1.0, np.inf)
+            hi_q[still] = np.where(c[still] < 0.0, np.inf, -np.inf)
+        top, start_i = count[other], first[other] - 1  # point q of segment g: first[g] + q - 1
+        lo_i = np.maximum(np.ceil(lo_q - _ROOT_DOUBT), 1.0).astype(np.int64) + start_i
+        hi_i = np.minimum(np.floor(hi_q + _ROOT_DOUBT), top).astype(np.int64) + start_i
+        lo_sure = np.maximum(np.ceil(lo_q + _ROOT_DOUBT), 1.0).astype(np.int64) + start_i
+        hi_sure = np.minimum(np.floor(hi_q - _ROOT_DOUBT), top).astype(np.int64) + start_i
+        for loose, sure in ((lo_i, lo_sure), (hi_i, hi_sure)):
+            doubt = np.flatnonzero((loose != sure) & (lo_i <= hi_i))
+            gap = pts[point[doubt]] - pts[loose[doubt]]
+            d2 = gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1]
+            far = ~(d2 <= bound[doubt] if uniform else d2 < bound[doubt])
+            loose[doubt[far]] = sure[doubt[far]]
+        ok = lo_i <= hi_i
+        return (point[ok].astype(index), other[ok].astype(index), lo_i[ok].astype(index),
+                hi_i[ok].astype(index))
+
+    # in chunks of about _RUN_CHUNK points to try (at 256 drones, 5.7 million in all)
+    ends = np.searchsorted(np.cumsum(n_try), np.arange(_RUN_CHUNK, int(n_try.sum()), _RUN_CHUNK))
+    edges = np.unique([0, *(ends + 1).tolist(), len(own)])
+    chunks = [runs_of(slice(lo, hi)) for lo, hi in itertools.pairwise(edges.tolist())]
+    point, other, lo_i, hi_i = (np.concatenate(x) for x in zip(*chunks, strict=True))
+    return point, other, lo_i, hi_i
 
 
 def _passage_times(counts: np.ndarray, seg: np.ndarray, frac: np.ndarray, h: float) -> np.ndarray:
@@ -418,74 +595,39 @@ def deconflict_waypoints(
                 if entry[i][k] >= 0:
                     lane_of[i][k] = n_lane
     step = 0.5 * float(np.min(radii)) if len(radii) else 1.0
-    pts, owner, segs, fracs = _path_samples(paths, max(step, 1e-3))
+    step = max(step, 1e-3)
+    pts, owner, segs, fracs, parts = _path_samples(paths, step)
     if len(pts) == 0:
         return grid, 0
-    reach = 2.0 * float(np.max(radii)) + step
     uniform = bool(np.all(radii == radii[0]))
-    # close: nearer than r_i + r_j + step (strictly); with one radius that is the reach
-    pairs = cKDTree(pts).query_pairs(np.nextafter(reach, 0.0) if uniform else reach,
-                                     output_type="ndarray")
-    if len(pairs) == 0:
+    # every other drone's points close to each point, as runs along that drone's segments
+    run_at, run_seg, run_lo, run_hi = _close_runs(paths, pts, owner, segs, parts, radii, step)
+    if len(run_at) == 0:
         return grid, 0
-    index = np.int32 if len(pts) < 1 << 31 else np.int64  # a fleet's pairs are many: halve them
-    a, b = pairs[:, 0].astype(index), pairs[:, 1].astype(index)
-    del pairs
-    # the owners of both ends, read once, as small integers (tens of millions of pairs)
-    small = len(paths) < 1 << 15
-    owner_small = owner.astype(np.int16) if small else owner
-    oa, ob = owner_small[a], owner_small[b]
-    apart = oa != ob
-    a, b, oa, ob = a[apart], b[apart], oa[apart], ob[apart]
-    if not uniform:
-        gap = pts[a] - pts[b]
-        close = radii[oa] + radii[ob] + step
-        keep = np.einsum("ij,ij->i", gap, gap) < close * close
-        a, b, oa, ob = a[keep], b[keep], oa[keep], ob[keep]
+    seg_owner = np.concatenate([np.full(len(p) - 1, i) for i, p in enumerate(paths)])
+    run_who = seg_owner[run_seg]
     # Prioritised: the drones with the longest paths (least slack) keep their schedule; each
     # later one is rescheduled only against those before it, so nothing oscillates.
     rank = np.argsort(-np.array([float(x.sum()) for x in lengths]), kind="stable")
     pos = np.empty(len(paths), dtype=int)
     pos[rank] = np.arange(len(paths))
 
-    # samples come drone by drone: drone i's are the slice span[i]
+    # samples come drone by drone: drone i's are the slice span[i]; so do the runs
     first = np.searchsorted(owner, np.arange(len(paths) + 1))
     span = [slice(int(first[i]), int(first[i + 1])) for i in range(len(paths))]
+    cut = np.searchsorted(owner[run_at], np.arange(len(paths) + 1))
+    earlier = pos[run_who] < pos[owner[run_at]]  # a run against an earlier-ranked drone
     has_lanes = any((e >= 0).any() for e in entry)
-    if has_lanes:  # the lane of every sample's segment (-1: none)
-        lane_flat = np.concatenate([lane_of[i][segs[span[i]]] for i in range(len(paths))])
+    if has_lanes:  # the lane of every segment (-1: none)
+        lane_seg = np.concatenate(lane_of)
 
     def smooth(i: int, c: np.ndarray) -> np.ndarray:
         return _smooth_passage_times(c, lengths[i], segs[span[i]], fracs[span[i]], h)
 
     t_all = np.concatenate([smooth(i, counts[i]) for i in range(len(paths))])  # by owner
-    # each close pair once, from the later-ranked drone's side, grouped by that drone (the
-    # pairs whose first end is the later one first, each group in pair order)
-    pos_small = pos.astype(np.int16) if small else pos
-    first_later = pos_small[oa] > pos_small[ob]
-    own, other = np.where(first_later, a, b), np.where(first_later, b, a)
-    owner_own = np.where(first_later, oa, ob)
-    del a, b, oa, ob
-    # a stable sort of small integers is a radix sort: ten times faster on a million pairs
-    key = (owner_own.astype(np.uint16) * np.uint16(2) + ~first_later if small
-           else 2 * owner_own + ~first_later)
-    by_drone = np.argsort(key, kind="stable")
-    own, other = own[by_drone], other[by_drone]
-    cut = np.searchsorted(owner_own[by_drone], np.arange(len(paths) + 1))
-    del key, owner_own, first_later
-    if sweeps:
-        # the repair rounds read every close pair from both ends: the pairs above from their
-        # earlier-ranked end as well, grouped by that drone (as indices into them: at fleet
-        # scale these are tens of millions)
-        whose = owner_small[other]
-        early = np.argsort(whose, kind="stable")
-        early = early.astype(np.int32) if len(other) < 1 << 31 else early
-        cut_early = np.concatenate([[0], np.cumsum(np.bincount(whose, minlength=len(paths)))])
-        del whose
     # the earlier-ranked drones each drone comes close to, which it waits for in every pass
     # (see run below), and the reverse
-    waits = [set(np.flatnonzero(np.bincount(owner_small[other[cut[d] : cut[d + 1]]],
-                                            minlength=len(paths))).tolist())
+    waits = [set(np.unique(run_who[cut[d] : cut[d + 1]][earlier[cut[d] : cut[d + 1]]]).tolist())
              for d in range(len(paths))]
     unblocks: list[list[int]] = [[] for _ in paths]
     for d, w in enumerate(waits):
@@ -493,23 +635,28 @@ def deconflict_waypoints(
             unblocks[e].append(d)
 
     def task(d: int, both: bool = False) -> np.ndarray | None:
-        mine_own, mine_other = own[cut[d] : cut[d + 1]], other[cut[d] : cut[d + 1]]
-        if both:
-            rows = early[cut_early[d] : cut_early[d + 1]]
-            mine_own = np.concatenate([mine_own, other[rows]])
-            mine_other = np.concatenate([mine_other, own[rows]])
+        """Drone d rescheduled against the earlier-ranked drones it comes close to (with
+        ``both``, against every one): one row per pair of close points."""
+        runs = slice(cut[d], cut[d + 1])
+        at, seg, lo, n_run = run_at[runs], run_seg[runs], run_lo[runs], run_hi[runs] - run_lo[runs]
+        if not both:
+            pick = earlier[runs]
+            at, seg, lo, n_run = at[pick], seg[pick], lo[pick], n_run[pick]
         mine = span[d]
-        local = mine_own - mine.start  # this drone's sample of each row
         if has_lanes:
             # two drones inside one lane are apart by their distinct entries
-            same = lane_of[d][segs[mine]][local]
-            keep = np.flatnonzero((same < 0) | (same != lane_flat[mine_other]))
-            if len(keep) == 0:
-                return None
-            if len(keep) < len(local):
-                local, mine_other = local[keep], mine_other[keep]
-        who = owner[mine_other]
-        need = (np.full(len(who), (radii[d] + radii[0]) / cruise_speed + h) if uniform
+            same = lane_of[d][segs[at]]
+            pick = (same < 0) | (same != lane_seg[seg])
+            at, seg, lo, n_run = at[pick], seg[pick], lo[pick], n_run[pick]
+        if len(at) == 0:
+            return None
+        n_run = n_run + 1
+        total = int(n_run.sum())
+        # the runs as rows: this drone's sample, the other drone's sample
+        local = np.repeat(at - mine.start, n_run)
+        mine_other = np.repeat(lo - np.cumsum(n_run) + n_run, n_run) + np.arange(total)
+        who = np.repeat(seg_owner[seg], n_run)
+        need = (np.full(total, (radii[d] + radii[0]) / cruise_speed + h) if uniform
                 else (radii[d] + radii[who]) / cruise_speed + h)
         # the program is linear in the counts: constant-speed times plus the smooth
         # model's correction at the current counts
@@ -519,9 +666,8 @@ def deconflict_waypoints(
                                    entry=entry[d] if has_lanes else None)
 
     workers = worker_threads(threads)
-    rows_of = cut[1:] > cut[:-1]  # drones with rows against earlier-ranked ones
-    if sweeps:
-        rows_both = rows_of | (cut_early[1:] > cut_early[:-1])
+    rows_of = np.bincount(owner[run_at[earlier]], minlength=len(paths)) > 0  # rows against
+    rows_both = cut[1:] > cut[:-1]  # earlier-ranked drones; against any
 
     def run(both: bool) -> bool:
         """One pass over every drone in rank order (the prioritised pass, or with ``both``
