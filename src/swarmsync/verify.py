@@ -140,6 +140,16 @@ def _block_circles(pos: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray]
     return (lo + hi) / 2, np.linalg.norm(hi - lo, axis=-1) / 2
 
 
+#: Blocks per group of the prefilter's first, coarser pass.
+_GROUP = 8
+
+
+def _circle_gaps(ca: np.ndarray, cb: np.ndarray, ra: np.ndarray, rb: np.ndarray) -> np.ndarray:
+    """Distances between circles (centres ``ca``, ``cb`` (..., 2), radii ``ra``, ``rb``)."""
+    d = ca - cb
+    return np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) - ra - rb
+
+
 def _near_pairs(pos: np.ndarray, ii: np.ndarray, jj: np.ndarray, need: np.ndarray,
                 slack: np.ndarray, centre: np.ndarray, spread: np.ndarray, blocks: np.ndarray,
                 reach: float, chunk: int = 1 << 22,
@@ -155,12 +165,30 @@ def _near_pairs(pos: np.ndarray, ii: np.ndarray, jj: np.ndarray, need: np.ndarra
     mins = np.full(len(ii), np.inf)
     ratio = np.full(len(ii), np.inf)
     flagged: dict[int, np.ndarray] = {}
-    per = max(1, chunk // max(centre.shape[1], 1))
+    # circles holding _GROUP block circles each: a pair whose group circles are that far
+    # apart is so in each of the group's blocks, which are then not tried one by one
+    n_b = centre.shape[1]
+    n_g = -(-n_b // _GROUP)
+    fill = n_g * _GROUP - n_b
+    c_pad = np.concatenate([centre, np.repeat(centre[:, -1:], fill, axis=1)], axis=1)
+    r_pad = np.concatenate([spread, np.repeat(spread[:, -1:], fill, axis=1)], axis=1)
+    c_pad = c_pad.reshape(len(centre), n_g, _GROUP, 2)
+    r_pad = r_pad.reshape(len(centre), n_g, _GROUP)
+    g_centre = (c_pad.min(axis=2) + c_pad.max(axis=2)) / 2
+    g_spread = (np.linalg.norm(c_pad - g_centre[:, :, None, :], axis=-1) + r_pad).max(axis=2)
+    in_group = np.arange(_GROUP)
+    per = max(1, chunk // max(n_g, 1))
     for first in range(0, len(ii), per):
         pa, pb = ii[first : first + per], jj[first : first + per]
-        gap = np.linalg.norm(centre[pa] - centre[pb], axis=-1) - spread[pa] - spread[pb]
-        p, b = np.nonzero(gap - need[first : first + per, None] < reach)
+        gap = _circle_gaps(g_centre[pa], g_centre[pb], g_spread[pa], g_spread[pb])
+        p, g = np.nonzero(gap - need[first : first + per, None] < reach)
         p += first
+        b = np.minimum(g[:, None] * _GROUP + in_group, n_b - 1)  # (M, _GROUP) blocks
+        gap = _circle_gaps(centre[ii[p][:, None], b], centre[jj[p][:, None], b],
+                           spread[ii[p][:, None], b], spread[jj[p][:, None], b])
+        near = (gap - need[p, None] < reach) & (g[:, None] * _GROUP + in_group < n_b)
+        rows, cols = np.nonzero(near)
+        p, b = p[rows], b[rows, cols]
         if len(p) == 0:
             continue
         s = blocks[b]  # (M, _BLOCK)
