@@ -574,3 +574,64 @@ def test_close_runs_are_exactly_the_close_points(seed: int) -> None:
     i, j = np.nonzero(close)
     assert len(i) > 0
     np.testing.assert_array_equal(np.sort(found), np.sort(i * len(pts) + j))
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_rescheduling_by_runs_is_rescheduling_by_rows(seed: int) -> None:
+    """The program built from runs of close points (their ends, and the runs that cross a
+    class of rows one by one) has the same optimum as the program built from every row of
+    them: random drones passing this one at random times, runs of random lengths, some far
+    enough in time to be dropped or kept only one way, some crossing its passages."""
+    rng = np.random.default_rng(300 + seed)
+    n_s, h = int(rng.integers(2, 6)), 1.0
+    counts = rng.integers(2, 8, size=n_s)
+    least = np.maximum(1, counts - rng.integers(0, 4, size=n_s))
+    n_samples = 40
+    seg = np.sort(rng.integers(0, n_s, size=n_samples))
+    frac = rng.random(n_samples)
+    offset = rng.normal(0.0, 0.3, size=n_samples)
+    own = _passage_times(counts, seg, frac, h) + offset
+    # the other drones' samples: increasing times, scattered around this drone's
+    n_other, per = 5, 60
+    t_all = np.concatenate([np.sort(rng.uniform(-10.0, float(own.max()) + 10.0, size=per))
+                            for _ in range(n_other)])
+    runs = 50
+    other = rng.integers(0, n_other, size=runs)
+    local = rng.integers(0, n_samples, size=runs)
+    length = rng.integers(1, 12, size=runs)
+    first = other * per + rng.integers(0, per - 12, size=runs)
+    last = first + length - 1
+    need = np.full(runs, 2.0) if seed % 2 else rng.uniform(1.0, 3.0, size=runs)
+    size = last - first + 1
+    rows_other = timing._run_rows(first, size)
+    by_runs = timing._reschedule_runs(counts, least, seg, frac, offset, local, other, first,
+                                      last, t_all, need, h)
+    by_rows = timing._reschedule_samples(counts, least, seg, frac, offset,
+                                         np.repeat(local, size), np.repeat(other, size),
+                                         t_all[rows_other], np.repeat(need, size), h)
+    if by_rows is None:
+        assert by_runs is None
+    else:
+        assert by_runs is not None
+        np.testing.assert_array_equal(by_runs, by_rows)
+
+
+def test_rescheduling_by_runs_skips_a_drone_that_no_run_comes_near() -> None:
+    """A run whose ends lie either side of a passage, but no point of it within ``need`` of
+    it (the other drone jumps over it between two points), changes nothing; one point
+    within changes the counts, as row by row, though both ends are too far to keep."""
+    counts, least = np.array([4, 4]), np.array([1, 1])
+    seg, frac, offset = np.array([0]), np.array([0.5]), np.zeros(1)
+    own = float(_passage_times(counts, seg, frac, 1.0)[0])  # 2.0 s
+    need = np.array([1.0])
+    args = (counts, least, seg, frac, offset, np.array([0]), np.array([0]), np.array([0]),
+            np.array([2]))
+    jump = np.array([own - 5.0, own + 1.5, own + 5.0])  # no point within 1 s of 2 s
+    assert timing._reschedule_runs(*args, jump, need, 1.0) is None
+    assert timing._reschedule_samples(counts, least, seg, frac, offset, np.zeros(3, int),
+                                      np.zeros(3, int), jump, np.full(3, 1.0), 1.0) is None
+    near = np.array([own - 30.0, own + 0.5, own + 30.0])  # ends beyond any move, both sides
+    by_rows = timing._reschedule_samples(counts, least, seg, frac, offset, np.zeros(3, int),
+                                         np.zeros(3, int), near, np.full(3, 1.0), 1.0)
+    assert by_rows is not None
+    np.testing.assert_array_equal(timing._reschedule_runs(*args, near, need, 1.0), by_rows)

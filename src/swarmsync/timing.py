@@ -636,34 +636,29 @@ def deconflict_waypoints(
 
     def task(d: int, both: bool = False) -> np.ndarray | None:
         """Drone d rescheduled against the earlier-ranked drones it comes close to (with
-        ``both``, against every one): one row per pair of close points."""
+        ``both``, against every one)."""
         runs = slice(cut[d], cut[d + 1])
-        at, seg, lo, n_run = run_at[runs], run_seg[runs], run_lo[runs], run_hi[runs] - run_lo[runs]
+        at, seg, lo, hi = run_at[runs], run_seg[runs], run_lo[runs], run_hi[runs]
         if not both:
             pick = earlier[runs]
-            at, seg, lo, n_run = at[pick], seg[pick], lo[pick], n_run[pick]
+            at, seg, lo, hi = at[pick], seg[pick], lo[pick], hi[pick]
         mine = span[d]
         if has_lanes:
             # two drones inside one lane are apart by their distinct entries
             same = lane_of[d][segs[at]]
             pick = (same < 0) | (same != lane_seg[seg])
-            at, seg, lo, n_run = at[pick], seg[pick], lo[pick], n_run[pick]
+            at, seg, lo, hi = at[pick], seg[pick], lo[pick], hi[pick]
         if len(at) == 0:
             return None
-        n_run = n_run + 1
-        total = int(n_run.sum())
-        # the runs as rows: this drone's sample, the other drone's sample
-        local = np.repeat(at - mine.start, n_run)
-        mine_other = np.repeat(lo - np.cumsum(n_run) + n_run, n_run) + np.arange(total)
-        who = np.repeat(seg_owner[seg], n_run)
-        need = (np.full(total, (radii[d] + radii[0]) / cruise_speed + h) if uniform
+        who = seg_owner[seg]
+        need = (np.full(len(at), (radii[d] + radii[0]) / cruise_speed + h) if uniform
                 else (radii[d] + radii[who]) / cruise_speed + h)
         # the program is linear in the counts: constant-speed times plus the smooth
         # model's correction at the current counts
         offset = t_all[mine] - _passage_times(counts[d], segs[mine], fracs[mine], h)
-        return _reschedule_samples(counts[d], least[d], segs[mine], fracs[mine], offset, local,
-                                   who, t_all[mine_other], need, h, fixed=fixed[d],
-                                   entry=entry[d] if has_lanes else None)
+        return _reschedule_runs(counts[d], least[d], segs[mine], fracs[mine], offset,
+                                at - mine.start, who, lo, hi, t_all, need, h,
+                                fixed=fixed[d], entry=entry[d] if has_lanes else None)
 
     workers = worker_threads(threads)
     rows_of = np.bincount(owner[run_at[earlier]], minlength=len(paths)) > 0  # rows against
@@ -953,36 +948,125 @@ def _reschedule_samples(counts: np.ndarray, least: np.ndarray, seg: np.ndarray,
                         entry: np.ndarray | None = None) -> np.ndarray | None:
     """:func:`_reschedule` with this drone's side of the rows given per sample: ``seg``,
     ``frac`` and ``offset`` are its samples', and row r is at sample ``local[r]``.
-
-    A drone of a 256-drone fleet has a few thousand samples and 160,000 rows on average:
-    its passage times and cells are computed per sample and read per row once.
     """
     t_own = (_passage_times(counts, seg, frac, h) + offset)[local]
     gap = t_own - t_other
     if not (np.abs(gap) < need - 1e-9).any():
         return None
-    horizon = h * float(counts.sum())
     floor = np.minimum(counts, least)
+    keep, near = _row_masks(counts, floor, h, gap, need)
+    return _settle(counts, floor, h, seg, frac, offset, local, other, t_other, need, t_own,
+                   near, keep & (near | (gap >= 0)), keep & (near | (gap < 0)), weight,
+                   fixed, entry)
+
+
+def _row_masks(counts: np.ndarray, floor: np.ndarray, h: float, gap: np.ndarray,
+               need: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which rows of time gaps ``gap`` [s] the program keeps (moves could bring them within
+    ``need``), and which are near (moves could change their order)."""
+    horizon = h * float(counts.sum())
     # No move shifts a passage by more than the pieces that can move: pairs further apart in
     # time than that keep their order and their distance, and need no row at all.
     shift = h * float(np.sum(counts - floor))
     # (a mask on the rows, not a copy of them: at 256 drones 95 % of the rows stay)
     keep = np.abs(gap) < need + shift
     near = np.abs(gap) < need + horizon / 4  # orders that moves could change
+    return keep, near
+
+
+def _reschedule_runs(counts: np.ndarray, least: np.ndarray, seg: np.ndarray, frac: np.ndarray,
+                     offset: np.ndarray, local: np.ndarray, other: np.ndarray,
+                     first: np.ndarray, last: np.ndarray, t_all: np.ndarray,
+                     need: np.ndarray, h: float, weight: float = 50.0,
+                     fixed: np.ndarray | None = None,
+                     entry: np.ndarray | None = None) -> np.ndarray | None:
+    """:func:`_reschedule_samples` with the rows given as runs: run r is this drone's sample
+    ``local[r]`` against the other drone ``other[r]``'s samples ``first[r] .. last[r]``,
+    passed at ``t_all[first[r] .. last[r]]`` (increasing), all with ``need[r]``.
+
+    The same result as the rows one by one (ties between rows aside), without most of them:
+    along a run the time gap falls, so when both its ends lie in one class of the program's
+    rows (kept and near; kept, far and after; kept, far and before; not kept), every row
+    between does too, and the tightest of them is an end (the last for "after", the first
+    for "before").  Only runs whose ends differ are taken row by row.  At 256 drones a
+    drone has about 100,000 rows in 10,000 runs, and the program 600.
+    """
+    t_s = _passage_times(counts, seg, frac, h) + offset
+    t_own = t_s[local]
+    gap_first, gap_last = t_own - t_all[first], t_own - t_all[last]
+    band = need - 1e-9
+    if not ((np.abs(gap_first) < band) | (np.abs(gap_last) < band)).any():
+        # a run whose ends are on either side of the band may still have a row in it
+        across = np.flatnonzero((gap_first >= band) & (gap_last <= -band))
+        size = last[across] - first[across] + 1
+        rows = _run_rows(first[across], size)
+        if not (np.abs(np.repeat(t_own[across], size) - t_all[rows])
+                < np.repeat(band[across], size)).any():
+            return None
+    floor = np.minimum(counts, least)
+    keep_f, near_f = _row_masks(counts, floor, h, gap_first, need)
+    keep_l, near_l = _row_masks(counts, floor, h, gap_last, need)
+    # classes: 0 not kept (either side), 1 kept and far (after), 2 near, 3 kept and far (before)
+    cls_f = np.where(~keep_f, 0, np.where(near_f, 2, np.where(gap_first >= 0, 1, 3)))
+    cls_l = np.where(~keep_l, 0, np.where(near_l, 2, np.where(gap_last >= 0, 1, 3)))
+    # (a run not kept at both ends is mixed when it spans the kept band, first end to last)
+    spans = (cls_f == 0) & ((gap_first >= 0) != (gap_last >= 0))
+    mixed = np.flatnonzero((cls_f != cls_l) | spans)
+    even = np.ones(len(local), dtype=bool)
+    even[mixed] = False
+    # the rows of the mixed runs, one by one
+    size = last[mixed] - first[mixed] + 1
+    m_other = _run_rows(first[mixed], size)
+    m_run = np.repeat(mixed, size)
+    m_gap = t_own[m_run] - t_all[m_other]
+    m_keep, m_near = _row_masks(counts, floor, h, m_gap, need[m_run])
+    # the ends of the others: the last row of "after" classes, the first of "before" ones
+    ends_after = np.flatnonzero(even & ((cls_f == 2) | (cls_f == 1)))
+    ends_before = np.flatnonzero(even & ((cls_f == 2) | (cls_f == 3)))
+    run = np.concatenate([m_run, ends_after, ends_before])
+    o_sample = np.concatenate([m_other, last[ends_after], first[ends_before]])
+    n_a, n_b = len(ends_after), len(ends_before)
+    near = np.concatenate([m_near, cls_f[ends_after] == 2, cls_f[ends_before] == 2])
+    in_after = np.concatenate([m_keep & (m_near | (m_gap >= 0)), np.ones(n_a, dtype=bool),
+                               np.zeros(n_b, dtype=bool)])
+    in_before = np.concatenate([m_keep & (m_near | (m_gap < 0)), np.zeros(n_a, dtype=bool),
+                                np.ones(n_b, dtype=bool)])
+    return _settle(counts, floor, h, seg, frac, offset, local[run], other[run],
+                   t_all[o_sample], need[run], t_own[run], near, in_after, in_before, weight,
+                   fixed, entry, present=other)
+
+
+def _run_rows(first: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """The samples ``first[r] .. first[r] + size[r] - 1`` of every run, run after run."""
+    return np.repeat(first - np.cumsum(size) + size, size) + np.arange(int(size.sum()))
+
+
+def _settle(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.ndarray,
+            frac: np.ndarray, offset: np.ndarray, local: np.ndarray, other: np.ndarray,
+            t_other: np.ndarray, need: np.ndarray, t_own: np.ndarray, near: np.ndarray,
+            in_after: np.ndarray, in_before: np.ndarray, weight: float,
+            fixed: np.ndarray | None, entry: np.ndarray | None,
+            present: np.ndarray | None = None) -> np.ndarray | None:
+    """The rescheduling program of the rows ``in_after`` and ``in_before`` (of every row
+    given: its sample ``local``, the other drone and its passage time, ``need``, this
+    drone's time ``t_own``, and whether the pair is near), solved; ``None`` when nothing
+    should change.  ``present`` (default ``other``) holds every other drone with rows.
+    """
     # Rows: for each other drone, segment and part of a segment, only the tightest pair of
     # points "after" (and "before"); near pairs get both, whose order z chooses.
     cell = np.minimum((frac * _CELLS).astype(int), _CELLS - 1)
     # one integer per (segment, cell, other drone, near), in the same lexicographic order;
     # the other drones numbered among those present, in order, so that the codes are few
-    present = np.zeros(int(other.max()) + 1, dtype=np.int64)
-    present[other] = 1
-    rank = np.cumsum(present) - 1
+    every = other if present is None else present
+    seen = np.zeros(int(every.max()) + 1, dtype=np.int64)
+    seen[every] = 1
+    rank = np.cumsum(seen) - 1
     place = (seg.astype(np.int64) * _CELLS + cell)[local]
-    code = (place * int(present.sum()) + rank[other]) * 2 + near
+    code = (place * int(seen.sum()) + rank[other]) * 2 + near
     size = int(code.max()) + 1
     deficit = t_other + need - t_own  # how much later this drone would have to pass
-    after = _tightest(code, deficit, keep & (near | (gap >= 0)), size)
-    before = _tightest(code, -deficit + 2 * need, keep & (near | (gap < 0)), size)
+    after = _tightest(code, deficit, in_after, size)
+    before = _tightest(code, -deficit + 2 * need, in_before, size)
     rows = np.concatenate([after, before])
     sg = np.concatenate([np.ones(len(after)), -np.ones(len(before))])
     zn = near[rows]
