@@ -321,16 +321,19 @@ def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, seg
     seg_of = base[owner] + segs
     first = np.searchsorted(seg_of, np.arange(n_seg))
     count = np.bincount(seg_of, minlength=n_seg)
-    # coarse points at most `reach` apart along each segment with points: two points nearer
-    # than the reach lie within half of that from coarse ones nearer than twice the reach
+    # coarse points at most `coarse_step` apart along each segment with points: two points
+    # nearer than the reach lie within half a coarse step of coarse ones nearer than the reach
+    # plus a coarse step (four reaches: at 256 drones, 0.75 million coarse pairs instead of 3
+    # million at one, for 9 % more segment pairs to try)
+    coarse_step = 4.0 * reach
     used = np.flatnonzero(count > 0)
     length = np.linalg.norm(seg_along[used], axis=1)
-    cuts = np.maximum(1, np.ceil(length / reach).astype(int))
+    cuts = np.maximum(1, np.ceil(length / coarse_step).astype(int))
     label = np.repeat(used, cuts + 1)
     at = np.arange(len(label)) - np.repeat(np.cumsum(cuts + 1) - (cuts + 1), cuts + 1)
     frac = at / np.repeat(cuts, cuts + 1)
     coarse = seg_start[label] + frac[:, None] * seg_along[label]
-    pairs = cKDTree(coarse).query_pairs(2.0 * reach, output_type="ndarray")
+    pairs = cKDTree(coarse).query_pairs(reach + coarse_step, output_type="ndarray")
     if len(pairs) == 0:
         return none, none, none, none
     g1, g2 = label[pairs[:, 0]], label[pairs[:, 1]]
