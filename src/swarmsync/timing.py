@@ -1180,8 +1180,10 @@ def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.
         value = np.full(spare + 1, np.inf)
         value[0] = 0.0
         came = np.zeros((n_s, spare + 1), dtype=int)
+        # every segment's steps at once, from "before" to "reach" (inf where reach < before)
+        steps = np.where(ok, step_cost[:-1, before_of, inside], np.inf)
         for k in range(n_s - 1):
-            total = np.where(ok, value[:, None] + step_cost[k][before_of, inside], np.inf)
+            total = value[:, None] + steps[k]
             came[k + 1] = np.argmin(total, axis=0)
             value = total[came[k + 1], s]
             if gate is not None:
@@ -1204,10 +1206,16 @@ def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.
 
     free_cost = free.sum(axis=1) + moves[:, None, :]
 
+    fixing: dict[tuple[int, int], np.ndarray] = {}  # what fixing drone j's order z adds
+
     def bound(fixed: np.ndarray) -> tuple[float, np.ndarray]:
         step_cost = free_cost.copy()
-        for j in np.flatnonzero(fixed >= 0):
-            step_cost += tables[:, j, fixed[j]] - free[:, j]
+        for j in np.flatnonzero(fixed >= 0).tolist():
+            z = int(fixed[j])
+            add = fixing.get((j, z))
+            if add is None:
+                add = fixing[j, z] = tables[:, j, z] - free[:, j]
+            step_cost += add
         d = path(step_cost)
         before = np.cumsum(d) - d
         return float(step_cost[np.arange(n_s), before, d].sum()), d
