@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from swarmsync.bezier import BezierTrajectory, bernstein, evaluate_many
 from swarmsync.errors import Violation
@@ -119,6 +120,19 @@ def _zone_margins(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
     np.sqrt(d, out=d)
     d -= radii + radius
     return d
+
+
+def _least_clearance(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
+                     radius: float) -> float:
+    """The least margin of :func:`_zone_margins` over every point and zone: each zone's
+    at the point nearest its centre (a k-d tree of the points, not every pair)."""
+    nearest = cKDTree(p).query(centers)[1]
+    q = p[nearest]
+    d = np.square(q[:, 0] - centers[:, 0])
+    d += np.square(q[:, 1] - centers[:, 1])
+    np.sqrt(d, out=d)
+    d -= radii + radius
+    return float(d.min())
 
 
 #: Samples per block of the verifier's prefilter.
@@ -381,8 +395,10 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
                 zones = near.any(axis=0)
                 m_t[samples] = _zone_margins(pos[idx, samples], zc[zones], zr[zones],
                                              radii[idx]).min(axis=1)
-            if not m_t.min() <= reach:  # never near a zone: its least clearance, in full
-                m_t = _zone_margins(pos[idx], zc, zr, radii[idx]).min(axis=1)
+            if not m_t.min() <= reach:
+                # never near a zone: its least clearance, from each zone's nearest sample
+                # (every sample is more than the reach, hence the slack, from every zone)
+                m_t = np.full(len(t), _least_clearance(pos[idx], zc, zr, radii[idx]))
             flagged = m_t < slack
             if flagged.any():
                 ft = _fine_times(t, flagged, opt.dt, opt.refine, T)
