@@ -464,13 +464,15 @@ def test_a_failed_window_whose_drones_are_proven_infeasible_is_not_grown(monkeyp
         monkeypatch.setattr(dec, "_attempt", attempt)
         monkeypatch.setattr(dec, "_grown", grow)
         monkeypatch.setattr(dec, "_proven_infeasible", proven)
+        laps: list[int] = []  # the proofs made when the caller's clock was told
         cps, _, report = dec.solve_decomposed(res.problem, res.initial, near, none, only_three,
                                               build_trajectory_qp, margin=0.1, lazy_rounds=3,
-                                              pad=2)
+                                              pad=2, proved=lambda: laps.append(len(proofs)))
+        assert laps == list(range(1, len(proofs) + 1))  # after each proof, once
         return cps, report, attempts, proofs, solved
 
-    cps, report, attempts, _, _ = run(False)  # the failed window of two grows and solves
-    assert cps is not None and len(attempts) > 1
+    cps, report, attempts, proofs, _ = run(False)  # the failed window of two grows and solves
+    assert cps is not None and len(attempts) > 1 and proofs
     cps, report, attempts, proofs, solved = run(True)
     assert cps is None and report.proven_infeasible
     assert len(solved) == 1 and len(attempts) == 1

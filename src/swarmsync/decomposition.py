@@ -364,8 +364,9 @@ class _Proofs:
     checked before its joint retry, :func:`_solve_waves`, and again when the attempt fails),
     and a check with the cones makes only the conic part after it."""
 
-    def __init__(self, prob: TrajectoryProblem, build: Callable[..., TrajectoryQP]) -> None:
-        self.prob, self.build = prob, build
+    def __init__(self, prob: TrajectoryProblem, build: Callable[..., TrajectoryQP],
+                 proved: Callable[[], None] | None = None) -> None:
+        self.prob, self.build, self.proved = prob, build, proved
         self.made: dict[tuple[int, ...], tuple[RelativeConstraints, bool]] = {}
 
     def __call__(self, members: list[int], imposed: RelativeConstraints,
@@ -375,10 +376,17 @@ class _Proofs:
         if hit is None or hit[0] is not imposed:
             hit = (imposed, _proven_infeasible(self.prob, members, imposed, self.build))
             self.made[key] = hit
+            self._proved()
         if hit[1] or not cones:
             return hit[1]
-        return _proven_infeasible(self.prob, members, imposed, self.build, cones=True,
-                                  iterations=iterations, linear=False)
+        out = _proven_infeasible(self.prob, members, imposed, self.build, cones=True,
+                                 iterations=iterations, linear=False)
+        self._proved()
+        return out
+
+    def _proved(self) -> None:
+        if self.proved is not None:
+            self.proved()
 
 
 def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
@@ -415,6 +423,7 @@ def solve_decomposed(
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
     margin: float, lazy_rounds: int, lookahead: float = 3.0, pad: int | None = 4,
     loose: float = math.inf, loose_drones: int = 48, proof_iterations: int = 60,
+    proved: Callable[[], None] | None = None,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
     """Control points of the whole fleet from per-group programs, or ``None`` if one fails.
 
@@ -440,14 +449,15 @@ def solve_decomposed(
 
     ``loose`` and ``loose_drones`` split the loose pairs of large programs (fact 5 above;
     ``math.inf`` never does).  ``proof_iterations`` bounds the conic check of a failed
-    whole-flight group (:func:`_proven_infeasible`).
+    whole-flight group (:func:`_proven_infeasible`); ``proved``, if given, is called after
+    each proof is made (the planner's clock counts it as solving).
 
     Returns the control points, the constraints imposed in the end and a report; when a
     group fails, the report says which, and whether its own constraints are provably
     infeasible (then so is the joint program).
     """
     lax = _Loose(loose, loose_drones) if math.isfinite(loose) else None
-    proofs = _Proofs(prob, build)
+    proofs = _Proofs(prob, build, proved)
     margins = near.margins(initial)
     violated = margins < 0.0
     groups = coupled_groups(prob.n_drones, near, violated)

@@ -769,7 +769,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             cps, rel_dec, decomposition = solve_decomposed(
                 prob, initial, rel, deferred, solve, build, opt.rsfc.margin, opt.lazy_rounds,
                 pad=opt.window_pad, loose=opt.loose_split,
-                loose_drones=opt.loose_drones, proof_iterations=opt.group_iterations)
+                loose_drones=opt.loose_drones, proof_iterations=opt.group_iterations,
+                proved=lambda: clock.lap("qp_solve"))
             clock.lap("qp_solve")
             if cps is not None:
                 rel = rel_dec
