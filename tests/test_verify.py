@@ -196,3 +196,18 @@ def test_catches_two_drones_too_close_on_different_grids(paper, paper_result) ->
     raised = np.einsum("ij,kjd->kid", elevation_matrix(5, 6), other)
     kinds = _kinds(paper, _with_cps(plan, 0, raised))
     assert "separation" in kinds
+
+
+def test_the_report_does_not_depend_on_the_thread_count(paper, paper_result) -> None:
+    """Speeds and accelerations evaluated on a second thread, or on the caller's: the same
+    violations and figures, on a good plan, one with drones too close and inside a zone, and
+    one with a drone far from everything."""
+    from swarmsync.verify import VerifyOptions
+
+    for plan in _plans_near_and_far(paper, paper_result):
+        one = ss.verify_plan(paper, plan, VerifyOptions(threads=1))
+        two = ss.verify_plan(paper, plan, VerifyOptions(threads=2))
+        assert one.violations == two.violations
+        for name in ("min_separation", "min_clearance", "peak_speed", "peak_acceleration",
+                     "path_length"):
+            np.testing.assert_array_equal(getattr(one, name), getattr(two, name))

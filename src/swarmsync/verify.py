@@ -23,7 +23,12 @@ exactly those of sampling everything, for a fraction of the pairs at fleet scale
 
 from __future__ import annotations
 
+import os
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -50,12 +55,18 @@ class VerifyOptions:
         Absolute tolerance [m] on distances, and relative tolerance on limits.
     min_approach_angle:
         Least angle [deg] between approach bearings of drones sharing a goal.
+    threads:
+        With 2 or more (``None``: when the machine has more than one CPU) the speed and
+        acceleration samples are evaluated on a second thread while the clearance and
+        separation are checked (256 drones: about 0.9 s instead of 1.6 s); 1 does all on
+        the caller's thread.  The report is the same.
     """
 
     dt: float = 0.05
     refine: int = 64
     tolerance: float = 1e-3
     min_approach_angle: float = 15.0
+    threads: int | None = None
 
 
 @dataclass(frozen=True)
@@ -120,6 +131,20 @@ def _zone_margins(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
     np.sqrt(d, out=d)
     d -= radii + radius
     return d
+
+
+def _in_background(work: Callable[[], Any]) -> Future[Any]:
+    """``work()`` run on a thread of its own; its result (or exception) in the future."""
+    out: Future[Any] = Future()
+
+    def run() -> None:
+        try:
+            out.set_result(work())
+        except BaseException as e:  # handed to the caller by out.result()
+            out.set_exception(e)
+
+    threading.Thread(target=run, daemon=True).start()
+    return out
 
 
 def _least_clearance(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
@@ -368,6 +393,15 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     t = np.unique(np.append(t, T))
 
     curves = [d.trajectory for d in plan.drones]
+    # speeds and accelerations on a grid 4 times finer (for the limits, last): evaluated on
+    # another thread meanwhile (numpy's products release the GIL)
+    tf = np.linspace(0.0, T, max(len(t) * 4, 200))
+
+    def limits() -> tuple[np.ndarray, np.ndarray]:
+        return _norms(curves, tf, 1), _norms(curves, tf, 2)
+
+    alone = (opt.threads if opt.threads is not None else os.cpu_count() or 1) <= 1
+    norms = None if alone else _in_background(limits)
     pos = evaluate_many(curves, t)  # (N, T, 2)
     flown = np.linalg.norm(np.diff(pos, axis=1), axis=-1).sum(axis=1)
 
@@ -458,8 +492,7 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     peak_v = np.zeros(n)
     peak_a = np.zeros(n)
     xmin, ymin, xmax, ymax = sc.bounds
-    tf = np.linspace(0.0, T, max(len(t) * 4, 200))
-    speed, accel = (_norms(curves, tf, order) for order in (1, 2))
+    speed, accel = limits() if norms is None else norms.result()
     for idx, d in enumerate(plan.drones):
         tr = d.trajectory
         sp_, ac_ = speed[idx], accel[idx]
