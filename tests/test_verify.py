@@ -198,12 +198,15 @@ def test_catches_two_drones_too_close_on_different_grids(paper, paper_result) ->
     assert "separation" in kinds
 
 
-def test_the_report_does_not_depend_on_the_thread_count(paper, paper_result) -> None:
+def test_the_report_does_not_depend_on_the_thread_count(paper, paper_result,
+                                                        monkeypatch) -> None:
     """Speeds and accelerations evaluated on a second thread, or on the caller's: the same
     violations and figures, on a good plan, one with drones too close and inside a zone, and
-    one with a drone far from everything."""
+    one with a drone far from everything (the paper's plans made large enough to thread)."""
+    from swarmsync import verify
     from swarmsync.verify import VerifyOptions
 
+    monkeypatch.setattr(verify, "_THREADED_SAMPLES", 0)
     for plan in _plans_near_and_far(paper, paper_result):
         one = ss.verify_plan(paper, plan, VerifyOptions(threads=1))
         two = ss.verify_plan(paper, plan, VerifyOptions(threads=2))

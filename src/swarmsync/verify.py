@@ -57,9 +57,9 @@ class VerifyOptions:
         Least angle [deg] between approach bearings of drones sharing a goal.
     threads:
         With 2 or more (``None``: when the machine has more than one CPU) the speed and
-        acceleration samples are evaluated on a second thread while the clearance and
-        separation are checked (256 drones: about 0.9 s instead of 1.6 s); 1 does all on
-        the caller's thread.  The report is the same.
+        acceleration samples of a large plan are evaluated on a second thread while the
+        clearance and separation are checked (256 drones: about 1.0 s instead of 1.5-1.7 s);
+        1 does all on the caller's thread.  The report is the same.
     """
 
     dt: float = 0.05
@@ -159,6 +159,11 @@ def _least_clearance(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
     d -= radii + radius
     return float(d.min())
 
+
+#: Fewer speed and acceleration samples (drones x times) than this are evaluated on the
+#: caller's thread: the paper's 5 drones (35,000) take 5.4 ms so, 6.3-7.2 ms with a second
+#: thread; 64 drones (810,000) 87-92 ms with it, 124-150 ms without.
+_THREADED_SAMPLES = 1 << 18
 
 #: Samples per block of the verifier's prefilter.
 _BLOCK = 32
@@ -400,7 +405,8 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     def limits() -> tuple[np.ndarray, np.ndarray]:
         return _norms(curves, tf, 1), _norms(curves, tf, 2)
 
-    alone = (opt.threads if opt.threads is not None else os.cpu_count() or 1) <= 1
+    alone = ((opt.threads if opt.threads is not None else os.cpu_count() or 1) <= 1
+             or n * len(tf) < _THREADED_SAMPLES)
     norms = None if alone else _in_background(limits)
     pos = evaluate_many(curves, t)  # (N, T, 2)
     flown = np.linalg.norm(np.diff(pos, axis=1), axis=-1).sum(axis=1)
