@@ -325,3 +325,35 @@ def test_normal_scores_are_the_least_margin_over_the_control_points() -> None:
     _, dirs = _directions(72)
     expected = np.array([[min(float(d @ c) for c in piece) for d in dirs] for piece in rel])
     np.testing.assert_allclose(normal_scores(rel, dirs), expected, rtol=0, atol=1e-12)
+
+
+def test_the_direction_sequences_are_the_least_cost_ones_chain_by_chain() -> None:
+    """Chains of different lengths solved together: each gets a sequence of least total cost
+    (piece costs plus step costs) among every sequence whose steps are at most ``max_step``
+    (cyclically), found by enumeration; step costs on some chains only."""
+    from itertools import product
+
+    from swarmsync.relative_corridors import _viterbi
+
+    rng = np.random.default_rng(7)
+    n_dir, max_step = 6, 1
+    shifts = np.arange(-max_step, max_step + 1)
+    costs = [rng.random((n, n_dir)) for n in (1, 4, 2, 5, 3)]
+    steps: list[np.ndarray | None] = [None, rng.random((3, 3, n_dir)), None,
+                                      np.where(rng.random((4, 3, n_dir)) < 0.3, 1e6, 0.0), None]
+
+    def total(c: int, seq: tuple[int, ...]) -> float:
+        value = sum(costs[c][k, d] for k, d in enumerate(seq))
+        for k in range(1, len(seq)):
+            shift = (seq[k] - seq[k - 1] + n_dir // 2) % n_dir - n_dir // 2
+            if abs(shift) > max_step:
+                return np.inf
+            if steps[c] is not None:
+                value += steps[c][k - 1, int(np.flatnonzero(shifts == shift)[0]), seq[k]]
+        return value
+
+    found = _viterbi(costs, max_step, steps)
+    for c, seq in enumerate(found):
+        assert len(seq) == len(costs[c])
+        best = min(total(c, s) for s in product(range(n_dir), repeat=len(costs[c])))
+        assert total(c, tuple(int(d) for d in seq)) == pytest.approx(best, abs=1e-12)

@@ -303,34 +303,55 @@ def _wedge_room(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndarray,
     return best
 
 
-def _viterbi(cost: np.ndarray, max_step: int, step_cost: np.ndarray | None = None,
-             ) -> np.ndarray:
-    """Least-cost cyclic direction sequence: (L, D) costs, steps of at most ``max_step``.
+def _viterbi(costs: list[np.ndarray], max_step: int,
+             step_costs: list[np.ndarray | None] | None = None) -> list[np.ndarray]:
+    """Least-cost cyclic direction sequences of many chains: (L_c, D) costs each, steps of
+    at most ``max_step``.
 
-    Returns the (L,) direction indices minimising the summed cost subject to consecutive
-    directions differing by at most ``max_step`` grid steps (cyclically).  ``step_cost``
-    (L - 1, S, D), optional, adds the cost of each step into direction ``d`` at piece
-    ``k + 1`` from direction ``d - shift`` (``S`` shifts from ``-max_step`` to
-    ``max_step``).
+    Returns each chain's (L_c,) direction indices minimising its summed cost subject to
+    consecutive directions differing by at most ``max_step`` grid steps (cyclically).
+    ``step_costs[c]`` (L_c - 1, S, D), optional, adds the cost of each step into direction
+    ``d`` at piece ``k + 1`` from direction ``d - shift`` (``S`` shifts from ``-max_step``
+    to ``max_step``).  The chains go through one dynamic program together, a piece at a
+    time (a few hundred chains at 256 drones), with the arithmetic of one chain alone.
     """
-    n_steps, n_dir = cost.shape
+    n_dir = costs[0].shape[1]
+    lengths = np.array([len(c) for c in costs])
+    longest = int(lengths.max())
     shifts = np.arange(-max_step, max_step + 1)
     came_from = (np.arange(n_dir)[None, :] - shifts[:, None]) % n_dir  # (S, D): d - shift_a
     cols = np.arange(n_dir)
-    value = cost[0].copy()
-    back = np.zeros((n_steps, n_dir), dtype=np.int64)
-    for k in range(1, n_steps):
-        cand = value[came_from]  # cand[a, d] = value[d - shift_a]
-        if step_cost is not None:
-            cand = cand + step_cost[k - 1]
-        a = np.argmin(cand, axis=0)
-        back[k] = came_from[a, cols]
-        value = cand[a, cols] + cost[k]
-    out = np.empty(n_steps, dtype=np.int64)
-    out[-1] = int(np.argmin(value))
-    for k in range(n_steps - 1, 0, -1):
-        out[k - 1] = back[k, out[k]]
-    return out
+    padded = np.zeros((len(costs), longest, n_dir))
+    for c, cost in enumerate(costs):
+        padded[c, : len(cost)] = cost
+    # the steps that cost anything, by piece (a step that costs 0 adds nothing)
+    extra: dict[int, tuple[list[int], list[np.ndarray]]] = {}
+    for c, steps in enumerate(step_costs or []):
+        if steps is None:
+            continue
+        for k in np.flatnonzero(steps.any(axis=(1, 2))).tolist():
+            chains, rows = extra.setdefault(k + 1, ([], []))
+            chains.append(c)
+            rows.append(steps[k])
+    value = padded[:, 0].copy()
+    back = np.zeros((len(costs), longest, n_dir), dtype=np.int64)
+    for k in range(1, longest):
+        going = np.flatnonzero(lengths > k)
+        cand = value[going][:, came_from]  # cand[c, a, d] = value[c, d - shift_a]
+        if k in extra:
+            chains, rows = extra[k]
+            cand[np.searchsorted(going, chains)] += np.stack(rows)
+        a = np.argmin(cand, axis=1)
+        back[going, k] = came_from[a, cols]
+        value[going] = np.take_along_axis(cand, a[:, None, :], axis=1)[:, 0] + padded[going, k]
+    at = np.argmin(value, axis=1)
+    out = np.zeros((len(costs), longest), dtype=np.int64)
+    out[np.arange(len(costs)), lengths - 1] = at
+    for k in range(longest - 1, 0, -1):
+        going = np.flatnonzero(lengths > k)
+        at[going] = back[going, k, at[going]]
+        out[going, k - 1] = at[going]
+    return [out[c, : lengths[c]] for c in range(len(costs))]
 
 
 def _edge_form(corners_i: np.ndarray, corners_j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -594,6 +615,10 @@ def build_relative_constraints(
         starts = np.flatnonzero(new_chain)
         ends = np.append(starts[1:], len(i))
         first = _run_starts(corners)
+        # every chain's costs, then one dynamic program for all of them
+        chains: list[tuple[int, int]] = []
+        costs: list[np.ndarray] = []
+        step_costs: list[np.ndarray | None] = []
         for s, e in zip(starts, ends, strict=True):
             if good[s:e].all():
                 continue
@@ -621,8 +646,13 @@ def build_relative_constraints(
                     heights[narrow]), 1e5)
             # Lexicographic in practice: room first, then how far the reference must move,
             # then (tie-break) the largest margin at the reference.
-            cost = 1e6 * no_room + deficit - 1e-3 * scores
-            ang[s:e] = th[_viterbi(cost, step, _step_cost(ci, cj, dirs, step, need, narrow))]
+            chains.append((int(s), int(e)))
+            costs.append(1e6 * no_room + deficit - 1e-3 * scores)
+            step_costs.append(_step_cost(ci, cj, dirs, step, need, narrow))
+        if chains:
+            for (lo, hi), best_dir in zip(chains, _viterbi(costs, step, step_costs),
+                                          strict=True):
+                ang[lo:hi] = th[best_dir]
     normal = np.column_stack([np.cos(ang), np.sin(ang)])
     return RelativeConstraints(i=i, j=j, piece=k, normal=normal, offset=offset,
                                reference_margin=score - offset)
