@@ -207,3 +207,50 @@ def test_the_planners_solve_walks_its_retries_after_a_stall(
     monkeypatch.setattr(pipeline, "solve_trajectory_qp", scripted(["NumericalError"] * 4))
     cps, _, stalled = _solve_one(qp, PlannerOptions(solver=lazy))
     assert cps is None and stalled and len(seen) == 4
+
+
+def test_no_corridor_row_is_imposed_twice_yet_every_control_point_meets_its_corridor() -> None:
+    """A piece's first control point is the one before's last (C0): inside one corridor it
+    gets no rows of its own, so no corridor row appears twice (the two points taken as one);
+    the optimum still has every control point of every piece in that piece's corridor, on a
+    path that turns (two corridors, and a junction in both)."""
+    path = [np.array([[0.0, 0.0], [60.0, 0.0], [60.0, 50.0]])]
+    cor = build_corridors(path, np.array([1.0]), np.zeros((0, 2)), np.zeros(0),
+                          (-1000, -1000, 1000, 1000), 0.0)
+    lengths = np.linalg.norm(np.diff(path[0], axis=0), axis=1)
+    pieces, duration = 8, 30.0
+    grid = TimeGrid(duration, np.linspace(0, duration, pieces + 1),
+                    allocate_pieces(lengths, pieces)[None])
+    prob = TrajectoryProblem(starts=path[0][:1], arrivals=path[0][-1:], grid=grid,
+                             corridors=cor, degree=5, max_speed=50.0, max_acceleration=50.0,
+                             bounds=(-1000, -1000, 1000, 1000))
+    qp = build_trajectory_qp(prob)
+    p = qp.problem
+    idx = np.arange(int(np.prod(qp.shape))).reshape(qp.shape)
+    same = idx.copy()
+    same[0, 1:, 0] = idx[0, :-1, -1]  # X[k + 1, 0] is X[k, n]
+    alias = np.empty(idx.size, dtype=np.int64)
+    alias[idx.ravel()] = same.ravel()
+    rows = p.A[p.n_zero : p.n_zero + p.n_nonneg].tocsr()
+    seen = set()
+    for r in range(rows.shape[0]):
+        lo, hi = rows.indptr[r], rows.indptr[r + 1]
+        cols = alias[rows.indices[lo:hi]]
+        order = np.argsort(cols)
+        key = (tuple(cols[order]), tuple(np.round(rows.data[lo:hi][order], 12)),
+               round(float(p.b[p.n_zero + r]), 12))
+        assert key not in seen
+        seen.add(key)
+    # a first control point has rows where its piece enters a new corridor, and only there
+    per_column = np.diff(rows.tocsc().indptr)
+    seg = grid.segment[0]
+    for k in range(1, pieces):
+        own_rows = per_column[idx[0, k, 0]].sum()
+        assert (own_rows > 0) == (seg[k] != seg[k - 1])
+    sol = solve_trajectory_qp(qp)
+    assert sol.status == "solved"
+    cps = qp.control_points(sol.x)[0]  # (K, n + 1, 2)
+    for k in range(pieces):
+        c = cor[0]
+        s = grid.segment[0, k]
+        assert (c.A[s] @ cps[k].T <= c.b[s][:, None] + 1e-6).all()

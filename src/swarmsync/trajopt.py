@@ -347,6 +347,13 @@ def build_trajectory_qp(
     live = np.ones((n_sfc, m), dtype=bool)
     live[dk == 0, :3] = False
     live[dk == k_pc - 1, m - fixed_end :] = False
+    # a piece's first control point is the one before's last (C0): in the same corridor its
+    # rows are that point's rows again
+    seg_of = prob.grid.segment
+    same = np.zeros(n_sfc, dtype=bool)
+    inner = dk > 0
+    same[inner] = seg_of[dn[inner], dk[inner]] == seg_of[dn[inner], dk[inner] - 1]
+    live[same, 0] = False
     rr, cc = np.nonzero(live)
     n_rows = len(rr)
     rows = np.repeat(np.arange(n_rows), 2)
