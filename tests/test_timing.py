@@ -544,22 +544,16 @@ def _random_paths(rng: np.random.Generator, drones: int) -> list[np.ndarray]:
     return paths
 
 
-@pytest.mark.parametrize("seed", range(8))
-def test_close_runs_are_exactly_the_close_points(seed: int) -> None:
-    """The runs of close points found per segment pair hold every pair of points of two
-    drones nearer than r_i + r_j + step, and only those, each once: the same pairs as a
-    brute-force check of every pair of points, with one radius and with several."""
-    rng = np.random.default_rng(seed)
-    paths = _random_paths(rng, int(rng.integers(3, 9)))
-    radii = (np.full(len(paths), 1.5) if seed % 2 == 0
-             else rng.uniform(0.5, 2.5, size=len(paths)))
+def _check_close_runs(paths: list[np.ndarray], radii: np.ndarray) -> None:
+    """The runs of :func:`timing._close_runs` hold every pair of points of two drones nearer
+    than r_i + r_j + step, and only those, each once (a brute-force check of every pair)."""
+    one = bool(np.all(radii == radii[0]))
     step = 0.5 * float(radii.min())
     pts, owner, segs, _, parts = timing._path_samples(paths, step)
     at, seg, lo, hi = timing._close_runs(paths, pts, owner, segs, parts, radii, step)
     assert (lo <= hi).all()
     n_run = hi - lo + 1
-    found = np.repeat(at, n_run) * len(pts) + (
-        np.repeat(lo - np.cumsum(n_run) + n_run, n_run) + np.arange(int(n_run.sum())))
+    found = np.repeat(at, n_run) * len(pts) + timing._run_rows(lo, n_run)
     assert len(np.unique(found)) == len(found)  # each pair once per direction
     # a run lies on one segment of the drone it names, and the runs come drone by drone
     seg_owner = np.concatenate([np.full(len(p) - 1, i) for i, p in enumerate(paths)])
@@ -567,13 +561,32 @@ def test_close_runs_are_exactly_the_close_points(seed: int) -> None:
     assert (np.diff(owner[at]) >= 0).all()
     d2 = np.sum((pts[:, None, :] - pts[None, :, :]) ** 2, axis=2)
     reach = 2.0 * float(radii.max()) + step
-    bound = (np.full(d2.shape, np.nextafter(reach, 0.0) ** 2) if seed % 2 == 0
+    bound = (np.full(d2.shape, np.nextafter(reach, 0.0) ** 2) if one
              else (radii[owner][:, None] + radii[owner][None, :] + step) ** 2)
-    close = (d2 <= bound) if seed % 2 == 0 else (d2 < bound)
+    close = (d2 <= bound) if one else (d2 < bound)
     close &= owner[:, None] != owner[None, :]
     i, j = np.nonzero(close)
     assert len(i) > 0
     np.testing.assert_array_equal(np.sort(found), np.sort(i * len(pts) + j))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_close_runs_are_exactly_the_close_points(seed: int) -> None:
+    """The runs of close points found per segment pair are the close pairs of a brute-force
+    check, with one radius and with several."""
+    rng = np.random.default_rng(seed)
+    paths = _random_paths(rng, int(rng.integers(3, 9)))
+    radii = (np.full(len(paths), 1.5) if seed % 2 == 0
+             else rng.uniform(0.5, 2.5, size=len(paths)))
+    _check_close_runs(paths, radii)
+
+
+def test_close_runs_hold_the_point_of_a_segment_of_no_length() -> None:
+    """A path with a waypoint twice has a segment of no length, whose one point is close to
+    the drones that pass by it (and the points of its neighbours to the others' points)."""
+    paths = [np.array([[0.0, 0.0], [30.0, 0.0], [30.0, 0.0], [30.0, 40.0]]),
+             np.array([[0.0, 1.0], [60.0, 1.0]]), np.array([[30.0, 60.0], [31.0, 0.5]])]
+    _check_close_runs(paths, np.full(3, 1.5))
 
 
 @pytest.mark.parametrize("seed", range(16))

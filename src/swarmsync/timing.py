@@ -364,7 +364,7 @@ def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, seg
     hit = lows <= highs
     u_lo = np.where(hit, lows, np.inf).min(axis=0)
     u_hi = np.where(hit, highs, -np.inf).max(axis=0)
-    keep = np.isfinite(u_lo) & (u_lo <= 1.0) & (u_hi >= 0.0)
+    keep = (u_lo <= 1.0) & (u_hi >= 0.0)  # (the whole line: a segment of no length)
     own, oth, u_lo, u_hi = own[keep], oth[keep], u_lo[keep], u_hi[keep]
     if len(own) == 0:
         return none, none, none, none
@@ -374,8 +374,7 @@ def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, seg
     n_try = np.maximum(q_hi - q_lo + 1, 0)
     origin = first[own] + q_lo - 1  # the first point of own to try
     a_len = np.einsum("ij,ij->i", seg_along, seg_along)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        scale = parts / a_len
+    scale = np.divide(parts, a_len, out=np.zeros(len(a_len)), where=a_len > 0.0)
     index = np.int32 if len(pts) < 1 << 31 else np.int64
 
     def runs_of(pair: slice) -> tuple[np.ndarray, ...]:
@@ -393,15 +392,14 @@ def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, seg
         b = rx * seg_along[other, 0] + ry * seg_along[other, 1]
         c = rx * rx + ry * ry - bound
         disc = b * b - a_len[other] * c
-        ok = disc >= 0.0
-        point, other, bound, b, c, disc = point[ok], other[ok], bound[ok], b[ok], c[ok], disc[ok]
+        # (a segment of no length: its one point is close or not)
+        ok = (disc >= 0.0) & ((a_len[other] > 0.0) | (c < 0.0))
+        point, other, bound, b, disc = point[ok], other[ok], bound[ok], b[ok], disc[ok]
         root = np.sqrt(disc)
         lo_q = (b - root) * scale[other]
         hi_q = (b + root) * scale[other]
-        still = a_len[other] <= 0.0  # a segment of no length: its point is close or not
-        if still.any():
-            lo_q[still] = np.where(c[still] < 0.0, 1.0, np.inf)
-            hi_q[still] = np.where(c[still] < 0.0, np.inf, -np.inf)
+        still = a_len[other] <= 0.0
+        lo_q[still], hi_q[still] = 1.0, np.inf
         top, start_i = count[other], first[other] - 1  # point q of segment g: first[g] + q - 1
         lo_i = np.maximum(np.ceil(lo_q - _ROOT_DOUBT), 1.0).astype(np.int64) + start_i
         hi_i = np.minimum(np.floor(hi_q + _ROOT_DOUBT), top).astype(np.int64) + start_i
