@@ -662,8 +662,9 @@ def deconflict_waypoints(
                                 fixed=fixed[d], entry=entry[d] if has_lanes else None)
 
     workers = worker_threads(threads)
-    rows_of = np.bincount(owner[run_at[earlier]], minlength=len(paths)) > 0  # rows against
-    rows_both = cut[1:] > cut[:-1]  # earlier-ranked drones; against any
+    # drones with rows against earlier-ranked drones, and against any
+    rows_of = np.bincount(owner[run_at[earlier]], minlength=len(paths)) > 0
+    rows_both = cut[1:] > cut[:-1]
 
     def run(both: bool) -> bool:
         """One pass over every drone in rank order (the prioritised pass, or with ``both``

@@ -23,7 +23,6 @@ exactly those of sampling everything, for a fraction of the pairs at fleet scale
 
 from __future__ import annotations
 
-import os
 import threading
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -37,6 +36,7 @@ from swarmsync.bezier import BezierTrajectory, bernstein, evaluate_many
 from swarmsync.errors import Violation
 from swarmsync.plan import Plan
 from swarmsync.scenario import Scenario
+from swarmsync.solvers import worker_threads
 
 __all__ = ["VerifyOptions", "VerifyReport", "verify_plan"]
 
@@ -149,15 +149,11 @@ def _in_background(work: Callable[[], Any]) -> Future[Any]:
 
 def _least_clearance(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
                      radius: float) -> float:
-    """The least margin of :func:`_zone_margins` over every point and zone: each zone's
-    at the point nearest its centre (a k-d tree of the points, not every pair)."""
+    """The least margin of :func:`_zone_margins` over every point and zone, from the points
+    nearest each zone's centre only (a k-d tree of the points): each zone's least margin is
+    at its nearest point, and the others' margins there are margins of points too."""
     nearest = cKDTree(p).query(centers)[1]
-    q = p[nearest]
-    d = np.square(q[:, 0] - centers[:, 0])
-    d += np.square(q[:, 1] - centers[:, 1])
-    np.sqrt(d, out=d)
-    d -= radii + radius
-    return float(d.min())
+    return float(_zone_margins(p[nearest], centers, radii, radius).min())
 
 
 #: Fewer speed and acceleration samples (drones x times) than this are evaluated on the
@@ -405,8 +401,7 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
     def limits() -> tuple[np.ndarray, np.ndarray]:
         return _norms(curves, tf, 1), _norms(curves, tf, 2)
 
-    alone = ((opt.threads if opt.threads is not None else os.cpu_count() or 1) <= 1
-             or n * len(tf) < _THREADED_SAMPLES)
+    alone = worker_threads(opt.threads) <= 1 or n * len(tf) < _THREADED_SAMPLES
     norms = None if alone else _in_background(limits)
     pos = evaluate_many(curves, t)  # (N, T, 2)
     flown = np.linalg.norm(np.diff(pos, axis=1), axis=-1).sum(axis=1)
