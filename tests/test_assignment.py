@@ -105,13 +105,13 @@ def test_odd_cycles_of_clashes_are_solved_exactly(monkeypatch) -> None:
     import swarmsync.assignment as asg
 
     calls = {"relaxed": 0, "integer": 0}
-    real = asg.milp
+    real = asg._solve
 
-    def counted(*args, **kwargs):
-        calls["integer" if kwargs["integrality"].any() else "relaxed"] += 1
-        return real(*args, **kwargs)
+    def counted(program, lb, ub, integer):
+        calls["integer" if integer else "relaxed"] += 1
+        return real(program, lb, ub, integer)
 
-    monkeypatch.setattr(asg, "milp", counted)
+    monkeypatch.setattr(asg, "_solve", counted)
     for cost, conflicts, force in _odd_cycle_instances():
         res = assign(cost, conflicts, force)
         assert res.objective == pytest.approx(_brute_force(cost, conflicts, force), abs=1e-6)
@@ -227,22 +227,70 @@ def test_approach_legs_of_goals_facing_each_other_clash() -> None:
 def test_a_fractional_relaxation_is_settled_by_the_small_program(monkeypatch) -> None:
     """Where the relaxation is fractional, branch and bound over the drones with fractional
     choices (the others keep theirs) is accepted only when its objective is within the
-    optimality gap of the relaxation's bound; every answer stays within that gap of brute
-    force, and some instances need no branch and bound over the whole program."""
+    optimality gap of the relaxation's bound; every answer stays within that gap (a share
+    of the least path cost) of brute force, and some instances need no branch and bound
+    over the whole program."""
     import swarmsync.assignment as asg
 
     settled = {"small": 0, "whole": 0}
-    real = asg.milp
+    real = asg._solve
 
-    def counted(*args, **kwargs):
-        if kwargs["integrality"].any():
-            whole = np.all(kwargs["bounds"].lb == 0) and np.all(kwargs["bounds"].ub == 1)
-            settled["whole" if whole else "small"] += 1
-        return real(*args, **kwargs)
+    def counted(program, lb, ub, integer):
+        if integer:
+            settled["whole" if np.all(lb == 0) and np.all(ub == 1) else "small"] += 1
+        return real(program, lb, ub, integer)
 
-    monkeypatch.setattr(asg, "milp", counted)
+    monkeypatch.setattr(asg, "_solve", counted)
     for cost, conflicts, force in _odd_cycle_instances():
         best = _brute_force(cost, conflicts, force)
         res = assign(cost, conflicts, force)
-        assert res.objective <= best + asg._MIP_GAP * abs(best) + 1e-9
+        least = sum(min(c[d].min() for c in cost) for d in range(cost[0].shape[0]))
+        assert res.objective <= best + asg._MIP_GAP * least + 1e-9
     assert settled["small"] > 0
+
+
+def test_the_priced_relaxation_is_the_whole_one(monkeypatch) -> None:
+    """Pricing (forced on small programs: first each drone's cheapest choice and its coarse
+    goal's slots, then one choice per drone per round) reaches the whole relaxation's
+    optimum without solving it; the assignments equal brute force, and many instances
+    took more than one round."""
+    import swarmsync.assignment as asg
+
+    whole, rounds = [], []
+    real, real_highs = asg._solve, asg.solve_highs
+
+    def counted(program, lb, ub, integer):
+        whole.append(not integer)
+        return real(program, lb, ub, integer)
+
+    def highs(*args, **kwargs):
+        rounds[-1] += 1
+        return real_highs(*args, **kwargs)
+
+    for name, value in (("_PRICED_COLUMNS", 0), ("_PRICED_SEED", 1), ("_PRICED_STEP", 1),
+                        ("_PRICED_ROUNDS", 1000)):
+        monkeypatch.setattr(asg, name, value)
+    monkeypatch.setattr(asg, "_solve", counted)
+    monkeypatch.setattr(asg, "solve_highs", highs)
+    rng = np.random.default_rng(700)
+    for _ in range(30):
+        n_drones = int(rng.integers(2, 4))
+        cost = [rng.uniform(10, 100, (n_drones, int(rng.integers(1, 4)))) for _ in range(4)]
+        conflicts = [[(0, 1)] if c.shape[1] > 1 and rng.uniform() < 0.5 else [] for c in cost]
+        cross = [(g, a, h, b) for g in range(4) for h in range(g + 1, 4)
+                 for a in range(cost[g].shape[1]) for b in range(cost[h].shape[1])
+                 if rng.uniform() < 0.2]
+        force = float(rng.uniform(0, 40))
+        expected = _brute_force(cost, conflicts, force, cross)
+        if np.isinf(expected):
+            continue
+        rounds.append(-1)  # the coarse program's solve is not a round
+        res = assign(cost, conflicts, force, cross=cross)
+        assert not any(whole)  # the whole relaxation was never solved
+        assert res.objective == pytest.approx(expected, abs=1e-6)
+    assert sum(r > 1 for r in rounds) >= 5
+    # no assignment at all (two goals of one slot each, clashing; the coarse program does
+    # not see the clash): pricing ends on an artificial, and the whole program proves it
+    with pytest.raises(InfeasiblePlanError):
+        assign([rng.uniform(10, 100, (2, 1)), rng.uniform(10, 100, (2, 1))], [[], []], 0.0,
+               cross=[(0, 0, 1, 0)])

@@ -3,7 +3,8 @@
 
 The paper's cost is total path cost plus a *spread* term (goals covered) and a *force* term
 (drones per goal).  We solve it exactly as a small mixed-integer program on HiGHS
-(``scipy.optimize.milp``):
+(relaxations through ``scipy.optimize.milp``, branch and bound and pricing through
+``highspy``, :func:`swarmsync.solvers.solve_highs`):
 
 * ``x[d, g, a]`` = 1 when drone ``d`` flies to goal ``g`` through approach slot ``a``;
 * ``y[g, m]`` = 1 when goal ``g`` has at least ``m`` drones.
@@ -21,8 +22,8 @@ every scenario measured without clashes between goals, and is then the program's
 drones: 0.09 s instead of 0.40 s of branch and bound, 256 drones: 2.8 s instead of 8.6 s).
 The clashes between goals can leave it fractional (the 64-drone benchmark: 63 fractional
 variables): branch and bound over those drones alone, the others kept, settles it when its
-objective is within the optimality gap of the relaxation's (0.4 s instead of 1.9 s over
-the whole program); otherwise branch and bound runs over everything.  The objective is
+objective is within the optimality gap of the relaxation's (0.06-0.09 s instead of 1.9 s
+over the whole program); otherwise branch and bound runs over everything.  The objective is
 ``sum c x - sum_g sum_m value_m y[g, m]`` with
 ``value_1`` large when there are fewer drones than goals (spread: cover as many goals as
 possible; with at least as many drones as goals every goal is covered by constraint) and
@@ -32,11 +33,12 @@ previous one, so extra drones spread over goals unless paths say otherwise.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import Bounds, LinearConstraint, OptimizeResult, milp
-from scipy.sparse import coo_matrix, csr_matrix
+from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.sparse import coo_matrix, csc_matrix, csr_matrix, hstack
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -45,6 +47,7 @@ from swarmsync.geometry import segment_distance
 from swarmsync.roadmap import Roadmap
 from swarmsync.scenario import Scenario
 from swarmsync.search import PathTable
+from swarmsync.solvers import HighsResult, solve_highs
 
 __all__ = [
     "Assignment",
@@ -331,24 +334,24 @@ def assign(
     for g in range(n_goals):
         if n >= n_goals and caps[g] == 0:
             raise NoPathError(f"goal index {g} has no approach", goal=str(g))
-    mat = coo_matrix(
+    least = np.full(n, np.inf)
+    np.minimum.at(least, xd_a, primary)
+    program = _Program(obj, coo_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r, nv)
-    ).tocsr()
-    rows_c = LinearConstraint(mat, np.array(lo), np.array(hi))
+    ).tocsc(), np.array(lo), np.array(hi), _MIP_GAP * max(float(least.sum()), 1.0))
     # The linear relaxation first: with a row per clique of clashing slots (not per pair) its
     # optimum has been integral on every scenario measured without clashes between goals
     # (paper, generated fleets of 16 to 256, swap, ring, dense), and an integral optimum of a
     # relaxation is the program's.  A fractional one goes to branch and bound over its
     # fractional drones, then if need be over everything.
-    res = milp(obj, constraints=rows_c, integrality=np.zeros(nv), bounds=Bounds(0, 1),
-               options={"presolve": True})
-    if res.status == 0 and res.x is not None and \
-            np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
-        res = _round_fractional(obj, rows_c, res, xd_a, nx)
-    if res.status != 0 or res.x is None or np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
-        res = milp(obj, constraints=rows_c, integrality=np.ones(nv), bounds=Bounds(0, 1),
-                   options={"presolve": True})
-    if res.status != 0 or res.x is None:
+    zeros, ones = np.zeros(nv), np.ones(nv)
+    res = _relaxation(program, xd_a, xg_a, nx, lambda: [
+        _capacity(c.shape[1], conflicts[g]) for g, c in enumerate(cost)], force)
+    if res.x is not None and np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
+        res = _round_fractional(program, res, xd_a, nx)
+    if res.x is None or np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
+        res = _solve(program, zeros, ones, integer=True)
+    if res.x is None:
         raise InfeasiblePlanError(
             f"no assignment of drones to goals meets the constraints ({res.message})",
             stage="assignment",
@@ -360,41 +363,218 @@ def assign(
     goal[xd_a[x]] = xg_a[x]
     slot[xd_a[x]] = xa_a[x]
     chosen = np.array([cost[goal[d]][d, slot[d]] for d in range(n)])
-    value = float(res.fun) - float((xc_a - primary) @ res.x[:nx])  # without the ties
+    value = res.objective - float((xc_a - primary) @ res.x[:nx])  # without the ties
     return Assignment(goal=goal, slot=slot, cost=chosen, objective=value)
 
 
 #: Largest distance from 0 or 1 of a relaxed solution taken as integral.
 _INTEGRAL = 1e-6
 
-#: Relative gap at which an assignment is taken as optimal (HiGHS's default ``mip_rel_gap``,
-#: where its branch and bound stops).
+#: Gap at which an assignment is taken as optimal, relative to the fleet's least path cost
+#: (each drone's cheapest choice): branch and bound stops there.  Relative to the objective,
+#: as HiGHS's default ``mip_rel_gap`` is, the gap grew with the value of goals covered: with
+#: fewer drones than goals (that value is 1000 force N per goal) an assignment 10.8 m longer
+#: than the best, within the gap of an objective of -193,078, was taken as optimal.
 _MIP_GAP = 1e-4
 
 
-def _round_fractional(obj: np.ndarray, rows: LinearConstraint, relaxed: OptimizeResult,
-                      drone_of: np.ndarray, nx: int) -> OptimizeResult:
+@dataclass(frozen=True)
+class _Program:
+    """The assignment's program: minimise ``cost'v`` subject to ``lower <= rows v <= upper``
+    and bounds on ``v``; branch and bound stops within ``gap`` of the optimum."""
+
+    cost: np.ndarray
+    rows: csc_matrix
+    lower: np.ndarray
+    upper: np.ndarray
+    gap: float  # absolute optimality gap of branch and bound
+
+
+def _solve(program: _Program, lb: np.ndarray, ub: np.ndarray, integer: bool) -> HighsResult:
+    """``program`` within the bounds ``lb <= v <= ub``: its linear relaxation, or with every
+    variable integer (branch and bound, :func:`~swarmsync.solvers.solve_highs`).
+
+    The relaxation is solved by HiGHS through ``scipy.optimize.milp``, as in earlier
+    releases.  Its optimum is rarely one vertex: drones whose paths join at a node can swap
+    slots at no cost, and the ties that tell them apart are below the simplex method's
+    tolerances.  Which vertex comes back decides plans that are no better or worse on
+    average, yet differ one by one: with HiGHS 1.16 (``highspy``) and Devex pricing, 40 of
+    the 64-drone benchmark's drones take other slots at the same cost, and that plan's
+    deconfliction needs a program over whole flights (3.2 s instead of 1.6 s), while on 40
+    seeds the first attempts are as many (34 instead of 32).  Keeping scipy's vertex keeps
+    the plans that were measured.
+    """
+    if integer:
+        return solve_highs(program.cost, program.rows, program.lower, program.upper, lb, ub,
+                           integer=True, mip_gap=program.gap)
+    res = milp(program.cost, constraints=LinearConstraint(program.rows, program.lower,
+                                                          program.upper),
+               integrality=np.zeros(len(program.cost)), bounds=Bounds(lb, ub),
+               options={"presolve": True})
+    if res.status == 0 and res.x is not None:
+        return HighsResult("optimal", np.asarray(res.x), float(res.fun), str(res.message))
+    return HighsResult("infeasible" if res.status == 2 else "failed", None, float("nan"),
+                       str(res.message))
+
+
+#: Relaxations with more assignment variables than this are solved by pricing
+#: (:func:`_relaxation`): at 256 drones (181,632) in 0.9-1.1 s instead of 3.5-4.6 s (2.4-2.9 s
+#: with Devex pricing); at 128 drones (about 53,000) the two take about the same time.
+_PRICED_COLUMNS = 100_000
+
+#: Pricing: each drone's cheapest choices in the first restricted program, and the most
+#: choices of negative reduced cost one round adds per drone.
+_PRICED_SEED = 16
+_PRICED_STEP = 32
+
+#: Reduced cost [objective units] below which a left-out choice would improve the
+#: restricted optimum (HiGHS's dual feasibility tolerance is 1e-7; with every reduced cost
+#: above ``-1e-6`` the restricted optimum is within ``1e-6 N`` of the whole one).
+_PRICED_TOLERANCE = 1e-6
+
+#: Rounds of pricing before the whole relaxation is solved instead.
+_PRICED_ROUNDS = 12
+
+
+def _relaxation(program: _Program, drone_of: np.ndarray, goal_of: np.ndarray, nx: int,
+                capacity: Callable[[], list[int]], force: float) -> HighsResult:
+    """The linear relaxation of ``program``, by pricing (column generation) when it has more
+    than ``_PRICED_COLUMNS`` assignment variables.
+
+    Most of a large fleet's choices are far from optimal (at 256 drones, 704 slots each).
+    The relaxation is solved over a few of them, its row duals price every choice left out
+    (reduced cost ``c - A'y``), the choices that would improve it join, and so on until none
+    would: the restricted optimum is then the whole program's (its duals are feasible for
+    the whole program), to the tolerance ``_PRICED_TOLERANCE``.
+
+    The first choices are each drone's ``_PRICED_SEED`` cheapest and every slot of the goals
+    a coarse program sends it to: drones to goals at each goal's capacity (the most slots
+    of it usable together), without slots or clashes between goals.  Without those a drone
+    may have no room anywhere (every goal is full of nearer drones).  Each equality row with
+    a right-hand side (a drone takes one slot; a goal gets a drone) has an artificial
+    variable at a large cost, so that every restricted program has a solution; a restricted
+    optimum that still uses one prices the choices that would free it.  When the rounds run
+    out, or the coarse program has no solution, the whole relaxation is solved.
+    """
+    nv = len(program.cost)
+    zeros, ones = np.zeros(nv), np.ones(nv)
+    if nx <= _PRICED_COLUMNS:
+        return _solve(program, zeros, ones, integer=False)
+    n = int(drone_of.max()) + 1
+    cost = program.cost[:nx]
+    active = np.zeros(nv, dtype=bool)
+    active[nx:] = True  # goal counts and slot uses: few
+    order = np.lexsort((cost, drone_of))
+    rank = np.arange(nx) - np.searchsorted(drone_of[order], drone_of[order])
+    active[order[rank < _PRICED_SEED]] = True
+    coarse = _coarse_goals(cost, drone_of, goal_of, n, capacity(), force)
+    if coarse is None:
+        return _solve(program, zeros, ones, integer=False)
+    active[:nx] |= coarse[drone_of, goal_of]
+    need = np.flatnonzero((program.lower == program.upper) & (program.lower != 0))
+    artificial = csc_matrix((np.ones(len(need)), (need, np.arange(len(need)))),
+                            shape=(program.rows.shape[0], len(need)))
+    big = 1e3 * float(np.abs(program.cost).max(initial=1.0))
+    for _ in range(_PRICED_ROUNDS):
+        cols = np.flatnonzero(active)
+        rows = hstack([program.rows[:, cols], artificial], format="csc")
+        lb = np.zeros(rows.shape[1])
+        ub = np.concatenate([np.ones(len(cols)), np.full(len(need), np.inf)])
+        res = solve_highs(np.concatenate([program.cost[cols], np.full(len(need), big)]), rows,
+                          program.lower, program.upper, lb, ub)
+        if res.x is None or res.row_dual is None:
+            break
+        reduced = cost - program.rows[:, :nx].T @ res.row_dual
+        gain = np.flatnonzero(~active[:nx] & (reduced < -_PRICED_TOLERANCE))
+        if len(gain) == 0:
+            if res.x[len(cols):].max(initial=0.0) > _INTEGRAL:
+                break  # no choice frees an artificial: leave it to the whole program
+            x = np.zeros(nv)
+            x[cols] = res.x[: len(cols)]
+            return HighsResult("optimal", x, res.objective, res.message)
+        gain = gain[np.lexsort((reduced[gain], drone_of[gain]))]
+        rank = np.arange(len(gain)) - np.searchsorted(drone_of[gain], drone_of[gain])
+        active[gain[rank < _PRICED_STEP]] = True
+    return _solve(program, zeros, ones, integer=False)
+
+
+def _coarse_goals(cost: np.ndarray, drone_of: np.ndarray, goal_of: np.ndarray, n: int,
+                  capacity: list[int], force: float) -> np.ndarray | None:
+    """(N, G) whether the coarse relaxation sends each drone to each goal: drones to goals
+    at the cheapest slot's cost, at most ``capacity[g]`` drones at goal ``g``, with the
+    assignment's values of drones per goal; ``None`` if it has no solution."""
+    n_goals = len(capacity)
+    best = np.full((n, n_goals), np.inf)
+    np.minimum.at(best, (drone_of, goal_of), cost)
+    dz, gz = np.nonzero(np.isfinite(best))
+    caps = np.minimum(np.asarray(capacity), n)
+    y_off = len(dz) + np.concatenate([[0], np.cumsum(caps)[:-1]]).astype(np.int64)
+    nv = len(dz) + int(caps.sum())
+    obj = np.concatenate([best[dz, gz], np.zeros(nv - len(dz))])
+    # each drone one goal, then per goal: its count, y[g, m] >= y[g, m + 1], the spread
+    r_i, c_i, v_i = [dz], [np.arange(len(dz))], [np.ones(len(dz))]
+    lo, hi = [np.ones(n)], [np.ones(n)]
+    r = n
+    for g in range(n_goals):
+        ys = y_off[g] + np.arange(caps[g])
+        obj[ys] = -_values(n, n_goals, int(caps[g]), force)
+        at = np.flatnonzero(gz == g)
+        r_i += [np.full(len(at) + len(ys), r)]
+        c_i += [np.concatenate([at, ys])]
+        v_i += [np.concatenate([np.ones(len(at)), -np.ones(len(ys))])]
+        lo.append(np.zeros(1))
+        hi.append(np.zeros(1))
+        r += 1
+        if len(ys) > 1:
+            steps = np.arange(len(ys) - 1)
+            r_i += [np.repeat(r + steps, 2)]
+            c_i += [np.stack([ys[:-1], ys[1:]], axis=1).ravel()]
+            v_i += [np.tile([1.0, -1.0], len(steps))]
+            lo.append(np.zeros(len(steps)))
+            hi.append(np.full(len(steps), np.inf))
+            r += len(steps)
+        if n >= n_goals and len(ys):
+            r_i += [np.array([r])]
+            c_i += [ys[:1]]
+            v_i += [np.ones(1)]
+            lo.append(np.ones(1))
+            hi.append(np.ones(1))
+            r += 1
+    mat = coo_matrix((np.concatenate(v_i), (np.concatenate(r_i), np.concatenate(c_i))),
+                     shape=(r, nv)).tocsc()
+    res = solve_highs(obj, mat, np.concatenate(lo), np.concatenate(hi), np.zeros(nv),
+                      np.ones(nv))
+    if res.x is None:
+        return None
+    out = np.zeros((n, n_goals), dtype=bool)
+    out[dz, gz] = res.x[: len(dz)] > _INTEGRAL
+    return out
+
+
+def _round_fractional(program: _Program, relaxed: HighsResult, drone_of: np.ndarray,
+                      nx: int) -> HighsResult:
     """The program's optimum from a fractional relaxed one, when a small program proves it.
 
     The drones whose choices are all integral in the relaxation keep them, and branch and
     bound runs over the others only.  Its optimum is feasible for the whole program, and
-    when its objective is within ``_MIP_GAP`` (relative) of the relaxation's, a lower bound
-    of the whole program's, it is as good a certificate as branch and bound on everything
-    gives (HiGHS stops there at the same relative gap); otherwise the relaxed result is
+    when its objective is within the program's gap of the relaxation's, a lower bound of
+    the whole program's, it is as good a certificate as branch and bound on everything
+    gives (which stops at the same gap); otherwise the relaxed result is
     returned unchanged and the caller runs branch and bound on everything.  At 64 drones the
-    clash rows between goals leave 63 fractional variables; the small program takes 0.4 s
-    instead of 1.9 s, to the same assignment (objective 70,814.5, relaxation 70,812.4).
+    clash rows between goals leave 63 fractional variables (15 drones); the small program
+    takes 0.08 s instead of 1.9 s over the whole program, to an assignment of the same
+    objective (70,814.5, relaxation 70,812.4).
     """
     x = relaxed.x
+    assert x is not None
     frac = np.abs(x[:nx] - np.round(x[:nx])) > _INTEGRAL
     free = np.isin(drone_of, np.unique(drone_of[frac]))
     lo, hi = np.zeros(len(x)), np.ones(len(x))
     lo[:nx][~free] = hi[:nx][~free] = np.round(x[:nx][~free])
-    res = milp(obj, constraints=rows, integrality=np.ones(len(x)), bounds=Bounds(lo, hi),
-               options={"presolve": True})
-    if res.status != 0 or res.x is None:
+    res = _solve(program, lo, hi, integer=True)
+    if res.x is None:
         return relaxed
-    if res.fun > relaxed.fun + _MIP_GAP * max(1.0, abs(res.fun)):
+    if res.objective > relaxed.objective + program.gap:
         return relaxed
     return res
 
@@ -462,7 +642,12 @@ def assign_goals(
     # Drones whose best paths join at one roadmap node cost the same in any order from there
     # on (at 64 drones whole clusters do).  Such ties go to the least sum of squared distances
     # from starts to approach nodes: the order in which straight, synchronised flights keep
-    # apart (Turpin et al.'s CAPT), so fewer of the equal-cost paths cross.
+    # apart (Turpin et al.'s CAPT), so fewer of the equal-cost paths cross.  That decides
+    # small programs; in a fleet the term is below the simplex method's tolerances, and the
+    # order among equal costs is the solver's (at 64 drones, neither HiGHS 1.12 nor 1.16
+    # returned the least one).  Re-matching the drones to the slots used by least path cost,
+    # then least squared distances (exact, Hungarian method) was tried: on 40 seeds of 64
+    # drones 35 first attempts instead of 32, but at 128 drones seeds 5 and 10 did not plan.
     ties = [np.sum((sc.starts[:, None, :] - rm.nodes[rm.approach[g]][None]) ** 2, axis=2)
             for g in range(len(sc.goals))]
     try:

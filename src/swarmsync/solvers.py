@@ -1,4 +1,4 @@
-"""The conic solver adapter: one place that knows Clarabel's API.
+"""The solver adapters: one place that knows Clarabel's API, and HiGHS's for the assignment.
 
 Problems are stated in Clarabel's form: minimise ``1/2 x'Px + q'x`` subject to
 ``A x + s = b``, ``s`` in a product of cones listed in row order (zero cone for equalities,
@@ -14,8 +14,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["ConeProblem", "ConeSolution", "LinearSolution", "SolverOptions", "solve_cone_problem",
-           "solve_linear_part", "worker_threads"]
+__all__ = ["ConeProblem", "ConeSolution", "HighsResult", "LinearSolution", "SolverOptions",
+           "solve_cone_problem", "solve_highs", "solve_linear_part", "worker_threads"]
 
 
 def worker_threads(threads: int | None) -> int:
@@ -230,3 +230,89 @@ def solve_linear_part(prob: ConeProblem, time_limit: float = 30.0) -> LinearSolu
     if res.status == 0:
         return LinearSolution("solved", np.asarray(res.x, dtype=float), seconds)
     return LinearSolution("infeasible" if res.status == 2 else "failed", None, seconds)
+
+
+@dataclass(frozen=True)
+class HighsResult:
+    """Result of :func:`solve_highs`: ``status`` is ``optimal``, ``infeasible`` or
+    ``failed``; ``x`` is ``None`` unless optimal."""
+
+    status: str
+    x: np.ndarray | None
+    objective: float
+    message: str
+    row_dual: np.ndarray | None = None
+
+
+#: HiGHS's presolve rule number of probing (``kPresolveRuleProbing``), switched off through
+#: the bit mask ``presolve_rule_off``.
+_HIGHS_PROBING = 15
+
+#: HiGHS's ``simplex_dual_edge_weight_strategy`` value for Devex pricing.
+_HIGHS_DEVEX = 1
+
+
+def solve_highs(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
+                row_upper: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                integer: bool = False, mip_gap: float | None = None) -> HighsResult:
+    """Minimise ``cost'x`` subject to ``row_lower <= a x <= row_upper`` and
+    ``lower <= x <= upper`` with HiGHS (through ``highspy``), every variable integer when
+    ``integer``; infinite bounds are ``inf``.  Branch and bound stops within ``mip_gap``
+    (absolute) of the optimum, or by default at HiGHS's relative gap (``mip_rel_gap``,
+    1e-4 of the objective).  A linear program's result has the row duals
+    ``y``: ``cost - a' y`` are the reduced costs (non-negative at an optimum for columns at
+    their lower bound).
+
+    Settings that differ from HiGHS's defaults, chosen on the assignment's programs (0-1
+    variables, rows of ones):
+
+    * a linear program's dual simplex prices with Devex weights instead of steepest edge:
+      the whole 256-drone relaxation (2,282 rows, 181,632 columns) takes 2.4-2.9 s instead
+      of 3.5-4.6 s, to the same optimal objective (at 64 drones, 0.07 s either way); the
+      assignment's pricing rounds solve programs of that kind;
+    * branch and bound neither probes in its presolve nor runs the feasibility-jump
+      heuristic: at 64 drones the program over the drones whose relaxed choices are
+      fractional takes 0.06 s instead of 0.25 s (probing was 0.13 s of it; HiGHS itself
+      suggests switching it off when it runs long), to the same optimal objective.  Devex
+      there makes it slower (0.09 s).
+    """
+    import highspy
+
+    # The binding itself, not its Python subclass ``Highs``: that one enables callbacks on
+    # construction, which prints HiGHS's banner to standard output before the output flag
+    # can be cleared (and a plan's output is the caller's).
+    h = highspy._Highs()  # type: ignore[attr-defined]  # (in highspy.__all__, not its stubs)
+    h.setOptionValue("output_flag", False)
+    if integer:
+        h.setOptionValue("presolve_rule_off", 1 << _HIGHS_PROBING)
+        h.setOptionValue("mip_heuristic_run_feasibility_jump", False)
+        if mip_gap is not None:
+            h.setOptionValue("mip_rel_gap", 0.0)
+            h.setOptionValue("mip_abs_gap", float(mip_gap))
+    else:
+        h.setOptionValue("simplex_dual_edge_weight_strategy", _HIGHS_DEVEX)
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = int(a.shape[1]), int(a.shape[0])
+    lp.col_cost_ = np.asarray(cost, dtype=float)
+    lp.col_lower_ = np.asarray(lower, dtype=float)
+    lp.col_upper_ = np.asarray(upper, dtype=float)
+    lp.row_lower_ = np.asarray(row_lower, dtype=float)
+    lp.row_upper_ = np.asarray(row_upper, dtype=float)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = a.indptr
+    lp.a_matrix_.index_ = a.indices
+    lp.a_matrix_.value_ = a.data.astype(float)
+    if integer:
+        lp.integrality_ = [highspy.HighsVarType.kInteger] * lp.num_col_
+    h.passModel(lp)
+    h.run()
+    model = h.getModelStatus()
+    message = h.modelStatusToString(model)
+    if model == highspy.HighsModelStatus.kOptimal:
+        solution = h.getSolution()
+        x = np.asarray(solution.col_value, dtype=float)
+        dual = None if integer else np.asarray(solution.row_dual, dtype=float)
+        return HighsResult("optimal", x, float(h.getInfo().objective_function_value), message,
+                           dual)
+    infeasible = model == highspy.HighsModelStatus.kInfeasible
+    return HighsResult("infeasible" if infeasible else "failed", None, float("nan"), message)
