@@ -249,30 +249,13 @@ def test_a_fractional_relaxation_is_settled_by_the_small_program(monkeypatch) ->
     assert settled["small"] > 0
 
 
-def test_the_priced_relaxation_is_the_whole_one(monkeypatch) -> None:
-    """Pricing (forced on small programs: first each drone's cheapest choice and its coarse
-    goal's slots, then one choice per drone per round) reaches the whole relaxation's
-    optimum without solving it; the assignments equal brute force, and many instances
-    took more than one round."""
-    import swarmsync.assignment as asg
-
-    whole, rounds = [], []
-    real, real_highs = asg._solve, asg.solve_highs
-
-    def counted(program, lb, ub, integer):
-        whole.append(not integer)
-        return real(program, lb, ub, integer)
-
-    def highs(*args, **kwargs):
-        rounds[-1] += 1
-        return real_highs(*args, **kwargs)
-
-    for name, value in (("_PRICED_COLUMNS", 0), ("_PRICED_SEED", 1), ("_PRICED_STEP", 1),
-                        ("_PRICED_ROUNDS", 1000)):
-        monkeypatch.setattr(asg, name, value)
-    monkeypatch.setattr(asg, "_solve", counted)
-    monkeypatch.setattr(asg, "solve_highs", highs)
+def test_with_fewer_drones_than_goals_the_path_cost_is_exactly_the_least() -> None:
+    """Two or three drones, four goals: covering a goal is worth 1000 force N, so the
+    objective is large and negative, and a gap relative to it would let longer paths pass
+    (10.8 m on one of these instances).  The gap is relative to the fleet's least path cost:
+    every answer equals brute force."""
     rng = np.random.default_rng(700)
+    solved = 0
     for _ in range(30):
         n_drones = int(rng.integers(2, 4))
         cost = [rng.uniform(10, 100, (n_drones, int(rng.integers(1, 4)))) for _ in range(4)]
@@ -284,13 +267,7 @@ def test_the_priced_relaxation_is_the_whole_one(monkeypatch) -> None:
         expected = _brute_force(cost, conflicts, force, cross)
         if np.isinf(expected):
             continue
-        rounds.append(-1)  # the coarse program's solve is not a round
-        res = assign(cost, conflicts, force, cross=cross)
-        assert not any(whole)  # the whole relaxation was never solved
-        assert res.objective == pytest.approx(expected, abs=1e-6)
-    assert sum(r > 1 for r in rounds) >= 5
-    # no assignment at all (two goals of one slot each, clashing; the coarse program does
-    # not see the clash): pricing ends on an artificial, and the whole program proves it
-    with pytest.raises(InfeasiblePlanError):
-        assign([rng.uniform(10, 100, (2, 1)), rng.uniform(10, 100, (2, 1))], [[], []], 0.0,
-               cross=[(0, 0, 1, 0)])
+        assert assign(cost, conflicts, force, cross=cross).objective == pytest.approx(
+            expected, abs=1e-6)
+        solved += 1
+    assert solved >= 20

@@ -3,8 +3,8 @@
 
 The paper's cost is total path cost plus a *spread* term (goals covered) and a *force* term
 (drones per goal).  We solve it exactly as a small mixed-integer program on HiGHS
-(relaxations through ``scipy.optimize.milp``, branch and bound and pricing through
-``highspy``, :func:`swarmsync.solvers.solve_highs`):
+(the relaxation through ``scipy.optimize.milp``, branch and bound through ``highspy``,
+:func:`swarmsync.solvers.solve_milp`):
 
 * ``x[d, g, a]`` = 1 when drone ``d`` flies to goal ``g`` through approach slot ``a``;
 * ``y[g, m]`` = 1 when goal ``g`` has at least ``m`` drones.
@@ -33,12 +33,11 @@ previous one, so extra drones spread over goals unless paths say otherwise.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import Bounds, LinearConstraint, milp
-from scipy.sparse import coo_matrix, csc_matrix, csr_matrix, hstack
+from scipy.sparse import coo_matrix, csc_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -47,7 +46,7 @@ from swarmsync.geometry import segment_distance
 from swarmsync.roadmap import Roadmap
 from swarmsync.scenario import Scenario
 from swarmsync.search import PathTable
-from swarmsync.solvers import HighsResult, solve_highs
+from swarmsync.solvers import MilpSolution, solve_milp
 
 __all__ = [
     "Assignment",
@@ -345,8 +344,7 @@ def assign(
     # relaxation is the program's.  A fractional one goes to branch and bound over its
     # fractional drones, then if need be over everything.
     zeros, ones = np.zeros(nv), np.ones(nv)
-    res = _relaxation(program, xd_a, xg_a, nx, lambda: [
-        _capacity(c.shape[1], conflicts[g]) for g, c in enumerate(cost)], force)
+    res = _solve(program, zeros, ones, integer=False)
     if res.x is not None and np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
         res = _round_fractional(program, res, xd_a, nx)
     if res.x is None or np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
@@ -390,169 +388,37 @@ class _Program:
     gap: float  # absolute optimality gap of branch and bound
 
 
-def _solve(program: _Program, lb: np.ndarray, ub: np.ndarray, integer: bool) -> HighsResult:
+def _solve(program: _Program, lb: np.ndarray, ub: np.ndarray, integer: bool) -> MilpSolution:
     """``program`` within the bounds ``lb <= v <= ub``: its linear relaxation, or with every
-    variable integer (branch and bound, :func:`~swarmsync.solvers.solve_highs`).
+    variable integer (branch and bound, :func:`~swarmsync.solvers.solve_milp`).
 
     The relaxation is solved by HiGHS through ``scipy.optimize.milp``, as in earlier
     releases.  Its optimum is rarely one vertex: drones whose paths join at a node can swap
     slots at no cost, and the ties that tell them apart are below the simplex method's
-    tolerances.  Which vertex comes back decides plans that are no better or worse on
-    average, yet differ one by one: with HiGHS 1.16 (``highspy``) and Devex pricing, 40 of
-    the 64-drone benchmark's drones take other slots at the same cost, and that plan's
-    deconfliction needs a program over whole flights (3.2 s instead of 1.6 s), while on 40
-    seeds the first attempts are as many (34 instead of 32).  Keeping scipy's vertex keeps
-    the plans that were measured.
+    tolerances.  Which vertex comes back decides plans one by one, no better or worse on
+    average.  Through ``highspy`` (HiGHS 1.16, Devex pricing), 40 of the 64-drone
+    benchmark's drones take other slots at the same cost and its deconfliction needs a
+    program over whole flights (3.2 s instead of 1.6 s), while 40 seeds have as many first
+    attempts (34, not 32).  By column generation (0.9 s instead of 3.5-4.6 s at 256 drones),
+    the 256-drone benchmark's vertex sends 22 drones through one narrow lane, and it plans on
+    its fourth attempt (124 s instead of about 22 s).  So scipy's vertex is kept: the plans
+    measured stay.  An assignment that saw lanes could choose among equal costs on purpose.
     """
     if integer:
-        return solve_highs(program.cost, program.rows, program.lower, program.upper, lb, ub,
-                           integer=True, mip_gap=program.gap)
+        return solve_milp(program.cost, program.rows, program.lower, program.upper, lb, ub,
+                          program.gap)
     res = milp(program.cost, constraints=LinearConstraint(program.rows, program.lower,
                                                           program.upper),
                integrality=np.zeros(len(program.cost)), bounds=Bounds(lb, ub),
                options={"presolve": True})
     if res.status == 0 and res.x is not None:
-        return HighsResult("optimal", np.asarray(res.x), float(res.fun), str(res.message))
-    return HighsResult("infeasible" if res.status == 2 else "failed", None, float("nan"),
+        return MilpSolution("optimal", np.asarray(res.x), float(res.fun), str(res.message))
+    return MilpSolution("infeasible" if res.status == 2 else "failed", None, float("nan"),
                        str(res.message))
 
 
-#: Relaxations with more assignment variables than this are solved by pricing
-#: (:func:`_relaxation`): at 256 drones (181,632) in 0.9-1.1 s instead of 3.5-4.6 s (2.4-2.9 s
-#: with Devex pricing); at 128 drones (about 53,000) the two take about the same time.
-_PRICED_COLUMNS = 100_000
-
-#: Pricing: each drone's cheapest choices in the first restricted program, and the most
-#: choices of negative reduced cost one round adds per drone.
-_PRICED_SEED = 16
-_PRICED_STEP = 32
-
-#: Reduced cost [objective units] below which a left-out choice would improve the
-#: restricted optimum (HiGHS's dual feasibility tolerance is 1e-7; with every reduced cost
-#: above ``-1e-6`` the restricted optimum is within ``1e-6 N`` of the whole one).
-_PRICED_TOLERANCE = 1e-6
-
-#: Rounds of pricing before the whole relaxation is solved instead.
-_PRICED_ROUNDS = 12
-
-
-def _relaxation(program: _Program, drone_of: np.ndarray, goal_of: np.ndarray, nx: int,
-                capacity: Callable[[], list[int]], force: float) -> HighsResult:
-    """The linear relaxation of ``program``, by pricing (column generation) when it has more
-    than ``_PRICED_COLUMNS`` assignment variables.
-
-    Most of a large fleet's choices are far from optimal (at 256 drones, 704 slots each).
-    The relaxation is solved over a few of them, its row duals price every choice left out
-    (reduced cost ``c - A'y``), the choices that would improve it join, and so on until none
-    would: the restricted optimum is then the whole program's (its duals are feasible for
-    the whole program), to the tolerance ``_PRICED_TOLERANCE``.
-
-    The first choices are each drone's ``_PRICED_SEED`` cheapest and every slot of the goals
-    a coarse program sends it to: drones to goals at each goal's capacity (the most slots
-    of it usable together), without slots or clashes between goals.  Without those a drone
-    may have no room anywhere (every goal is full of nearer drones).  Each equality row with
-    a right-hand side (a drone takes one slot; a goal gets a drone) has an artificial
-    variable at a large cost, so that every restricted program has a solution; a restricted
-    optimum that still uses one prices the choices that would free it.  When the rounds run
-    out, or the coarse program has no solution, the whole relaxation is solved.
-    """
-    nv = len(program.cost)
-    zeros, ones = np.zeros(nv), np.ones(nv)
-    if nx <= _PRICED_COLUMNS:
-        return _solve(program, zeros, ones, integer=False)
-    n = int(drone_of.max()) + 1
-    cost = program.cost[:nx]
-    active = np.zeros(nv, dtype=bool)
-    active[nx:] = True  # goal counts and slot uses: few
-    order = np.lexsort((cost, drone_of))
-    rank = np.arange(nx) - np.searchsorted(drone_of[order], drone_of[order])
-    active[order[rank < _PRICED_SEED]] = True
-    coarse = _coarse_goals(cost, drone_of, goal_of, n, capacity(), force)
-    if coarse is None:
-        return _solve(program, zeros, ones, integer=False)
-    active[:nx] |= coarse[drone_of, goal_of]
-    need = np.flatnonzero((program.lower == program.upper) & (program.lower != 0))
-    artificial = csc_matrix((np.ones(len(need)), (need, np.arange(len(need)))),
-                            shape=(program.rows.shape[0], len(need)))
-    big = 1e3 * float(np.abs(program.cost).max(initial=1.0))
-    for _ in range(_PRICED_ROUNDS):
-        cols = np.flatnonzero(active)
-        rows = hstack([program.rows[:, cols], artificial], format="csc")
-        lb = np.zeros(rows.shape[1])
-        ub = np.concatenate([np.ones(len(cols)), np.full(len(need), np.inf)])
-        res = solve_highs(np.concatenate([program.cost[cols], np.full(len(need), big)]), rows,
-                          program.lower, program.upper, lb, ub)
-        if res.x is None or res.row_dual is None:
-            break
-        reduced = cost - program.rows[:, :nx].T @ res.row_dual
-        gain = np.flatnonzero(~active[:nx] & (reduced < -_PRICED_TOLERANCE))
-        if len(gain) == 0:
-            if res.x[len(cols):].max(initial=0.0) > _INTEGRAL:
-                break  # no choice frees an artificial: leave it to the whole program
-            x = np.zeros(nv)
-            x[cols] = res.x[: len(cols)]
-            return HighsResult("optimal", x, res.objective, res.message)
-        gain = gain[np.lexsort((reduced[gain], drone_of[gain]))]
-        rank = np.arange(len(gain)) - np.searchsorted(drone_of[gain], drone_of[gain])
-        active[gain[rank < _PRICED_STEP]] = True
-    return _solve(program, zeros, ones, integer=False)
-
-
-def _coarse_goals(cost: np.ndarray, drone_of: np.ndarray, goal_of: np.ndarray, n: int,
-                  capacity: list[int], force: float) -> np.ndarray | None:
-    """(N, G) whether the coarse relaxation sends each drone to each goal: drones to goals
-    at the cheapest slot's cost, at most ``capacity[g]`` drones at goal ``g``, with the
-    assignment's values of drones per goal; ``None`` if it has no solution."""
-    n_goals = len(capacity)
-    best = np.full((n, n_goals), np.inf)
-    np.minimum.at(best, (drone_of, goal_of), cost)
-    dz, gz = np.nonzero(np.isfinite(best))
-    caps = np.minimum(np.asarray(capacity), n)
-    y_off = len(dz) + np.concatenate([[0], np.cumsum(caps)[:-1]]).astype(np.int64)
-    nv = len(dz) + int(caps.sum())
-    obj = np.concatenate([best[dz, gz], np.zeros(nv - len(dz))])
-    # each drone one goal, then per goal: its count, y[g, m] >= y[g, m + 1], the spread
-    r_i, c_i, v_i = [dz], [np.arange(len(dz))], [np.ones(len(dz))]
-    lo, hi = [np.ones(n)], [np.ones(n)]
-    r = n
-    for g in range(n_goals):
-        ys = y_off[g] + np.arange(caps[g])
-        obj[ys] = -_values(n, n_goals, int(caps[g]), force)
-        at = np.flatnonzero(gz == g)
-        r_i += [np.full(len(at) + len(ys), r)]
-        c_i += [np.concatenate([at, ys])]
-        v_i += [np.concatenate([np.ones(len(at)), -np.ones(len(ys))])]
-        lo.append(np.zeros(1))
-        hi.append(np.zeros(1))
-        r += 1
-        if len(ys) > 1:
-            steps = np.arange(len(ys) - 1)
-            r_i += [np.repeat(r + steps, 2)]
-            c_i += [np.stack([ys[:-1], ys[1:]], axis=1).ravel()]
-            v_i += [np.tile([1.0, -1.0], len(steps))]
-            lo.append(np.zeros(len(steps)))
-            hi.append(np.full(len(steps), np.inf))
-            r += len(steps)
-        if n >= n_goals and len(ys):
-            r_i += [np.array([r])]
-            c_i += [ys[:1]]
-            v_i += [np.ones(1)]
-            lo.append(np.ones(1))
-            hi.append(np.ones(1))
-            r += 1
-    mat = coo_matrix((np.concatenate(v_i), (np.concatenate(r_i), np.concatenate(c_i))),
-                     shape=(r, nv)).tocsc()
-    res = solve_highs(obj, mat, np.concatenate(lo), np.concatenate(hi), np.zeros(nv),
-                      np.ones(nv))
-    if res.x is None:
-        return None
-    out = np.zeros((n, n_goals), dtype=bool)
-    out[dz, gz] = res.x[: len(dz)] > _INTEGRAL
-    return out
-
-
-def _round_fractional(program: _Program, relaxed: HighsResult, drone_of: np.ndarray,
-                      nx: int) -> HighsResult:
+def _round_fractional(program: _Program, relaxed: MilpSolution, drone_of: np.ndarray,
+                      nx: int) -> MilpSolution:
     """The program's optimum from a fractional relaxed one, when a small program proves it.
 
     The drones whose choices are all integral in the relaxation keep them, and branch and

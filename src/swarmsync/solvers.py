@@ -14,8 +14,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["ConeProblem", "ConeSolution", "HighsResult", "LinearSolution", "SolverOptions",
-           "solve_cone_problem", "solve_highs", "solve_linear_part", "worker_threads"]
+__all__ = ["ConeProblem", "ConeSolution", "LinearSolution", "MilpSolution", "SolverOptions",
+           "solve_cone_problem", "solve_linear_part", "solve_milp", "worker_threads"]
 
 
 def worker_threads(threads: int | None) -> int:
@@ -233,48 +233,34 @@ def solve_linear_part(prob: ConeProblem, time_limit: float = 30.0) -> LinearSolu
 
 
 @dataclass(frozen=True)
-class HighsResult:
-    """Result of :func:`solve_highs`: ``status`` is ``optimal``, ``infeasible`` or
-    ``failed``; ``x`` is ``None`` unless optimal."""
+class MilpSolution:
+    """Result of :func:`solve_milp`: ``status`` is ``optimal``, ``infeasible`` or ``failed``;
+    ``x`` is ``None`` unless optimal."""
 
     status: str
     x: np.ndarray | None
     objective: float
     message: str
-    row_dual: np.ndarray | None = None
 
 
 #: HiGHS's presolve rule number of probing (``kPresolveRuleProbing``), switched off through
 #: the bit mask ``presolve_rule_off``.
 _HIGHS_PROBING = 15
 
-#: HiGHS's ``simplex_dual_edge_weight_strategy`` value for Devex pricing.
-_HIGHS_DEVEX = 1
 
+def solve_milp(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
+               row_upper: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+               gap: float) -> MilpSolution:
+    """Minimise ``cost'x`` over integer ``x`` subject to ``row_lower <= a x <= row_upper`` and
+    ``lower <= x <= upper`` (infinite bounds are ``inf``) by HiGHS's branch and bound, through
+    ``highspy``; it stops within ``gap`` (absolute) of the optimum.
 
-def solve_highs(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
-                row_upper: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                integer: bool = False, mip_gap: float | None = None) -> HighsResult:
-    """Minimise ``cost'x`` subject to ``row_lower <= a x <= row_upper`` and
-    ``lower <= x <= upper`` with HiGHS (through ``highspy``), every variable integer when
-    ``integer``; infinite bounds are ``inf``.  Branch and bound stops within ``mip_gap``
-    (absolute) of the optimum, or by default at HiGHS's relative gap (``mip_rel_gap``,
-    1e-4 of the objective).  A linear program's result has the row duals
-    ``y``: ``cost - a' y`` are the reduced costs (non-negative at an optimum for columns at
-    their lower bound).
-
-    Settings that differ from HiGHS's defaults, chosen on the assignment's programs (0-1
-    variables, rows of ones):
-
-    * a linear program's dual simplex prices with Devex weights instead of steepest edge:
-      the whole 256-drone relaxation (2,282 rows, 181,632 columns) takes 2.4-2.9 s instead
-      of 3.5-4.6 s, to the same optimal objective (at 64 drones, 0.07 s either way); the
-      assignment's pricing rounds solve programs of that kind;
-    * branch and bound neither probes in its presolve nor runs the feasibility-jump
-      heuristic: at 64 drones the program over the drones whose relaxed choices are
-      fractional takes 0.06 s instead of 0.25 s (probing was 0.13 s of it; HiGHS itself
-      suggests switching it off when it runs long), to the same optimal objective.  Devex
-      there makes it slower (0.09 s).
+    Two settings differ from HiGHS's defaults, chosen on the assignment's programs (0-1
+    variables, rows of ones): no probing in the presolve, and no feasibility-jump heuristic.
+    At 64 drones the program over the drones whose relaxed choices are fractional then takes
+    0.06-0.09 s instead of 0.17-0.25 s (through ``scipy.optimize.milp``, which cannot switch
+    either off), probing being 0.13 s of it (HiGHS itself suggests switching it off when it
+    runs long), to the same optimal objective.
     """
     import highspy
 
@@ -283,14 +269,10 @@ def solve_highs(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
     # can be cleared (and a plan's output is the caller's).
     h = highspy._Highs()  # type: ignore[attr-defined]  # (in highspy.__all__, not its stubs)
     h.setOptionValue("output_flag", False)
-    if integer:
-        h.setOptionValue("presolve_rule_off", 1 << _HIGHS_PROBING)
-        h.setOptionValue("mip_heuristic_run_feasibility_jump", False)
-        if mip_gap is not None:
-            h.setOptionValue("mip_rel_gap", 0.0)
-            h.setOptionValue("mip_abs_gap", float(mip_gap))
-    else:
-        h.setOptionValue("simplex_dual_edge_weight_strategy", _HIGHS_DEVEX)
+    h.setOptionValue("presolve_rule_off", 1 << _HIGHS_PROBING)
+    h.setOptionValue("mip_heuristic_run_feasibility_jump", False)
+    h.setOptionValue("mip_rel_gap", 0.0)
+    h.setOptionValue("mip_abs_gap", float(gap))
     lp = highspy.HighsLp()
     lp.num_col_, lp.num_row_ = int(a.shape[1]), int(a.shape[0])
     lp.col_cost_ = np.asarray(cost, dtype=float)
@@ -302,17 +284,13 @@ def solve_highs(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
     lp.a_matrix_.start_ = a.indptr
     lp.a_matrix_.index_ = a.indices
     lp.a_matrix_.value_ = a.data.astype(float)
-    if integer:
-        lp.integrality_ = [highspy.HighsVarType.kInteger] * lp.num_col_
+    lp.integrality_ = [highspy.HighsVarType.kInteger] * lp.num_col_
     h.passModel(lp)
     h.run()
     model = h.getModelStatus()
     message = h.modelStatusToString(model)
     if model == highspy.HighsModelStatus.kOptimal:
-        solution = h.getSolution()
-        x = np.asarray(solution.col_value, dtype=float)
-        dual = None if integer else np.asarray(solution.row_dual, dtype=float)
-        return HighsResult("optimal", x, float(h.getInfo().objective_function_value), message,
-                           dual)
+        x = np.asarray(h.getSolution().col_value, dtype=float)
+        return MilpSolution("optimal", x, float(h.getInfo().objective_function_value), message)
     infeasible = model == highspy.HighsModelStatus.kInfeasible
-    return HighsResult("infeasible" if infeasible else "failed", None, float("nan"), message)
+    return MilpSolution("infeasible" if infeasible else "failed", None, float("nan"), message)
