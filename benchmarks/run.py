@@ -65,7 +65,8 @@ REPEATS: dict[int, int] = {5: 5, 16: 3, 64: 2, 128: 1, 256: 1}
 PAPER_REPEATS = 7
 QUICK_REPEATS = 3
 WARMUP_MAX_DRONES = 16  # an untimed warm-up run first (imports, caches) only where it is cheap
-PACKAGES = ("numpy", "scipy", "clarabel", "osqp", "cvxpy", "networkx", "matplotlib", "swarmsync")
+PACKAGES = ("numpy", "scipy", "highspy", "clarabel", "osqp", "cvxpy", "networkx", "matplotlib",
+            "swarmsync")
 
 # Targets of the performance issue, as (key, description).
 TARGETS = {
