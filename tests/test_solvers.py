@@ -99,3 +99,21 @@ def test_rows_of_keeps_the_rows_asked_for() -> None:
     rows = rng.random(60) < 0.4
     assert abs(_rows_of(a, rows) - a.tocsr()[rows]).max() == 0.0
     assert _rows_of(a, np.zeros(60, dtype=bool)).shape == (0, 25)
+
+
+@pytest.mark.parametrize("bound", [-5.0, 39.0, 41.0, 60.0])
+def test_the_linear_proof_of_infeasibility_agrees_with_the_simplex_method(bound: float) -> None:
+    """A straight corridor with no zones around (its rectangle reaches 40 m either side of
+    the line) and a half-plane ``y >= bound`` on one piece: within 40 m it leaves room,
+    beyond none, and the interior-point verdict is the simplex method's."""
+    from swarmsync.solvers import linear_part_infeasible, solve_linear_part
+    from swarmsync.trajopt import HalfPlanes
+
+    prob = _line(80.0, 20.0, 10, max_speed=6.0)
+    assert np.abs(prob.corridors[0].corners[0][:, 1]).max() == pytest.approx(40.0)
+    planes = HalfPlanes(drone=np.array([0]), piece=np.array([4]),
+                        normal=np.array([[0.0, 1.0]]), bound=np.full((1, 6), bound))
+    qp = build_trajectory_qp(prob, halfplanes=planes)
+    infeasible = bound > 40.0
+    assert linear_part_infeasible(qp.problem) == infeasible
+    assert (solve_linear_part(qp.problem).status == "infeasible") == infeasible

@@ -69,7 +69,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from swarmsync.relative_corridors import RelativeConstraints
-from swarmsync.solvers import SolverOptions, solve_linear_part
+from swarmsync.solvers import SolverOptions, linear_part_infeasible
 from swarmsync.timing import TimeGrid
 from swarmsync.trajopt import (
     HalfPlanes,
@@ -396,7 +396,7 @@ def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
     """Whether the group's own constraints (no half-planes) have no solution at all: a
     proof that the joint program, which contains them, is infeasible too.
 
-    Checked on the linear rows alone (a relaxation, by the simplex method), and with
+    Checked on the linear rows alone (a relaxation, :func:`linear_part_infeasible`), and with
     ``cones``, if those have a solution, with the speed and acceleration cones as well
     (Clarabel's certificate of primal infeasibility, within ``iterations``: bounded by
     iterations, not time, like the group programs, so that the outcome does not depend on
@@ -410,7 +410,7 @@ def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
     check (its rows are known to have a solution).
     """
     qp = build(subproblem(prob, members), group_constraints(imposed, members, prob.n_drones))
-    if linear and solve_linear_part(qp.problem).status == "infeasible":
+    if linear and linear_part_infeasible(qp.problem):
         return True
     if not cones:
         return False

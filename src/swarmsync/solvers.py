@@ -10,12 +10,14 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 __all__ = ["ConeProblem", "ConeSolution", "LinearSolution", "MilpSolution", "SolverOptions",
-           "solve_cone_problem", "solve_linear_part", "solve_milp", "worker_threads"]
+           "linear_part_infeasible", "solve_cone_problem", "solve_linear_part", "solve_milp",
+           "worker_threads"]
 
 
 def worker_threads(threads: int | None) -> int:
@@ -264,15 +266,60 @@ def solve_milp(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
     """
     import highspy
 
+    h = _highs(cost, a, row_lower, row_upper, lower, upper, integer=True)
+    h.setOptionValue("presolve_rule_off", 1 << _HIGHS_PROBING)
+    h.setOptionValue("mip_heuristic_run_feasibility_jump", False)
+    h.setOptionValue("mip_rel_gap", 0.0)
+    h.setOptionValue("mip_abs_gap", float(gap))
+    h.run()
+    model = h.getModelStatus()
+    message = h.modelStatusToString(model)
+    if model == highspy.HighsModelStatus.kOptimal:
+        x = np.asarray(h.getSolution().col_value, dtype=float)
+        return MilpSolution("optimal", x, float(h.getInfo().objective_function_value), message)
+    infeasible = model == highspy.HighsModelStatus.kInfeasible
+    return MilpSolution("infeasible" if infeasible else "failed", None, float("nan"), message)
+
+
+def linear_part_infeasible(prob: ConeProblem, time_limit: float = 30.0) -> bool:
+    """Whether the equality and inequality rows of ``prob`` alone have no solution: then
+    neither has ``prob`` (they are a relaxation of it), a proof in a fraction of the time an
+    interior-point method on ``prob`` needs to give up.
+
+    Only the verdict is needed, not a vertex, so HiGHS's interior-point method (IPX) runs
+    without crossover: on group programs of 128 drones (41,280 variables, 173,000 rows) it
+    takes 2.4-2.9 s instead of the dual simplex method's 5.0-5.8 s, and about the same on
+    programs a quarter that size.  On the proofs of 128 drones seed 8, 256 drones seeds 4
+    and 5 and dense 48 drones seed 6 (15 programs, 5 of them infeasible) the verdicts were
+    the simplex method's, in 51 s instead of 120 s in all.  ``False`` also when HiGHS stops
+    for any other reason (a time limit: no proof).
+    """
+    import highspy
+
+    nz, nn = prob.n_zero, prob.n_nonneg
+    b = prob.b[: nz + nn]
+    h = _highs(prob.q, _rows_of(prob.A, np.arange(prob.A.shape[0]) < nz + nn),
+               np.concatenate([b[:nz], np.full(nn, -np.inf)]), b,
+               np.full(prob.A.shape[1], -np.inf), np.full(prob.A.shape[1], np.inf))
+    h.setOptionValue("solver", "ipx")
+    h.setOptionValue("run_crossover", "off")
+    h.setOptionValue("time_limit", float(time_limit))
+    h.run()
+    return bool(h.getModelStatus() == highspy.HighsModelStatus.kInfeasible)
+
+
+def _highs(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray, row_upper: np.ndarray,
+           lower: np.ndarray, upper: np.ndarray, integer: bool = False) -> Any:
+    """A silent ``highspy`` solver holding the program ``min cost'x``,
+    ``row_lower <= a x <= row_upper``, ``lower <= x <= upper`` (integer ``x`` if
+    ``integer``; infinite bounds are ``inf``)."""
+    import highspy
+
     # The binding itself, not its Python subclass ``Highs``: that one enables callbacks on
     # construction, which prints HiGHS's banner to standard output before the output flag
     # can be cleared (and a plan's output is the caller's).
     h = highspy._Highs()  # type: ignore[attr-defined]  # (in highspy.__all__, not its stubs)
     h.setOptionValue("output_flag", False)
-    h.setOptionValue("presolve_rule_off", 1 << _HIGHS_PROBING)
-    h.setOptionValue("mip_heuristic_run_feasibility_jump", False)
-    h.setOptionValue("mip_rel_gap", 0.0)
-    h.setOptionValue("mip_abs_gap", float(gap))
     lp = highspy.HighsLp()
     lp.num_col_, lp.num_row_ = int(a.shape[1]), int(a.shape[0])
     lp.col_cost_ = np.asarray(cost, dtype=float)
@@ -284,13 +331,7 @@ def solve_milp(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
     lp.a_matrix_.start_ = a.indptr
     lp.a_matrix_.index_ = a.indices
     lp.a_matrix_.value_ = a.data.astype(float)
-    lp.integrality_ = [highspy.HighsVarType.kInteger] * lp.num_col_
+    if integer:
+        lp.integrality_ = [highspy.HighsVarType.kInteger] * lp.num_col_
     h.passModel(lp)
-    h.run()
-    model = h.getModelStatus()
-    message = h.modelStatusToString(model)
-    if model == highspy.HighsModelStatus.kOptimal:
-        x = np.asarray(h.getSolution().col_value, dtype=float)
-        return MilpSolution("optimal", x, float(h.getInfo().objective_function_value), message)
-    infeasible = model == highspy.HighsModelStatus.kInfeasible
-    return MilpSolution("infeasible" if infeasible else "failed", None, float("nan"), message)
+    return h
