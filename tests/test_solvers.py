@@ -102,10 +102,12 @@ def test_rows_of_keeps_the_rows_asked_for() -> None:
 
 
 @pytest.mark.parametrize("bound", [-5.0, 39.0, 41.0, 60.0])
-def test_the_linear_proof_of_infeasibility_agrees_with_the_simplex_method(bound: float) -> None:
+def test_the_linear_proof_of_infeasibility_agrees_with_the_simplex_method(
+        monkeypatch, bound: float) -> None:
     """A straight corridor with no zones around (its rectangle reaches 40 m either side of
     the line) and a half-plane ``y >= bound`` on one piece: within 40 m it leaves room,
     beyond none, and the interior-point verdict is the simplex method's."""
+    from swarmsync import solvers
     from swarmsync.solvers import linear_part_infeasible, solve_linear_part
     from swarmsync.trajopt import HalfPlanes
 
@@ -115,5 +117,7 @@ def test_the_linear_proof_of_infeasibility_agrees_with_the_simplex_method(bound:
                         normal=np.array([[0.0, 1.0]]), bound=np.full((1, 6), bound))
     qp = build_trajectory_qp(prob, halfplanes=planes)
     infeasible = bound > 40.0
-    assert linear_part_infeasible(qp.problem) == infeasible
     assert (solve_linear_part(qp.problem).status == "infeasible") == infeasible
+    assert linear_part_infeasible(qp.problem) == infeasible
+    monkeypatch.setattr(solvers, "_IPX_ROWS", 0)  # the interior-point method, whatever size
+    assert linear_part_infeasible(qp.problem) == infeasible

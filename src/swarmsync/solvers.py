@@ -286,14 +286,18 @@ def linear_part_infeasible(prob: ConeProblem, time_limit: float = 30.0) -> bool:
     neither has ``prob`` (they are a relaxation of it), a proof in a fraction of the time an
     interior-point method on ``prob`` needs to give up.
 
-    Only the verdict is needed, not a vertex, so HiGHS's interior-point method (IPX) runs
-    without crossover: on group programs of 128 drones (41,280 variables, 173,000 rows) it
-    takes 2.4-2.9 s instead of the dual simplex method's 5.0-5.8 s, and about the same on
-    programs a quarter that size.  On the proofs of 128 drones seed 8, 256 drones seeds 4
-    and 5 and dense 48 drones seed 6 (15 programs, 5 of them infeasible) the verdicts were
-    the simplex method's, in 51 s instead of 120 s in all.  ``False`` also when HiGHS stops
-    for any other reason (a time limit: no proof).
+    Only the verdict is needed, not a vertex.  Programs of ``_IPX_ROWS`` rows or more go to
+    HiGHS's interior-point method (IPX) without crossover: on group programs of 128 drones
+    (41,280 variables, 173,000 rows) it takes 2.4-2.9 s instead of the dual simplex
+    method's 5.0-5.8 s.  Smaller ones stay with the simplex method
+    (:func:`solve_linear_part`), as fast or faster there (35,000 rows: 0.26 s instead of
+    0.32 s).  On the 15 proofs of 128 drones seed 8, 256 drones seeds 4 and 5 and dense 48
+    drones seed 6 (5 infeasible) IPX gave the simplex method's verdicts, in 51 s instead of
+    120 s in all.  ``False`` also when HiGHS stops for any other reason (a time limit: no
+    proof).
     """
+    if prob.A.shape[0] < _IPX_ROWS:
+        return solve_linear_part(prob, time_limit).status == "infeasible"
     import highspy
 
     nz, nn = prob.n_zero, prob.n_nonneg
@@ -306,6 +310,11 @@ def linear_part_infeasible(prob: ConeProblem, time_limit: float = 30.0) -> bool:
     h.setOptionValue("time_limit", float(time_limit))
     h.run()
     return bool(h.getModelStatus() == highspy.HighsModelStatus.kInfeasible)
+
+
+#: Rows from which :func:`linear_part_infeasible` uses the interior-point method (at about
+#: 50,000-60,000 rows the two methods take the same time).
+_IPX_ROWS = 100_000
 
 
 def _highs(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray, row_upper: np.ndarray,
