@@ -398,8 +398,8 @@ def _solve(program: _Program, lb: np.ndarray, ub: np.ndarray, integer: bool) -> 
     tolerances.  Which vertex comes back decides plans one by one, no better or worse on
     average.  Through ``highspy`` (HiGHS 1.16, Devex pricing), 40 of the 64-drone
     benchmark's drones take other slots at the same cost and its deconfliction needs a
-    program over whole flights (3.2 s instead of 1.6 s), while 40 seeds have as many first
-    attempts (34, not 32).  By column generation (0.9 s instead of 3.5-4.6 s at 256 drones),
+    program over whole flights (3.2 s instead of 1.6 s), while on 40 seeds there were 34
+    first attempts instead of 32.  By column generation (0.9 s instead of 3.5-4.6 s at 256 drones),
     the 256-drone benchmark's vertex sends 22 drones through one narrow lane, and it plans on
     its fourth attempt (124 s instead of about 22 s).  So scipy's vertex is kept: the plans
     measured stay.  An assignment that saw lanes could choose among equal costs on purpose.
