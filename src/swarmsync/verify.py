@@ -23,11 +23,8 @@ exactly those of sampling everything, for a fraction of the pairs at fleet scale
 
 from __future__ import annotations
 
-import threading
-from collections.abc import Callable
-from concurrent.futures import Future
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -131,20 +128,6 @@ def _zone_margins(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
     np.sqrt(d, out=d)
     d -= radii + radius
     return d
-
-
-def _in_background(work: Callable[[], Any]) -> Future[Any]:
-    """``work()`` run on a thread of its own; its result (or exception) in the future."""
-    out: Future[Any] = Future()
-
-    def run() -> None:
-        try:
-            out.set_result(work())
-        except BaseException as e:  # handed to the caller by out.result()
-            out.set_exception(e)
-
-    threading.Thread(target=run, daemon=True).start()
-    return out
 
 
 def _least_clearance(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
@@ -402,7 +385,11 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
         return _norms(curves, tf, 1), _norms(curves, tf, 2)
 
     alone = worker_threads(opt.threads) <= 1 or n * len(tf) < _THREADED_SAMPLES
-    norms = None if alone else _in_background(limits)
+    norms = None
+    if not alone:
+        pool = ThreadPoolExecutor(max_workers=1)
+        norms = pool.submit(limits)
+        pool.shutdown(wait=False)  # the thread ends with the work; its result is read below
     pos = evaluate_many(curves, t)  # (N, T, 2)
     flown = np.linalg.norm(np.diff(pos, axis=1), axis=-1).sum(axis=1)
 
