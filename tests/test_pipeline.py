@@ -208,18 +208,23 @@ def test_the_64_drone_benchmark_scenario_plans_on_its_first_grid() -> None:
 @pytest.mark.slow
 def test_128_drones_plan_after_the_deconfliction_is_repaired() -> None:
     """128 drones, 28 goals, 77 zones (the benchmark's): drones from one start area share
-    lanes, the prioritised deconfliction leaves some no slot (a group of drones cannot be
-    separated on the first grid), and the second attempt, at the same arrival time with the
-    repair rounds, plans them all.  Without the rounds the ladder needs more time: the
+    lanes, and the prioritised deconfliction leaves some no slot (a group of drones cannot
+    be separated on the first grid).  A fleet this large has the repair rounds from the
+    first attempt, which plans them all; without them the second attempt, at the same
+    arrival time with the rounds, does.  Without any rounds the ladder needs more time: the
     third attempt (a longer arrival time) or the fourth (a finer grid) plans."""
     from swarmsync.pipeline import PlannerOptions
 
     sc = generate_scenario("open", drones=128, goals=28, zones=77, seed=0)
     plan = ss.plan(sc)
     assert ss.verify_plan(sc, plan).ok
-    (first,) = plan.stats["recovery"]
+    assert plan.stats["recovery"] == []
+    later = ss.plan(sc, PlannerOptions(repair_from_drones=129))
+    assert ss.verify_plan(sc, later).ok
+    (first,) = later.stats["recovery"]
     assert "cannot all be separated on 80 pieces" in first
-    assert f"T = {plan.arrival_time:.1f} s" in first  # the time is kept
+    assert f"T = {later.arrival_time:.1f} s" in first  # the time is kept
+    assert later.arrival_time == pytest.approx(plan.arrival_time)
     unswept = ss.plan(sc, PlannerOptions(recovery_sweeps=0))
     assert ss.verify_plan(sc, unswept).ok
     assert unswept.arrival_time > 1.2 * plan.arrival_time
@@ -258,6 +263,47 @@ def test_the_ladder_repairs_the_schedule_at_the_same_time_then_with_more() -> No
     rung, longer, t2 = _next_rung(0, asked.timing, grid, asked)
     assert (rung, longer.repair_sweeps, t2) == (2, 5, pytest.approx(125.0))
     assert _next_rung(2, longer, grid, asked)[1].repair_sweeps == 5
+
+
+def test_after_a_first_attempt_with_repair_rounds_the_ladder_keeps_the_time_without() -> None:
+    """A large fleet's first attempt has the repair rounds (``repair_from_drones``); after
+    drones that could not be separated, the second keeps the arrival time without them,
+    the third has the longer time with them; after a crowded lane the longer time comes
+    without them, as for any fleet."""
+    from swarmsync.pipeline import PlannerOptions, _next_rung
+    from swarmsync.timing import TimeGrid
+
+    grid = TimeGrid(100.0, np.linspace(0.0, 100.0, 51), np.zeros((1, 50), dtype=int))
+    opt = PlannerOptions(recovery_sweeps=3)
+    swept = replace(opt.timing, repair_sweeps=3)
+    rung, bare, t1 = _next_rung(0, swept, grid, opt)
+    assert (rung, bare.repair_sweeps, t1) == (1, 0, pytest.approx(100.0))
+    rung, longer, t2 = _next_rung(1, bare, grid, opt)
+    assert (rung, longer.repair_sweeps, t2) == (2, 3, pytest.approx(125.0))
+    rung, lanes, t2 = _next_rung(0, swept, grid, opt, retime=True, crowded=True)
+    assert (rung, lanes.repair_sweeps, t2) == (2, 0, pytest.approx(125.0))
+
+
+def test_the_first_attempt_has_repair_rounds_from_repair_from_drones(monkeypatch) -> None:
+    """The first deconfliction of a fleet of ``repair_from_drones`` drones or more runs the
+    repair rounds, of a smaller one not; a caller's own rounds are kept."""
+    import swarmsync.pipeline as pl
+
+    seen: list[int] = []
+    real = pl.deconflict_waypoints
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["sweeps"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pl, "deconflict_waypoints", spy)
+    sc = generate_scenario("open", drones=5, goals=3, zones=14, seed=0)
+    for limit, asked, first in ((6, 0, 0), (5, 0, 3), (5, 4, 4)):
+        seen.clear()
+        opt = pl.PlannerOptions(repair_from_drones=limit, recovery_sweeps=3,
+                                timing=replace(pl.PlannerOptions().timing, repair_sweeps=asked))
+        assert ss.verify_plan(sc, ss.plan(sc, opt)).ok
+        assert seen[0] == first
 
 
 def test_lazy_limits_leave_the_per_drone_optima_unchanged(paper_result) -> None:

@@ -88,7 +88,8 @@ class PlannerOptions:
         Factor applied to the arrival time at each later rung of the recovery ladder.
     recovery_rungs:
         Attempts at most, along the ladder: as planned; the same arrival time with the
-        deconfliction's repair rounds (only after drones that could not be separated); a
+        deconfliction's repair rounds, or without them when the first attempt had them
+        (``repair_from_drones``; only after drones that could not be separated); a
         longer arrival time with them (after a crowded lane, first without them: its
         entries are kept instead); then a twice finer grid as well
         (:func:`_next_rung`).  A step that is skipped is not an attempt; the ladder ends
@@ -97,6 +98,15 @@ class PlannerOptions:
         Repair rounds of the deconfliction on the second and third attempts
         (:attr:`~swarmsync.timing.TimingOptions.repair_sweeps`): drones that share a lane
         with a dozen others can be left no slot by the prioritised pass alone.
+    repair_from_drones:
+        Fleets of this many drones or more run the repair rounds from the first attempt,
+        and the second attempt (after drones that could not be separated) keeps the
+        arrival time without them (its deconfliction is the first one's prioritised pass,
+        not run again).  A failed attempt costs more than the rounds there: on the 128-drone
+        sample (seeds 0-11) 9 first attempts instead of 8 and 132 s of planning instead
+        of 171 s.  At 64 drones it is about even: 36 first attempts of 40 instead of 32,
+        but the rounds add about 0.3 s to a plan that needs none of them (seed 0: 0.15 s of
+        deconfliction becomes 0.44 s).
     initial_cone_rounds:
         The per-drone programs without relative constraints (stage 6) impose their speed
         and acceleration limits lazily (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`):
@@ -178,6 +188,7 @@ class PlannerOptions:
     time_stretch: float = 1.25
     recovery_rungs: int = 4
     recovery_sweeps: int = 3
+    repair_from_drones: int = 100
     initial_cone_rounds: int = 3
     diagnosis_time_limit: float = 10.0
     lazy_rounds: int = 3
@@ -671,6 +682,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     lim = sc.limits
     stats: dict[str, Any] = {}
     timing = opt.timing
+    if len(sc.drones) >= opt.repair_from_drones and timing.repair_sweeps < opt.recovery_sweeps:
+        timing = replace(timing, repair_sweeps=opt.recovery_sweeps)
     arrival_time = sc.arrival_time
     ids = sc.drone_ids
     goal_ids = [sc.goals[g].id for g in asg.goal]
@@ -709,26 +722,30 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             keep = timing.keep_lane_entries or lanes_crowded
             # an attempt at the same arrival time with repair rounds after one without them
             # starts from that one's prioritised pass (the same inputs, the same pass)
+            # (or without them after one with them: that one's prioritised pass is the grid)
             same = (replace(timing, repair_sweeps=0), keep)
             start = None
             if passed is not None and passed[0] == same and _same_grid(passed[1], grid):
                 start = passed[2]
             given = grid
+            pass_grid: list[TimeGrid] = []
             grid, moved = deconflict_waypoints(paths, grid, sc.drone_radii,
                                                lim.cruise_speed, lim.max_speed, opt.threads,
                                                sweeps=timing.repair_sweeps, widths=widths,
                                                crowded=crowded, keep_entries=keep,
                                                stop_when_crowded=lane_check,
-                                               prioritised=start)
-            passed = (same, given, grid) if timing.repair_sweeps == 0 and not crowded else None
+                                               prioritised=start, passed=pass_grid)
+            passed = (same, given, pass_grid[0]) if pass_grid and not crowded else None
             stats["rescheduled_drones"] = moved
             lanes_crowded = lanes_crowded or bool(crowded)
         if crowded and lane_check:
-            # drones would enter a narrow lane in the same piece: on to the next rung (more
-            # time) without the trajectory programs, which at 256 drones took minutes to fail
+            # drones would enter a narrow lane in the same piece (found before any repair
+            # round runs): on to the next rung (more time) without the trajectory programs,
+            # which at 256 drones took minutes to fail
             lane = _names([ids[d] for d in crowded[0]])
             attempts.append(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
-                            f"entry pieces than drones on {_attempt_label(grid, timing)}")
+                            f"entry pieces than drones on "
+                            f"{_attempt_label(grid, replace(timing, repair_sweeps=0))}")
             clock.lap("timing")
             rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True,
                                                     crowded=True)
@@ -887,7 +904,9 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
        not be separated (the prioritised pass can leave drones of one stream no slot); it is
        skipped after a failure that needs more time (``retime``: a crowded lane, a drone
        that cannot follow its corridors), and when the caller's rounds are as many already
-       (it would repeat the attempt).
+       (it would repeat the attempt).  When the first attempt had the rounds and the caller
+       did not ask for them (``repair_from_drones``), this step runs without them instead:
+       on some fleets the prioritised pass alone separates drones the rounds do not.
     2. A longer arrival time, with the repair rounds; after a ``crowded`` lane without them
        first: the lane's entries are then shared out and kept, which is what the rounds
        would otherwise have to find one drone at a time, and at 256 drones the rounds were
@@ -900,10 +919,14 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
     """
     base = opt.timing.repair_sweeps  # what the caller asked for on every attempt
     sweeps = max(base, opt.recovery_sweeps)
-    if rung < _FINER and not retime and timing.repair_sweeps < sweeps:
+    if rung == 0 and not retime and timing.repair_sweeps > base:
+        # a large fleet's first attempt ran the rounds (repair_from_drones): the same time
+        # without them
+        return 1, replace(timing, repair_sweeps=base), grid.arrival_time
+    if rung != 1 and rung < _FINER and not retime and timing.repair_sweeps < sweeps:
         return max(rung, 1), replace(timing, repair_sweeps=sweeps), grid.arrival_time
     if rung <= 1:
-        rounds = timing.repair_sweeps if crowded else sweeps
+        rounds = base if crowded else sweeps
         return 2, replace(timing, repair_sweeps=rounds), grid.arrival_time * opt.time_stretch
     return rung + 1, replace(
         timing, piece_duration=timing.piece_duration / 2, max_pieces=timing.max_pieces * 2,

@@ -505,6 +505,7 @@ def deconflict_waypoints(
     keep_entries: bool = False,
     stop_when_crowded: bool = False,
     prioritised: TimeGrid | None = None,
+    passed: list[TimeGrid] | None = None,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -562,7 +563,10 @@ def deconflict_waypoints(
     paths, grid, radii, speeds, ``widths`` and ``keep_entries``: the prioritised pass is
     then taken from it instead of being run again, and only the repair rounds run (the
     planner's attempt at the same arrival time with them; the pass is half of the
-    deconfliction's time, 3.7 of 7.5 s at 256 drones).
+    deconfliction's time, 3.7 of 7.5 s at 256 drones).  ``passed`` (a list, when given)
+    receives the grid of the prioritised pass alone, before any repair round: what this
+    function returns with ``sweeps=0`` (the planner's attempt at the same arrival time
+    without the rounds, after one with them).
 
     Returns the new grid and the number of drones whose schedule changed.
     """
@@ -717,12 +721,19 @@ def deconflict_waypoints(
             if not np.array_equal(given, counts[i]):
                 counts[i] = given
                 t_all[span[i]] = smooth(i, given)
+    if passed is not None:
+        passed.append(_grid_of(grid, counts))
     for _ in range(sweeps):
         if not run(True):
             break
     moved = sum(not np.array_equal(c, b) for c, b in zip(counts, original, strict=True))
+    return _grid_of(grid, counts), moved
+
+
+def _grid_of(grid: TimeGrid, counts: list[np.ndarray]) -> TimeGrid:
+    """``grid``'s times with every drone's segments flown in ``counts[i]`` pieces each."""
     segment = np.stack([np.repeat(np.arange(len(c)), c) for c in counts])
-    return TimeGrid(grid.arrival_time, grid.breaks, segment), moved
+    return TimeGrid(grid.arrival_time, grid.breaks, segment)
 
 
 def _fix_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[np.ndarray],
