@@ -102,11 +102,13 @@ class PlannerOptions:
         Fleets of this many drones or more run the repair rounds from the first attempt,
         and the second attempt (after drones that could not be separated) keeps the
         arrival time without them (its deconfliction is the first one's prioritised pass,
-        not run again).  A failed attempt costs more than the rounds there: on the 128-drone
-        sample (seeds 0-11) 9 first attempts instead of 8 and 132 s of planning instead
-        of 171 s.  At 64 drones it is about even: 36 first attempts of 40 instead of 32,
-        but the rounds add about 0.3 s to a plan that needs none of them (seed 0: 0.15 s of
-        deconfliction becomes 0.44 s).
+        not run again).  A failed attempt costs more than the rounds there.  On the
+        64-drone sample (seeds 0-39, one thread): 36 first attempts instead of 32, the
+        same arrival time on every seed, the median plan time the same (1.92 s against
+        1.90 s), the 90th percentile 3.0 s instead of 7.8 s.  On the 128-drone sample
+        (seeds 0-11): 9 first attempts instead of 8, the same arrival times, 141 s of
+        planning in all instead of 171 s.  A plan that would pass without the rounds pays
+        for them: 64 drones seed 0 deconflicts in 0.44 s instead of 0.15 s.
     initial_cone_rounds:
         The per-drone programs without relative constraints (stage 6) impose their speed
         and acceleration limits lazily (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`):
@@ -188,7 +190,7 @@ class PlannerOptions:
     time_stretch: float = 1.25
     recovery_rungs: int = 4
     recovery_sweeps: int = 3
-    repair_from_drones: int = 100
+    repair_from_drones: int = 64
     initial_cone_rounds: int = 3
     diagnosis_time_limit: float = 10.0
     lazy_rounds: int = 3
