@@ -137,7 +137,7 @@ def test_repair_sweeps_find_a_slot_the_prioritised_pass_left_taken() -> None:
     # a call with the rounds hands out its prioritised pass: the grid of a call without
     # them (the planner's same-time attempt without the rounds, after one with them)
     seen: list[timing.TimeGrid] = []
-    deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3, passed=seen)
+    deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3, prioritised_out=seen)
     (pass_grid,) = seen
     np.testing.assert_array_equal(pass_grid.segment, passed.segment)
     assert not np.array_equal(pass_grid.segment, repaired.segment)

@@ -95,7 +95,8 @@ class PlannerOptions:
         (:func:`_next_rung`).  A step that is skipped is not an attempt; the ladder ends
         after the finer grid.
     recovery_sweeps:
-        Repair rounds of the deconfliction on the second and third attempts
+        Repair rounds of the deconfliction on the second and third attempts, and on the
+        first from ``repair_from_drones``
         (:attr:`~swarmsync.timing.TimingOptions.repair_sweeps`): drones that share a lane
         with a dozen others can be left no slot by the prioritised pass alone.
     repair_from_drones:
@@ -722,9 +723,9 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             # once a lane has been crowded, its entries are shared out and kept: drones
             # rescheduled one at a time crowd it again
             keep = timing.keep_lane_entries or lanes_crowded
-            # an attempt at the same arrival time with repair rounds after one without them
-            # starts from that one's prioritised pass (the same inputs, the same pass)
-            # (or without them after one with them: that one's prioritised pass is the grid)
+            # an attempt at the same arrival time as the one before, with repair rounds
+            # after one without them or without after one with them, starts from that
+            # one's prioritised pass (the same inputs give the same pass)
             same = (replace(timing, repair_sweeps=0), keep)
             start = None
             if passed is not None and passed[0] == same and _same_grid(passed[1], grid):
@@ -736,7 +737,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                                                sweeps=timing.repair_sweeps, widths=widths,
                                                crowded=crowded, keep_entries=keep,
                                                stop_when_crowded=lane_check,
-                                               prioritised=start, passed=pass_grid)
+                                               prioritised=start, prioritised_out=pass_grid)
             passed = (same, given, pass_grid[0]) if pass_grid and not crowded else None
             stats["rescheduled_drones"] = moved
             lanes_crowded = lanes_crowded or bool(crowded)

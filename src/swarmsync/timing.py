@@ -505,7 +505,7 @@ def deconflict_waypoints(
     keep_entries: bool = False,
     stop_when_crowded: bool = False,
     prioritised: TimeGrid | None = None,
-    passed: list[TimeGrid] | None = None,
+    prioritised_out: list[TimeGrid] | None = None,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -563,8 +563,8 @@ def deconflict_waypoints(
     paths, grid, radii, speeds, ``widths`` and ``keep_entries``: the prioritised pass is
     then taken from it instead of being run again, and only the repair rounds run (the
     planner's attempt at the same arrival time with them; the pass is half of the
-    deconfliction's time, 3.7 of 7.5 s at 256 drones).  ``passed`` (a list, when given)
-    receives the grid of the prioritised pass alone, before any repair round: what this
+    deconfliction's time, 3.7 of 7.5 s at 256 drones).  ``prioritised_out`` (a list, when
+    given) receives the grid of the prioritised pass alone, before any repair round: what this
     function returns with ``sweeps=0`` (the planner's attempt at the same arrival time
     without the rounds, after one with them).
 
@@ -721,8 +721,8 @@ def deconflict_waypoints(
             if not np.array_equal(given, counts[i]):
                 counts[i] = given
                 t_all[span[i]] = smooth(i, given)
-    if passed is not None:
-        passed.append(_grid_of(grid, counts))
+    if prioritised_out is not None:
+        prioritised_out.append(_grid_of(grid, counts))
     for _ in range(sweeps):
         if not run(True):
             break
