@@ -302,8 +302,11 @@ def test_the_first_attempt_has_repair_rounds_from_repair_from_drones(monkeypatch
         seen.clear()
         opt = pl.PlannerOptions(repair_from_drones=limit, recovery_sweeps=3,
                                 timing=replace(pl.PlannerOptions().timing, repair_sweeps=asked))
-        assert ss.verify_plan(sc, ss.plan(sc, opt)).ok
+        plan = ss.plan(sc, opt)
+        assert ss.verify_plan(sc, plan).ok
         assert seen[0] == first
+        if not plan.stats["recovery"]:
+            assert plan.stats["repair_rounds"] == first
 
 
 def test_lazy_limits_leave_the_per_drone_optima_unchanged(paper_result) -> None:

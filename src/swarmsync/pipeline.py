@@ -740,6 +740,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                                                prioritised=start, prioritised_out=pass_grid)
             passed = (same, given, pass_grid[0]) if pass_grid and not crowded else None
             stats["rescheduled_drones"] = moved
+            stats["repair_rounds"] = timing.repair_sweeps  # asked for (they stop when idle)
             lanes_crowded = lanes_crowded or bool(crowded)
         if crowded and lane_check:
             # drones would enter a narrow lane in the same piece (found before any repair
