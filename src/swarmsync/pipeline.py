@@ -108,8 +108,11 @@ class PlannerOptions:
         same arrival time on every seed, the median plan time the same (1.92 s against
         1.90 s), the 90th percentile 3.0 s instead of 7.8 s.  On the 128-drone sample
         (seeds 0-11): 9 first attempts instead of 8, the same arrival times, 141 s of
-        planning in all instead of 171 s.  A plan that would pass without the rounds pays
-        for them: 64 drones seed 0 deconflicts in 0.44 s instead of 0.15 s.
+        planning in all instead of 171 s.  At 96 drones (seeds 0-11) it is even: 9 first
+        attempts either way (two seeds gain one, two lose one), the same arrival times,
+        but 86 s in all against 61 s, as one seed's first attempt ends in the whole-fleet
+        program (36 s).  A plan that would pass without the rounds pays for them: 64
+        drones seed 0 deconflicts in 0.44 s instead of 0.15 s.
     initial_cone_rounds:
         The per-drone programs without relative constraints (stage 6) impose their speed
         and acceleration limits lazily (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`):
