@@ -165,7 +165,11 @@ class PlannerOptions:
         attempt instead.  At 256 drones one interior-point iteration of the joint program
         takes about 14 s, so it ended at its time limit (30 s) every time, after minutes of
         lazy rounds and retries (seed 1: two attempts ended so, 461 s of solves in all); at
-        128 drones it takes 0.5 s.
+        128 drones it takes 0.5 s.  Above 48 drones it has planned nothing the next attempt
+        did not: with 160 instead, the samples of 56 (seeds 0-19), 64 (0-39; ``dense``
+        0-9), 96 and 128 drones (0-11) have the same outcomes seed by seed, in more time
+        (64 drones seed 20: 52 s instead of 35 s; 96 drones 86 s in all instead of 73 s,
+        128 drones 141 s instead of 116 s).
     solver:
         Clarabel settings of every program; the planner's default turns iterative
         refinement off (half the time per iteration) and retries a program that stalls or
@@ -205,7 +209,7 @@ class PlannerOptions:
     loose_split: float = 5.0
     loose_drones: int = 48
     window_pad: int | None = 4
-    joint_drones: int = 160
+    joint_drones: int = 48
     threads: int | None = None
 
 
