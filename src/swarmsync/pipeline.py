@@ -103,16 +103,22 @@ class PlannerOptions:
         Fleets of this many drones or more run the repair rounds from the first attempt,
         and the second attempt (after drones that could not be separated) keeps the
         arrival time without them (its deconfliction is the first one's prioritised pass,
-        not run again).  A failed attempt costs more than the rounds there.  On the
-        64-drone sample (seeds 0-39, one thread): 36 first attempts instead of 32, the
-        same arrival time on every seed, the median plan time the same (1.92 s against
-        1.90 s), the 90th percentile 3.0 s instead of 7.8 s.  On the 128-drone sample
-        (seeds 0-11): 9 first attempts instead of 8, the same arrival times, 141 s of
-        planning in all instead of 171 s.  At 96 drones (seeds 0-11) it is even: 9 first
-        attempts either way (two seeds gain one, two lose one), the same arrival times,
-        but 86 s in all against 61 s, as one seed's first attempt ends in the whole-fleet
-        program (36 s).  A plan that would pass without the rounds pays for them: 64
-        drones seed 0 deconflicts in 0.44 s instead of 0.15 s.
+        not run again).  A failed attempt costs more than the rounds there.  Samples
+        (``benchmarks/fleet_sample.py``, one thread per seed, this default against the
+        rule switched off; the same arrival time on every seed either way):
+
+        - 64 drones, seeds 0-39: 36 first attempts instead of 31; plan time median
+          1.79 s against 1.80 s, 90th percentile 2.8 s instead of 6.3 s;
+        - 96 drones, seeds 0-11: 9 first attempts either way; median 3.5 s instead of
+          4.9 s, but 74 s in all against 62 s (one seed: 24 s instead of 5 s, as its first
+          attempt fails);
+        - 128 drones, seeds 0-11: 9 first attempts instead of 8; median 7.4 s instead of
+          9.0 s, 121 s in all instead of 132 s.
+
+        A plan that would pass without the rounds pays for them: 64 drones seed 0
+        deconflicts in 0.44 s instead of 0.15 s.  Below 64 drones they cost more than
+        they save (32 and 48 drones: the same outcomes or one more first attempt in 30
+        seeds, 9-12 % more time).
     initial_cone_rounds:
         The per-drone programs without relative constraints (stage 6) impose their speed
         and acceleration limits lazily (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`):
