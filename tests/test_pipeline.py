@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -284,7 +285,8 @@ def test_after_a_first_attempt_with_repair_rounds_the_ladder_keeps_the_time_with
     assert (rung, lanes.repair_sweeps, t2) == (2, 0, pytest.approx(125.0))
 
 
-def test_the_first_attempt_has_repair_rounds_from_repair_from_drones(monkeypatch) -> None:
+def test_the_first_attempt_has_repair_rounds_from_repair_from_drones(
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """The first deconfliction of a fleet of ``repair_from_drones`` drones or more runs the
     repair rounds, of a smaller one not; a caller's own rounds are kept."""
     import swarmsync.pipeline as pl
@@ -292,7 +294,7 @@ def test_the_first_attempt_has_repair_rounds_from_repair_from_drones(monkeypatch
     seen: list[int] = []
     real = pl.deconflict_waypoints
 
-    def spy(*args, **kwargs):
+    def spy(*args: Any, **kwargs: Any) -> Any:
         seen.append(kwargs["sweeps"])
         return real(*args, **kwargs)
 

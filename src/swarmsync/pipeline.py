@@ -697,9 +697,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     clock.lap("corridors")
     lim = sc.limits
     stats: dict[str, Any] = {}
-    timing = opt.timing
-    if len(sc.drones) >= opt.repair_from_drones and timing.repair_sweeps < opt.recovery_sweeps:
-        timing = replace(timing, repair_sweeps=opt.recovery_sweeps)
+    timing = _first_rung(opt, len(sc.drones))
     arrival_time = sc.arrival_time
     ids = sc.drone_ids
     goal_ids = [sc.goals[g].id for g in asg.goal]
@@ -911,6 +909,16 @@ def _attempt_label(grid: TimeGrid, timing: TimingOptions) -> str:
 _FINER = 3
 
 
+def _first_rung(opt: PlannerOptions, n_drones: int) -> TimingOptions:
+    """The timing options of the ladder's first attempt: the caller's, with the repair
+    rounds for a fleet of ``repair_from_drones`` drones or more (:func:`_next_rung` then
+    keeps the arrival time without them)."""
+    timing = opt.timing
+    if n_drones >= opt.repair_from_drones and timing.repair_sweeps < opt.recovery_sweeps:
+        return replace(timing, repair_sweeps=opt.recovery_sweeps)
+    return timing
+
+
 def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOptions,
                retime: bool = False, crowded: bool = False
                ) -> tuple[int, TimingOptions, float | None]:
@@ -937,8 +945,7 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
     base = opt.timing.repair_sweeps  # what the caller asked for on every attempt
     sweeps = max(base, opt.recovery_sweeps)
     if rung == 0 and not retime and timing.repair_sweeps > base:
-        # a large fleet's first attempt ran the rounds (repair_from_drones): the same time
-        # without them
+        # the first attempt had the rounds (_first_rung): the same time without them
         return 1, replace(timing, repair_sweeps=base), grid.arrival_time
     if rung != 1 and rung < _FINER and not retime and timing.repair_sweeps < sweeps:
         return max(rung, 1), replace(timing, repair_sweeps=sweeps), grid.arrival_time
