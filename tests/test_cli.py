@@ -93,3 +93,46 @@ def test_an_overfull_goal_exits_3_naming_its_capacity(tmp_path: Path) -> None:
     assert res.exit_code == 3, res.output
     assert "G1 at most 4" in res.output
     assert not (tmp_path / "plan.json").exists()
+
+
+def test_verbose_plan_reports_stages_and_attempts_on_stderr(tmp_path: Path) -> None:
+    """``plan -v``: each stage as it ends and the attempt on stderr, the summary on stdout
+    unchanged; without it nothing goes to stderr (not a terminal)."""
+    res = runner.invoke(app, ["plan", str(PAPER), "-o", str(tmp_path), "--no-figures", "-v"])
+    assert res.exit_code == 0, res.output
+    lines = res.stderr.splitlines()
+    assert any("attempt 1: 5 drones" in line for line in lines)
+    stages = [line.split()[2] for line in lines if "attempt" not in line]
+    assert stages[0] == "roadmap" and stages[-1] == "verify"
+    assert "timing" in stages and "initial" in stages
+    assert "common arrival" in res.stdout and "common arrival" not in res.stderr
+    quiet = runner.invoke(app, ["plan", str(PAPER), "-o", str(tmp_path), "--no-figures"])
+    assert quiet.exit_code == 0 and quiet.stderr == ""
+
+
+def test_progress_sums_the_laps_of_one_stage_into_one_line(monkeypatch) -> None:
+    """The many laps of the trajectory programs (one build and one solve per program)
+    make one line; the next stage starts a new one, and an attempt flushes the lines
+    before it."""
+    import logging
+
+    from swarmsync import cli
+
+    printed: list[str] = []
+    monkeypatch.setattr(cli._Progress, "_line", lambda self, when, text: printed.append(text))
+    progress = cli._Progress(verbose=True)
+    log = logging.getLogger("test.progress")
+
+    def lap(stage: str, seconds: float) -> logging.LogRecord:
+        return log.makeRecord(log.name, logging.DEBUG, __file__, 0, "stage", (), None,
+                              extra={"stage": stage, "seconds": seconds})
+
+    for record in (lap("rsfc", 0.5), lap("qp_build", 0.25), lap("qp_solve", 1.0),
+                   lap("qp_build", 0.25), lap("qp_solve", 2.0)):
+        progress.emit(record)
+    progress.emit(log.makeRecord(log.name, logging.INFO, __file__, 0, "attempt %d did not "
+                                 "plan: %s", (1, "why"), None))
+    progress.emit(lap("verify", 0.125))
+    progress.flush()
+    assert printed == ["rsfc 0.500 s", "qp_build 0.500 s, qp_solve 3.000 s",
+                       "attempt 1 did not plan: why", "verify 0.125 s"]

@@ -143,6 +143,33 @@ def test_a_fleet_beyond_joint_drones_goes_to_its_next_attempt_instead(monkeypatc
     assert ss.verify_plan(sc, res.plan).ok
 
 
+def test_each_attempt_and_why_it_did_not_plan_are_logged(monkeypatch, caplog) -> None:
+    """The recovery ladder as it runs (``swarmsync.pipeline`` at level INFO): every attempt
+    with its grid, and the reason each failed one gives in the recovery log."""
+    import logging
+
+    import swarmsync.pipeline as pipeline
+
+    real = pipeline.solve_decomposed
+    calls = []
+
+    def failing_once(prob, initial, near, far, solve, build, margin, lazy_rounds, **kwargs):
+        calls.append(1)
+        given = (lambda qps: [None] * len(qps)) if len(calls) == 1 else solve
+        return real(prob, initial, near, far, given, build, margin, lazy_rounds, **kwargs)
+
+    monkeypatch.setattr(pipeline, "solve_decomposed", failing_once)
+    sc = _pair_and_bystander()
+    with caplog.at_level(logging.INFO, logger="swarmsync.pipeline"):
+        res = ss.plan_detailed(sc, replace(CROSSED, joint_drones=2))
+    (reason,) = res.plan.stats["recovery"]
+    said = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO]
+    assert said[0].startswith("attempt 1: 3 drones, ")
+    assert said[1] == f"attempt 1 did not plan: {reason}"
+    assert said[2].startswith("attempt 2: 3 drones, ") and len(said) == 3
+    assert f"T = {res.plan.arrival_time:.1f} s" in said[2]
+
+
 def test_a_whole_flight_group_that_fails_takes_in_its_close_neighbours(monkeypatch) -> None:
     """D1 and D2 cross (one group); D3 flies within a separation of them without a breach.
     With programs of fewer than three drones made to fail, the pair's whole-flight program

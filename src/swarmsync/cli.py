@@ -7,8 +7,11 @@ Errors are one line naming the file, the field and the fix; never a traceback.
 from __future__ import annotations
 
 import json
+import logging
 import math
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -77,15 +80,93 @@ def _stage_line(plan: Any) -> str:
     return f"stage times \\[ms]: {', '.join(parts)}; total {1000 * secs.get('total', 0):.1f} ms"
 
 
+class _Progress(logging.Handler):
+    """A plan's progress on standard error, from the pipeline's log (``swarmsync.pipeline``).
+
+    With ``verbose``, one line per stage as it ends (consecutive laps of one stage, such as
+    the many programs of ``qp_solve``, summed into one line) and one per attempt of the
+    recovery ladder and why it did not plan.  Otherwise, on a terminal, one transient
+    status line with the attempt, the last stage that ended and the time so far; nothing
+    when standard error is not a terminal.
+    """
+
+    #: Stages whose laps alternate (one build and one solve per program): one line for both.
+    TOGETHER = ("qp_build", "qp_solve")
+
+    def __init__(self, verbose: bool) -> None:
+        super().__init__(logging.DEBUG)
+        self.verbose = verbose
+        self.start = time.perf_counter()
+        self.attempt = ""
+        self.pending: dict[str, float] = {}  # consecutive laps: seconds per stage
+        self.ended = 0.0  # when the last of them ended
+        self.status: Any = None
+
+    def emit(self, record: logging.LogRecord) -> None:
+        now = time.perf_counter() - self.start
+        stage = getattr(record, "stage", None)
+        if stage is not None:
+            joins = stage in self.pending or (stage in self.TOGETHER and
+                                              set(self.pending) <= set(self.TOGETHER))
+            if not joins:
+                self.flush()
+            self.pending[stage] = self.pending.get(stage, 0.0) + float(
+                getattr(record, "seconds", 0.0))
+            self.ended = now
+            done = f"{stage} done"
+        else:
+            self.flush()
+            message = record.getMessage()
+            if message.startswith("attempt ") and " did not plan" not in message:
+                self.attempt = message.split(",", 1)[0] + ", "
+            self._line(now, message)
+            done = message if len(message) < 60 else message[:57] + "..."
+        if self.status is not None:
+            self.status.update(f"planning: {escape(self.attempt)}{escape(done)}, {now:.0f} s")
+
+    def flush(self) -> None:
+        if self.pending:
+            text = ", ".join(f"{stage} {seconds:.3f} s" for stage, seconds in self.pending.items())
+            self.pending = {}
+            self._line(self.ended, text)
+
+    def _line(self, when: float, text: str) -> None:
+        if self.verbose:
+            err.print(f"{when:8.2f} s  {escape(text)}", highlight=False)
+
+
+@contextmanager
+def _progress(verbose: bool) -> Iterator[None]:
+    """Show a plan's progress while the block runs (see :class:`_Progress`)."""
+    logger = logging.getLogger("swarmsync.pipeline")
+    handler = _Progress(verbose)
+    level = logger.level
+    logger.setLevel(logging.DEBUG)
+    logger.addHandler(handler)
+    try:
+        if not verbose and err.is_terminal:
+            with err.status("planning", spinner="dots") as status:
+                handler.status = status
+                yield
+        else:
+            yield
+    finally:
+        handler.flush()
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+
+
 def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
-             packaged: str | None = None, reproducible: bool = False) -> tuple[Any, Any, Any]:
+             packaged: str | None = None, reproducible: bool = False,
+             verbose: bool = False) -> tuple[Any, Any, Any]:
     from swarmsync.pipeline import plan_detailed
     from swarmsync.plan import save_plan
     from swarmsync.scenario import load_scenario, packaged_scenario
 
     def go() -> tuple[Any, Any, Any]:
         sc = packaged_scenario(packaged) if packaged else load_scenario(scenario_path or "")
-        result = plan_detailed(sc)
+        with _progress(verbose):
+            result = plan_detailed(sc)
         save_plan(result.plan, out_dir / "plan.json", reproducible=reproducible)
         return sc, result, result.report
 
@@ -109,9 +190,16 @@ def plan_cmd(
     figures: Annotated[bool, typer.Option(help="Write figures next to plan.json.")] = True,
     reproducible: Annotated[bool, typer.Option(
         help="Leave wall-clock timings out of plan.json: byte-identical on every run.")] = False,
+    verbose: Annotated[bool, typer.Option(
+        "-v", "--verbose",
+        help="Print each stage and each recovery attempt to stderr as it happens.")] = False,
 ) -> None:
-    """Plan a scenario: write OUT/plan.json (verified) and figures, print a summary."""
-    _plan_to(scenario, output, figures, reproducible=reproducible)
+    """Plan a scenario: write OUT/plan.json (verified) and figures, print a summary.
+
+    On a terminal a status line shows the attempt and the stage while it plans (large
+    fleets take seconds to minutes); ``--verbose`` prints them line by line instead.
+    """
+    _plan_to(scenario, output, figures, reproducible=reproducible, verbose=verbose)
 
 
 @app.command("verify")

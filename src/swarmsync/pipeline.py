@@ -271,7 +271,9 @@ _log = logging.getLogger(__name__)
 
 class _Clock:
     """Stage times; each lap is also logged (``logging`` level DEBUG, logger
-    ``swarmsync.pipeline``), so that a long or failing run shows where its time went."""
+    ``swarmsync.pipeline``, with the record's ``stage`` and ``seconds``), so that a long or
+    failing run shows where its time went.  Each attempt of the recovery ladder, and why
+    one did not plan, are logged at level INFO."""
 
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
@@ -280,7 +282,8 @@ class _Clock:
     def lap(self, name: str) -> None:
         now = time.perf_counter()
         self.seconds[name] = self.seconds.get(name, 0.0) + now - self._t
-        _log.debug("stage %s: %.3f s (%.3f s in all)", name, now - self._t, self.seconds[name])
+        _log.debug("stage %s: %.3f s (%.3f s in all)", name, now - self._t, self.seconds[name],
+                   extra={"stage": name, "seconds": now - self._t})
         self._t = now
 
 
@@ -717,6 +720,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         clock.lap("qp_solve")
         return out
 
+    def failed(reason: str) -> None:
+        attempts.append(reason)
+        _log.info("attempt %d did not plan: %s", made, reason)
+
     last_failure: _Failure | None = None
     decomposition: Decomposition | None = None
     lanes_crowded = False
@@ -728,6 +735,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                                arrival_time, timing, ids, goal_ids)
         crowded: list[list[int]] = []
         made += 1
+        _log.info("attempt %d: %d drones, %s", made, len(ids), _attempt_label(grid, timing))
         # a crowded lane ends this attempt (below), except the last
         lane_check = opt.lane_capacity_check and made < opt.recovery_rungs and rung < _FINER
         if opt.deconflict:
@@ -758,7 +766,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             # round runs): on to the next rung (more time) without the trajectory programs,
             # which at 256 drones took minutes to fail
             lane = _names([ids[d] for d in crowded[0]])
-            attempts.append(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
+            failed(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
                             f"entry pieces than drones on "
                             f"{_attempt_label(grid, replace(timing, repair_sweeps=0))}")
             clock.lap("timing")
@@ -781,7 +789,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             names = _names([ids[d] for d in lonely])
             what = (f"the solver stalled on the programs of {names}" if stalled
                     else f"{names} cannot follow the corridors")
-            attempts.append(f"{what} on {_attempt_label(grid, timing)}")
+            failed(f"{what} on {_attempt_label(grid, timing)}")
             if last_failure is None or last_failure.relative is None:
                 # a pair to blame is kept
                 last_failure = _Failure(prob, None, grid, lonely, stalled=stalled)
@@ -814,7 +822,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 why = ("cannot all be separated" if decomposition.proven_infeasible else
                        f"could not be separated (the joint program of {len(ids)} drones "
                        "is not tried)")
-                attempts.append(f"drones {_names([ids[d] for d in group])} {why} on "
+                failed(f"drones {_names([ids[d] for d in group])} {why} on "
                                 f"{_attempt_label(grid, timing)}")
                 rung, timing, arrival_time = _next_rung(rung, timing, grid, opt)
                 continue
@@ -824,7 +832,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 decomposition = replace(decomposition, fallback=True)
         if cps is None:
             last_failure = _Failure(prob, rel, grid, [])
-            attempts.append(f"joint program not solved on {_attempt_label(grid, timing)}")
+            failed(f"joint program not solved on {_attempt_label(grid, timing)}")
             rung, timing, arrival_time = _next_rung(rung, timing, grid, opt)
             continue
         for _ in range(opt.relinearise):
