@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 import swarmsync as ss
 
 
@@ -22,3 +24,12 @@ def open_field(drones: Sequence[tuple[float, float]], goals: Sequence[tuple[floa
     }
     doc.update(extra)
     return ss.parse_scenario(doc)
+
+
+def lane_queue() -> list[np.ndarray]:
+    """Paths of five drones from one start area through the same 500 m lane
+    (200, 0) -> (700, 0)."""
+    lane = [[200.0, 0.0], [700.0, 0.0]]
+    starts = [[45.0, -106.8], [-7.7, 98.3], [-47.2, 76.1], [28.8, -59.0], [-9.7, -89.0]]
+    goals = [[989.7, -56.5], [881.8, 14.9], [907.6, -51.1], [890.7, -109.8], [852.5, 75.1]]
+    return [np.array([s, *lane, g]) for s, g in zip(starts, goals, strict=True)]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import swarmsync as ss
-from factories import open_field
+from factories import lane_queue, open_field
 from swarmsync.errors import InfeasiblePlanError, NoPathError
 from swarmsync.generate import FAMILIES, generate_scenario
 
@@ -328,6 +328,33 @@ def test_lazy_limits_leave_the_per_drone_optima_unchanged(paper_result) -> None:
     speed = np.linalg.norm(prob.degree * np.diff(lazy, axis=2) / h, axis=-1)
     assert speed.max() <= prob.max_speed * (1 + 1e-6)
     assert speed.max() > 0.9 * prob.max_speed  # the limit binds somewhere: cones were added
+
+
+def test_after_a_crowded_lane_the_arrival_time_is_the_least_the_lanes_need() -> None:
+    """The time after a crowded lane is the least longer one at which no lane is crowded, to
+    the bisection's step: uncrowded there, crowded one step before; the stretched time
+    itself when the lanes are crowded there too."""
+    from types import SimpleNamespace
+
+    from swarmsync.pipeline import _uncrowded_time
+    from swarmsync.timing import TimingOptions, build_time_grid, crowded_lanes
+    paths = lane_queue()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    radii = np.full(5, 3.0)
+    narrow = [np.array([50.0, 4.0, 50.0]) for _ in paths]
+    lim = SimpleNamespace(cruise_speed=10.0, max_speed=15.0, max_acceleration=4.0)
+    timing = TimingOptions()
+
+    def crowded(t: float) -> bool:
+        grid = build_time_grid(lengths, 10.0, 15.0, 4.0, t, timing)
+        return bool(crowded_lanes(paths, grid, radii, 15.0, narrow))
+
+    assert crowded(90.0) and not crowded(180.0)
+    t = _uncrowded_time(paths, lengths, narrow, radii, lim, timing, 90.0, 180.0, steps=6)
+    assert 90.0 < t < 180.0
+    assert not crowded(t) and crowded(t - 90.0 / 2**6)
+    assert crowded(89.5)  # (45 pieces of 1.99 s)
+    assert _uncrowded_time(paths, lengths, narrow, radii, lim, timing, 89.5, 90.0) == 90.0
 
 
 def test_a_crowded_lane_moves_on_to_the_next_attempt_without_solving(monkeypatch,

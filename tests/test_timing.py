@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from factories import lane_queue
 from swarmsync import timing
 from swarmsync.timing import (
     TimeGrid,
@@ -86,14 +87,6 @@ def test_merging_drones_do_not_overtake_in_a_shared_lane() -> None:
     assert np.all(np.sign(gaps) == np.sign(gaps[0]))
 
 
-def _queue() -> list[np.ndarray]:
-    """Five drones from one start area through the same 500 m lane (200, 0) -> (700, 0)."""
-    lane = [[200.0, 0.0], [700.0, 0.0]]
-    starts = [[45.0, -106.8], [-7.7, 98.3], [-47.2, 76.1], [28.8, -59.0], [-9.7, -89.0]]
-    goals = [[989.7, -56.5], [881.8, 14.9], [907.6, -51.1], [890.7, -109.8], [852.5, 75.1]]
-    return [np.array([s, *lane, g]) for s, g in zip(starts, goals, strict=True)]
-
-
 def _closest_in_lane(paths: list[np.ndarray], grid: TimeGrid, radii: np.ndarray,
                      cruise: float) -> float:
     """Least gap [s], over pairs and points of the shared lane (segment 1 of every path), of
@@ -114,7 +107,7 @@ def test_repair_sweeps_find_a_slot_the_prioritised_pass_left_taken() -> None:
     """Five drones queue through one lane: taken longest path first, the last ones find no
     slot, and two pairs are scheduled in the same place at the same time; rescheduling every
     drone against all the others (repair sweeps) separates every pair."""
-    paths = _queue()
+    paths = lane_queue()
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
     radii = np.full(5, 3.0)
     grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0)
@@ -234,7 +227,7 @@ def test_threads_give_the_serial_schedule(monkeypatch: pytest.MonkeyPatch) -> No
     assert moved >= 4 and moved2 == moved
     assert np.array_equal(serial.segment, threaded.segment)
     # the repair rounds too: each drone waits for its earlier-ranked neighbours only
-    queue = _queue()
+    queue = lane_queue()
     narrow = [np.array([50.0, 4.0, 50.0]) for _ in queue]
     q_grid = timing.build_time_grid([np.linalg.norm(np.diff(p, axis=0), axis=1)
                                      for p in queue], 10.0, 15.0, 4.0)
@@ -359,7 +352,7 @@ def test_drones_in_a_narrow_lane_cross_it_in_one_time_and_keep_their_order() -> 
     every pair passes apart.  The lane's entries are shared out together: no two drones
     enter it in the same piece, whether the entries are kept through the reschedules or
     only start them.  In a wide lane their counts stay their own."""
-    paths = _queue()
+    paths = lane_queue()
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
     radii = np.full(5, 3.0)
     grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0)
@@ -394,7 +387,7 @@ def test_a_crowded_lane_can_end_the_deconfliction_before_the_reschedules() -> No
     pieces of their own.  The lane is reported crowded either way; asked to stop there, the
     call returns the grid it was given (nothing rescheduled), and otherwise the
     reschedules run."""
-    paths = _queue()
+    paths = lane_queue()
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
     radii = np.full(5, 3.0)
     grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0, 90.0)
@@ -412,6 +405,25 @@ def test_a_crowded_lane_can_end_the_deconfliction_before_the_reschedules() -> No
                                    widths=[np.full(3, 50.0) for _ in paths],
                                    stop_when_crowded=True)
     assert not np.array_equal(free.segment, grid.segment)  # no lane: the reschedules ran
+
+
+def test_the_lane_check_alone_reports_what_the_deconfliction_does() -> None:
+    """``crowded_lanes`` is the deconfliction's first check without the rest: the same four
+    drones of the 4 m lane on 45 pieces of 2 s, none on a longer flight (its segments need
+    fewer pieces, which leaves more to enter by), and none where the lane is wide."""
+    paths = lane_queue()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    radii = np.full(5, 3.0)
+    narrow = [np.array([50.0, 4.0, 50.0]) for _ in paths]
+    grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0, 90.0)
+    reported: list[list[int]] = []
+    deconflict_waypoints(paths, grid, radii, 10.0, 15.0, widths=narrow, crowded=reported,
+                         stop_when_crowded=True)
+    assert timing.crowded_lanes(paths, grid, radii, 15.0, narrow) == reported
+    assert len(reported[0]) == 4
+    longer = timing.build_time_grid(lengths, 10.0, 15.0, 4.0, 180.0)
+    assert timing.crowded_lanes(paths, longer, radii, 15.0, narrow) == []
+    assert timing.crowded_lanes(paths, grid, radii, 15.0, [np.full(3, 50.0)] * 5) == []
 
 
 def test_a_lane_is_shared_end_to_end_in_one_direction() -> None:

@@ -47,7 +47,13 @@ from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
 from swarmsync.scenario import Scenario
 from swarmsync.search import SearchOptions, extract_path, search_paths, shorten_path
 from swarmsync.solvers import SolverOptions, solve_linear_part, worker_threads
-from swarmsync.timing import TimeGrid, TimingOptions, build_time_grid, deconflict_waypoints
+from swarmsync.timing import (
+    TimeGrid,
+    TimingOptions,
+    build_time_grid,
+    crowded_lanes,
+    deconflict_waypoints,
+)
 from swarmsync.trajopt import (
     TrajectoryProblem,
     TrajectoryQP,
@@ -85,7 +91,9 @@ class PlannerOptions:
     approach_speed:
         Speed [m/s] at which drones enter that last piece (reduced where legs are short).
     time_stretch:
-        Factor applied to the arrival time at each later rung of the recovery ladder.
+        Factor applied to the arrival time at each later rung of the recovery ladder; after
+        a crowded lane, at most this factor: the least longer time at which no narrow lane
+        is crowded (found by the lane check alone, in milliseconds).
     recovery_rungs:
         Attempts at most, along the ladder: as planned; the same arrival time with the
         deconfliction's repair rounds, or without them when the first attempt had them
@@ -767,11 +775,14 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             # which at 256 drones took minutes to fail
             lane = _names([ids[d] for d in crowded[0]])
             failed(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
-                            f"entry pieces than drones on "
-                            f"{_attempt_label(grid, replace(timing, repair_sweeps=0))}")
-            clock.lap("timing")
+                   f"entry pieces than drones on "
+                   f"{_attempt_label(grid, replace(timing, repair_sweeps=0))}")
             rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True,
                                                     crowded=True)
+            if arrival_time is not None:  # no longer than the lanes need
+                arrival_time = _uncrowded_time(paths, lengths, widths, sc.drone_radii, lim,
+                                               timing, grid.arrival_time, arrival_time)
+            clock.lap("timing")
             continue
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
                                               lim.max_speed)
@@ -904,6 +915,39 @@ def _names(names: list[str], most: int = 6) -> str:
     if len(names) <= most:
         return ", ".join(names)
     return f"{', '.join(names[:most])} and {len(names) - most} more"
+
+
+def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
+                    widths: list[np.ndarray], radii: np.ndarray, lim: Any,
+                    timing: TimingOptions, crowded_at: float, longest: float,
+                    steps: int = 5) -> float:
+    """The least arrival time in ``(crowded_at, longest]`` at which no narrow lane is
+    crowded on ``timing``'s grid, to ``(longest - crowded_at) / 2**steps``: ``longest``
+    when it is crowded there too.
+
+    By bisection on the lane check alone (:func:`~swarmsync.timing.crowded_lanes`, a few
+    milliseconds at 256 drones).  A lane holds more drones the longer the flight: on a
+    longer grid each segment needs fewer pieces, which leaves more spare ones to enter by.
+    At 256 drones (seed 0) the 22 drones of a lane have entries of their own from 1.11 times
+    the first arrival time: the plan arrives at 363.5 s instead of 403.8 s (the ladder's
+    1.25), in the same time; seed 9 plans on its second attempt at 404 s in 27 s, instead of
+    its third at 420 s in 44 s.
+    """
+    def crowded(t: float) -> bool:
+        grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
+                               t, timing)
+        return bool(crowded_lanes(paths, grid, radii, lim.max_speed, widths))
+
+    if crowded(longest):
+        return longest
+    lo, hi = crowded_at, longest
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        if crowded(mid):
+            lo = mid
+        else:
+            hi = mid
+    return hi
 
 
 def _attempt_label(grid: TimeGrid, timing: TimingOptions) -> str:

@@ -33,6 +33,7 @@ __all__ = [
     "TimingOptions",
     "allocate_pieces",
     "build_time_grid",
+    "crowded_lanes",
     "deconflict_waypoints",
     "min_duration",
     "peak_speed_needed",
@@ -572,18 +573,8 @@ def deconflict_waypoints(
     """
     h = grid.piece_duration
     n_seg = [len(p) - 1 for p in paths]
-    counts = [np.bincount(grid.segment[i], minlength=n_seg[i]) for i in range(len(paths))]
-    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
-    # least pieces of each segment: flown at 0.8 max_speed with a piece to spare; two more on
-    # the last leg (the arrival manoeuvre)
-    least = []
-    for i in range(len(paths)):
-        lo = np.ceil(lengths[i] / (0.8 * max_speed * h) - 1e-9).astype(int) + 1
-        lo[-1] = max(lo[-1] + 1, 2)
-        least.append(lo)
+    lengths, counts, least, fixed, entry = _schedules(paths, grid, max_speed)
     original = [c.copy() for c in counts]
-    fixed = [np.zeros(len(c), dtype=bool) for c in counts]
-    entry = [np.full(len(c), -1) for c in counts]
     lane_of = [np.full(len(c), -1) for c in counts]
     if widths is not None and len(radii):
         lanes = _fix_lanes(paths, lengths, widths, counts, least, fixed,
@@ -728,6 +719,36 @@ def deconflict_waypoints(
             break
     moved = sum(not np.array_equal(c, b) for c, b in zip(counts, original, strict=True))
     return _grid_of(grid, counts), moved
+
+
+def _schedules(paths: list[np.ndarray], grid: TimeGrid, max_speed: float) -> tuple[
+        list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """Per drone: its segments' lengths, their counts on ``grid``, their least counts (flown
+    at 0.8 ``max_speed`` with a piece to spare; two more on the last leg, the arrival
+    manoeuvre), and no segment fixed and no entry kept yet (the deconfliction's start)."""
+    h = grid.piece_duration
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    counts = [np.bincount(grid.segment[i], minlength=len(p) - 1) for i, p in enumerate(paths)]
+    least = []
+    for i in range(len(paths)):
+        lo = np.ceil(lengths[i] / (0.8 * max_speed * h) - 1e-9).astype(int) + 1
+        lo[-1] = max(lo[-1] + 1, 2)
+        least.append(lo)
+    fixed = [np.zeros(len(c), dtype=bool) for c in counts]
+    entry = [np.full(len(c), -1) for c in counts]
+    return lengths, counts, least, fixed, entry
+
+
+def crowded_lanes(paths: list[np.ndarray], grid: TimeGrid, radii: np.ndarray,
+                  max_speed: float, widths: list[np.ndarray]) -> list[list[int]]:
+    """The drones of every narrow lane that has fewer entry pieces than drones on ``grid``,
+    the most used first: the check :func:`deconflict_waypoints` makes first (with
+    ``widths``), alone (milliseconds at 256 drones)."""
+    if not len(radii):
+        return []
+    lengths, counts, least, fixed, entry = _schedules(paths, grid, max_speed)
+    lanes = _fix_lanes(paths, lengths, widths, counts, least, fixed, 4.0 * float(np.max(radii)))
+    return _schedule_lanes(lanes, lengths, counts, least, fixed, entry)
 
 
 def _grid_of(grid: TimeGrid, counts: list[np.ndarray]) -> TimeGrid:
