@@ -331,9 +331,9 @@ def test_lazy_limits_leave_the_per_drone_optima_unchanged(paper_result) -> None:
 
 
 def test_after_a_crowded_lane_the_arrival_time_is_the_least_the_lanes_need() -> None:
-    """The time after a crowded lane is the least longer one at which no lane is crowded, to
-    the bisection's step: uncrowded there, crowded one step before; the stretched time
-    itself when the lanes are crowded there too."""
+    """The time after a crowded lane is the least one (from a shortest) at which no lane is
+    crowded, to the bisection's step: uncrowded there, crowded one step before; the
+    stretched time itself when the lanes are crowded there too."""
     from types import SimpleNamespace
 
     from swarmsync.pipeline import _uncrowded_time
@@ -395,6 +395,10 @@ def test_a_crowded_lane_moves_on_to_the_next_attempt_without_solving(monkeypatch
     names = f"{paper.drones[0].id}, {paper.drones[1].id}"
     assert f"a narrow lane of 2 drones ({names}) has fewer entry pieces" in first
     assert "has fewer entry pieces" in second
+    # the next time is half the stretch (the paper's lanes are not crowded in fact): 1.125 T
+    # to the bisection's step (1/32 of the other half)
+    t1, t2 = (float(m.split("T = ")[1].split(" s")[0]) for m in (first, second))
+    assert 1.125 * t1 - 0.1 <= t2 <= (1.125 + 0.125 / 32) * t1 + 0.1
     calls.clear()
     unchecked = pipeline.plan_detailed(paper, pipeline.PlannerOptions(lane_capacity_check=False))
     assert calls[:2] == ["deconflict", "solve"] and unchecked.plan.stats["recovery"] == []

@@ -92,8 +92,8 @@ class PlannerOptions:
         Speed [m/s] at which drones enter that last piece (reduced where legs are short).
     time_stretch:
         Factor applied to the arrival time at each later rung of the recovery ladder; after
-        a crowded lane, at most this factor: the least longer time at which no narrow lane
-        is crowded (found by the lane check alone, in milliseconds).
+        a crowded lane, at most this factor and at least half of it: the least such time at
+        which no narrow lane is crowded (found by the lane check alone, in milliseconds).
     recovery_rungs:
         Attempts at most, along the ladder: as planned; the same arrival time with the
         deconfliction's repair rounds, or without them when the first attempt had them
@@ -779,9 +779,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                    f"{_attempt_label(grid, replace(timing, repair_sweeps=0))}")
             rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True,
                                                     crowded=True)
-            if arrival_time is not None:  # no longer than the lanes need
+            if arrival_time is not None:  # half the stretch, or what the lanes need
+                half = grid.arrival_time + 0.5 * (arrival_time - grid.arrival_time)
                 arrival_time = _uncrowded_time(paths, lengths, widths, sc.drone_radii, lim,
-                                               timing, grid.arrival_time, arrival_time)
+                                               timing, half, arrival_time)
             clock.lap("timing")
             continue
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
@@ -919,19 +920,24 @@ def _names(names: list[str], most: int = 6) -> str:
 
 def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
                     widths: list[np.ndarray], radii: np.ndarray, lim: Any,
-                    timing: TimingOptions, crowded_at: float, longest: float,
+                    timing: TimingOptions, shortest: float, longest: float,
                     steps: int = 5) -> float:
-    """The least arrival time in ``(crowded_at, longest]`` at which no narrow lane is
-    crowded on ``timing``'s grid, to ``(longest - crowded_at) / 2**steps``: ``longest``
-    when it is crowded there too.
+    """The least arrival time in ``[shortest, longest]`` at which no narrow lane is crowded
+    on ``timing``'s grid, to ``(longest - shortest) / 2**steps`` above it: ``longest`` when
+    the lanes are crowded there too.
 
     By bisection on the lane check alone (:func:`~swarmsync.timing.crowded_lanes`, a few
-    milliseconds at 256 drones).  A lane holds more drones the longer the flight: on a
-    longer grid each segment needs fewer pieces, which leaves more spare ones to enter by.
-    At 256 drones (seed 0) the 22 drones of a lane have entries of their own from 1.11 times
-    the first arrival time: the plan arrives at 363.5 s instead of 403.8 s (the ladder's
-    1.25), in the same time; seed 9 plans on its second attempt at 404 s in 27 s, instead of
-    its third at 420 s in 44 s.
+    milliseconds at 256 drones; ``shortest`` is taken as crowded).  A lane holds more
+    drones the longer the flight: each segment then needs fewer pieces, which leaves more
+    spare ones to enter by.  After a crowded lane the planner asks for at least half its
+    stretch (``shortest``): the least time the lanes need alone was too tight elsewhere (192
+    drones, seed 3: 280.6 s, 0.75 % above the first, planned on the third attempt in 74 s;
+    seed 7 failed as before, in 66 s instead of 282 s).  Measured against the whole stretch
+    (1.25), the plans arrive sooner: 256 drones seed 0 at 363.5 s instead of 403.8 s in the
+    same time (18.8 against 17.9 s); seed 9 at 404 s on its second attempt in 27 s instead
+    of 420 s on its third in 44 s; 192 drones seed 3 at 314.3 s on its third attempt in
+    15.4 s instead of 348.1 s on its second in 9.4 s.  Seeds that fail either way (256
+    drones seed 8, 192 drones seed 7) fail sooner.
     """
     def crowded(t: float) -> bool:
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
@@ -940,7 +946,7 @@ def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
 
     if crowded(longest):
         return longest
-    lo, hi = crowded_at, longest
+    lo, hi = shortest, longest
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
         if crowded(mid):
