@@ -667,3 +667,27 @@ def test_rescheduling_by_runs_skips_a_drone_that_no_run_comes_near() -> None:
                                          np.zeros(3, int), near, np.full(3, 1.0), 1.0)
     assert by_rows is not None
     np.testing.assert_array_equal(timing._reschedule_runs(*args, near, need, 1.0), by_rows)
+
+
+def test_the_close_pairs_are_found_once_for_calls_on_the_same_paths(monkeypatch) -> None:
+    """Given a dict kept across calls, the deconfliction finds the close pairs of the paths
+    once (they do not depend on the grid), with the same schedules on every grid as calls
+    that find their own."""
+    paths = lane_queue()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    radii = np.full(5, 3.0)
+    found = []
+    real = timing._close_runs
+
+    def counting(*args, **kwargs):
+        found.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(timing, "_close_runs", counting)
+    close: dict = {}
+    for t in (90.0, 120.0, 150.0):
+        grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0, t)
+        shared, m1 = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=2, close=close)
+        own, m2 = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=2)
+        assert np.array_equal(shared.segment, own.segment) and m1 == m2
+    assert len(found) == 1 + 3  # once for the shared calls, once for each of the others

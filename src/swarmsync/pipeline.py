@@ -738,6 +738,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     rung = made = 0  # the ladder's step (_next_rung), and the attempts made
     # the last deconfliction without repair rounds: its inputs and its grid
     passed: tuple[tuple[TimingOptions, bool], TimeGrid, TimeGrid] | None = None
+    close: dict[str, Any] = {}  # the deconfliction's close pairs: the same on every attempt
     while made < opt.recovery_rungs and rung <= _FINER:
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
@@ -764,7 +765,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                                                sweeps=timing.repair_sweeps, widths=widths,
                                                crowded=crowded, keep_entries=keep,
                                                stop_when_crowded=lane_check,
-                                               prioritised=start, prioritised_out=pass_grid)
+                                               prioritised=start, prioritised_out=pass_grid,
+                                               close=close)
             passed = (same, given, pass_grid[0]) if pass_grid and not crowded else None
             stats["rescheduled_drones"] = moved
             stats["repair_rounds"] = timing.repair_sweeps  # asked for (they stop when idle)

@@ -507,6 +507,7 @@ def deconflict_waypoints(
     stop_when_crowded: bool = False,
     prioritised: TimeGrid | None = None,
     prioritised_out: list[TimeGrid] | None = None,
+    close: dict[str, tuple[np.ndarray, ...]] | None = None,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -569,6 +570,10 @@ def deconflict_waypoints(
     function returns with ``sweeps=0`` (the planner's attempt at the same arrival time
     without the rounds, after one with them).
 
+    ``close`` (a dict the caller keeps, empty at first) holds the samples of the paths and
+    their close pairs, which do not depend on the grid: calls with the same paths and radii
+    find them once (the planner's attempts: about 0.6 s a call at 256 drones).
+
     Returns the new grid and the number of drones whose schedule changed.
     """
     h = grid.piece_duration
@@ -592,12 +597,18 @@ def deconflict_waypoints(
                     lane_of[i][k] = n_lane
     step = 0.5 * float(np.min(radii)) if len(radii) else 1.0
     step = max(step, 1e-3)
-    pts, owner, segs, fracs, parts = _path_samples(paths, step)
+    if close is None:
+        close = {}
+    if "samples" not in close:
+        close["samples"] = _path_samples(paths, step)
+    pts, owner, segs, fracs, parts = close["samples"]
     if len(pts) == 0:
         return grid, 0
     uniform = bool(np.all(radii == radii[0]))
     # every other drone's points close to each point, as runs along that drone's segments
-    run_at, run_seg, run_lo, run_hi = _close_runs(paths, pts, owner, segs, parts, radii, step)
+    if "runs" not in close:
+        close["runs"] = _close_runs(paths, pts, owner, segs, parts, radii, step)
+    run_at, run_seg, run_lo, run_hi = close["runs"]
     if len(run_at) == 0:
         return grid, 0
     seg_owner = np.concatenate([np.full(len(p) - 1, i) for i, p in enumerate(paths)])
