@@ -133,6 +133,6 @@ def test_progress_sums_the_laps_of_one_stage_into_one_line(monkeypatch) -> None:
     progress.emit(log.makeRecord(log.name, logging.INFO, __file__, 0, "attempt %d did not "
                                  "plan: %s", (1, "why"), None))
     progress.emit(lap("verify", 0.125))
-    progress.flush()
+    progress.print_pending()
     assert printed == ["rsfc 0.500 s", "qp_build 0.500 s, qp_solve 3.000 s",
                        "attempt 1 did not plan: why", "verify 0.125 s"]

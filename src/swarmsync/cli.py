@@ -109,13 +109,13 @@ class _Progress(logging.Handler):
             joins = stage in self.pending or (stage in self.TOGETHER and
                                               set(self.pending) <= set(self.TOGETHER))
             if not joins:
-                self.flush()
+                self.print_pending()
             self.pending[stage] = self.pending.get(stage, 0.0) + float(
                 getattr(record, "seconds", 0.0))
             self.ended = now
             done = f"{stage} done"
         else:
-            self.flush()
+            self.print_pending()
             message = record.getMessage()
             if message.startswith("attempt ") and " did not plan" not in message:
                 self.attempt = message.split(",", 1)[0] + ", "
@@ -124,7 +124,8 @@ class _Progress(logging.Handler):
         if self.status is not None:
             self.status.update(f"planning: {escape(self.attempt)}{escape(done)}, {now:.0f} s")
 
-    def flush(self) -> None:
+    def print_pending(self) -> None:
+        """The line of the laps summed so far, if any."""
         if self.pending:
             text = ", ".join(f"{stage} {seconds:.3f} s" for stage, seconds in self.pending.items())
             self.pending = {}
@@ -151,7 +152,7 @@ def _progress(verbose: bool) -> Iterator[None]:
         else:
             yield
     finally:
-        handler.flush()
+        handler.print_pending()
         logger.removeHandler(handler)
         logger.setLevel(level)
 

@@ -837,7 +837,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                        f"could not be separated (the joint program of {len(ids)} drones "
                        "is not tried)")
                 failed(f"drones {_names([ids[d] for d in group])} {why} on "
-                                f"{_attempt_label(grid, timing)}")
+                       f"{_attempt_label(grid, timing)}")
                 rung, timing, arrival_time = _next_rung(rung, timing, grid, opt)
                 continue
         if cps is None:
@@ -935,11 +935,11 @@ def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
     stretch (``shortest``): the least time the lanes need alone was too tight elsewhere (192
     drones, seed 3: 280.6 s, 0.75 % above the first, planned on the third attempt in 74 s;
     seed 7 failed as before, in 66 s instead of 282 s).  Measured against the whole stretch
-    (1.25), the plans arrive sooner: 256 drones seed 0 at 363.5 s instead of 403.8 s in the
-    same time (18.8 against 17.9 s); seed 9 at 404 s on its second attempt in 27 s instead
-    of 420 s on its third in 44 s; 192 drones seed 3 at 314.3 s on its third attempt in
-    15.4 s instead of 348.1 s on its second in 9.4 s.  Seeds that fail either way (256
-    drones seed 8, 192 drones seed 7) fail sooner.
+    (1.25), the plans arrive sooner: 256 drones seed 0 at 364.7 s instead of 403.8 s in
+    about the same time (18.4-20.5 against 17.7-18.9 s); seed 9 at 404 s on its second
+    attempt in 27 s instead of 420 s on its third in 44 s; 192 drones seed 3 at 314.3 s on
+    its third attempt in 15.4 s instead of 348.1 s on its second in 9.4 s.  Seeds that fail
+    either way (256 drones seed 8, 192 drones seed 7) fail sooner.
     """
     def crowded(t: float) -> bool:
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,

@@ -572,7 +572,7 @@ def deconflict_waypoints(
 
     ``close`` (a dict the caller keeps, empty at first) holds the samples of the paths and
     their close pairs, which do not depend on the grid: calls with the same paths and radii
-    find them once (the planner's attempts: about 0.6 s a call at 256 drones).
+    find them once (the planner's attempts: 0.85 s a call at 256 drones).
 
     Returns the new grid and the number of drones whose schedule changed.
     """
