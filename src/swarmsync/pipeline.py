@@ -936,8 +936,8 @@ def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
     drones, seed 3: 280.6 s, 0.75 % above the first, planned on the third attempt in 74 s;
     seed 7 failed as before, in 66 s instead of 282 s).  Measured against the whole stretch
     (1.25), the plans arrive sooner: 256 drones seed 0 at 364.7 s instead of 403.8 s in
-    about the same time (18.4-20.5 against 17.7-18.9 s); seed 9 at 404 s on its second
-    attempt in 27 s instead of 420 s on its third in 44 s; 192 drones seed 3 at 314.3 s on
+    about the same time (18.4-20.5 against 17.7-18.9 s); seed 9 at 402.9 s on its second
+    attempt in 47 s instead of 420 s on its third in 44 s; 192 drones seed 3 at 314.3 s on
     its third attempt in 15.4 s instead of 348.1 s on its second in 9.4 s.  Seeds that fail
     either way (256 drones seed 8, 192 drones seed 7) fail sooner.
     """
