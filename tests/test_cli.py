@@ -136,3 +136,28 @@ def test_progress_sums_the_laps_of_one_stage_into_one_line(monkeypatch) -> None:
     progress.print_pending()
     assert printed == ["rsfc 0.500 s", "qp_build 0.500 s, qp_solve 3.000 s",
                        "attempt 1 did not plan: why", "verify 0.125 s"]
+
+
+def test_progress_shows_a_long_stage_so_far(monkeypatch) -> None:
+    """Laps summed into one line are shown so far once ``EVERY`` seconds have passed since
+    the last line, and the line itself still comes when the stage ends."""
+    import logging
+
+    from swarmsync import cli
+
+    progress = cli._Progress(verbose=True)
+    printed: list[str] = []
+
+    def line(self, when, text):
+        self.shown = when
+        printed.append(text)
+
+    monkeypatch.setattr(cli._Progress, "_line", line)
+    progress.EVERY = 0.0  # every lap is "long"
+    log = logging.getLogger("test.progress")
+    for stage, seconds in (("qp_build", 0.25), ("qp_solve", 1.0)):
+        progress.emit(log.makeRecord(log.name, logging.DEBUG, __file__, 0, "stage", (), None,
+                                     extra={"stage": stage, "seconds": seconds}))
+    progress.print_pending()
+    assert printed == ["qp_build 0.250 s so far", "qp_build 0.250 s, qp_solve 1.000 s so far",
+                       "qp_build 0.250 s, qp_solve 1.000 s"]

@@ -522,3 +522,39 @@ def test_plans_do_not_depend_on_the_thread_count(paper, paper_result) -> None:
         plan = ss.plan(paper, ss.PlannerOptions(threads=threads))
         for mine, ref in zip(plan.drones, paper_result.plan.drones, strict=True):
             assert np.array_equal(mine.trajectory.control_points, ref.trajectory.control_points)
+
+
+def test_after_a_crowded_lane_the_finer_grid_has_the_whole_stretch(monkeypatch,
+                                                                    paper) -> None:
+    """After a crowded lane the next attempt takes the least time the lanes need (at least
+    half the stretch: 1.125 T on the paper, whose lanes are not crowded in fact); when it
+    fails too, the last rung, the twice finer grid, takes the whole stretch (1.25 T)."""
+    import swarmsync.pipeline as pipeline
+
+    real_deconflict, real_each = pipeline.deconflict_waypoints, pipeline._solve_each
+    deconflicted: list[int] = []
+    solved: list[int] = []
+
+    def crowding_once(*args, crowded=None, **kwargs):
+        deconflicted.append(1)
+        if crowded is not None and len(deconflicted) == 1:
+            crowded.append([0, 1])
+        return real_deconflict(*args, crowded=crowded, **kwargs)
+
+    def failing_once(prob, opt, log=None):
+        solved.append(1)
+        if len(solved) == 1:
+            return None, [0], False  # drone 0 cannot follow its corridors
+        return real_each(prob, opt, log)
+
+    monkeypatch.setattr(pipeline, "deconflict_waypoints", crowding_once)
+    monkeypatch.setattr(pipeline, "_solve_each", failing_once)
+    res = pipeline.plan_detailed(paper)
+    assert ss.verify_plan(paper, res.plan).ok
+    crowded, failed = res.plan.stats["recovery"]
+    assert "cannot follow the corridors" in failed
+    t0, t1 = (float(m.split("T = ")[1].split(" s")[0]) for m in (crowded, failed))
+    assert 1.125 * t0 - 0.1 <= t1 < 1.13 * t0 + 0.1
+    assert res.plan.arrival_time == pytest.approx(1.25 * t0, abs=0.06)
+    before = int(failed.split(" pieces, T")[0].split()[-1])
+    assert res.plan.stats["pieces"] >= 2 * before  # twice as fine, over a longer flight

@@ -84,14 +84,17 @@ class _Progress(logging.Handler):
     """A plan's progress on standard error, from the pipeline's log (``swarmsync.pipeline``).
 
     With ``verbose``, one line per stage as it ends (consecutive laps of one stage, such as
-    the many programs of ``qp_solve``, summed into one line) and one per attempt of the
-    recovery ladder and why it did not plan.  Otherwise, on a terminal, one transient
+    the many programs of ``qp_solve``, summed into one line, shown so far every
+    :attr:`EVERY` seconds) and one per attempt of the recovery ladder and why it did not
+    plan.  Otherwise, on a terminal, one transient
     status line with the attempt, the last stage that ended and the time so far; nothing
     when standard error is not a terminal.
     """
 
     #: Stages whose laps alternate (one build and one solve per program): one line for both.
     TOGETHER = ("qp_build", "qp_solve")
+    #: Seconds after which laps summed into one line are shown so far (with ``verbose``).
+    EVERY = 10.0
 
     def __init__(self, verbose: bool) -> None:
         super().__init__(logging.DEBUG)
@@ -100,6 +103,7 @@ class _Progress(logging.Handler):
         self.attempt = ""
         self.pending: dict[str, float] = {}  # consecutive laps: seconds per stage
         self.ended = 0.0  # when the last of them ended
+        self.shown = 0.0  # when the last line was printed
         self.status: Any = None
 
     def emit(self, record: logging.LogRecord) -> None:
@@ -113,6 +117,8 @@ class _Progress(logging.Handler):
             self.pending[stage] = self.pending.get(stage, 0.0) + float(
                 getattr(record, "seconds", 0.0))
             self.ended = now
+            if now - self.shown >= self.EVERY:  # a long stage: its laps so far
+                self._line(now, f"{self._laps()} so far")
             done = f"{stage} done"
         else:
             self.print_pending()
@@ -127,11 +133,15 @@ class _Progress(logging.Handler):
     def print_pending(self) -> None:
         """The line of the laps summed so far, if any."""
         if self.pending:
-            text = ", ".join(f"{stage} {seconds:.3f} s" for stage, seconds in self.pending.items())
+            text = self._laps()
             self.pending = {}
             self._line(self.ended, text)
 
+    def _laps(self) -> str:
+        return ", ".join(f"{stage} {seconds:.3f} s" for stage, seconds in self.pending.items())
+
     def _line(self, when: float, text: str) -> None:
+        self.shown = when
         if self.verbose:
             err.print(f"{when:8.2f} s  {escape(text)}", highlight=False)
 

@@ -739,7 +739,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     # the last deconfliction without repair rounds: its inputs and its grid
     passed: tuple[tuple[TimingOptions, bool], TimeGrid, TimeGrid] | None = None
     close: dict[str, Any] = {}  # the deconfliction's close pairs: the same on every attempt
+    whole: float | None = None  # the whole stretch after a crowded lane (the finer grid's)
     while made < opt.recovery_rungs and rung <= _FINER:
+        if rung == _FINER and whole is not None and arrival_time is not None:
+            arrival_time = max(arrival_time, whole)
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
         crowded: list[list[int]] = []
@@ -782,6 +785,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True,
                                                     crowded=True)
             if arrival_time is not None:  # half the stretch, or what the lanes need
+                whole = arrival_time
                 half = grid.arrival_time + 0.5 * (arrival_time - grid.arrival_time)
                 arrival_time = _uncrowded_time(paths, lengths, widths, sc.drone_radii, lim,
                                                timing, half, arrival_time)
@@ -939,7 +943,9 @@ def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
     about the same time (18.4-20.5 against 17.7-18.9 s); seed 9 at 402.9 s on its second
     attempt in 47 s instead of 420 s on its third in 44 s; 192 drones seed 3 at 314.3 s on
     its third attempt in 15.4 s instead of 348.1 s on its second in 9.4 s.  Seeds that fail
-    either way (256 drones seed 8, 192 drones seed 7) fail sooner.
+    either way (256 drones seed 8, 192 drones seed 7) fail sooner.  The ladder's last rung,
+    the finer grid, still gets the whole stretch: at 256 drones seed 8 it was still solving
+    after 20 minutes at 395.5 s, where at 415 s its groups are proven inseparable in 38 s.
     """
     def crowded(t: float) -> bool:
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
@@ -1000,7 +1006,9 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
        its arrival time.
     3. A grid twice as fine as well, without them (on twice the pieces they cost twice as
        much, and at 256 drones they led the decomposition to the whole-fleet program
-       instead of a proof of infeasibility, 326 s instead of 113 s).
+       instead of a proof of infeasibility, 326 s instead of 113 s).  After a crowded lane
+       the caller gives this step the whole stretch, where step 2 may have taken less
+       (:func:`_uncrowded_time`).
     """
     base = opt.timing.repair_sweeps  # what the caller asked for on every attempt
     sweeps = max(base, opt.recovery_sweeps)
