@@ -936,16 +936,16 @@ def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
     milliseconds at 256 drones; ``shortest`` is taken as crowded).  A lane holds more
     drones the longer the flight: each segment then needs fewer pieces, which leaves more
     spare ones to enter by.  After a crowded lane the planner asks for at least half its
-    stretch (``shortest``): the least time the lanes need alone was too tight elsewhere (192
-    drones, seed 3: 280.6 s, 0.75 % above the first, planned on the third attempt in 74 s;
-    seed 7 failed as before, in 66 s instead of 282 s).  Measured against the whole stretch
-    (1.25), the plans arrive sooner: 256 drones seed 0 at 364.7 s instead of 403.8 s in
-    about the same time (18.4-20.5 against 17.7-18.9 s); seed 9 at 402.9 s on its second
-    attempt in 47 s instead of 420 s on its third in 44 s; 192 drones seed 3 at 314.3 s on
-    its third attempt in 15.4 s instead of 348.1 s on its second in 9.4 s.  Seeds that fail
-    either way (256 drones seed 8, 192 drones seed 7) fail sooner.  The ladder's last rung,
-    the finer grid, still gets the whole stretch: at 256 drones seed 8 it was still solving
-    after 20 minutes at 395.5 s, where at 415 s its groups are proven inseparable in 38 s.
+    stretch (``shortest``): the least time the lanes need alone was too tight elsewhere
+    (192 drones, seed 3: 280.6 s, 0.75 % above the first, planned on the third attempt in
+    74 s).  Against the whole stretch (1.25), the plans arrive sooner: 256 drones seed 0 at
+    364.7 s instead of 403.8 s in about the same time (18.4-20.5 against 17.7-18.9 s); seed 9
+    at 402.9 s on its second attempt in 47 s instead of 420 s on its third in 44 s; 192
+    drones seed 3 at 314.3 s on its third attempt in 15.4 s instead of 348.1 s on its second
+    in 9.4 s.  Seeds that fail either way fail as soon (192 drones seed 7, 280 s) or sooner
+    (256 drones seed 8, 90 s instead of 101-120 s).  The ladder's last rung, the finer grid,
+    still gets the whole stretch: at 256 drones seed 8 it was still solving after 20
+    minutes at 395.5 s, where at 415 s its groups are proven inseparable in 38 s.
     """
     def crowded(t: float) -> bool:
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
