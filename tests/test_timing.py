@@ -684,10 +684,11 @@ def test_the_close_pairs_are_found_once_for_calls_on_the_same_paths(monkeypatch)
         return real(*args, **kwargs)
 
     monkeypatch.setattr(timing, "_close_runs", counting)
-    close: dict = {}
+    close = timing.CloseRuns()
     for t in (90.0, 120.0, 150.0):
         grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0, t)
         shared, m1 = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=2, close=close)
         own, m2 = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=2)
         assert np.array_equal(shared.segment, own.segment) and m1 == m2
     assert len(found) == 1 + 3  # once for the shared calls, once for each of the others
+    assert close.samples is not None and close.runs is not None

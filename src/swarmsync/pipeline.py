@@ -48,6 +48,7 @@ from swarmsync.scenario import Scenario
 from swarmsync.search import SearchOptions, extract_path, search_paths, shorten_path
 from swarmsync.solvers import SolverOptions, solve_linear_part, worker_threads
 from swarmsync.timing import (
+    CloseRuns,
     TimeGrid,
     TimingOptions,
     build_time_grid,
@@ -738,7 +739,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     rung = made = 0  # the ladder's step (_next_rung), and the attempts made
     # the last deconfliction without repair rounds: its inputs and its grid
     passed: tuple[tuple[TimingOptions, bool], TimeGrid, TimeGrid] | None = None
-    close: dict[str, Any] = {}  # the deconfliction's close pairs: the same on every attempt
+    close = CloseRuns()  # the deconfliction's close pairs: the same on every attempt
     whole: float | None = None  # the whole stretch after a crowded lane (the finer grid's)
     while made < opt.recovery_rungs and rung <= _FINER:
         if rung == _FINER and whole is not None and arrival_time is not None:

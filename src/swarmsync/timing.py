@@ -29,6 +29,7 @@ from swarmsync.errors import InfeasiblePlanError
 from swarmsync.solvers import worker_threads
 
 __all__ = [
+    "CloseRuns",
     "TimeGrid",
     "TimingOptions",
     "allocate_pieces",
@@ -101,6 +102,26 @@ class TimeGrid:
     @property
     def piece_duration(self) -> float:
         return float(self.breaks[1] - self.breaks[0])
+
+
+@dataclass
+class CloseRuns:
+    """What :func:`deconflict_waypoints` finds of a fleet's paths that no grid changes: the
+    samples of the paths and, for every sample, the other drones' samples close to it (as
+    runs along their segments).  A caller that deconflicts the same paths and radii again
+    (the planner's attempts) keeps one and passes it to every call: the first call that
+    needs them fills it in.  At 256 drones the runs take 0.85 s to find.
+
+    Attributes
+    ----------
+    samples:
+        :func:`_path_samples` of the paths, or ``None`` until found.
+    runs:
+        :func:`_close_runs` of those samples, or ``None`` until found.
+    """
+
+    samples: tuple[np.ndarray, ...] | None = None
+    runs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def min_duration(
@@ -507,7 +528,7 @@ def deconflict_waypoints(
     stop_when_crowded: bool = False,
     prioritised: TimeGrid | None = None,
     prioritised_out: list[TimeGrid] | None = None,
-    close: dict[str, tuple[np.ndarray, ...]] | None = None,
+    close: CloseRuns | None = None,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -570,7 +591,7 @@ def deconflict_waypoints(
     function returns with ``sweeps=0`` (the planner's attempt at the same arrival time
     without the rounds, after one with them).
 
-    ``close`` (a dict the caller keeps, empty at first) holds the samples of the paths and
+    ``close`` (:class:`CloseRuns`, kept by the caller) holds the samples of the paths and
     their close pairs, which do not depend on the grid: calls with the same paths and radii
     find them once (the planner's attempts: 0.85 s a call at 256 drones).
 
@@ -597,18 +618,17 @@ def deconflict_waypoints(
                     lane_of[i][k] = n_lane
     step = 0.5 * float(np.min(radii)) if len(radii) else 1.0
     step = max(step, 1e-3)
-    if close is None:
-        close = {}
-    if "samples" not in close:
-        close["samples"] = _path_samples(paths, step)
-    pts, owner, segs, fracs, parts = close["samples"]
+    close = close if close is not None else CloseRuns()
+    if close.samples is None:
+        close.samples = _path_samples(paths, step)
+    pts, owner, segs, fracs, parts = close.samples
     if len(pts) == 0:
         return grid, 0
     uniform = bool(np.all(radii == radii[0]))
     # every other drone's points close to each point, as runs along that drone's segments
-    if "runs" not in close:
-        close["runs"] = _close_runs(paths, pts, owner, segs, parts, radii, step)
-    run_at, run_seg, run_lo, run_hi = close["runs"]
+    if close.runs is None:
+        close.runs = _close_runs(paths, pts, owner, segs, parts, radii, step)
+    run_at, run_seg, run_lo, run_hi = close.runs
     if len(run_at) == 0:
         return grid, 0
     seg_owner = np.concatenate([np.full(len(p) - 1, i) for i, p in enumerate(paths)])
