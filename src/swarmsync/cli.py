@@ -119,7 +119,8 @@ class _Progress(logging.Handler):
             self.ended = now
             if now - self.shown >= self.EVERY:  # a long stage: its laps so far
                 self._line(now, f"{self._laps()} so far")
-            done = f"{stage} done"
+            done = (f"trajectory programs {sum(self.pending.values()):.0f} s"
+                    if stage in self.TOGETHER else f"{stage} done")
         else:
             self.print_pending()
             message = record.getMessage()
