@@ -124,7 +124,7 @@ class _Progress(logging.Handler):
         else:
             self.print_pending()
             message = record.getMessage()
-            if message.startswith("attempt ") and " did not plan" not in message:
+            if getattr(record, "attempt", None) is not None:  # an attempt starts
                 self.attempt = message.split(",", 1)[0] + ", "
             self._line(now, message)
             done = message if len(message) < 60 else message[:57] + "..."

@@ -281,8 +281,8 @@ _log = logging.getLogger(__name__)
 class _Clock:
     """Stage times; each lap is also logged (``logging`` level DEBUG, logger
     ``swarmsync.pipeline``, with the record's ``stage`` and ``seconds``), so that a long or
-    failing run shows where its time went.  Each attempt of the recovery ladder, and why
-    one did not plan, are logged at level INFO."""
+    failing run shows where its time went.  Each attempt of the recovery ladder (with the
+    record's ``attempt``), and why one did not plan, are logged at level INFO."""
 
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
@@ -742,13 +742,12 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     close = CloseRuns()  # the deconfliction's close pairs: the same on every attempt
     whole: float | None = None  # the whole stretch after a crowded lane (the finer grid's)
     while made < opt.recovery_rungs and rung <= _FINER:
-        if rung == _FINER and whole is not None and arrival_time is not None:
-            arrival_time = max(arrival_time, whole)
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
         crowded: list[list[int]] = []
         made += 1
-        _log.info("attempt %d: %d drones, %s", made, len(ids), _attempt_label(grid, timing))
+        _log.info("attempt %d: %d drones, %s", made, len(ids), _attempt_label(grid, timing),
+                  extra={"attempt": made})
         # a crowded lane ends this attempt (below), except the last
         lane_check = opt.lane_capacity_check and made < opt.recovery_rungs and rung < _FINER
         if opt.deconflict:
@@ -812,7 +811,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             if last_failure is None or last_failure.relative is None:
                 # a pair to blame is kept
                 last_failure = _Failure(prob, None, grid, lonely, stalled=stalled)
-            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True)
+            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True,
+                                                    whole=whole)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
         initial, in_order = _lane_order(prob, initial, sc.drone_radii, corners, sc.bounds,
@@ -843,7 +843,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                        "is not tried)")
                 failed(f"drones {_names([ids[d] for d in group])} {why} on "
                        f"{_attempt_label(grid, timing)}")
-                rung, timing, arrival_time = _next_rung(rung, timing, grid, opt)
+                rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, whole=whole)
                 continue
         if cps is None:
             cps, rel = _solve_lazily(prob, rel, deferred, opt, clock, log)
@@ -852,7 +852,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         if cps is None:
             last_failure = _Failure(prob, rel, grid, [])
             failed(f"joint program not solved on {_attempt_label(grid, timing)}")
-            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt)
+            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, whole=whole)
             continue
         for _ in range(opt.relinearise):
             rel2 = build_relative_constraints(cps, sc.drone_radii, corners, sc.bounds, opt.rsfc,
@@ -987,7 +987,7 @@ def _first_rung(opt: PlannerOptions, n_drones: int) -> TimingOptions:
 
 
 def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOptions,
-               retime: bool = False, crowded: bool = False
+               retime: bool = False, crowded: bool = False, whole: float | None = None
                ) -> tuple[int, TimingOptions, float | None]:
     """The recovery ladder after a failed attempt on rung ``rung``: the next rung, its
     timing options and its arrival time.
@@ -1008,8 +1008,8 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
     3. A grid twice as fine as well, without them (on twice the pieces they cost twice as
        much, and at 256 drones they led the decomposition to the whole-fleet program
        instead of a proof of infeasibility, 326 s instead of 113 s).  After a crowded lane
-       the caller gives this step the whole stretch, where step 2 may have taken less
-       (:func:`_uncrowded_time`).
+       step 2 may have taken less than the whole stretch (:func:`_uncrowded_time`); this
+       step keeps at least ``whole``, the time that stretch gave.
     """
     base = opt.timing.repair_sweeps  # what the caller asked for on every attempt
     sweeps = max(base, opt.recovery_sweeps)
@@ -1023,7 +1023,7 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
         return 2, replace(timing, repair_sweeps=rounds), grid.arrival_time * opt.time_stretch
     return rung + 1, replace(
         timing, piece_duration=timing.piece_duration / 2, max_pieces=timing.max_pieces * 2,
-        repair_sweeps=base), grid.arrival_time
+        repair_sweeps=base), max(grid.arrival_time, whole or 0.0)
 
 
 def _infeasible(sc: Scenario, attempts: list[str],
