@@ -31,7 +31,8 @@ def main() -> None:
         print(f"{family}-{n}: no plan after {time.perf_counter() - t0:.1f} s: {e}")
         return
     st = res.plan.stats
-    print(f"{family}-{n}: verified in {time.perf_counter() - t0:.1f} s; stages "
+    print(f"{family}-{n}: verified in {time.perf_counter() - t0:.1f} s, arrival at "
+          f"{res.plan.arrival_time:.1f} s; stages "
           f"{ {k: round(v, 3) for k, v in st['stage_seconds'].items()} }")
     print(f"QP {st['solver']['variables']} variables, {st['solver']['constraints']} rows; RSFC "
           f"{st['rsfc']}; rescheduled drones {st.get('rescheduled_drones')}; "

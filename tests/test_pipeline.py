@@ -236,7 +236,7 @@ def test_the_ladder_repairs_the_schedule_at_the_same_time_then_with_more() -> No
     and reschedules every drone against all the others (repair rounds); after a failure
     that needs more time it is skipped; the third has the longer arrival time with the
     rounds (after a crowded lane, first without them), and the finer grid goes back to what
-    the caller asked for."""
+    the caller asked for.  Every attempt after the first takes parting lanes as lanes."""
     from swarmsync.pipeline import PlannerOptions, _next_rung
     from swarmsync.timing import TimeGrid, TimingOptions
 
@@ -246,6 +246,8 @@ def test_the_ladder_repairs_the_schedule_at_the_same_time_then_with_more() -> No
     assert (rung, same.repair_sweeps, t1) == (1, 3, pytest.approx(100.0))
     rung, longer, t2 = _next_rung(1, same, grid, opt)
     assert (rung, longer.repair_sweeps, t2) == (2, 3, pytest.approx(125.0))
+    # lanes that part at their ends are one lane from the second attempt on
+    assert not opt.timing.parting_lanes and same.parting_lanes and longer.parting_lanes
     assert _next_rung(0, opt.timing, grid, opt, retime=True)[::2] == (2, pytest.approx(125.0))
     # after a crowded lane the longer time comes without the rounds (the lane's entries are
     # kept instead), and drones that cannot be separated there get them at that time

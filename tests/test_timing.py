@@ -442,12 +442,86 @@ def test_a_lane_is_shared_end_to_end_in_one_direction() -> None:
     fixed = [np.zeros(len(c), dtype=bool) for c in counts]
     widths = [np.full(len(s), 4.0) for s in lengths]
     totals = [int(c.sum()) for c in counts]
-    timing._fix_lanes(paths, lengths, widths, counts, least, fixed, 12.0)
+    timing._fix_lanes(timing._lane_groups(paths, lengths, widths, 12.0), lengths, counts, least,
+                      fixed)
     assert fixed[0].tolist() == [False, True, False] == fixed[1].tolist()
     assert not fixed[2].any() and not fixed[3].any()
     assert counts[0][1] == counts[1][1] == max(least[0][1], least[1][1])
     assert [int(c.sum()) for c in counts] == totals
     assert all((c >= lo).all() for c, lo in zip(counts, least, strict=True))
+
+
+def _parting_queue() -> list[np.ndarray]:
+    """The five queueing drones, the last two leaving the lane 60 m further on and 1 m
+    aside: (200, 0) -> (760, 1) instead of (700, 0)."""
+    paths = lane_queue()
+    for d in (3, 4):
+        paths[d] = paths[d].copy()
+        paths[d][2] = [760.0, 1.0]
+    return paths
+
+
+def test_segments_that_part_at_their_ends_are_one_lane_when_asked() -> None:
+    """Narrow segments from one waypoint that stay within a separation of each other along
+    the shorter one are one lane with ``parting``; without it, only segments shared end to
+    end are.  A segment from the same waypoint that heads 60 m aside, or one flown the
+    other way, is in neither."""
+    paths = _parting_queue()
+    paths.append(np.array([[0.0, 0.0], [200.0, 0.0], [700.0, 60.0], [900.0, 60.0]]))
+    paths.append(np.array([[900.0, 5.0], [760.0, 1.0], [200.0, 0.0], [0.0, 5.0]]))
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    widths = [np.full(len(s), 4.0) for s in lengths]
+    assert timing._lane_groups(paths, lengths, widths, 12.0) == [
+        [(0, 1), (1, 1), (2, 1)], [(3, 1), (4, 1)]]
+    assert timing._lane_groups(paths, lengths, widths, 12.0, parting=True) == [
+        [(0, 1), (1, 1), (2, 1), (3, 1), (4, 1)]]
+
+
+def test_a_parting_lane_is_flown_at_one_pace() -> None:
+    """On 50 pieces of 2 s the five drones fly the parting lane at one pace: the 500 m and
+    the 560 m segments drift less than half a piece apart over the shorter, every count is
+    at least its least count, and every drone keeps its number of pieces."""
+    paths = _parting_queue()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0, 100.0)
+    _, counts, least, fixed, _ = timing._schedules(paths, grid, 15.0)
+    totals = [int(c.sum()) for c in counts]
+    floor = [lo.copy() for lo in least]
+    groups = timing._lane_groups(paths, lengths, [np.full(3, 4.0)] * 5, 12.0, parting=True)
+    lanes = timing._fix_lanes(groups, lengths, counts, least, fixed)
+    assert lanes == groups
+    pace = [counts[d][1] / lengths[d][1] for d in range(5)]
+    assert len({counts[d][1] for d in range(3)}) == 1
+    assert 500.0 * (max(pace) - min(pace)) < 0.5
+    assert all(bool(fixed[d][1]) for d in range(5))
+    assert [int(c.sum()) for c in counts] == totals
+    assert all((c >= lo).all() for c, lo in zip(counts, floor, strict=True))
+
+
+def test_a_crowded_parting_lane_is_split_by_end_point() -> None:
+    """On 45 pieces the five drones cannot all enter the parting lane in pieces of their
+    own; its two end points' lanes can (one of the first three drones cannot take the
+    lane's count and keeps its own), so the lane is split and nothing is crowded.  On 50
+    pieces it stays one lane."""
+    paths = _parting_queue()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    widths = [np.array([50.0, 4.0, 50.0]) for _ in paths]
+    radii = np.full(5, 3.0)
+    grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0, 90.0)
+    _, counts, least, fixed, entry = timing._schedules(paths, grid, 15.0)
+    whole = timing._fix_lanes(timing._lane_groups(paths, lengths, widths, 12.0, parting=True),
+                              lengths, counts, least, fixed)
+    assert timing._schedule_lanes(whole, lengths, counts, least, fixed, entry) != []
+    _, counts, least, fixed, entry = timing._schedules(paths, grid, 15.0)
+    lanes, crowded = timing._share_lanes(paths, lengths, widths, counts, least, fixed, entry,
+                                         12.0, parting=True)
+    assert lanes == [[(1, 1), (2, 1)], [(3, 1), (4, 1)]] and crowded == []
+    assert timing.crowded_lanes(paths, grid, radii, 15.0, widths, parting=True) == []
+    longer = timing.build_time_grid(lengths, 10.0, 15.0, 4.0, 100.0)
+    _, counts, least, fixed, entry = timing._schedules(paths, longer, 15.0)
+    lanes, _ = timing._share_lanes(paths, lengths, widths, counts, least, fixed, entry, 12.0,
+                                   parting=True)
+    assert lanes == [[(d, 1) for d in range(5)]]
 
 
 @pytest.mark.parametrize("seed", range(8))

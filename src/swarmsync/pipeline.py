@@ -769,7 +769,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                                                crowded=crowded, keep_entries=keep,
                                                stop_when_crowded=lane_check,
                                                prioritised=start, prioritised_out=pass_grid,
-                                               close=close)
+                                               close=close, parting=timing.parting_lanes)
             passed = (same, given, pass_grid[0]) if pass_grid and not crowded else None
             stats["rescheduled_drones"] = moved
             stats["repair_rounds"] = timing.repair_sweeps  # asked for (they stop when idle)
@@ -951,7 +951,8 @@ def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
     def crowded(t: float) -> bool:
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                t, timing)
-        return bool(crowded_lanes(paths, grid, radii, lim.max_speed, widths))
+        return bool(crowded_lanes(paths, grid, radii, lim.max_speed, widths,
+                                  timing.parting_lanes))
 
     if crowded(longest):
         return longest
@@ -1010,7 +1011,15 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
        instead of a proof of infeasibility, 326 s instead of 113 s).  After a crowded lane
        step 2 may have taken less than the whole stretch (:func:`_uncrowded_time`); this
        step keeps at least ``whole``, the time that stretch gave.
+
+    Every attempt after the first also takes narrow segments that start together and part
+    at their ends as one lane (``parting_lanes``, see
+    :func:`~swarmsync.timing.deconflict_waypoints`).  On the first attempt they change
+    plans that pass both ways (of the 64-drone sample's seeds 0-39, 10 have such lanes:
+    one planned on the first attempt instead of the fourth, another on the second instead
+    of the first), so they are kept for the attempts that follow a failure.
     """
+    timing = replace(timing, parting_lanes=True)
     base = opt.timing.repair_sweeps  # what the caller asked for on every attempt
     sweeps = max(base, opt.recovery_sweeps)
     if rung == 0 and not retime and timing.repair_sweeps > base:

@@ -10,8 +10,9 @@ least one piece per segment), so corridor switches fall on grid points.  Drones 
 the same place at the same time -- a shared node, or a crossing or merge of their paths inside
 a narrow gap -- are then staggered by moving whole pieces between their segments
 (:func:`deconflict_waypoints`).  Drones that share a lane too narrow to pass side by side
-fly it in one count, and the lane's entry pieces are shared out for all of them at once
-(:func:`_schedule_lanes`).
+(a segment shared end to end, or on the planner's later attempts segments that start together
+and part at their ends) fly it at one pace, and the lane's entry pieces are shared out for all
+of them at once (:func:`_share_lanes`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.linalg import solveh_banded
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from swarmsync.errors import InfeasiblePlanError
@@ -67,6 +70,10 @@ class TimingOptions:
         rest of the deconfliction, instead of taking them as its starting schedule only
         (see :func:`deconflict_waypoints`); the planner turns it on for every attempt after
         one on which a lane was crowded.
+    parting_lanes:
+        Also take narrow segments that start at one waypoint and part only at their ends as
+        one lane (see :func:`deconflict_waypoints`); the planner turns it on for every
+        attempt after the first.
     """
 
     piece_duration: float = 2.0
@@ -75,6 +82,7 @@ class TimingOptions:
     ramp: float = 2.0
     repair_sweeps: int = 0
     keep_lane_entries: bool = False
+    parting_lanes: bool = False
 
 
 @dataclass(frozen=True)
@@ -529,6 +537,7 @@ def deconflict_waypoints(
     prioritised: TimeGrid | None = None,
     prioritised_out: list[TimeGrid] | None = None,
     close: CloseRuns | None = None,
+    parting: bool = False,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -578,7 +587,13 @@ def deconflict_waypoints(
     join the lane mid-segment or cross it.  The planner keeps them on the attempts after one
     with a crowded lane, where one drone at a time would crowd it again (256 drones, second
     attempt: 10 drones of the three busiest lanes share an entry piece with free entries,
-    none with kept ones).  With ``stop_when_crowded``, a crowded lane ends the call there,
+    none with kept ones).  With ``parting``, narrow segments that start at one waypoint and
+    part only at their ends (two approach points of one goal, reached through one gap) are
+    one lane too (:func:`_share_lanes`): without it, a drone whose segment ends a few metres
+    beyond the others' enters their lane by its rows alone, and at 192 drones (seed 7) two
+    such drones were left no room on every attempt; with it on the attempts after the
+    first, that fleet plans on its fourth.  With ``stop_when_crowded``, a crowded lane ends
+    the call there,
     before the reschedules, with ``grid`` unchanged (for a caller that will not use a grid
     with a crowded lane: at 256 drones the reschedules take seconds).
 
@@ -603,9 +618,8 @@ def deconflict_waypoints(
     original = [c.copy() for c in counts]
     lane_of = [np.full(len(c), -1) for c in counts]
     if widths is not None and len(radii):
-        lanes = _fix_lanes(paths, lengths, widths, counts, least, fixed,
-                           4.0 * float(np.max(radii)))
-        full = _schedule_lanes(lanes, lengths, counts, least, fixed, entry)
+        lanes, full = _share_lanes(paths, lengths, widths, counts, least, fixed, entry,
+                                   4.0 * float(np.max(radii)), parting)
         if crowded is not None:
             crowded.extend(full)
         if full and stop_when_crowded:
@@ -771,15 +785,16 @@ def _schedules(paths: list[np.ndarray], grid: TimeGrid, max_speed: float) -> tup
 
 
 def crowded_lanes(paths: list[np.ndarray], grid: TimeGrid, radii: np.ndarray,
-                  max_speed: float, widths: list[np.ndarray]) -> list[list[int]]:
+                  max_speed: float, widths: list[np.ndarray], parting: bool = False,
+                  ) -> list[list[int]]:
     """The drones of every narrow lane that has fewer entry pieces than drones on ``grid``,
     the most used first: the check :func:`deconflict_waypoints` makes first (with
-    ``widths``), alone (milliseconds at 256 drones)."""
+    ``widths`` and ``parting``), alone (milliseconds at 256 drones)."""
     if not len(radii):
         return []
     lengths, counts, least, fixed, entry = _schedules(paths, grid, max_speed)
-    lanes = _fix_lanes(paths, lengths, widths, counts, least, fixed, 4.0 * float(np.max(radii)))
-    return _schedule_lanes(lanes, lengths, counts, least, fixed, entry)
+    return _share_lanes(paths, lengths, widths, counts, least, fixed, entry,
+                        4.0 * float(np.max(radii)), parting)[1]
 
 
 def _grid_of(grid: TimeGrid, counts: list[np.ndarray]) -> TimeGrid:
@@ -788,39 +803,130 @@ def _grid_of(grid: TimeGrid, counts: list[np.ndarray]) -> TimeGrid:
     return TimeGrid(grid.arrival_time, grid.breaks, segment)
 
 
-def _fix_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[np.ndarray],
-               counts: list[np.ndarray], least: list[np.ndarray], fixed: list[np.ndarray],
-               narrow: float) -> list[list[tuple[int, int]]]:
-    """Give every drone of a narrow lane the same pieces on it, and keep them (in place).
+def _share_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[np.ndarray],
+                 counts: list[np.ndarray], least: list[np.ndarray], fixed: list[np.ndarray],
+                 entry: list[np.ndarray], narrow: float, parting: bool = False,
+                 ) -> tuple[list[list[tuple[int, int]]], list[list[int]]]:
+    """The narrow lanes (:func:`_lane_groups`) at one pace each (:func:`_fix_lanes`) with
+    their entries shared out (:func:`_schedule_lanes`), in place; the lanes, and the drones
+    of the crowded ones.
 
-    A lane is a segment that several drones' paths share end to end (the same two
-    waypoints, in the same order) in a corridor narrower than ``narrow`` [m]: too narrow to
-    pass side by side.  Drones that fly it at different speeds overtake inside it, which no
-    relative corridor can separate; with one count each they cross it in the same time, so
-    the order in which they enter is the order in which they leave, and the deconfliction
-    only chooses when each enters.  The count is the largest of their least counts: the
-    lane is flown as fast as the slowest-allowed of them may (near 0.8 ``max_speed``), which
-    leaves each drone the most pieces to choose its entry with (at cruise speed instead, the
-    64-drone sample planned 18 / 20 instead of 19 / 20).  The other segments share the rest
-    of a drone's pieces in proportion to their lengths, above their least counts; a drone
-    whose other segments cannot take them keeps its own.  Returns the lanes, each as its
-    drones' (drone, segment) pairs (only lanes that two drones or more fly in one count).
+    A lane whose segments end at different points takes in the drones that leave it before
+    the others or after them.  Where that crowds it, it is split into the lanes of its
+    segments' own end points, and the drones of different ones are kept apart by the
+    reschedules' rows instead, as drones that merge into a lane or cross it are: at 128
+    drones (seed 11) a lane of four drones took in three more that way and was crowded,
+    where the four alone and the three by their rows planned on the first attempt.
     """
-    lanes: dict[tuple[float, ...], list[tuple[int, int]]] = {}
-    kept: list[list[tuple[int, int]]] = []
+    start = [[x.copy() for x in arrays] for arrays in (counts, least, fixed, entry)]
+    split: set[tuple[int, int]] = set()
+    while True:
+        state = [[x.copy() for x in arrays] for arrays in start]
+        groups = _lane_groups(paths, lengths, widths, narrow, parting, split)
+        lanes = _fix_lanes(groups, lengths, *state[:3])
+        crowded = _schedule_lanes(lanes, lengths, *state)
+        ends = [{tuple(np.round(paths[i][k + 1], 3).tolist()) for i, k in users}
+                for users in crowded]
+        mixed = [users for users, e in zip(crowded, ends, strict=True)
+                 if len(e) > 1 and not split.issuperset(users)]
+        if not mixed:
+            break
+        split.update(u for users in mixed for u in users)
+    for arrays, new in zip((counts, least, fixed, entry), state, strict=True):
+        for x, y in zip(arrays, new, strict=True):
+            x[:] = y
+    return lanes, [[i for i, _ in users] for users in crowded]
+
+
+def _lane_groups(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[np.ndarray],
+                 narrow: float, parting: bool = False,
+                 split: set[tuple[int, int]] | frozenset[tuple[int, int]] = frozenset(),
+                 ) -> list[list[tuple[int, int]]]:
+    """The narrow lanes: segments in corridors narrower than ``narrow`` [m] that start at
+    the same waypoint and head the same way, each as its (drone, segment) pairs.
+
+    Two such segments are one lane while they stay within ``narrow / 2`` (the largest
+    separation of two drones) of each other all along the shorter one: the drones cannot
+    pass there, even where their segments end at different points (two approach points of
+    one goal, reached through one gap between zones).  Lanes are the connected sets of such
+    pairs.  Without ``parting``, and for those with a segment in ``split``, they are split
+    by end point: the lanes of segments shared end to end.  The lanes come in the order of
+    their first (drone, segment).
+    """
+    by_start: dict[tuple[float, ...], list[tuple[int, int]]] = {}
     for i, p in enumerate(paths):
         for k in range(len(p) - 1):
-            if widths[i][k] < narrow:
-                key = tuple(np.round(np.concatenate([p[k], p[k + 1]]), 3).tolist())
-                lanes.setdefault(key, []).append((i, k))
-    for users in lanes.values():
+            if widths[i][k] < narrow and lengths[i][k] > 1e-9:
+                by_start.setdefault(tuple(np.round(p[k], 3).tolist()), []).append((i, k))
+    groups: list[list[tuple[int, int]]] = []
+    for users in by_start.values():
         if len(users) < 2:
             continue
-        c_lane = max(int(least[i][k]) for i, k in users)
+        length = np.array([lengths[i][k] for i, k in users])
+        u = np.array([paths[i][k + 1] - paths[i][k] for i, k in users]) / length[:, None]
+        cross = np.abs(u[:, None, 0] * u[None, :, 1] - u[:, None, 1] * u[None, :, 0])
+        along = u @ u.T > 0.0
+        shorter = np.minimum(length[:, None], length[None, :])
+        near = along & (cross * shorter < 0.5 * narrow)
+        _, label = connected_components(sp.csr_matrix(near), directed=False)
+        for c in np.unique(label):
+            members = [users[m] for m in np.flatnonzero(label == c)]
+            if parting and split.isdisjoint(members):
+                parts = [members]
+            else:
+                by_end: dict[tuple[float, ...], list[tuple[int, int]]] = {}
+                for i, k in members:
+                    by_end.setdefault(tuple(np.round(paths[i][k + 1], 3).tolist()),
+                                      []).append((i, k))
+                parts = list(by_end.values())
+            groups.extend(m for m in parts if len(m) > 1)
+    return sorted(groups, key=min)
+
+
+def _fix_lanes(groups: list[list[tuple[int, int]]], lengths: list[np.ndarray],
+               counts: list[np.ndarray], least: list[np.ndarray], fixed: list[np.ndarray],
+               ) -> list[list[tuple[int, int]]]:
+    """Give every drone of a narrow lane (``groups``, from :func:`_lane_groups`) the same
+    pace on it, and keep its count there (in place).
+
+    Drones that fly a lane at different speeds overtake inside it, which no relative corridor
+    can separate; at one pace (pieces per metre) they cross it in the same time, so the
+    order in which they enter is the order in which they leave, and the deconfliction only
+    chooses when each enters.  On a lane whose segments are one (the same two waypoints,
+    in the same order) that is one count: the largest of their least counts.  The lane is
+    flown as fast as the slowest-allowed of them may (near 0.8 ``max_speed``), which
+    leaves each drone the most pieces to choose its entry with (at cruise speed instead, the
+    64-drone sample planned 18 / 20 instead of 19 / 20).  A segment of another length gets
+    that pace rounded to whole pieces (never below its least count); two segments that the
+    rounding would move half a piece or more apart over the shorter one cannot share the
+    lane, and the one at odds with most others keeps its own count.  The other segments
+    share the rest of a drone's pieces in proportion to their lengths, above their least
+    counts; a drone whose other segments cannot take them keeps its own.  Returns the
+    lanes, each as its drones' (drone, segment) pairs (only lanes that two drones or more
+    fly at one pace).
+    """
+    kept: list[list[tuple[int, int]]] = []
+    for users in groups:
+        length = np.array([lengths[i][k] for i, k in users])
+        pace = max(int(least[i][k]) / lengths[i][k] for i, k in users)
+        count = np.maximum([int(least[i][k]) for i, k in users],
+                           np.round(pace * length - 1e-9)).astype(int)
+        # how far two of them drift apart over the shorter segment [pieces]: less than half
+        # a piece, or the one that drifts from most others keeps its own count
+        drift = (np.minimum(length[:, None], length[None, :])
+                 * np.abs(count[:, None] / length[:, None] - count[None, :] / length[None, :]))
+        keep = np.ones(len(users), dtype=bool)
+        while True:
+            bad = ((drift >= 0.5) & keep[:, None] & keep[None, :]).sum(axis=1)
+            if not bad.any():
+                break
+            keep[int(np.argmax(bad))] = False
+        want_k = {u: int(c) for u, c, k in zip(users, count, keep, strict=True) if k}
+        users = [u for u in users if u in want_k]
         mine = []
         for i, k in users:
             want = counts[i].copy()
-            want[k] = c_lane
+            want[k] = want_k[(i, k)]
             free = ~fixed[i]
             free[k] = False
             rest = int(counts[i].sum()) - int(want[~free].sum())
@@ -828,7 +934,7 @@ def _fix_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[
                 continue
             want[free] = _spread(lengths[i][free], least[i][free], rest)
             counts[i][:] = want
-            least[i][k] = c_lane
+            least[i][k] = want_k[(i, k)]
             fixed[i][k] = True
             mine.append((i, k))
         if len(mine) > 1:
@@ -838,7 +944,8 @@ def _fix_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[
 
 def _schedule_lanes(lanes: list[list[tuple[int, int]]], lengths: list[np.ndarray],
                     counts: list[np.ndarray], least: list[np.ndarray],
-                    fixed: list[np.ndarray], entry: list[np.ndarray]) -> list[list[int]]:
+                    fixed: list[np.ndarray], entry: list[np.ndarray],
+                    ) -> list[list[tuple[int, int]]]:
     """Give the drones of every narrow lane distinct entry pieces, all at once (in place).
 
     Drones of one lane fly it in one count (:func:`_fix_lanes`), so drones that enter it at
@@ -854,7 +961,7 @@ def _schedule_lanes(lanes: list[list[tuple[int, int]]], lengths: list[np.ndarray
     from (or keeps); its other segments share the rest of its pieces in proportion to their
     lengths.  A lane with more drones than entry pieces for them gets
     the schedule in which the fewest share a piece; such crowded lanes are returned (their
-    drones), the most used first.
+    (drone, segment) pairs), the most used first.
     """
     crowded = []
     for users in sorted(lanes, key=len, reverse=True):
@@ -873,7 +980,7 @@ def _schedule_lanes(lanes: list[list[tuple[int, int]]], lengths: list[np.ndarray
         if got is None:  # too few pieces: the fewest drones share one
             crowd = float(len(users) * (hi_a.max() - lo_a.min() + 1) + 1)
             got = _lane_entries(lo_a, hi_a, want_a, 1, crowd=crowd)
-            crowded.append([i for i, _ in users])
+            crowded.append(users)
         if got is None:
             continue
         for (i, k), e in zip(users, got, strict=True):
