@@ -363,8 +363,8 @@ def test_a_crowded_lane_moves_on_to_the_next_attempt_without_solving(monkeypatch
                                                                        paper) -> None:
     """When the deconfliction reports a narrow lane with more drones than entry pieces, the
     attempt is given up before any trajectory program (the recovery names the lane's
-    drones), and the next attempts keep the lanes' shared entries; on the last attempt a
-    crowded lane is solved anyway."""
+    drones), and the next attempts keep the lanes' shared entries and take parting lanes
+    for its drones; on the last attempt a crowded lane is solved anyway."""
     import swarmsync.pipeline as pipeline
 
     real_deconflict, real_solve = pipeline.deconflict_waypoints, pipeline._solve_each
@@ -372,10 +372,12 @@ def test_a_crowded_lane_moves_on_to_the_next_attempt_without_solving(monkeypatch
 
     kept: list[bool] = []
     stops: list[bool] = []
+    parting: list[object] = []
 
     def crowding(*args, crowded=None, keep_entries=False, **kwargs):
         calls.append("deconflict")
         kept.append(keep_entries)
+        parting.append(kwargs.get("parting"))
         stops.append(kwargs.get("stop_when_crowded", False))
         if crowded is not None:
             crowded.append([0, 1])
@@ -392,6 +394,8 @@ def test_a_crowded_lane_moves_on_to_the_next_attempt_without_solving(monkeypatch
     assert calls[3] == "solve"
     assert kept == [False, True, True]  # after a crowded lane, lane entries are kept
     assert stops == [True, True, False]  # the reschedules are skipped where unused
+    # parting lanes from the second attempt on, for the drones of the crowded lane
+    assert parting == [False, frozenset({0, 1}), frozenset({0, 1})]
     assert ss.verify_plan(paper, res.plan).ok
     (first, second) = res.plan.stats["recovery"]
     names = f"{paper.drones[0].id}, {paper.drones[1].id}"

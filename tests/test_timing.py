@@ -463,9 +463,9 @@ def _parting_queue() -> list[np.ndarray]:
 
 def test_segments_that_part_at_their_ends_are_one_lane_when_asked() -> None:
     """Narrow segments from one waypoint that stay within a separation of each other along
-    the shorter one are one lane with ``parting``; without it, only segments shared end to
-    end are.  A segment from the same waypoint that heads 60 m aside, or one flown the
-    other way, is in neither."""
+    the shorter one are one lane with ``parting`` (or with a set of drones that has one of
+    its drones); without it, only segments shared end to end are.  A segment from the same
+    waypoint that heads 60 m aside, or one flown the other way, is in neither."""
     paths = _parting_queue()
     paths.append(np.array([[0.0, 0.0], [200.0, 0.0], [700.0, 60.0], [900.0, 60.0]]))
     paths.append(np.array([[900.0, 5.0], [760.0, 1.0], [200.0, 0.0], [0.0, 5.0]]))
@@ -475,6 +475,11 @@ def test_segments_that_part_at_their_ends_are_one_lane_when_asked() -> None:
         [(0, 1), (1, 1), (2, 1)], [(3, 1), (4, 1)]]
     assert timing._lane_groups(paths, lengths, widths, 12.0, parting=True) == [
         [(0, 1), (1, 1), (2, 1), (3, 1), (4, 1)]]
+    # for a set of drones, only the lanes that have one of them
+    assert timing._lane_groups(paths, lengths, widths, 12.0, parting={4}) == [
+        [(0, 1), (1, 1), (2, 1), (3, 1), (4, 1)]]
+    assert timing._lane_groups(paths, lengths, widths, 12.0, parting={5, 6}) == [
+        [(0, 1), (1, 1), (2, 1)], [(3, 1), (4, 1)]]
 
 
 def test_a_parting_lane_is_flown_at_one_pace() -> None:

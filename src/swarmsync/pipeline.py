@@ -738,9 +738,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     lanes_crowded = False
     rung = made = 0  # the ladder's step (_next_rung), and the attempts made
     # the last deconfliction without repair rounds: its inputs and its grid
-    passed: tuple[tuple[TimingOptions, bool], TimeGrid, TimeGrid] | None = None
+    passed: tuple[tuple[TimingOptions, bool, frozenset[int]], TimeGrid, TimeGrid] | None = None
     close = CloseRuns()  # the deconfliction's close pairs: the same on every attempt
     whole: float | None = None  # the whole stretch after a crowded lane (the finer grid's)
+    suspects: frozenset[int] = frozenset()  # the drones the last attempt failed on
     while made < opt.recovery_rungs and rung <= _FINER:
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
@@ -757,7 +758,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             # an attempt at the same arrival time as the one before, with repair rounds
             # after one without them or without after one with them, starts from that
             # one's prioritised pass (the same inputs give the same pass)
-            same = (replace(timing, repair_sweeps=0), keep)
+            same = (replace(timing, repair_sweeps=0), keep, suspects)
             start = None
             if passed is not None and passed[0] == same and _same_grid(passed[1], grid):
                 start = passed[2]
@@ -769,7 +770,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                                                crowded=crowded, keep_entries=keep,
                                                stop_when_crowded=lane_check,
                                                prioritised=start, prioritised_out=pass_grid,
-                                               close=close, parting=timing.parting_lanes)
+                                               close=close,
+                                               parting=timing.parting_lanes and suspects)
             passed = (same, given, pass_grid[0]) if pass_grid and not crowded else None
             stats["rescheduled_drones"] = moved
             stats["repair_rounds"] = timing.repair_sweeps  # asked for (they stop when idle)
@@ -787,8 +789,9 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             if arrival_time is not None:  # half the stretch, or what the lanes need
                 whole = arrival_time
                 half = grid.arrival_time + 0.5 * (arrival_time - grid.arrival_time)
+                suspects = frozenset(d for lane in crowded for d in lane)
                 arrival_time = _uncrowded_time(paths, lengths, widths, sc.drone_radii, lim,
-                                               timing, half, arrival_time)
+                                               timing, half, arrival_time, suspects=suspects)
             clock.lap("timing")
             continue
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
@@ -808,6 +811,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             what = (f"the solver stalled on the programs of {names}" if stalled
                     else f"{names} cannot follow the corridors")
             failed(f"{what} on {_attempt_label(grid, timing)}")
+            suspects = frozenset(lonely)
             if last_failure is None or last_failure.relative is None:
                 # a pair to blame is kept
                 last_failure = _Failure(prob, None, grid, lonely, stalled=stalled)
@@ -837,6 +841,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 # the group's own constraints have no solution: neither has the joint
                 # program; or the joint program is beyond reach
                 group = decomposition.failed or []
+                suspects = frozenset(group)
                 last_failure = _Failure(prob, rel_dec, grid, [], group)
                 why = ("cannot all be separated" if decomposition.proven_infeasible else
                        f"could not be separated (the joint program of {len(ids)} drones "
@@ -851,6 +856,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 decomposition = replace(decomposition, fallback=True)
         if cps is None:
             last_failure = _Failure(prob, rel, grid, [])
+            suspects = frozenset()
             failed(f"joint program not solved on {_attempt_label(grid, timing)}")
             rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, whole=whole)
             continue
@@ -928,7 +934,7 @@ def _names(names: list[str], most: int = 6) -> str:
 def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
                     widths: list[np.ndarray], radii: np.ndarray, lim: Any,
                     timing: TimingOptions, shortest: float, longest: float,
-                    steps: int = 5) -> float:
+                    steps: int = 5, suspects: frozenset[int] = frozenset()) -> float:
     """The least arrival time in ``[shortest, longest]`` at which no narrow lane is crowded
     on ``timing``'s grid, to ``(longest - shortest) / 2**steps`` above it: ``longest`` when
     the lanes are crowded there too.
@@ -952,7 +958,7 @@ def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                t, timing)
         return bool(crowded_lanes(paths, grid, radii, lim.max_speed, widths,
-                                  timing.parting_lanes))
+                                  timing.parting_lanes and suspects))
 
     if crowded(longest):
         return longest
@@ -1014,10 +1020,13 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
 
     Every attempt after the first also takes narrow segments that start together and part
     at their ends as one lane (``parting_lanes``, see
-    :func:`~swarmsync.timing.deconflict_waypoints`).  On the first attempt they change
+    :func:`~swarmsync.timing.deconflict_waypoints`), where a lane has one of the drones the
+    attempt before failed on (the caller passes them).  On the first attempt they change
     plans that pass both ways (of the 64-drone sample's seeds 0-39, 10 have such lanes:
     one planned on the first attempt instead of the fourth, another on the second instead
-    of the first), so they are kept for the attempts that follow a failure.
+    of the first), so they are kept for the attempts that follow a failure; taken for every
+    drone there, they lost two 256-drone seeds (12 and 13) that plan without them, and
+    seed 13 plans again when they are taken for the failed drones alone.
     """
     timing = replace(timing, parting_lanes=True)
     base = opt.timing.repair_sweeps  # what the caller asked for on every attempt

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+from collections.abc import Set as AbstractSet
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
@@ -73,7 +74,7 @@ class TimingOptions:
     parting_lanes:
         Also take narrow segments that start at one waypoint and part only at their ends as
         one lane (see :func:`deconflict_waypoints`); the planner turns it on for every
-        attempt after the first.
+        attempt after the first, for the lanes of the drones the attempt before failed on.
     """
 
     piece_duration: float = 2.0
@@ -537,7 +538,7 @@ def deconflict_waypoints(
     prioritised: TimeGrid | None = None,
     prioritised_out: list[TimeGrid] | None = None,
     close: CloseRuns | None = None,
-    parting: bool = False,
+    parting: bool | AbstractSet[int] = False,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -587,12 +588,13 @@ def deconflict_waypoints(
     join the lane mid-segment or cross it.  The planner keeps them on the attempts after one
     with a crowded lane, where one drone at a time would crowd it again (256 drones, second
     attempt: 10 drones of the three busiest lanes share an entry piece with free entries,
-    none with kept ones).  With ``parting``, narrow segments that start at one waypoint and
-    part only at their ends (two approach points of one goal, reached through one gap) are
-    one lane too (:func:`_share_lanes`): without it, a drone whose segment ends a few metres
-    beyond the others' enters their lane by its rows alone, and at 192 drones (seed 7) two
-    such drones were left no room on every attempt; with it on the attempts after the
-    first, that fleet plans on its fourth.  With ``stop_when_crowded``, a crowded lane ends
+    none with kept ones).  With ``parting`` (``True``, or a set of drones: the lanes that
+    have one of them), narrow segments that start at one waypoint and part only at their
+    ends (two approach points of one goal, reached through one gap) are one lane too
+    (:func:`_share_lanes`): without it, a drone whose segment ends a few metres beyond the
+    others' enters their lane by its rows alone, and at 192 drones (seed 7) two such drones
+    were left no room on every attempt; with it for the drones of each failed attempt, that
+    fleet plans on its fourth.  With ``stop_when_crowded``, a crowded lane ends
     the call there,
     before the reschedules, with ``grid`` unchanged (for a caller that will not use a grid
     with a crowded lane: at 256 drones the reschedules take seconds).
@@ -785,8 +787,8 @@ def _schedules(paths: list[np.ndarray], grid: TimeGrid, max_speed: float) -> tup
 
 
 def crowded_lanes(paths: list[np.ndarray], grid: TimeGrid, radii: np.ndarray,
-                  max_speed: float, widths: list[np.ndarray], parting: bool = False,
-                  ) -> list[list[int]]:
+                  max_speed: float, widths: list[np.ndarray],
+                  parting: bool | AbstractSet[int] = False) -> list[list[int]]:
     """The drones of every narrow lane that has fewer entry pieces than drones on ``grid``,
     the most used first: the check :func:`deconflict_waypoints` makes first (with
     ``widths`` and ``parting``), alone (milliseconds at 256 drones)."""
@@ -805,7 +807,8 @@ def _grid_of(grid: TimeGrid, counts: list[np.ndarray]) -> TimeGrid:
 
 def _share_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[np.ndarray],
                  counts: list[np.ndarray], least: list[np.ndarray], fixed: list[np.ndarray],
-                 entry: list[np.ndarray], narrow: float, parting: bool = False,
+                 entry: list[np.ndarray], narrow: float,
+                 parting: bool | AbstractSet[int] = False,
                  ) -> tuple[list[list[tuple[int, int]]], list[list[int]]]:
     """The narrow lanes (:func:`_lane_groups`) at one pace each (:func:`_fix_lanes`) with
     their entries shared out (:func:`_schedule_lanes`), in place; the lanes, and the drones
@@ -839,8 +842,8 @@ def _share_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: lis
 
 
 def _lane_groups(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[np.ndarray],
-                 narrow: float, parting: bool = False,
-                 split: set[tuple[int, int]] | frozenset[tuple[int, int]] = frozenset(),
+                 narrow: float, parting: bool | AbstractSet[int] = False,
+                 split: AbstractSet[tuple[int, int]] = frozenset(),
                  ) -> list[list[tuple[int, int]]]:
     """The narrow lanes: segments in corridors narrower than ``narrow`` [m] that start at
     the same waypoint and head the same way, each as its (drone, segment) pairs.
@@ -849,9 +852,10 @@ def _lane_groups(paths: list[np.ndarray], lengths: list[np.ndarray], widths: lis
     separation of two drones) of each other all along the shorter one: the drones cannot
     pass there, even where their segments end at different points (two approach points of
     one goal, reached through one gap between zones).  Lanes are the connected sets of such
-    pairs.  Without ``parting``, and for those with a segment in ``split``, they are split
-    by end point: the lanes of segments shared end to end.  The lanes come in the order of
-    their first (drone, segment).
+    pairs.  Without ``parting`` (or, when ``parting`` is a set of drones, for lanes that
+    have none of them), and for lanes with a segment in ``split``, they are split by end
+    point: the lanes of segments shared end to end.  The lanes come in the order of their
+    first (drone, segment).
     """
     by_start: dict[tuple[float, ...], list[tuple[int, int]]] = {}
     for i, p in enumerate(paths):
@@ -871,7 +875,9 @@ def _lane_groups(paths: list[np.ndarray], lengths: list[np.ndarray], widths: lis
         _, label = connected_components(sp.csr_matrix(near), directed=False)
         for c in np.unique(label):
             members = [users[m] for m in np.flatnonzero(label == c)]
-            if parting and split.isdisjoint(members):
+            joined = parting if isinstance(parting, bool) else any(
+                i in parting for i, _ in members)
+            if joined and split.isdisjoint(members):
                 parts = [members]
             else:
                 by_end: dict[tuple[float, ...], list[tuple[int, int]]] = {}
