@@ -389,13 +389,15 @@ def test_a_crowded_lane_moves_on_to_the_next_attempt_without_solving(monkeypatch
 
     monkeypatch.setattr(pipeline, "deconflict_waypoints", crowding)
     monkeypatch.setattr(pipeline, "_solve_each", solving)
+    # as if the paper had parting lanes (it has none): which drones they are asked for
+    monkeypatch.setattr(pipeline, "parting_joins", lambda paths, radii, widths, p: bool(p))
     res = pipeline.plan_detailed(paper)
     assert calls[:3] == ["deconflict", "deconflict", "deconflict"]  # two attempts given up
     assert calls[3] == "solve"
     assert kept == [False, True, True]  # after a crowded lane, lane entries are kept
     assert stops == [True, True, False]  # the reschedules are skipped where unused
     # parting lanes from the second attempt on, for the drones of the crowded lane
-    assert parting == [False, frozenset({0, 1}), frozenset({0, 1})]
+    assert parting == [frozenset(), frozenset({0, 1}), frozenset({0, 1})]
     assert ss.verify_plan(paper, res.plan).ok
     (first, second) = res.plan.stats["recovery"]
     names = f"{paper.drones[0].id}, {paper.drones[1].id}"

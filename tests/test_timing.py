@@ -480,6 +480,12 @@ def test_segments_that_part_at_their_ends_are_one_lane_when_asked() -> None:
         [(0, 1), (1, 1), (2, 1), (3, 1), (4, 1)]]
     assert timing._lane_groups(paths, lengths, widths, 12.0, parting={5, 6}) == [
         [(0, 1), (1, 1), (2, 1)], [(3, 1), (4, 1)]]
+    # which is what the planner checks before it reuses a deconfliction's prioritised pass
+    radii = np.full(len(paths), 3.0)
+    assert timing.parting_joins(paths, radii, widths, True)
+    assert timing.parting_joins(paths, radii, widths, {4})
+    assert not timing.parting_joins(paths, radii, widths, {5, 6})
+    assert not timing.parting_joins(paths, radii, widths, False)
 
 
 def test_a_parting_lane_is_flown_at_one_pace() -> None:

@@ -54,6 +54,7 @@ from swarmsync.timing import (
     build_time_grid,
     crowded_lanes,
     deconflict_waypoints,
+    parting_joins,
 )
 from swarmsync.trajopt import (
     TrajectoryProblem,
@@ -738,7 +739,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     lanes_crowded = False
     rung = made = 0  # the ladder's step (_next_rung), and the attempts made
     # the last deconfliction without repair rounds: its inputs and its grid
-    passed: tuple[tuple[TimingOptions, bool, frozenset[int]], TimeGrid, TimeGrid] | None = None
+    passed: tuple[tuple[TimingOptions, bool, frozenset[int] | bool], TimeGrid,
+                  TimeGrid] | None = None
     close = CloseRuns()  # the deconfliction's close pairs: the same on every attempt
     whole: float | None = None  # the whole stretch after a crowded lane (the finer grid's)
     suspects: frozenset[int] = frozenset()  # the drones the last attempt failed on
@@ -755,10 +757,15 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             # once a lane has been crowded, its entries are shared out and kept: drones
             # rescheduled one at a time crowd it again
             keep = timing.keep_lane_entries or lanes_crowded
+            # the parting lanes of the drones the attempt before failed on, where they join
+            # any (otherwise the deconfliction is the same without them)
+            parting = timing.parting_lanes and suspects
+            if not parting_joins(paths, sc.drone_radii, widths, parting):
+                parting = frozenset()
             # an attempt at the same arrival time as the one before, with repair rounds
             # after one without them or without after one with them, starts from that
             # one's prioritised pass (the same inputs give the same pass)
-            same = (replace(timing, repair_sweeps=0), keep, suspects)
+            same = (replace(timing, repair_sweeps=0, parting_lanes=False), keep, parting)
             start = None
             if passed is not None and passed[0] == same and _same_grid(passed[1], grid):
                 start = passed[2]
@@ -770,8 +777,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                                                crowded=crowded, keep_entries=keep,
                                                stop_when_crowded=lane_check,
                                                prioritised=start, prioritised_out=pass_grid,
-                                               close=close,
-                                               parting=timing.parting_lanes and suspects)
+                                               close=close, parting=parting)
             passed = (same, given, pass_grid[0]) if pass_grid and not crowded else None
             stats["rescheduled_drones"] = moved
             stats["repair_rounds"] = timing.repair_sweeps  # asked for (they stop when idle)

@@ -41,6 +41,7 @@ __all__ = [
     "crowded_lanes",
     "deconflict_waypoints",
     "min_duration",
+    "parting_joins",
     "peak_speed_needed",
 ]
 
@@ -797,6 +798,18 @@ def crowded_lanes(paths: list[np.ndarray], grid: TimeGrid, radii: np.ndarray,
     lengths, counts, least, fixed, entry = _schedules(paths, grid, max_speed)
     return _share_lanes(paths, lengths, widths, counts, least, fixed, entry,
                         4.0 * float(np.max(radii)), parting)[1]
+
+
+def parting_joins(paths: list[np.ndarray], radii: np.ndarray, widths: list[np.ndarray],
+                  parting: bool | AbstractSet[int]) -> bool:
+    """Whether ``parting`` joins any lane that segments shared end to end would not: when it
+    does not, :func:`deconflict_waypoints` does the same with it as without it."""
+    if not parting or not len(radii):
+        return False
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    narrow = 4.0 * float(np.max(radii))
+    return (_lane_groups(paths, lengths, widths, narrow, parting)
+            != _lane_groups(paths, lengths, widths, narrow))
 
 
 def _grid_of(grid: TimeGrid, counts: list[np.ndarray]) -> TimeGrid:
