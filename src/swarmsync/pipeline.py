@@ -943,7 +943,9 @@ def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
                     steps: int = 5, suspects: frozenset[int] = frozenset()) -> float:
     """The least arrival time in ``[shortest, longest]`` at which no narrow lane is crowded
     on ``timing``'s grid, to ``(longest - shortest) / 2**steps`` above it: ``longest`` when
-    the lanes are crowded there too.
+    the lanes are crowded there too.  The lanes are those the next attempt's deconfliction
+    takes: with ``timing.parting_lanes``, the parting lanes of ``suspects`` (the drones of
+    the crowded lanes) as well.
 
     By bisection on the lane check alone (:func:`~swarmsync.timing.crowded_lanes`, a few
     milliseconds at 256 drones; ``shortest`` is taken as crowded).  A lane holds more
