@@ -834,17 +834,15 @@ def _share_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: lis
     drones (seed 11) a lane of four drones took in three more that way and was crowded,
     where the four alone and the three by their rows planned on the first attempt.
     """
-    start = [[x.copy() for x in arrays] for arrays in (counts, least, fixed, entry)]
     split: set[tuple[int, int]] = set()
-    while True:
-        state = [[x.copy() for x in arrays] for arrays in start]
+    while True:  # on copies: the inputs are written once the lanes are settled
+        state = [[x.copy() for x in arrays] for arrays in (counts, least, fixed, entry)]
         groups = _lane_groups(paths, lengths, widths, narrow, parting, split)
         lanes = _fix_lanes(groups, lengths, *state[:3])
         crowded = _schedule_lanes(lanes, lengths, *state)
-        ends = [{tuple(np.round(paths[i][k + 1], 3).tolist()) for i, k in users}
-                for users in crowded]
-        mixed = [users for users, e in zip(crowded, ends, strict=True)
-                 if len(e) > 1 and not split.issuperset(users)]
+        mixed = [users for users in crowded
+                 if len({_waypoint(paths[i][k + 1]) for i, k in users}) > 1
+                 and not split.issuperset(users)]
         if not mixed:
             break
         split.update(u for users in mixed for u in users)
@@ -852,6 +850,11 @@ def _share_lanes(paths: list[np.ndarray], lengths: list[np.ndarray], widths: lis
         for x, y in zip(arrays, new, strict=True):
             x[:] = y
     return lanes, [[i for i, _ in users] for users in crowded]
+
+
+def _waypoint(point: np.ndarray) -> tuple[float, ...]:
+    """A waypoint to the millimetre: the key that paths sharing it have in common."""
+    return tuple(np.round(point, 3).tolist())
 
 
 def _lane_groups(paths: list[np.ndarray], lengths: list[np.ndarray], widths: list[np.ndarray],
@@ -874,7 +877,7 @@ def _lane_groups(paths: list[np.ndarray], lengths: list[np.ndarray], widths: lis
     for i, p in enumerate(paths):
         for k in range(len(p) - 1):
             if widths[i][k] < narrow and lengths[i][k] > 1e-9:
-                by_start.setdefault(tuple(np.round(p[k], 3).tolist()), []).append((i, k))
+                by_start.setdefault(_waypoint(p[k]), []).append((i, k))
     groups: list[list[tuple[int, int]]] = []
     for users in by_start.values():
         if len(users) < 2:
@@ -895,8 +898,7 @@ def _lane_groups(paths: list[np.ndarray], lengths: list[np.ndarray], widths: lis
             else:
                 by_end: dict[tuple[float, ...], list[tuple[int, int]]] = {}
                 for i, k in members:
-                    by_end.setdefault(tuple(np.round(paths[i][k + 1], 3).tolist()),
-                                      []).append((i, k))
+                    by_end.setdefault(_waypoint(paths[i][k + 1]), []).append((i, k))
                 parts = list(by_end.values())
             groups.extend(m for m in parts if len(m) > 1)
     return sorted(groups, key=min)
