@@ -566,3 +566,49 @@ def test_after_a_crowded_lane_the_finer_grid_has_the_whole_stretch(monkeypatch,
     assert res.plan.arrival_time == pytest.approx(1.25 * t0, abs=0.06)
     before = int(failed.split(" pieces, T")[0].split()[-1])
     assert res.plan.stats["pieces"] >= 2 * before  # twice as fine, over a longer flight
+
+
+@pytest.mark.parametrize("rungs", [1, 4])
+def test_drones_that_cannot_be_separated_are_rescheduled_from_their_flights(
+        monkeypatch: pytest.MonkeyPatch, paper: ss.Scenario, rungs: int) -> None:
+    """After an attempt whose drones cannot all be separated, the next one keeps its grid
+    and reschedules from the per-drone flights it flew (once a plan, not counted as a rung
+    of ``recovery_rungs``); the recovery log says so."""
+    import swarmsync.pipeline as pl
+
+    real_decompose, real_deconflict = pl.solve_decomposed, pl.deconflict_waypoints
+    flights: list[np.ndarray] = []
+    given: list[Any] = []
+    flown: list[Any] = []
+    grids: list[Any] = []
+
+    def failing_once(prob: Any, initial: np.ndarray, *args: Any, **kwargs: Any) -> Any:
+        cps, rel, dec = real_decompose(prob, initial, *args, **kwargs)
+        flights.append(initial.copy())
+        if len(flights) == 1:  # as if drones 0 and 1 had been proven inseparable
+            return None, rel, replace(dec, failed=[0, 1], proven_infeasible=True)
+        return cps, rel, dec
+
+    def spy(paths: Any, grid: Any, *args: Any, **kwargs: Any) -> Any:
+        given.append(grid)
+        flown.append(kwargs.get("flown"))
+        out = real_deconflict(paths, grid, *args, **kwargs)
+        grids.append(out[0])
+        return out
+
+    monkeypatch.setattr(pl, "solve_decomposed", failing_once)
+    monkeypatch.setattr(pl, "deconflict_waypoints", spy)
+    res = pl.plan_detailed(paper, pl.PlannerOptions(recovery_rungs=rungs))
+    assert ss.verify_plan(paper, res.plan).ok
+    assert flown[0] is None and len(flown) == 2
+    assert np.array_equal(flown[1], flights[0])
+    assert np.array_equal(given[1].segment, grids[0].segment)  # the grid that was flown
+    assert res.plan.arrival_time == pytest.approx(grids[0].arrival_time)
+    (first,) = res.plan.stats["recovery"]
+    ids = f"{paper.drones[0].id}, {paper.drones[1].id}"
+    assert f"drones {ids} cannot all be separated" in first
+    # switched off, the next attempt is the ladder's next rung, from the model's times
+    flights.clear(), given.clear(), flown.clear()
+    res = pl.plan_detailed(paper, pl.PlannerOptions(recovery_rungs=max(rungs, 2),
+                                                    retime_flights=False))
+    assert flown == [None, None] and ss.verify_plan(paper, res.plan).ok

@@ -16,6 +16,7 @@ from swarmsync.timing import (
     _smooth_passage_times,
     allocate_pieces,
     deconflict_waypoints,
+    flown_passage_times,
 )
 
 R = np.array([3.0, 3.0])
@@ -155,6 +156,81 @@ def test_deconfliction_keeps_the_grid_valid_and_flyable() -> None:
     _, moved = deconflict_waypoints(paths[:1], _grid(paths[:1], 60, 120.0), R[:1], CRUISE,
                                     VMAX)
     assert moved == 0
+
+
+def _flight(path: np.ndarray, arc_at: np.ndarray, degree: int = 5) -> np.ndarray:
+    """(K, degree + 1, 2) control points of a flight along ``path`` whose arc length is
+    ``arc_at[c]`` at breakpoint ``c`` and linear in time within each piece (control points
+    evenly spaced along straight stretches: a Bezier curve with such points moves at
+    constant speed)."""
+    lengths = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    start = np.concatenate([[0.0], np.cumsum(lengths)])
+
+    def at(s: np.ndarray) -> np.ndarray:
+        k = np.clip(np.searchsorted(start, s, side="right") - 1, 0, len(lengths) - 1)
+        return path[k] + ((s - start[k]) / lengths[k])[:, None] * (path[k + 1] - path[k])
+
+    j = np.arange(degree + 1) / degree
+    arcs = arc_at[:-1, None] + j[None, :] * np.diff(arc_at)[:, None]
+    return np.stack([at(a) for a in arcs])
+
+
+def test_flown_passage_times_are_those_of_the_flight() -> None:
+    """A flight at 5 m/s along two segments passes each point at its arc length / 5, also
+    where a piece of the first segment reaches past the waypoint (collinear segments: the
+    corridors overlap), while the pieces' segments would put the waypoint at the breakpoint."""
+    path = np.array([[0.0, 0.0], [50.0, 0.0], [100.0, 0.0]])
+    h = 2.0
+    arc = 10.0 * np.arange(11)  # 10 pieces of 2 s, 10 m each
+    cps = _flight(path, arc)
+    pieces = np.array([0] * 6 + [1] * 4)  # the first six pieces in the first corridor
+    seg, frac = np.array([0, 0, 1, 1, 1]), np.array([0.3, 1.0, 0.1, 0.5, 0.9])
+    t = flown_passage_times(cps, path, pieces, seg, frac, h)
+    assert t == pytest.approx((50.0 * seg + 50.0 * frac) / 5.0, abs=1e-6)
+    assert t[2] < 6 * h  # passed during a piece of the first segment
+    # around a corner (the second segment turned by 90 degrees), pieces on their own segments
+    corner = np.array([[0.0, 0.0], [60.0, 0.0], [60.0, 40.0]])
+    cps = _flight(corner, arc)
+    t = flown_passage_times(cps, corner, np.array([0] * 6 + [1] * 4), np.array([0, 1]),
+                            np.array([0.5, 0.25]), h)
+    assert t == pytest.approx([6.0, 14.0], abs=1e-6)
+
+
+def test_flights_that_pass_together_are_rescheduled_where_the_model_sees_them_apart() -> None:
+    """Two crossing drones that the least-jerk model schedules far apart at the crossing,
+    but whose flights pass it at the same instant: the deconfliction leaves them alone on
+    the model's times and, given the flights (``flown``), staggers them by
+    (r_i + r_j) / cruise_speed plus one piece; with no repair round it keeps the grid."""
+    a = np.array([[0.0, 100.0], [380.0, 100.0], [400.0, 100.0]])  # the crossing 1/4 along
+    b = np.array([[100.0, 0.0], [100.0, 180.0], [100.0, 200.0]])  # and 1/2 along
+    paths = [a, b]
+    grid = _grid(paths, 60, 120.0)
+    x = np.array([100.0, 100.0])
+    need = (R[0] + R[1]) / CRUISE + grid.piece_duration
+    assert abs(_passage(paths, grid, 0, x) - _passage(paths, grid, 1, x)) > 2 * need
+    new, moved = deconflict_waypoints(paths, grid, R, CRUISE, VMAX, sweeps=3)
+    assert moved == 0 and np.array_equal(new.segment, grid.segment)
+    # the flights: a covers its first 100 m in 60 s, b flies at constant speed
+    t = grid.breaks
+    flown = np.stack([_flight(a, np.where(t <= 60.0, t * 100.0 / 60.0,
+                                          100.0 + (t - 60.0) * 300.0 / 60.0)),
+                      _flight(b, t * 200.0 / 120.0)])
+
+    def passage(g: TimeGrid, d: int) -> float:
+        """The flight's time at the crossing, moved as the model's moves from ``grid``."""
+        p = paths[d]
+        seg, frac = (np.array([0]), np.array([100.0 / 380.0])) if d == 0 else (
+            np.array([0]), np.array([100.0 / 180.0]))
+        return float(flown_passage_times(flown[d], p, grid.segment[d], seg, frac,
+                                         grid.piece_duration)[0]
+                     + _passage(paths, g, d, x) - _passage(paths, grid, d, x))
+
+    assert abs(passage(grid, 0) - passage(grid, 1)) < 0.1  # the flights meet there
+    kept, moved = deconflict_waypoints(paths, grid, R, CRUISE, VMAX, flown=flown)
+    assert moved == 0 and np.array_equal(kept.segment, grid.segment)  # no pass without rounds
+    new, moved = deconflict_waypoints(paths, grid, R, CRUISE, VMAX, sweeps=3, flown=flown)
+    assert moved >= 1
+    assert abs(passage(new, 0) - passage(new, 1)) >= need - 1e-6
 
 
 def test_far_apart_drones_are_left_alone() -> None:

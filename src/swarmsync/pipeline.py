@@ -129,6 +129,16 @@ class PlannerOptions:
         deconflicts in 0.44 s instead of 0.15 s.  Below 64 drones they cost more than
         they save (32 and 48 drones: the same outcomes or one more first attempt in 30
         seeds, 9-12 % more time).
+    retime_flights:
+        After the first attempt whose drones cannot all be separated, run it again (the
+        same grid, arrival time and options; not counted in ``recovery_rungs``) with the
+        deconfliction's repair rounds rescheduling from the passage times the attempt's
+        per-drone flights actually have
+        (``deconflict_waypoints(flown=...)``), instead of its least-jerk model's.  The
+        flights pass waypoints away from the breakpoints between their segments (the
+        corridors overlap there): at 64 drones the model is off by 1.7 s at the median,
+        and by 4-10 s at the pairs that could not be separated, which it had scheduled
+        apart.  Samples in BENCHMARKS.md.
     initial_cone_rounds:
         The per-drone programs without relative constraints (stage 6) impose their speed
         and acceleration limits lazily (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`):
@@ -215,6 +225,7 @@ class PlannerOptions:
     recovery_rungs: int = 4
     recovery_sweeps: int = 3
     repair_from_drones: int = 64
+    retime_flights: bool = True
     initial_cone_rounds: int = 3
     diagnosis_time_limit: float = 10.0
     lazy_rounds: int = 3
@@ -744,15 +755,24 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     close = CloseRuns()  # the deconfliction's close pairs: the same on every attempt
     whole: float | None = None  # the whole stretch after a crowded lane (the finer grid's)
     suspects: frozenset[int] = frozenset()  # the drones the last attempt failed on
-    while made < opt.recovery_rungs and rung <= _FINER:
+    # the grid and the per-drone flights of an attempt whose drones could not be separated:
+    # the next attempt reschedules from the times they fly (once a plan)
+    retime: tuple[TimeGrid, np.ndarray] | None = None
+    retimed = 0  # attempts retimed so far (once a plan; not counted as rungs)
+    while made - retimed < opt.recovery_rungs and rung <= _FINER:
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
+        flown = None
+        if retime is not None:
+            grid, flown = retime
+            retime = None
         crowded: list[list[int]] = []
         made += 1
-        _log.info("attempt %d: %d drones, %s", made, len(ids), _attempt_label(grid, timing),
-                  extra={"attempt": made})
+        _log.info("attempt %d: %d drones, %s", made, len(ids),
+                  _attempt_label(grid, timing, flown is not None), extra={"attempt": made})
         # a crowded lane ends this attempt (below), except the last
-        lane_check = opt.lane_capacity_check and made < opt.recovery_rungs and rung < _FINER
+        lane_check = (opt.lane_capacity_check and made - retimed < opt.recovery_rungs
+                      and rung < _FINER)
         if opt.deconflict:
             # once a lane has been crowded, its entries are shared out and kept: drones
             # rescheduled one at a time crowd it again
@@ -767,20 +787,25 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             # one's prioritised pass (the same inputs give the same pass)
             same = (replace(timing, repair_sweeps=0, parting_lanes=False), keep, parting)
             start = None
-            if passed is not None and passed[0] == same and _same_grid(passed[1], grid):
+            if (flown is None and passed is not None and passed[0] == same
+                    and _same_grid(passed[1], grid)):
                 start = passed[2]
+            # rescheduling from flights is repair rounds alone, from the grid they flew
+            sweeps = (timing.repair_sweeps if flown is None
+                      else max(timing.repair_sweeps, opt.recovery_sweeps))
             given = grid
             pass_grid: list[TimeGrid] = []
             grid, moved = deconflict_waypoints(paths, grid, sc.drone_radii,
                                                lim.cruise_speed, lim.max_speed, opt.threads,
-                                               sweeps=timing.repair_sweeps, widths=widths,
+                                               sweeps=sweeps, widths=widths,
                                                crowded=crowded, keep_entries=keep,
                                                stop_when_crowded=lane_check,
                                                prioritised=start, prioritised_out=pass_grid,
-                                               close=close, parting=parting)
-            passed = (same, given, pass_grid[0]) if pass_grid and not crowded else None
+                                               close=close, parting=parting, flown=flown)
+            if flown is None:  # (one from flights has no pass of its own: the last is kept)
+                passed = (same, given, pass_grid[0]) if pass_grid and not crowded else None
             stats["rescheduled_drones"] = moved
-            stats["repair_rounds"] = timing.repair_sweeps  # asked for (they stop when idle)
+            stats["repair_rounds"] = sweeps  # asked for (they stop when idle)
             lanes_crowded = lanes_crowded or bool(crowded)
         if crowded and lane_check:
             # drones would enter a narrow lane in the same piece (found before any repair
@@ -853,7 +878,11 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                        f"could not be separated (the joint program of {len(ids)} drones "
                        "is not tried)")
                 failed(f"drones {_names([ids[d] for d in group])} {why} on "
-                       f"{_attempt_label(grid, timing)}")
+                       f"{_attempt_label(grid, timing, flown is not None)}")
+                if opt.deconflict and opt.retime_flights and not retimed:
+                    # the same rung again, rescheduled from the times the drones fly
+                    retime, retimed = (grid, initial), 1
+                    continue
                 rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, whole=whole)
                 continue
         if cps is None:
@@ -980,9 +1009,12 @@ def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
     return hi
 
 
-def _attempt_label(grid: TimeGrid, timing: TimingOptions) -> str:
+def _attempt_label(grid: TimeGrid, timing: TimingOptions, retimed: bool = False) -> str:
     """An attempt in the recovery log: ``"80 pieces, T = 228.6 s"``, and whether the
-    deconfliction's repair rounds ran."""
+    deconfliction's repair rounds ran (and from the flights of the attempt before)."""
+    if retimed:
+        return (f"{grid.n_pieces} pieces, T = {grid.arrival_time:.1f} s, rescheduled from "
+                "the flights of the attempt before")
     rounds = ", with repair rounds" if timing.repair_sweeps else ""
     return f"{grid.n_pieces} pieces, T = {grid.arrival_time:.1f} s{rounds}"
 

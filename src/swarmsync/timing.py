@@ -455,6 +455,44 @@ def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, seg
     return point, other, lo_i, hi_i
 
 
+def flown_passage_times(cps: np.ndarray, path: np.ndarray, piece_segment: np.ndarray,
+                        seg: np.ndarray, frac: np.ndarray, h: float,
+                        per_piece: int = 16) -> np.ndarray:
+    """Times [s] at which a flight passes the points at fraction ``frac`` of segments ``seg``
+    of its ``path``: the flight's (K, n + 1, 2) Bezier control points on pieces of ``h``
+    [s], each piece flown in the corridor of its segment ``piece_segment``.
+
+    Each sample of a piece is projected on the nearest of its segment and the two next to
+    it (a piece may reach past its segment's ends: the corridors overlap there), and the
+    progress along the path they give (made monotone) is inverted at the points.  A flight
+    is free to pass a waypoint away from the breakpoint between its segments, and does: at
+    64 drones the least-jerk model of :func:`_smooth_passage_times` puts passages seconds
+    away from where the flights put them (median 1.7 s, and 4-10 s at the pairs that could
+    not be separated).
+    """
+    from swarmsync.bezier import bernstein
+
+    n_k, n_c = cps.shape[0], cps.shape[1]
+    tau = np.arange(per_piece) / per_piece
+    pos = np.einsum("tj,kjd->ktd", bernstein(n_c - 1, tau), cps)  # (K, T, 2)
+    lengths = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    start = np.concatenate([[0.0], np.cumsum(lengths)])
+    near = np.clip(np.asarray(piece_segment)[:, None] + np.arange(-1, 2), 0, len(lengths) - 1)
+    a, ab = path[near], path[near + 1] - path[near]  # (K, 3, 2)
+    ab2 = np.maximum(np.einsum("ksd,ksd->ks", ab, ab), 1e-12)
+    rel = pos[:, :, None, :] - a[:, None, :, :]  # (K, T, 3, 2)
+    u = np.clip(np.einsum("ktsd,ksd->kts", rel, ab) / ab2[:, None, :], 0.0, 1.0)
+    off = rel - u[..., None] * ab[:, None, :, :]
+    best = np.argmin(np.einsum("ktsd,ktsd->kts", off, off), axis=2)  # (K, T)
+    seg_of = np.take_along_axis(np.broadcast_to(near[:, None, :], u.shape), best[..., None],
+                                axis=2)[..., 0]
+    u_of = np.take_along_axis(u, best[..., None], axis=2)[..., 0]
+    progress = np.maximum.accumulate((start[seg_of] + u_of * lengths[seg_of]).ravel())
+    times = (np.arange(n_k)[:, None] + tau[None, :]).ravel() * h
+    arc = start[seg] + frac * lengths[seg]
+    return np.interp(arc, progress + 1e-9 * np.arange(len(progress)), times)
+
+
 def _passage_times(counts: np.ndarray, seg: np.ndarray, frac: np.ndarray, h: float) -> np.ndarray:
     """Times [s] at which a drone whose segments have ``counts`` pieces passes the points at
     fraction ``frac`` of segments ``seg``, at constant speed within each segment (linear in
@@ -540,6 +578,7 @@ def deconflict_waypoints(
     prioritised_out: list[TimeGrid] | None = None,
     close: CloseRuns | None = None,
     parting: bool | AbstractSet[int] = False,
+    flown: np.ndarray | None = None,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -613,6 +652,14 @@ def deconflict_waypoints(
     their close pairs, which do not depend on the grid: calls with the same paths and radii
     find them once (the planner's attempts: 0.85 s a call at 256 drones).
 
+    ``flown`` ((N, K, n + 1, 2) control points) are flights on ``grid``, each piece in the
+    corridor of its segment (the planner's per-drone programs of an attempt on it): the
+    passage times are then those of the flights (:func:`flown_passage_times`), moved by
+    as much as the least-jerk model's move when a schedule changes, and only the repair
+    rounds run, from ``grid``.  The flights pass waypoints away from the breakpoints (the
+    corridors overlap there), which the model cannot know: at 64 drones (seed 9) two drones
+    it scheduled 4.5 s apart at a crossing flew through it 0.8 m apart at one instant.
+
     Returns the new grid and the number of drones whose schedule changed.
     """
     h = grid.piece_duration
@@ -666,8 +713,16 @@ def deconflict_waypoints(
         lane_seg = np.concatenate(lane_of)
 
     def smooth(i: int, c: np.ndarray) -> np.ndarray:
-        return _smooth_passage_times(c, lengths[i], segs[span[i]], fracs[span[i]], h)
+        times = _smooth_passage_times(c, lengths[i], segs[span[i]], fracs[span[i]], h)
+        return times if flown_shift is None else times + flown_shift[span[i]]
 
+    # flown on ``grid``: the times of those flights, moved as the model's move with the counts
+    flown_shift = None
+    if flown is not None:
+        flown_shift = np.concatenate([
+            flown_passage_times(flown[i], paths[i], grid.segment[i], segs[span[i]],
+                                fracs[span[i]], h) - smooth(i, original[i])
+            for i in range(len(paths))])
     t_all = np.concatenate([smooth(i, counts[i]) for i in range(len(paths))])  # by owner
     # the earlier-ranked drones each drone comes close to, which it waits for in every pass
     # (see run below), and the reverse
@@ -752,7 +807,9 @@ def deconflict_waypoints(
                             ready.append(e)
         return changed
 
-    if prioritised is None:
+    if flown is not None:
+        pass  # the schedules flown are the start: the repair rounds alone
+    elif prioritised is None:
         run(False)
     else:  # its result, as given: the same counts, and the times they give
         for i in range(len(paths)):
