@@ -612,3 +612,20 @@ def test_drones_that_cannot_be_separated_are_rescheduled_from_their_flights(
     res = pl.plan_detailed(paper, pl.PlannerOptions(recovery_rungs=max(rungs, 2),
                                                     retime_flights=False))
     assert flown == [None, None] and ss.verify_plan(paper, res.plan).ok
+
+
+def test_a_group_with_no_pair_to_blame_is_named_itself(monkeypatch: pytest.MonkeyPatch,
+                                                        paper: ss.Scenario,
+                                                        paper_result: Any) -> None:
+    """When the ladder ends on a group whose diagnosis singles out no pair, the error names
+    the group's drones (and the attempts), not just "no feasible trajectory"."""
+    import swarmsync.pipeline as pl
+
+    monkeypatch.setattr(pl, "_elastic_blame", lambda *args: [])
+    failure = pl._Failure(paper_result.problem, paper_result.relative, paper_result.grid, [],
+                          group=[0, 2, 3])
+    err = pl._infeasible(paper, ["attempt one"], failure, pl.PlannerOptions())
+    names = [paper.drones[d].id for d in (0, 2, 3)]
+    assert f"drones {', '.join(names)} cannot all be separated" in str(err)
+    assert "tried: attempt one" in str(err)
+    assert err.stage == "joint_qp" and list(err.drones) == names

@@ -1112,6 +1112,12 @@ def _infeasible(sc: Scenario, attempts: list[str],
         rel = replace(rel, i=group[rel.i], j=group[rel.j])  # back to fleet indices
     else:
         blamed = _elastic_blame(prob, rel, opt)
+    if not blamed and failure.group is not None:
+        # the diagnosis (within its time limit) singles out no pair: the group is the answer
+        names = [sc.drones[d].id for d in failure.group]
+        return InfeasiblePlanError(
+            f"drones {_names(names)} cannot all be separated (no single pair to blame); "
+            f"tried: {tried}", stage="joint_qp", constraint="separation", drones=names)
     if not blamed:
         return InfeasiblePlanError(f"no feasible joint trajectory (tried: {tried})",
                                    stage="joint_qp", constraint="separation")
