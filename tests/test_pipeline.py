@@ -629,3 +629,42 @@ def test_a_group_with_no_pair_to_blame_is_named_itself(monkeypatch: pytest.Monke
     assert f"drones {', '.join(names)} cannot all be separated" in str(err)
     assert "tried: attempt one" in str(err)
     assert err.stage == "joint_qp" and list(err.drones) == names
+
+
+def test_after_a_failed_attempt_from_flights_the_ladder_goes_on_as_without_it(
+        monkeypatch: pytest.MonkeyPatch, paper: ss.Scenario) -> None:
+    """When the attempt rescheduled from the flights fails too (on other drones), the next
+    attempt is the one that would have followed the first failure: its rung, and parting
+    lanes for the drones the first attempt failed on."""
+    import swarmsync.pipeline as pl
+
+    real_decompose, real_deconflict = pl.solve_decomposed, pl.deconflict_waypoints
+    groups = [[0, 1], [2]]
+    calls: list[int] = []
+    parting: list[object] = []
+    sweeps: list[int] = []
+
+    def failing(prob: Any, initial: np.ndarray, *args: Any, **kwargs: Any) -> Any:
+        cps, rel, dec = real_decompose(prob, initial, *args, **kwargs)
+        calls.append(1)
+        if len(calls) <= len(groups):
+            return None, rel, replace(dec, failed=groups[len(calls) - 1],
+                                      proven_infeasible=True)
+        return cps, rel, dec
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        parting.append(kwargs.get("parting"))
+        sweeps.append(kwargs["sweeps"])
+        return real_deconflict(*args, **kwargs)
+
+    monkeypatch.setattr(pl, "solve_decomposed", failing)
+    monkeypatch.setattr(pl, "deconflict_waypoints", spy)
+    monkeypatch.setattr(pl, "parting_joins", lambda paths, radii, widths, p: bool(p))
+    opt = pl.PlannerOptions(recovery_sweeps=3)
+    res = pl.plan_detailed(paper, opt)
+    assert ss.verify_plan(paper, res.plan).ok
+    first, retimed = res.plan.stats["recovery"]
+    assert "rescheduled from the flights" in retimed and "rescheduled" not in first
+    # the third attempt: the same time with the repair rounds (the paper's first has none),
+    # parting lanes for drones 0 and 1, not for drone 2
+    assert parting[2] == frozenset({0, 1}) and sweeps[2] == 3

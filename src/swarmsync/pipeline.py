@@ -759,7 +759,16 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     # the next attempt reschedules from the times they fly (once a plan)
     retime: tuple[TimeGrid, np.ndarray] | None = None
     retimed = 0  # attempts retimed so far (once a plan; not counted as rungs)
-    while made - retimed < opt.recovery_rungs and rung <= _FINER:
+    # where the ladder goes after the attempt that is retimed, if the retimed one fails too
+    resume: tuple[Any, ...] | None = None
+    while True:
+        if resume is not None and retime is None:
+            # the attempt from the flights did not plan: on as if it had not run (its
+            # failure would otherwise pick other suspects, and so other lanes, for the next)
+            rung, timing, arrival_time, suspects, last_failure, whole = resume
+            resume = None
+        if made - retimed >= opt.recovery_rungs or rung > _FINER:
+            raise _infeasible(sc, attempts, last_failure, opt)
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
         flown = None
@@ -882,6 +891,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 if opt.deconflict and opt.retime_flights and not retimed:
                     # the same rung again, rescheduled from the times the drones fly
                     retime, retimed = (grid, initial), 1
+                    resume = (*_next_rung(rung, timing, grid, opt, whole=whole), suspects,
+                              last_failure, whole)
                     continue
                 rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, whole=whole)
                 continue
@@ -904,8 +915,6 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 break
             cps, rel = cps2, rel2
         break
-    else:  # every rung failed
-        raise _infeasible(sc, attempts, last_failure, opt)
     base_t = sc.arrival_time if sc.arrival_time is not None else \
         max(float(s.sum()) for s in lengths) / lim.cruise_speed
     if grid.arrival_time > base_t * (1 + 1e-9):
