@@ -765,7 +765,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         if resume is not None and retime is None:
             # the attempt from the flights did not plan: on as if it had not run (its
             # failure would otherwise pick other suspects, and so other lanes, for the next)
-            rung, timing, arrival_time, suspects, last_failure, whole = resume
+            rung, timing, arrival_time, suspects, last_failure, whole, lanes_crowded = resume
             resume = None
         if made - retimed >= opt.recovery_rungs or rung > _FINER:
             raise _infeasible(sc, attempts, last_failure, opt)
@@ -892,7 +892,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                     # the same rung again, rescheduled from the times the drones fly
                     retime, retimed = (grid, initial), 1
                     resume = (*_next_rung(rung, timing, grid, opt, whole=whole), suspects,
-                              last_failure, whole)
+                              last_failure, whole, lanes_crowded)
                     continue
                 rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, whole=whole)
                 continue
