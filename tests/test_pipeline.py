@@ -212,8 +212,9 @@ def test_128_drones_plan_after_the_deconfliction_is_repaired() -> None:
     lanes, and the prioritised deconfliction leaves some no slot (a group of drones cannot
     be separated on the first grid).  A fleet this large has the repair rounds from the
     first attempt, which plans them all; without them the second attempt, at the same
-    arrival time with the rounds, does.  Without any rounds the ladder needs more time: the
-    third attempt (a longer arrival time) or the fourth (a finer grid) plans."""
+    arrival time with the rounds, does (after the attempt rescheduled from the first one's
+    flights, which fails here).  Without any rounds the ladder needs more time: the third
+    attempt (a longer arrival time) or the fourth (a finer grid) plans."""
     from swarmsync.pipeline import PlannerOptions
 
     sc = generate_scenario("open", drones=128, goals=28, zones=77, seed=0)
@@ -222,8 +223,9 @@ def test_128_drones_plan_after_the_deconfliction_is_repaired() -> None:
     assert plan.stats["recovery"] == []
     later = ss.plan(sc, PlannerOptions(repair_from_drones=129))
     assert ss.verify_plan(sc, later).ok
-    (first,) = later.stats["recovery"]
+    first, retimed = later.stats["recovery"]
     assert "cannot all be separated on 80 pieces" in first
+    assert "rescheduled from the flights" in retimed
     assert f"T = {later.arrival_time:.1f} s" in first  # the time is kept
     assert later.arrival_time == pytest.approx(plan.arrival_time)
     unswept = ss.plan(sc, PlannerOptions(recovery_sweeps=0))
@@ -612,6 +614,11 @@ def test_drones_that_cannot_be_separated_are_rescheduled_from_their_flights(
     res = pl.plan_detailed(paper, pl.PlannerOptions(recovery_rungs=max(rungs, 2),
                                                     retime_flights=False))
     assert flown == [None, None] and ss.verify_plan(paper, res.plan).ok
+    # and so is it with no repair rounds to run (it would fly the same grid again)
+    flights.clear(), given.clear(), flown.clear()
+    res = pl.plan_detailed(paper, pl.PlannerOptions(recovery_rungs=max(rungs, 2),
+                                                    recovery_sweeps=0))
+    assert flown[:2] == [None, None] and ss.verify_plan(paper, res.plan).ok
 
 
 def test_a_group_with_no_pair_to_blame_is_named_itself(monkeypatch: pytest.MonkeyPatch,
@@ -668,3 +675,19 @@ def test_after_a_failed_attempt_from_flights_the_ladder_goes_on_as_without_it(
     # the third attempt: the same time with the repair rounds (the paper's first has none),
     # parting lanes for drones 0 and 1, not for drone 2
     assert parting[2] == frozenset({0, 1}) and sweeps[2] == 3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("family", "seed", "first"), [("open", 20, 153.85), ("dense", 9, 276.49)])
+def test_fleets_the_model_mis_timed_plan_from_their_flights(family: str, seed: int,
+                                                            first: float) -> None:
+    """64-drone scenarios whose first attempt cannot separate drones that the least-jerk
+    model had scheduled seconds apart plan on the next attempt, rescheduled from their
+    flights, at the first attempt's arrival time (without it: a third attempt at a 25 %
+    longer one)."""
+    sc = generate_scenario(family, drones=64, goals=16, zones=50, seed=seed)
+    plan = ss.plan(sc)
+    _check(sc, plan)
+    (failed,) = plan.stats["recovery"]
+    assert "cannot all be separated" in failed
+    assert plan.arrival_time == pytest.approx(first, abs=0.01)

@@ -134,7 +134,8 @@ class PlannerOptions:
         same grid, arrival time and options; not counted in ``recovery_rungs``) with the
         deconfliction's repair rounds rescheduling from the passage times the attempt's
         per-drone flights actually have
-        (``deconflict_waypoints(flown=...)``), instead of its least-jerk model's.  The
+        (``deconflict_waypoints(flown=...)``), instead of its least-jerk model's (unless
+        there are no rounds to run: ``recovery_sweeps=0`` and none asked for).  The
         flights pass waypoints away from the breakpoints between their segments (the
         corridors overlap there): at 64 drones the model is off by 1.7 s at the median,
         and by 4-10 s at the pairs that could not be separated, which it had scheduled
@@ -888,7 +889,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                        "is not tried)")
                 failed(f"drones {_names([ids[d] for d in group])} {why} on "
                        f"{_attempt_label(grid, timing, flown is not None)}")
-                if opt.deconflict and opt.retime_flights and not retimed:
+                if (opt.deconflict and opt.retime_flights and not retimed
+                        and max(timing.repair_sweeps, opt.recovery_sweeps) > 0):
                     # the same rung again, rescheduled from the times the drones fly
                     retime, retimed = (grid, initial), 1
                     resume = (*_next_rung(rung, timing, grid, opt, whole=whole), suspects,
