@@ -29,6 +29,7 @@ from scipy.linalg import solveh_banded
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from swarmsync.bezier import bernstein
 from swarmsync.errors import InfeasiblePlanError
 from swarmsync.solvers import worker_threads
 
@@ -470,8 +471,6 @@ def flown_passage_times(cps: np.ndarray, path: np.ndarray, piece_segment: np.nda
     away from where the flights put them (median 1.7 s, and 4-10 s at the pairs that could
     not be separated).
     """
-    from swarmsync.bezier import bernstein
-
     n_k, n_c = cps.shape[0], cps.shape[1]
     tau = np.arange(per_piece) / per_piece
     pos = np.einsum("tj,kjd->ktd", bernstein(n_c - 1, tau), cps)  # (K, T, 2)
@@ -712,17 +711,17 @@ def deconflict_waypoints(
     if has_lanes:  # the lane of every segment (-1: none)
         lane_seg = np.concatenate(lane_of)
 
-    def smooth(i: int, c: np.ndarray) -> np.ndarray:
-        times = _smooth_passage_times(c, lengths[i], segs[span[i]], fracs[span[i]], h)
-        return times if flown_shift is None else times + flown_shift[span[i]]
+    def model(i: int, c: np.ndarray) -> np.ndarray:
+        return _smooth_passage_times(c, lengths[i], segs[span[i]], fracs[span[i]], h)
 
     # flown on ``grid``: the times of those flights, moved as the model's move with the counts
-    flown_shift = None
-    if flown is not None:
-        flown_shift = np.concatenate([
-            flown_passage_times(flown[i], paths[i], grid.segment[i], segs[span[i]],
-                                fracs[span[i]], h) - smooth(i, original[i])
-            for i in range(len(paths))])
+    shift = None if flown is None else np.concatenate([
+        flown_passage_times(flown[i], paths[i], grid.segment[i], segs[span[i]], fracs[span[i]],
+                            h) - model(i, original[i]) for i in range(len(paths))])
+
+    def smooth(i: int, c: np.ndarray) -> np.ndarray:
+        return model(i, c) if shift is None else model(i, c) + shift[span[i]]
+
     t_all = np.concatenate([smooth(i, counts[i]) for i in range(len(paths))])  # by owner
     # the earlier-ranked drones each drone comes close to, which it waits for in every pass
     # (see run below), and the reverse
@@ -807,16 +806,16 @@ def deconflict_waypoints(
                             ready.append(e)
         return changed
 
-    if flown is not None:
-        pass  # the schedules flown are the start: the repair rounds alone
-    elif prioritised is None:
-        run(False)
-    else:  # its result, as given: the same counts, and the times they give
+    # the prioritised pass; or its result, as given (the same counts, and the times they
+    # give); or, from flights, none (the schedules flown are the start)
+    if prioritised is not None and flown is None:
         for i in range(len(paths)):
             given = np.bincount(prioritised.segment[i], minlength=n_seg[i])
             if not np.array_equal(given, counts[i]):
                 counts[i] = given
                 t_all[span[i]] = smooth(i, given)
+    elif flown is None:
+        run(False)
     if prioritised_out is not None:
         prioritised_out.append(_grid_of(grid, counts))
     for _ in range(sweeps):
