@@ -570,6 +570,27 @@ def test_after_a_crowded_lane_the_finer_grid_has_the_whole_stretch(monkeypatch,
     assert res.plan.stats["pieces"] >= 2 * before  # twice as fine, over a longer flight
 
 
+def _failing_decompositions(monkeypatch: pytest.MonkeyPatch,
+                            groups: list[list[int]]) -> list[np.ndarray]:
+    """Make the planner's first ``len(groups)`` decomposed solves report ``groups[n]`` as
+    proven inseparable; the flights each solve was given, as they come."""
+    import swarmsync.pipeline as pl
+
+    real = pl.solve_decomposed
+    flights: list[np.ndarray] = []
+
+    def failing(prob: Any, initial: np.ndarray, *args: Any, **kwargs: Any) -> Any:
+        cps, rel, dec = real(prob, initial, *args, **kwargs)
+        flights.append(initial.copy())
+        if len(flights) <= len(groups):
+            return None, rel, replace(dec, failed=groups[len(flights) - 1],
+                                      proven_infeasible=True)
+        return cps, rel, dec
+
+    monkeypatch.setattr(pl, "solve_decomposed", failing)
+    return flights
+
+
 @pytest.mark.parametrize("rungs", [1, 4])
 def test_drones_that_cannot_be_separated_are_rescheduled_from_their_flights(
         monkeypatch: pytest.MonkeyPatch, paper: ss.Scenario, rungs: int) -> None:
@@ -578,18 +599,10 @@ def test_drones_that_cannot_be_separated_are_rescheduled_from_their_flights(
     of ``recovery_rungs``); the recovery log says so."""
     import swarmsync.pipeline as pl
 
-    real_decompose, real_deconflict = pl.solve_decomposed, pl.deconflict_waypoints
-    flights: list[np.ndarray] = []
+    real_deconflict = pl.deconflict_waypoints
     given: list[Any] = []
     flown: list[Any] = []
     grids: list[Any] = []
-
-    def failing_once(prob: Any, initial: np.ndarray, *args: Any, **kwargs: Any) -> Any:
-        cps, rel, dec = real_decompose(prob, initial, *args, **kwargs)
-        flights.append(initial.copy())
-        if len(flights) == 1:  # as if drones 0 and 1 had been proven inseparable
-            return None, rel, replace(dec, failed=[0, 1], proven_infeasible=True)
-        return cps, rel, dec
 
     def spy(paths: Any, grid: Any, *args: Any, **kwargs: Any) -> Any:
         given.append(grid)
@@ -598,7 +611,8 @@ def test_drones_that_cannot_be_separated_are_rescheduled_from_their_flights(
         grids.append(out[0])
         return out
 
-    monkeypatch.setattr(pl, "solve_decomposed", failing_once)
+    # as if drones 0 and 1 had been proven inseparable on the first attempt
+    flights = _failing_decompositions(monkeypatch, [[0, 1]])
     monkeypatch.setattr(pl, "deconflict_waypoints", spy)
     res = pl.plan_detailed(paper, pl.PlannerOptions(recovery_rungs=rungs))
     assert ss.verify_plan(paper, res.plan).ok
@@ -645,26 +659,16 @@ def test_after_a_failed_attempt_from_flights_the_ladder_goes_on_as_without_it(
     lanes for the drones the first attempt failed on."""
     import swarmsync.pipeline as pl
 
-    real_decompose, real_deconflict = pl.solve_decomposed, pl.deconflict_waypoints
-    groups = [[0, 1], [2]]
-    calls: list[int] = []
+    real_deconflict = pl.deconflict_waypoints
     parting: list[object] = []
     sweeps: list[int] = []
-
-    def failing(prob: Any, initial: np.ndarray, *args: Any, **kwargs: Any) -> Any:
-        cps, rel, dec = real_decompose(prob, initial, *args, **kwargs)
-        calls.append(1)
-        if len(calls) <= len(groups):
-            return None, rel, replace(dec, failed=groups[len(calls) - 1],
-                                      proven_infeasible=True)
-        return cps, rel, dec
 
     def spy(*args: Any, **kwargs: Any) -> Any:
         parting.append(kwargs.get("parting"))
         sweeps.append(kwargs["sweeps"])
         return real_deconflict(*args, **kwargs)
 
-    monkeypatch.setattr(pl, "solve_decomposed", failing)
+    _failing_decompositions(monkeypatch, [[0, 1], [2]])
     monkeypatch.setattr(pl, "deconflict_waypoints", spy)
     monkeypatch.setattr(pl, "parting_joins", lambda paths, radii, widths, p: bool(p))
     opt = pl.PlannerOptions(recovery_sweeps=3)

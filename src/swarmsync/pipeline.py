@@ -756,9 +756,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     close = CloseRuns()  # the deconfliction's close pairs: the same on every attempt
     whole: float | None = None  # the whole stretch after a crowded lane (the finer grid's)
     suspects: frozenset[int] = frozenset()  # the drones the last attempt failed on
-    # the grid and the per-drone flights of an attempt whose drones could not be separated:
-    # the next attempt reschedules from the times they fly (once a plan)
-    retime: tuple[TimeGrid, np.ndarray] | None = None
+    # the grid and the per-drone flights of an attempt whose drones could not be separated,
+    # and the repair rounds for them: the next attempt reschedules from the times they fly
+    # (once a plan)
+    retime: tuple[TimeGrid, np.ndarray, int] | None = None
     retimed = 0  # attempts retimed so far (once a plan; not counted as rungs)
     # where the ladder goes after the attempt that is retimed, if the retimed one fails too
     resume: tuple[Any, ...] | None = None
@@ -772,9 +773,9 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             raise _infeasible(sc, attempts, last_failure, opt)
         grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
                                arrival_time, timing, ids, goal_ids)
-        flown = None
+        flown, flown_rounds = None, 0
         if retime is not None:
-            grid, flown = retime
+            grid, flown, flown_rounds = retime
             retime = None
         crowded: list[list[int]] = []
         made += 1
@@ -801,8 +802,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                     and _same_grid(passed[1], grid)):
                 start = passed[2]
             # rescheduling from flights is repair rounds alone, from the grid they flew
-            sweeps = (timing.repair_sweeps if flown is None
-                      else max(timing.repair_sweeps, opt.recovery_sweeps))
+            sweeps = timing.repair_sweeps if flown is None else flown_rounds
             given = grid
             pass_grid: list[TimeGrid] = []
             grid, moved = deconflict_waypoints(paths, grid, sc.drone_radii,
@@ -889,10 +889,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                        "is not tried)")
                 failed(f"drones {_names([ids[d] for d in group])} {why} on "
                        f"{_attempt_label(grid, timing, flown is not None)}")
-                if (opt.deconflict and opt.retime_flights and not retimed
-                        and max(timing.repair_sweeps, opt.recovery_sweeps) > 0):
+                rounds = max(timing.repair_sweeps, opt.recovery_sweeps)
+                if opt.deconflict and opt.retime_flights and not retimed and rounds > 0:
                     # the same rung again, rescheduled from the times the drones fly
-                    retime, retimed = (grid, initial), 1
+                    retime, retimed = (grid, initial, rounds), 1
                     resume = (*_next_rung(rung, timing, grid, opt, whole=whole), suspects,
                               last_failure, whole, lanes_crowded)
                     continue
