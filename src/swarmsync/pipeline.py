@@ -722,12 +722,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     clock.lap("corridors")
     lim = sc.limits
     stats: dict[str, Any] = {}
-    timing = _first_rung(opt, len(sc.drones))
-    arrival_time = sc.arrival_time
+    ladder = _Ladder(opt, _first_rung(opt, len(sc.drones)), sc.arrival_time)
     ids = sc.drone_ids
     goal_ids = [sc.goals[g].id for g in asg.goal]
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
-    attempts: list[str] = []
     widths = [np.linalg.norm(c.corners[:, 3] - c.corners[:, 0], axis=1) for c in corridors]
     capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations,
                                          time_limit=opt.group_time_limit))
@@ -742,55 +740,36 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         clock.lap("qp_solve")
         return out
 
-    def failed(reason: str) -> None:
-        attempts.append(reason)
-        _log.info("attempt %d did not plan: %s", made, reason)
-
-    last_failure: _Failure | None = None
     decomposition: Decomposition | None = None
-    lanes_crowded = False
-    rung = made = 0  # the ladder's step (_next_rung), and the attempts made
     # the last deconfliction without repair rounds: its inputs and its grid
     passed: tuple[tuple[TimingOptions, bool, frozenset[int] | bool], TimeGrid,
                   TimeGrid] | None = None
     close = CloseRuns()  # the deconfliction's close pairs: the same on every attempt
-    whole: float | None = None  # the whole stretch after a crowded lane (the finer grid's)
-    suspects: frozenset[int] = frozenset()  # the drones the last attempt failed on
-    # the grid and the per-drone flights of an attempt whose drones could not be separated,
-    # and the repair rounds for them: the next attempt reschedules from the times they fly
-    # (once a plan)
-    retime: tuple[TimeGrid, np.ndarray, int] | None = None
-    retimed = 0  # attempts retimed so far (once a plan; not counted as rungs)
-    # where the ladder goes after the attempt that is retimed, if the retimed one fails too
-    resume: tuple[Any, ...] | None = None
     while True:
-        if resume is not None and retime is None:
-            # the attempt from the flights did not plan: on as if it had not run (its
-            # failure would otherwise pick other suspects, and so other lanes, for the next)
-            rung, timing, arrival_time, suspects, last_failure, whole, lanes_crowded = resume
-            resume = None
-        if made - retimed >= opt.recovery_rungs or rung > _FINER:
-            raise _infeasible(sc, attempts, last_failure, opt)
-        grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed, lim.max_acceleration,
-                               arrival_time, timing, ids, goal_ids)
+        if not ladder.next_attempt():
+            raise _infeasible(sc, ladder.attempts, ladder.failure, opt)
+        timing = ladder.timing
+        flights = ladder.begin()
         flown, flown_rounds = None, 0
-        if retime is not None:
-            grid, flown, flown_rounds = retime
-            retime = None
+        if flights is not None:  # the attempt before, rescheduled from its flights
+            grid, flown, flown_rounds = flights
+        else:
+            grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed,
+                                   lim.max_acceleration, ladder.arrival_time, timing, ids,
+                                   goal_ids)
         crowded: list[list[int]] = []
-        made += 1
-        _log.info("attempt %d: %d drones, %s", made, len(ids),
-                  _attempt_label(grid, timing, flown is not None), extra={"attempt": made})
+        _log.info("attempt %d: %d drones, %s", ladder.made, len(ids),
+                  _attempt_label(grid, timing, flown is not None),
+                  extra={"attempt": ladder.made})
         # a crowded lane ends this attempt (below), except the last
-        lane_check = (opt.lane_capacity_check and made - retimed < opt.recovery_rungs
-                      and rung < _FINER)
+        lane_check = opt.lane_capacity_check and not ladder.last()
         if opt.deconflict:
             # once a lane has been crowded, its entries are shared out and kept: drones
             # rescheduled one at a time crowd it again
-            keep = timing.keep_lane_entries or lanes_crowded
+            keep = timing.keep_lane_entries or ladder.lanes_crowded
             # the parting lanes of the drones the attempt before failed on, where they join
             # any (otherwise the deconfliction is the same without them)
-            parting = timing.parting_lanes and suspects
+            parting = timing.parting_lanes and ladder.suspects
             if not parting_joins(paths, sc.drone_radii, widths, parting):
                 parting = frozenset()
             # an attempt at the same arrival time as the one before, with repair rounds
@@ -816,23 +795,24 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 passed = (same, given, pass_grid[0]) if pass_grid and not crowded else None
             stats["rescheduled_drones"] = moved
             stats["repair_rounds"] = sweeps  # asked for (they stop when idle)
-            lanes_crowded = lanes_crowded or bool(crowded)
+            ladder.lanes_crowded = ladder.lanes_crowded or bool(crowded)
         if crowded and lane_check:
             # drones would enter a narrow lane in the same piece (found before any repair
             # round runs): on to the next rung (more time) without the trajectory programs,
             # which at 256 drones took minutes to fail
             lane = _names([ids[d] for d in crowded[0]])
-            failed(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
-                   f"entry pieces than drones on "
-                   f"{_attempt_label(grid, replace(timing, repair_sweeps=0))}")
-            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True,
-                                                    crowded=True)
-            if arrival_time is not None:  # half the stretch, or what the lanes need
-                whole = arrival_time
-                half = grid.arrival_time + 0.5 * (arrival_time - grid.arrival_time)
-                suspects = frozenset(d for lane in crowded for d in lane)
-                arrival_time = _uncrowded_time(paths, lengths, widths, sc.drone_radii, lim,
-                                               timing, half, arrival_time, suspects=suspects)
+            ladder.failed(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
+                          f"entry pieces than drones on "
+                          f"{_attempt_label(grid, replace(timing, repair_sweeps=0))}",
+                          grid, retime=True, crowded=True)
+            stretch = ladder.arrival_time
+            if stretch is not None:  # half the stretch, or what the lanes need
+                ladder.whole = stretch
+                half = grid.arrival_time + 0.5 * (stretch - grid.arrival_time)
+                ladder.suspects = frozenset(d for lane in crowded for d in lane)
+                ladder.arrival_time = _uncrowded_time(paths, lengths, widths, sc.drone_radii,
+                                                      lim, ladder.timing, half, stretch,
+                                                      suspects=ladder.suspects)
             clock.lap("timing")
             continue
         final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
@@ -851,13 +831,11 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             names = _names([ids[d] for d in lonely])
             what = (f"the solver stalled on the programs of {names}" if stalled
                     else f"{names} cannot follow the corridors")
-            failed(f"{what} on {_attempt_label(grid, timing)}")
-            suspects = frozenset(lonely)
-            if last_failure is None or last_failure.relative is None:
+            ladder.suspects = frozenset(lonely)
+            if ladder.failure is None or ladder.failure.relative is None:
                 # a pair to blame is kept
-                last_failure = _Failure(prob, None, grid, lonely, stalled=stalled)
-            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, retime=True,
-                                                    whole=whole)
+                ladder.failure = _Failure(prob, None, grid, lonely, stalled=stalled)
+            ladder.failed(f"{what} on {_attempt_label(grid, timing)}", grid, retime=True)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
         initial, in_order = _lane_order(prob, initial, sc.drone_radii, corners, sc.bounds,
@@ -882,31 +860,23 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 # the group's own constraints have no solution: neither has the joint
                 # program; or the joint program is beyond reach
                 group = decomposition.failed or []
-                suspects = frozenset(group)
-                last_failure = _Failure(prob, rel_dec, grid, [], group)
+                ladder.suspects = frozenset(group)
+                ladder.failure = _Failure(prob, rel_dec, grid, [], group)
                 why = ("cannot all be separated" if decomposition.proven_infeasible else
                        f"could not be separated (the joint program of {len(ids)} drones "
                        "is not tried)")
-                failed(f"drones {_names([ids[d] for d in group])} {why} on "
-                       f"{_attempt_label(grid, timing, flown is not None)}")
-                rounds = max(timing.repair_sweeps, opt.recovery_sweeps)
-                if opt.deconflict and opt.retime_flights and not retimed and rounds > 0:
-                    # the same rung again, rescheduled from the times the drones fly
-                    retime, retimed = (grid, initial, rounds), 1
-                    resume = (*_next_rung(rung, timing, grid, opt, whole=whole), suspects,
-                              last_failure, whole, lanes_crowded)
-                    continue
-                rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, whole=whole)
+                ladder.failed(f"drones {_names([ids[d] for d in group])} {why} on "
+                              f"{_attempt_label(grid, timing, flown is not None)}", grid,
+                              flights=initial)
                 continue
         if cps is None:
             cps, rel = _solve_lazily(prob, rel, deferred, opt, clock, log)
             if decomposition is not None:
                 decomposition = replace(decomposition, fallback=True)
         if cps is None:
-            last_failure = _Failure(prob, rel, grid, [])
-            suspects = frozenset()
-            failed(f"joint program not solved on {_attempt_label(grid, timing)}")
-            rung, timing, arrival_time = _next_rung(rung, timing, grid, opt, whole=whole)
+            ladder.failure = _Failure(prob, rel, grid, [])
+            ladder.suspects = frozenset()
+            ladder.failed(f"joint program not solved on {_attempt_label(grid, timing)}", grid)
             continue
         for _ in range(opt.relinearise):
             rel2 = build_relative_constraints(cps, sc.drone_radii, corners, sc.bounds, opt.rsfc,
@@ -921,7 +891,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         max(float(s.sum()) for s in lengths) / lim.cruise_speed
     if grid.arrival_time > base_t * (1 + 1e-9):
         stats["arrival_time_extended"] = {"from": base_t, "to": grid.arrival_time}
-    stats["recovery"] = attempts
+    stats["recovery"] = ladder.attempts
     stats["arrival_manoeuvre"] = manoeuvre
     plan_obj = _make_plan(sc, asg, arrivals, paths, grid, cps, stats)
     checks = opt.verify if opt.verify.threads is not None else replace(opt.verify,
@@ -1093,6 +1063,78 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
     return rung + 1, replace(
         timing, piece_duration=timing.piece_duration / 2, max_pieces=timing.max_pieces * 2,
         repair_sweeps=base), max(grid.arrival_time, whole or 0.0)
+
+
+@dataclass
+class _Ladder:
+    """The recovery ladder between the attempts of one plan.
+
+    The rung (:func:`_next_rung`) with its timing options and arrival time; what the failed
+    attempts leave for the next: their reasons, the failure to report, the drones they
+    failed on (``suspects``: the parting lanes of the next, :func:`_next_rung`), the whole
+    stretch after a crowded lane (the finer grid keeps it) and whether a lane was crowded
+    (its entries are then kept); and the attempt rescheduled from the flights of one whose
+    drones could not be separated, once a plan and not counted as a rung.
+    """
+
+    opt: PlannerOptions
+    timing: TimingOptions
+    arrival_time: float | None
+    rung: int = 0
+    made: int = 0  # attempts made, the one from flights included
+    attempts: list[str] = field(default_factory=list)
+    failure: _Failure | None = None
+    suspects: frozenset[int] = frozenset()
+    whole: float | None = None
+    lanes_crowded: bool = False
+    # the attempt from flights: to make (its grid, the flights and its repair rounds), made
+    retime: tuple[TimeGrid, np.ndarray, int] | None = None
+    retimed: bool = False
+    # where the ladder goes if the attempt from flights fails too
+    resume: dict[str, Any] | None = None
+
+    def next_attempt(self) -> bool:
+        """Whether another attempt is to be made.  After a failed attempt from flights the
+        ladder goes on as if it had not run: its failure would otherwise pick other suspects,
+        and so other lanes, for the next."""
+        if self.resume is not None and self.retime is None:
+            for name, value in self.resume.items():
+                setattr(self, name, value)
+            self.resume = None
+        return self.made - self.retimed < self.opt.recovery_rungs and self.rung <= _FINER
+
+    def begin(self) -> tuple[TimeGrid, np.ndarray, int] | None:
+        """Count the attempt; the grid, flights and repair rounds it reschedules from, if it
+        is the attempt from flights."""
+        self.made += 1
+        flights, self.retime = self.retime, None
+        return flights
+
+    def last(self) -> bool:
+        """Whether the attempt being made is the ladder's last rung."""
+        return self.made - self.retimed >= self.opt.recovery_rungs or self.rung >= _FINER
+
+    def failed(self, reason: str, grid: TimeGrid, retime: bool = False, crowded: bool = False,
+               flights: np.ndarray | None = None) -> None:
+        """Record the attempt on ``grid`` as failed and step the ladder (``retime`` and
+        ``crowded`` as in :func:`_next_rung`; a crowded lane's arrival time is then the
+        caller's to choose, from the stretch).  ``flights``: the attempt's per-drone flights,
+        when its drones could not be separated; the first time, the same rung runs again,
+        rescheduled from them (when the planner asks for it and there are repair rounds to
+        run)."""
+        self.attempts.append(reason)
+        _log.info("attempt %d did not plan: %s", self.made, reason)
+        step = _next_rung(self.rung, self.timing, grid, self.opt, retime=retime,
+                          crowded=crowded, whole=None if crowded else self.whole)
+        rounds = max(self.timing.repair_sweeps, self.opt.recovery_sweeps)
+        if (flights is not None and self.opt.deconflict and self.opt.retime_flights
+                and not self.retimed and rounds > 0):
+            self.retime, self.retimed = (grid, flights, rounds), True
+            self.resume = dict(zip(("rung", "timing", "arrival_time"), step, strict=True))
+            self.resume |= {"suspects": self.suspects, "failure": self.failure,
+                            "whole": self.whole, "lanes_crowded": self.lanes_crowded}
+            return
+        self.rung, self.timing, self.arrival_time = step
 
 
 def _infeasible(sc: Scenario, attempts: list[str],
