@@ -357,3 +357,24 @@ def test_the_direction_sequences_are_the_least_cost_ones_chain_by_chain() -> Non
         assert len(seq) == len(costs[c])
         best = min(total(c, s) for s in product(range(n_dir), repeat=len(costs[c])))
         assert total(c, tuple(int(d) for d in seq)) == pytest.approx(best, abs=1e-12)
+
+
+def test_candidates_given_by_the_caller_are_the_pieces_constrained() -> None:
+    """The candidate pieces a caller passes are used as they are: the fleet's own give the
+    same constraints and lane reversals as computing them, and none give none."""
+    from swarmsync.relative_corridors import corridor_boxes, lane_reversals
+
+    m, k_pc = 6, 14
+    bounds = (-200, -100, 1100, 100)
+    radii = np.array([3.0, 3.0])
+    cps, corners = _lane_pair(1, np.linspace(-20.0, 20.0, k_pc * (m - 1) + 1))
+    own = candidate_pieces(corridor_boxes(corners, bounds), radii)
+    assert len(own[0]) > 0
+    computed = build_relative_constraints(cps, radii, corners, bounds)
+    given = build_relative_constraints(cps, radii, corners, bounds, candidates=own)
+    for name in ("i", "j", "piece", "normal", "offset"):
+        assert np.array_equal(getattr(given, name), getattr(computed, name))
+    assert lane_reversals(cps, radii, corners, bounds, candidates=own) == [(0, 1)]
+    none = tuple(a[:0] for a in own)
+    assert len(build_relative_constraints(cps, radii, corners, bounds, candidates=none)) == 0
+    assert lane_reversals(cps, radii, corners, bounds, candidates=none) == []

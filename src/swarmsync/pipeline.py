@@ -40,6 +40,8 @@ from swarmsync.relative_corridors import (
     RelativeConstraints,
     RsfcOptions,
     build_relative_constraints,
+    candidate_pieces,
+    corridor_boxes,
     lane_reversals,
 )
 from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
@@ -598,6 +600,7 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
 def _lane_order(prob: TrajectoryProblem, initial: np.ndarray, radii: np.ndarray,
                 corners: np.ndarray, bounds: tuple[float, float, float, float],
                 opt: PlannerOptions, log: _Programs | None = None,
+                candidates: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
                 ) -> tuple[np.ndarray, list[int]]:
     """References that agree with the order of every narrow lane, and the drones re-planned.
 
@@ -609,9 +612,11 @@ def _lane_order(prob: TrajectoryProblem, initial: np.ndarray, radii: np.ndarray,
     lane's order.  Where such a program fails, the drones keep their references (the
     trajectory program is what decides feasibility; this only chooses normals).  A
     re-planned reference is no longer its drone's optimum alone, only a feasible flight
-    of its corridors; the decomposition treats it as any other reference.
+    of its corridors; the decomposition treats it as any other reference.  ``candidates``:
+    the fleet's :func:`~swarmsync.relative_corridors.candidate_pieces`, when the caller has
+    them.
     """
-    pairs = np.array(lane_reversals(initial, radii, corners, bounds, opt.rsfc),
+    pairs = np.array(lane_reversals(initial, radii, corners, bounds, opt.rsfc, candidates),
                      dtype=np.int64).reshape(-1, 2)
     if len(pairs) == 0:
         return initial, []
@@ -838,12 +843,15 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             ladder.failed(f"{what} on {_attempt_label(grid, timing)}", grid, retime=True)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
+        # the pairs and pieces whose corridors may meet: the same for every reference
+        candidates = candidate_pieces(corridor_boxes(corners, sc.bounds), sc.drone_radii)
         initial, in_order = _lane_order(prob, initial, sc.drone_radii, corners, sc.bounds,
-                                        opt, log)
+                                        opt, log, candidates)
         stats["lane_order_repaired"] = [ids[d] for d in in_order]
         clock.lap("initial")
         rel_all = build_relative_constraints(initial, sc.drone_radii, corners, sc.bounds,
-                                             opt.rsfc, pinned=pinned_control_points(prob))
+                                             opt.rsfc, pinned=pinned_control_points(prob),
+                                             candidates=candidates)
         rel, deferred = rel_all.split_far(opt.rsfc.reach)
         clock.lap("rsfc")
         cps = None
@@ -880,7 +888,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             continue
         for _ in range(opt.relinearise):
             rel2 = build_relative_constraints(cps, sc.drone_radii, corners, sc.bounds, opt.rsfc,
-                                              strategy="max-margin")
+                                              strategy="max-margin", candidates=candidates)
             cps2 = _solve(build_trajectory_qp(prob, rel2), opt, log)
             clock.lap("qp_solve")
             if cps2 is None:

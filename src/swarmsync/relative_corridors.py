@@ -517,7 +517,9 @@ def _offsets(control_points: np.ndarray, radii: np.ndarray, i: np.ndarray, j: np
 
 def lane_reversals(control_points: np.ndarray, radii: np.ndarray, corners: np.ndarray,
                    bounds: tuple[float, float, float, float],
-                   options: RsfcOptions | None = None) -> list[tuple[int, int]]:
+                   options: RsfcOptions | None = None,
+                   candidates: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                   ) -> list[tuple[int, int]]:
     """Pairs ``(i, j)`` (i < j) whose references overtake in a lane too narrow to pass:
     on some piece both fly the same corridor narrower than their offset, and the reference
     has the one that came in later ahead (:func:`_in_file`).
@@ -531,7 +533,9 @@ def lane_reversals(control_points: np.ndarray, radii: np.ndarray, corners: np.nd
     Arguments as for :func:`build_relative_constraints`.
     """
     opt = options or RsfcOptions()
-    i, j, k = candidate_pieces(corridor_boxes(corners, bounds), radii)
+    if candidates is None:
+        candidates = candidate_pieces(corridor_boxes(corners, bounds), radii)
+    i, j, k = candidates
     same = np.all(corners[i, k] == corners[j, k], axis=(1, 2))
     i, j, k = i[same], j[same], k[same]
     if len(i) == 0:
@@ -554,6 +558,7 @@ def build_relative_constraints(
     options: RsfcOptions | None = None,
     strategy: str | None = None,
     pinned: np.ndarray | None = None,
+    candidates: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> RelativeConstraints:
     """RSFC half-planes from a reference solution (stage 7).
 
@@ -582,13 +587,17 @@ def build_relative_constraints(
         the arrival manoeuvre and the states it pins before it).  The reference has them
         where every solution has them, so a stepped normal they do not meet would make the
         program infeasible outright: such directions are ruled out like those without room.
+    candidates:
+        :func:`candidate_pieces` of these ``corners``, ``bounds`` and ``radii``, when the
+        caller has them (they do not depend on the reference; at 256 drones 0.1 s a call).
     """
     opt = options or RsfcOptions()
     strategy = strategy or opt.strategy
     if strategy not in ("stepped", "max-margin", "relative-position"):
         raise ValueError(f"unknown RSFC strategy {strategy!r}")
-    boxes = corridor_boxes(corners, bounds)
-    i, j, k = candidate_pieces(boxes, radii)
+    if candidates is None:
+        candidates = candidate_pieces(corridor_boxes(corners, bounds), radii)
+    i, j, k = candidates
     if len(i) == 0:
         z = np.zeros(0, dtype=np.int64)
         return RelativeConstraints(z, z, z, np.zeros((0, 2)), np.zeros(0))
