@@ -849,6 +849,17 @@ def _summary_lines(doc: dict[str, Any]) -> list[str]:
                 f"interior-point iterations at {per:.1f} x the KKT bound each: the "
                 f"{big['ratios']['resolve_over_kkt']:.0f} x gap to the bound is mostly the "
                 "iteration count, not the cost of one iteration.")
+    c64 = _by_name(cases, "open-64")
+    staged = (c64 or {}).get("ratios", {}).get("stage_qp_solve_over_kkt")
+    if c64 is not None and staged is not None:
+        dec = c64.get("decomposition") or {}
+        out.append(
+            f"- The planner's own `qp_solve` stage at open-64 (the decomposed programs: "
+            f"{dec.get('programs', '?')} windows of groups of up to "
+            f"{max(dec.get('groups') or [0])} drones) takes {staged:.1f} x the joint "
+            "program's KKT bound.  It gives a verified solution of the same constraints, not "
+            "the joint program's optimum, so the target is judged on the solve of the whole "
+            "program.")
     cv = [c for c in cases if (c.get("cvxpy") or {}).get("total_seconds")]
     if cv:
         frac = [c["cvxpy"]["solver_seconds"] / c["cvxpy"]["total_seconds"] for c in cv
