@@ -86,6 +86,43 @@ def test_goal_capacity_is_the_largest_conflict_free_set_of_approaches() -> None:
     assert _capacity(12, slot_conflicts(bearings, 6.0, 7.0, 15.0)) == 4  # needs 90 deg steps
 
 
+def test_fleet_capacity_counts_clashes_between_goals() -> None:
+    """Known optima: two goals of four free slots whose legs clash slot by slot hold 4 (not
+    8); five goals of one slot whose legs clash around a cycle hold 2 (the largest
+    independent set of a 5-cycle), which a greedy set cannot claim to exceed."""
+    from swarmsync.assignment import fleet_capacity
+
+    matched = [(0, a, 1, a) for a in range(4)]
+    assert fleet_capacity([4, 4], [[], []], []) == 8
+    assert fleet_capacity([4, 4], [[], []], matched) == 4
+    assert fleet_capacity([4, 4], [[], []], matched, enough=5) == 4
+    assert fleet_capacity([4, 4], [[], []], matched, enough=3) >= 3
+    cycle = [(g, 0, (g + 1) % 5, 0) for g in range(5)]
+    assert fleet_capacity([1] * 5, [[]] * 5, cycle) == 2
+    assert fleet_capacity([1] * 5, [[]] * 5, cycle, enough=3) == 2
+    # with the clashes within a goal: a 12-slot ring of 10 m at 7 m holds 6, every other
+    # slot; the six that leave out its slot 0 leave room for a goal whose leg clashes with it
+    ring = slot_conflicts(np.radians(np.arange(0, 360, 30.0)), 10.0, 7.0, 15.0)
+    assert fleet_capacity([12, 1], [ring, []], [(0, 0, 1, 0)]) == 7
+    assert fleet_capacity([12, 1], [ring, []], [(0, 0, 1, 0), (0, 1, 1, 0)]) == 6
+
+
+def test_a_fleet_the_clashing_goals_cannot_hold_is_refused_naming_the_clashes() -> None:
+    """`dense`, 24 drones at 4 goals (seed 0): one by one the goals would hold 24, but the
+    legs of G1/G2, G2/G4 and G3/G4 clash and together they hold 23.  The message says so,
+    not that each goal is too small."""
+    from swarmsync.generate import generate_scenario
+    from swarmsync.pipeline import PlannerOptions
+
+    sc = generate_scenario("dense", drones=24, goals=4, zones=10, seed=0)
+    opt = PlannerOptions()
+    rm = build_roadmap(sc, opt.roadmap)
+    with pytest.raises(InfeasiblePlanError, match="together they hold at most 23") as err:
+        assign_goals(sc, rm, search_paths(rm, opt.search), opt.assignment)
+    assert "G1/G2, G2/G4, G3/G4" in str(err.value)
+    assert err.value.constraint == "capacity"
+
+
 def _odd_cycle_instances() -> list[tuple[list[np.ndarray], list[list[tuple[int, int]]], float]]:
     """Forty small programs whose first goal's five approaches clash around a cycle (the
     relaxation can put half a drone on every slot)."""

@@ -54,6 +54,7 @@ __all__ = [
     "assign",
     "assign_goals",
     "assignment_objective",
+    "fleet_capacity",
     "leg_conflicts",
     "slot_conflicts",
 ]
@@ -516,18 +517,79 @@ def assign_goals(
     # drones 35 first attempts instead of 32, but at 128 drones seeds 5 and 10 did not plan.
     ties = [np.sum((sc.starts[:, None, :] - rm.nodes[rm.approach[g]][None]) ** 2, axis=2)
             for g in range(len(sc.goals))]
+    slots = [len(rm.approach[g]) for g in range(len(sc.goals))]
+    caps = [_capacity(slots[g], conflicts[g]) for g in range(len(sc.goals))]
+    held = ", ".join(f"{goal.id} at most {c}" for goal, c in zip(sc.goals, caps, strict=True))
+    n = len(sc.drones)
+    fleet = fleet_capacity(slots, conflicts, cross, enough=n)
+    if fleet < n:
+        # the goals cannot hold the fleet, whoever flies where: said before the program (at
+        # 256 drones of the ``dense`` family its branch and bound took 12 s to fail)
+        if sum(caps) < n:
+            why = (f"each goal holds only as many drones as it has approach directions spaced "
+                   f"for separation ({held}); add goals, enlarge arrival_radius or use fewer "
+                   "drones")
+        else:
+            pairs = sorted({(g, h) for g, _, h, _ in cross})
+            named = ", ".join(f"{sc.goals[g].id}/{sc.goals[h].id}" for g, h in pairs[:4])
+            more = f" and {len(pairs) - 4} more pairs" if len(pairs) > 4 else ""
+            why = (f"together they hold at most {fleet}, because the approach legs of goals "
+                   f"near each other clash ({named}{more}), although one by one they would "
+                   f"hold {sum(caps)}; move those goals apart, add goals elsewhere or use "
+                   "fewer drones")
+        raise InfeasiblePlanError(f"the {n} drones do not fit at the goals: {why}",
+                                  stage="assignment", constraint="capacity")
     try:
         return assign(cost, conflicts, force, ties, opt.tie_share, cross)
     except InfeasiblePlanError as e:
-        caps = [_capacity(len(rm.approach[g]), conflicts[g]) for g in range(len(sc.goals))]
-        held = ", ".join(f"{goal.id} at most {c}" for goal, c in zip(sc.goals, caps, strict=True))
         raise InfeasiblePlanError(
-            f"the {len(sc.drones)} drones do not fit at the goals: each goal holds only as many "
-            f"drones as it has approach directions spaced for separation ({held}); add goals, "
-            "enlarge arrival_radius or use fewer drones",
+            f"the {n} drones do not fit at the goals they can reach: the goals hold {n} or "
+            f"more together ({held}), but not with every drone at a goal it can reach and every "
+            "goal given a drone; add goals, enlarge arrival_radius or use fewer drones",
             stage="assignment",
             constraint="capacity",
         ) from e
+
+
+def fleet_capacity(slots: list[int], conflicts: list[list[tuple[int, int]]],
+                   cross: list[tuple[int, int, int, int]], enough: int | None = None) -> int:
+    """Most drones the goals hold together: the largest set of approach slots no two of
+    which clash, within a goal (``conflicts``, per goal) or between goals (``cross``, from
+    :func:`leg_conflicts`).
+
+    Exact: per goal (:func:`_capacity`) without clashes between goals, else a small 0-1
+    program (HiGHS; 36 ms for the 720 slots of 256 drones at 48 goals).  With ``enough``,
+    the count returned may instead be any of at least ``enough`` when the goals hold that
+    many: a greedy set of slots (the fewest clashes first) answers first when it is as
+    large, without the program.
+    """
+    if not cross:
+        return sum(_capacity(n, c) for n, c in zip(slots, conflicts, strict=True))
+    first = np.concatenate([[0], np.cumsum(slots)])
+    pairs = np.array([(first[g] + a, first[g] + b) for g, c in enumerate(conflicts)
+                      for a, b in c] + [(first[g] + a, first[h] + b) for g, a, h, b in cross],
+                     dtype=np.int64).reshape(-1, 2)
+    n = int(first[-1])
+    if enough is not None:
+        # the slots with the fewest clashes first, each taken unless it clashes with one taken
+        degree = np.bincount(pairs.ravel(), minlength=n)
+        clash: list[list[int]] = [[] for _ in range(n)]
+        for a, b in pairs.tolist():
+            clash[a].append(b)
+            clash[b].append(a)
+        taken = np.zeros(n, dtype=bool)
+        for v in np.argsort(degree, kind="stable").tolist():
+            if not any(taken[w] for w in clash[v]):
+                taken[v] = True
+        if taken.sum() >= enough:
+            return int(taken.sum())
+    rows = csc_matrix((np.ones(2 * len(pairs)), (np.repeat(np.arange(len(pairs)), 2),
+                                                 pairs.ravel())), shape=(len(pairs), n))
+    res = solve_milp(-np.ones(n), rows, np.full(len(pairs), -np.inf), np.ones(len(pairs)),
+                     np.zeros(n), np.ones(n), 0.5)
+    if res.x is None:  # not expected (taking no slot is feasible): claim no limit
+        return n
+    return round(-res.objective)
 
 
 def _capacity(n_slots: int, conflicts: list[tuple[int, int]]) -> int:

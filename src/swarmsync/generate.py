@@ -147,6 +147,14 @@ def generate_scenario(
         acceleration): ``open`` and ``swap`` 10, 15, 4 (the defaults); ``ring`` 8, 12, 4;
         ``dense`` 6, 10, 3.
 
+        A valid scenario need not be one the fleet fits: ``dense`` packs its goals 40 m apart
+        behind the field, and with more than about four drones a goal their approach legs
+        clash.  At 256 drones and 48 goals (seeds 0 and 1), or 24 drones and 4 goals (five
+        seeds of 0-5), the goals hold fewer drones than the fleet, and the planner says so
+        at once (:func:`~swarmsync.assignment.fleet_capacity`).  Ask for more goals: a
+        larger ``size`` only widens the box the goals are drawn in (two of those three
+        24-drone seeds fit at twice the side, one does not).
+
     Raises
     ------
     ValueError
