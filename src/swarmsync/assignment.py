@@ -518,16 +518,20 @@ def assign_goals(
     ties = [np.sum((sc.starts[:, None, :] - rm.nodes[rm.approach[g]][None]) ** 2, axis=2)
             for g in range(len(sc.goals))]
     slots = [len(rm.approach[g]) for g in range(len(sc.goals))]
-    caps = [_capacity(slots[g], conflicts[g]) for g in range(len(sc.goals))]
-    held = ", ".join(f"{goal.id} at most {c}" for goal, c in zip(sc.goals, caps, strict=True))
     n = len(sc.drones)
+
+    def held() -> str:
+        caps = [_capacity(slots[g], conflicts[g]) for g in range(len(sc.goals))]
+        return ", ".join(f"{goal.id} at most {c}" for goal, c in zip(sc.goals, caps, strict=True))
+
     fleet = fleet_capacity(slots, conflicts, cross, enough=n)
     if fleet < n:
         # the goals cannot hold the fleet, whoever flies where: said before the program (at
         # 256 drones of the ``dense`` family its branch and bound took 12 s to fail)
-        if sum(caps) < n:
+        alone = fleet_capacity(slots, conflicts, [])
+        if alone < n:
             why = (f"each goal holds only as many drones as it has approach directions spaced "
-                   f"for separation ({held}); add goals, enlarge arrival_radius or use fewer "
+                   f"for separation ({held()}); add goals, enlarge arrival_radius or use fewer "
                    "drones")
         else:
             pairs = sorted({(g, h) for g, _, h, _ in cross})
@@ -535,8 +539,8 @@ def assign_goals(
             more = f" and {len(pairs) - 4} more pairs" if len(pairs) > 4 else ""
             why = (f"together they hold at most {fleet}, because the approach legs of goals "
                    f"near each other clash ({named}{more}), although one by one they would "
-                   f"hold {sum(caps)}; move those goals apart, add goals elsewhere or use "
-                   "fewer drones")
+                   f"hold {alone}; move those goals apart, add goals elsewhere or use fewer "
+                   "drones")
         raise InfeasiblePlanError(f"the {n} drones do not fit at the goals: {why}",
                                   stage="assignment", constraint="capacity")
     try:
@@ -544,7 +548,7 @@ def assign_goals(
     except InfeasiblePlanError as e:
         raise InfeasiblePlanError(
             f"the {n} drones do not fit at the goals they can reach: the goals hold {n} or "
-            f"more together ({held}), but not with every drone at a goal it can reach and every "
+            f"more together ({held()}), but not with every drone at a goal it can reach and every "
             "goal given a drone; add goals, enlarge arrival_radius or use fewer drones",
             stage="assignment",
             constraint="capacity",
@@ -561,11 +565,9 @@ def fleet_capacity(slots: list[int], conflicts: list[list[tuple[int, int]]],
     program (HiGHS; 36 ms for the 720 slots of 256 drones at 48 goals).  With ``enough``,
     the count returned may instead be any of at least ``enough`` when the goals hold that
     many: a greedy set of slots (the fewest clashes first) answers first when it is as
-    large, without the program.
+    large (0.1-1 ms from the paper to 256 drones).
     """
-    if not cross:
-        return sum(_capacity(n, c) for n, c in zip(slots, conflicts, strict=True))
-    first = np.concatenate([[0], np.cumsum(slots)])
+    first = np.concatenate([[0], np.cumsum(slots)]).astype(np.int64)
     pairs = np.array([(first[g] + a, first[g] + b) for g, c in enumerate(conflicts)
                       for a, b in c] + [(first[g] + a, first[h] + b) for g, a, h, b in cross],
                      dtype=np.int64).reshape(-1, 2)
@@ -577,12 +579,14 @@ def fleet_capacity(slots: list[int], conflicts: list[list[tuple[int, int]]],
         for a, b in pairs.tolist():
             clash[a].append(b)
             clash[b].append(a)
-        taken = np.zeros(n, dtype=bool)
+        taken = [False] * n
         for v in np.argsort(degree, kind="stable").tolist():
             if not any(taken[w] for w in clash[v]):
                 taken[v] = True
-        if taken.sum() >= enough:
-            return int(taken.sum())
+        if sum(taken) >= enough:
+            return sum(taken)
+    if not cross:
+        return sum(_capacity(k, c) for k, c in zip(slots, conflicts, strict=True))
     rows = csc_matrix((np.ones(2 * len(pairs)), (np.repeat(np.arange(len(pairs)), 2),
                                                  pairs.ravel())), shape=(len(pairs), n))
     res = solve_milp(-np.ones(n), rows, np.full(len(pairs), -np.inf), np.ones(len(pairs)),
