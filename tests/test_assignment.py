@@ -108,19 +108,38 @@ def test_fleet_capacity_counts_clashes_between_goals() -> None:
 
 
 def test_a_fleet_the_clashing_goals_cannot_hold_is_refused_naming_the_clashes() -> None:
-    """`dense`, 24 drones at 4 goals (seed 0): one by one the goals would hold 24, but the
-    legs of G1/G2, G2/G4 and G3/G4 clash and together they hold 23.  The message says so,
-    not that each goal is too small."""
-    from swarmsync.generate import generate_scenario
+    """Two goals 40 m apart in an open field: one by one they would hold 12 drones, but
+    their rings face each other, the approach legs between them clash, and together they
+    hold 9.  Ten drones are refused with that, not with each goal's own capacity."""
     from swarmsync.pipeline import PlannerOptions
 
-    sc = generate_scenario("dense", drones=24, goals=4, zones=10, seed=0)
+    sc = open_field([(20.0, 40.0 + 25.0 * i) for i in range(10)], [(300.0, 180.0), (300.0, 220.0)])
     opt = PlannerOptions()
     rm = build_roadmap(sc, opt.roadmap)
-    with pytest.raises(InfeasiblePlanError, match="together they hold at most 23") as err:
+    with pytest.raises(InfeasiblePlanError, match="together they hold at most 9") as err:
         assign_goals(sc, rm, search_paths(rm, opt.search), opt.assignment)
-    assert "G1/G2, G2/G4, G3/G4" in str(err.value)
+    assert "(G1/G2)" in str(err.value) and "one by one they would hold 12" in str(err.value)
     assert err.value.constraint == "capacity"
+
+
+def test_dense_goals_are_spread_when_their_legs_would_not_hold_the_fleet() -> None:
+    """`dense` packs goals 40 m apart; at 24 drones and 4 goals (seed 0) their legs clash
+    and the goals would hold 23 together, so the generator draws them again far enough apart
+    that no legs clash.  A fleet that fits is drawn as before: the 16 drones at 6 goals of
+    seed 5 keep goals closer than that."""
+    from swarmsync.assignment import fleet_capacity, slot_clashes
+    from swarmsync.generate import _clear_goal_spacing, _pair_min, generate_scenario
+
+    sc = generate_scenario("dense", drones=24, goals=4, zones=10, seed=0)
+    rm = build_roadmap(sc)
+    conflicts, cross = slot_clashes(sc, rm)
+    assert cross == []
+    assert fleet_capacity([len(a) for a in rm.approach], conflicts, cross) >= 24
+    goals = np.array([g.position for g in sc.goals])
+    assert _pair_min(goals) >= _clear_goal_spacing()
+    packed = np.array([g.position for g in generate_scenario(
+        "dense", drones=16, goals=6, zones=20, seed=5).goals])
+    assert _pair_min(packed) < _clear_goal_spacing()
 
 
 def _odd_cycle_instances() -> list[tuple[list[np.ndarray], list[list[tuple[int, int]]], float]]:

@@ -56,6 +56,7 @@ __all__ = [
     "assignment_objective",
     "fleet_capacity",
     "leg_conflicts",
+    "slot_clashes",
     "slot_conflicts",
 ]
 
@@ -497,13 +498,7 @@ def assign_goals(
     if (~reach.any(axis=1)).any() or (len(sc.drones) >= len(sc.goals) and
                                       (~reach.any(axis=0)).any()):
         _raise_enclosure(sc, rm, reach)
-    sep = 2.0 * float(sc.drone_radii.max()) + opt.separation_margin
-    conflicts = []
-    for g, goal in enumerate(sc.goals):
-        app = rm.nodes[rm.approach[g]] - np.asarray(goal.position)
-        bearings = np.arctan2(app[:, 1], app[:, 0])
-        conflicts.append(slot_conflicts(bearings, goal.arrival_radius, sep, opt.min_approach_angle))
-    cross = leg_conflicts(sc, rm, sep, opt.leg_tail)
+    conflicts, cross = slot_clashes(sc, rm, opt)
     finite = np.concatenate([c[np.isfinite(c)] for c in cost])
     force = opt.force_weight * float(np.median(finite))
     # Drones whose best paths join at one roadmap node cost the same in any order from there
@@ -553,6 +548,20 @@ def assign_goals(
             stage="assignment",
             constraint="capacity",
         ) from e
+
+
+def slot_clashes(sc: Scenario, rm: Roadmap, options: AssignmentOptions | None = None,
+                 ) -> tuple[list[list[tuple[int, int]]], list[tuple[int, int, int, int]]]:
+    """The approach slots that two drones may not use together: per goal
+    (:func:`slot_conflicts`) and between goals (:func:`leg_conflicts`)."""
+    opt = options or AssignmentOptions()
+    sep = 2.0 * float(sc.drone_radii.max()) + opt.separation_margin
+    conflicts = []
+    for g, goal in enumerate(sc.goals):
+        app = rm.nodes[rm.approach[g]] - np.asarray(goal.position)
+        bearings = np.arctan2(app[:, 1], app[:, 0])
+        conflicts.append(slot_conflicts(bearings, goal.arrival_radius, sep, opt.min_approach_angle))
+    return conflicts, leg_conflicts(sc, rm, sep, opt.leg_tail)
 
 
 def fleet_capacity(slots: list[int], conflicts: list[list[tuple[int, int]]],

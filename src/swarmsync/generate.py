@@ -147,13 +147,12 @@ def generate_scenario(
         acceleration): ``open`` and ``swap`` 10, 15, 4 (the defaults); ``ring`` 8, 12, 4;
         ``dense`` 6, 10, 3.
 
-        A valid scenario need not be one the fleet fits: ``dense`` packs its goals 40 m apart
-        behind the field, and with more than about four drones a goal their approach legs
-        clash.  At 256 drones and 48 goals (seeds 0 and 1), or 24 drones and 4 goals (five
-        seeds of 0-5), the goals hold fewer drones than the fleet, and the planner says so
-        at once (:func:`~swarmsync.assignment.fleet_capacity`).  Ask for more goals: a
-        larger ``size`` only widens the box the goals are drawn in (two of those three
-        24-drone seeds fit at twice the side, one does not).
+        ``dense`` packs its goals 40 m apart behind the field.  With several drones a goal,
+        the approach legs of such goals can clash, and then the goals may hold fewer drones
+        than the fleet (:func:`~swarmsync.assignment.fleet_capacity`; 256 drones at 48
+        goals, seeds 0 and 1: 253 and 252).  The goals are then drawn again from the same
+        seed, far enough apart that no legs clash (88 m), when the goal box has room.  Every
+        dense scenario the fleet fits is drawn as before.
 
     Raises
     ------
@@ -179,7 +178,42 @@ def generate_scenario(
     _check_layout(layout, side, family)
     centers, radii = _place_zones(rng, zones, side, fam, layout)
     doc = _document(family, seed, side, fam, layout, centers, radii)
-    return parse_scenario(doc, source=f"<generated:{family}:{seed}>")
+    sc = parse_scenario(doc, source=f"<generated:{family}:{seed}>")
+    if family == "dense" and not _goals_hold_fleet(sc):
+        # the approach legs of goals packed 40 m apart clash: drawn again (from the same
+        # seed: the same starts) with goals far enough apart that none can
+        rng = np.random.default_rng(seed)
+        try:
+            layout = _layout_dense(rng, drones, goals, zones, side, fam, _clear_goal_spacing())
+            _check_layout(layout, side, family)
+        except ValueError:  # no room for them: the scenario as drawn (the planner says why)
+            return sc
+        centers, radii = _place_zones(rng, zones, side, fam, layout)
+        doc = _document(family, seed, side, fam, layout, centers, radii)
+        sc = parse_scenario(doc, source=f"<generated:{family}:{seed}>")
+    return sc
+
+
+def _clear_goal_spacing() -> float:
+    """[m] Goals this far apart have approach legs that never clash: each leg reaches the
+    arrival radius and the assignment's leg tail out from its goal, and two such legs stay
+    farther apart than two drones' separation."""
+    from swarmsync.assignment import AssignmentOptions
+
+    opt = AssignmentOptions()
+    return 2.0 * (ARRIVAL_RADIUS + opt.leg_tail) + 2.0 * DRONE_RADIUS + opt.separation_margin + 1.0
+
+
+def _goals_hold_fleet(sc: Scenario) -> bool:
+    """Whether the goals of ``sc`` can hold its drones together, with the default roadmap
+    and assignment options (:func:`~swarmsync.assignment.fleet_capacity`)."""
+    from swarmsync.assignment import fleet_capacity, slot_clashes
+    from swarmsync.roadmap import build_roadmap
+
+    rm = build_roadmap(sc)
+    conflicts, cross = slot_clashes(sc, rm)
+    slots = [len(a) for a in rm.approach]
+    return fleet_capacity(slots, conflicts, cross, enough=len(sc.drones)) >= len(sc.drones)
 
 
 # -- layouts of starts and goals ----------------------------------------------------------------
@@ -232,10 +266,11 @@ def _scatter(
     box: tuple[float, float, float, float],
     avoid: Array,
     side: float,
+    spacing: float = _GOAL_SPACING,
 ) -> Array:
     """``n`` goals [m] uniform in ``box`` (xmin, ymin, xmax, ymax), by rejection.
 
-    Goals keep the goal spacing from each other and the goal-start spacing from ``avoid``,
+    Goals keep ``spacing`` [m] from each other and the goal-start spacing from ``avoid``,
     and the goal wall from the bounds of a world of ``side`` [m].
     """
     xmin, ymin, xmax, ymax = box
@@ -250,7 +285,7 @@ def _scatter(
             if len(avoid):
                 ok &= _min_dist(cand, avoid) >= _GOAL_START_SPACING
             if out:
-                ok &= _min_dist(cand, np.asarray(out)) >= _GOAL_SPACING
+                ok &= _min_dist(cand, np.asarray(out)) >= spacing
             if ok.any():
                 out.append(cand[int(np.argmax(ok))])
                 break
@@ -323,7 +358,8 @@ def _layout_ring(
 
 
 def _layout_dense(
-    rng: np.random.Generator, n: int, g: int, z: int, side: float, fam: _Family
+    rng: np.random.Generator, n: int, g: int, z: int, side: float, fam: _Family,
+    spacing: float = _GOAL_SPACING,
 ) -> _Layout:
     # a square field in the middle, sized so its zones with half their gaps around them cover
     # ``coverage`` of it (E[(r + gap/2)^2] for r uniform in radius_range)
@@ -336,9 +372,9 @@ def _layout_dense(
     # goals straight behind the field, so the direct routes cross it; the goal box is taller
     # than the field only when that many goals need the room
     width = 0.18 * side - _GOAL_WALL
-    height = max(field, 3.0 * g * _GOAL_SPACING**2 / max(width, 1.0))
+    height = max(field, 3.0 * g * spacing**2 / max(width, 1.0))
     y0, y1 = max(_GOAL_WALL, c - height / 2.0), min(side - _GOAL_WALL, c + height / 2.0)
-    goals = _scatter(rng, g, (0.82 * side, y0, side - _GOAL_WALL, y1), starts, side)
+    goals = _scatter(rng, g, (0.82 * side, y0, side - _GOAL_WALL, y1), starts, side, spacing)
     box = (c - field / 2.0, c - field / 2.0, c + field / 2.0, c + field / 2.0)
     return _Layout(starts, goals, _box_sampler(box), field * field)
 
