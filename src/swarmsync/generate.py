@@ -197,7 +197,7 @@ def generate_scenario(
 def _clear_goal_spacing() -> float:
     """[m] Goals this far apart have approach legs that never clash: each leg reaches the
     arrival radius and the assignment's leg tail out from its goal, and two such legs stay
-    farther apart than two drones' separation."""
+    1 m farther apart than the separation the assignment keeps between legs."""
     from swarmsync.assignment import AssignmentOptions
 
     opt = AssignmentOptions()
