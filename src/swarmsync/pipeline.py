@@ -46,7 +46,7 @@ from swarmsync.relative_corridors import (
 )
 from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
 from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
-from swarmsync.scenario import Scenario
+from swarmsync.scenario import Limits, Scenario
 from swarmsync.search import SearchOptions, extract_path, search_paths, shorten_path
 from swarmsync.solvers import SolverOptions, solve_linear_part, worker_threads
 from swarmsync.timing import (
@@ -746,10 +746,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         return out
 
     decomposition: Decomposition | None = None
-    # the last deconfliction without repair rounds: its inputs and its grid
-    passed: tuple[tuple[TimingOptions, bool, frozenset[int] | bool], TimeGrid,
-                  TimeGrid] | None = None
-    close = CloseRuns()  # the deconfliction's close pairs: the same on every attempt
+    deconfliction = _Deconfliction(paths, sc.drone_radii, widths, lim, opt.threads)
     while True:
         if not ladder.next_attempt():
             raise _infeasible(sc, ladder.attempts, ladder.failure, opt)
@@ -772,32 +769,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             # once a lane has been crowded, its entries are shared out and kept: drones
             # rescheduled one at a time crowd it again
             keep = timing.keep_lane_entries or ladder.lanes_crowded
-            # the parting lanes of the drones the attempt before failed on, where they join
-            # any (otherwise the deconfliction is the same without them)
-            parting = timing.parting_lanes and ladder.suspects
-            if not parting_joins(paths, sc.drone_radii, widths, parting):
-                parting = frozenset()
-            # an attempt at the same arrival time as the one before, with repair rounds
-            # after one without them or without after one with them, starts from that
-            # one's prioritised pass (the same inputs give the same pass)
-            same = (replace(timing, repair_sweeps=0, parting_lanes=False), keep, parting)
-            start = None
-            if (flown is None and passed is not None and passed[0] == same
-                    and _same_grid(passed[1], grid)):
-                start = passed[2]
             # rescheduling from flights is repair rounds alone, from the grid they flew
             sweeps = timing.repair_sweeps if flown is None else flown_rounds
-            given = grid
-            pass_grid: list[TimeGrid] = []
-            grid, moved = deconflict_waypoints(paths, grid, sc.drone_radii,
-                                               lim.cruise_speed, lim.max_speed, opt.threads,
-                                               sweeps=sweeps, widths=widths,
-                                               crowded=crowded, keep_entries=keep,
-                                               stop_when_crowded=lane_check,
-                                               prioritised=start, prioritised_out=pass_grid,
-                                               close=close, parting=parting, flown=flown)
-            if flown is None:  # (one from flights has no pass of its own: the last is kept)
-                passed = (same, given, pass_grid[0]) if pass_grid and not crowded else None
+            grid, moved = deconfliction.run(grid, timing, keep, ladder.suspects, sweeps,
+                                            crowded, lane_check, flown)
             stats["rescheduled_drones"] = moved
             stats["repair_rounds"] = sweeps  # asked for (they stop when idle)
             ladder.lanes_crowded = ladder.lanes_crowded or bool(crowded)
@@ -930,6 +905,53 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     return PlanResult(plan=plan_obj, roadmap=rm, assignment=asg, paths=paths,
                       corridors=corridors, grid=grid, initial=initial, relative=rel,
                       problem=prob, decomposition=decomposition, report=report)
+
+
+class _Deconfliction:
+    """The deconfliction of a plan's attempts (:func:`~swarmsync.timing.deconflict_waypoints`)
+    and what carries over from one attempt to the next: the close pairs of the paths (the
+    same on every attempt), and the last prioritised pass with its inputs."""
+
+    def __init__(self, paths: list[np.ndarray], radii: np.ndarray, widths: list[np.ndarray],
+                 limits: Limits, threads: int | None) -> None:
+        self.paths, self.radii, self.widths = paths, radii, widths
+        self.limits, self.threads = limits, threads
+        self.close = CloseRuns()
+        # the last prioritised pass: its inputs, the grid it started from, and its grid
+        self.passed: tuple[tuple[TimingOptions, bool, frozenset[int] | bool], TimeGrid,
+                           TimeGrid] | None = None
+
+    def run(self, grid: TimeGrid, timing: TimingOptions, keep: bool,
+            suspects: frozenset[int], sweeps: int, crowded: list[list[int]],
+            stop_when_crowded: bool, flown: np.ndarray | None) -> tuple[TimeGrid, int]:
+        """The attempt's grid and the drones whose schedule changed; the drones of crowded
+        lanes are appended to ``crowded``.
+
+        ``keep``: keep the lanes' shared-out entries; ``suspects``: the drones the attempt
+        before failed on, whose parting lanes are taken (where they join any, otherwise the
+        deconfliction is the same without them); ``flown``: the per-drone flights of the
+        attempt before on ``grid``, to reschedule from.  An attempt at the same arrival time
+        as the one before, with repair rounds after one without them or without after one
+        with them, starts from that one's prioritised pass (the same inputs give the same
+        pass).
+        """
+        parting: frozenset[int] | bool = timing.parting_lanes and suspects
+        if not parting_joins(self.paths, self.radii, self.widths, parting):
+            parting = frozenset()
+        same = (replace(timing, repair_sweeps=0, parting_lanes=False), keep, parting)
+        start = None
+        if (flown is None and self.passed is not None and self.passed[0] == same
+                and _same_grid(self.passed[1], grid)):
+            start = self.passed[2]
+        pass_grid: list[TimeGrid] = []
+        out, moved = deconflict_waypoints(
+            self.paths, grid, self.radii, self.limits.cruise_speed, self.limits.max_speed,
+            self.threads, sweeps=sweeps, widths=self.widths, crowded=crowded,
+            keep_entries=keep, stop_when_crowded=stop_when_crowded, prioritised=start,
+            prioritised_out=pass_grid, close=self.close, parting=parting, flown=flown)
+        if flown is None:  # (one from flights has no pass of its own: the last is kept)
+            self.passed = (same, grid, pass_grid[0]) if pass_grid and not crowded else None
+        return out, moved
 
 
 def _same_grid(a: TimeGrid, b: TimeGrid) -> bool:
