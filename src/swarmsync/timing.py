@@ -859,13 +859,13 @@ def crowded_lanes(paths: list[np.ndarray], grid: TimeGrid, radii: np.ndarray,
 def parting_joins(paths: list[np.ndarray], radii: np.ndarray, widths: list[np.ndarray],
                   parting: bool | AbstractSet[int]) -> bool:
     """Whether ``parting`` joins any lane that segments shared end to end would not: when it
-    does not, :func:`deconflict_waypoints` does the same with it as without it."""
+    does not, :func:`deconflict_waypoints` does the same with it as without it.  (Only a
+    joined lane has segments with different end points: the others are split by them.)"""
     if not parting or not len(radii):
         return False
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
-    narrow = 4.0 * float(np.max(radii))
-    return (_lane_groups(paths, lengths, widths, narrow, parting)
-            != _lane_groups(paths, lengths, widths, narrow))
+    groups = _lane_groups(paths, lengths, widths, 4.0 * float(np.max(radii)), parting)
+    return any(len({_waypoint(paths[i][k + 1]) for i, k in users}) > 1 for users in groups)
 
 
 def _grid_of(grid: TimeGrid, counts: list[np.ndarray]) -> TimeGrid:
