@@ -811,11 +811,11 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             names = _names([ids[d] for d in lonely])
             what = (f"the solver stalled on the programs of {names}" if stalled
                     else f"{names} cannot follow the corridors")
-            ladder.suspects = frozenset(lonely)
-            if ladder.failure is None or ladder.failure.relative is None:
-                # a pair to blame is kept
-                ladder.failure = _Failure(prob, None, grid, lonely, stalled=stalled)
-            ladder.failed(f"{what} on {_attempt_label(grid, timing)}", grid, retime=True)
+            # (a pair to blame from an earlier attempt is kept)
+            blame = (_Failure(prob, None, grid, lonely, stalled=stalled)
+                     if ladder.failure is None or ladder.failure.relative is None else None)
+            ladder.failed(f"{what} on {_attempt_label(grid, timing)}", grid, retime=True,
+                          suspects=frozenset(lonely), failure=blame)
             continue
         corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
         # the pairs and pieces whose corridors may meet: the same for every reference
@@ -843,23 +843,21 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 # the group's own constraints have no solution: neither has the joint
                 # program; or the joint program is beyond reach
                 group = decomposition.failed or []
-                ladder.suspects = frozenset(group)
-                ladder.failure = _Failure(prob, rel_dec, grid, [], group)
                 why = ("cannot all be separated" if decomposition.proven_infeasible else
                        f"could not be separated (the joint program of {len(ids)} drones "
                        "is not tried)")
                 ladder.failed(f"drones {_names([ids[d] for d in group])} {why} on "
                               f"{_attempt_label(grid, timing, flown is not None)}", grid,
-                              flights=initial)
+                              flights=initial, suspects=frozenset(group),
+                              failure=_Failure(prob, rel_dec, grid, [], group))
                 continue
         if cps is None:
             cps, rel = _solve_lazily(prob, rel, deferred, opt, clock, log)
             if decomposition is not None:
                 decomposition = replace(decomposition, fallback=True)
         if cps is None:
-            ladder.failure = _Failure(prob, rel, grid, [])
-            ladder.suspects = frozenset()
-            ladder.failed(f"joint program not solved on {_attempt_label(grid, timing)}", grid)
+            ladder.failed(f"joint program not solved on {_attempt_label(grid, timing)}", grid,
+                          suspects=frozenset(), failure=_Failure(prob, rel, grid, []))
             continue
         for _ in range(opt.relinearise):
             rel2 = build_relative_constraints(cps, sc.drone_radii, corners, sc.bounds, opt.rsfc,
@@ -978,7 +976,7 @@ def _names(names: list[str], most: int = 6) -> str:
 
 
 def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
-                    widths: list[np.ndarray], radii: np.ndarray, lim: Any,
+                    widths: list[np.ndarray], radii: np.ndarray, lim: Limits,
                     timing: TimingOptions, shortest: float, longest: float,
                     steps: int = 5, suspects: frozenset[int] = frozenset()) -> float:
     """The least arrival time in ``[shortest, longest]`` at which no narrow lane is crowded
@@ -1145,13 +1143,18 @@ class _Ladder:
         return self.made - self.retimed >= self.opt.recovery_rungs or self.rung >= _FINER
 
     def failed(self, reason: str, grid: TimeGrid, retime: bool = False, crowded: bool = False,
-               flights: np.ndarray | None = None) -> None:
-        """Record the attempt on ``grid`` as failed and step the ladder (``retime`` and
-        ``crowded`` as in :func:`_next_rung`; a crowded lane's arrival time is then the
-        caller's to choose, from the stretch).  ``flights``: the attempt's per-drone flights,
-        when its drones could not be separated; the first time, the same rung runs again,
-        rescheduled from them (when the planner asks for it and there are repair rounds to
-        run)."""
+               flights: np.ndarray | None = None, suspects: frozenset[int] | None = None,
+               failure: _Failure | None = None) -> None:
+        """Record the attempt on ``grid`` as failed, with the drones it failed on and the
+        failure to report (when given), and step the ladder (``retime`` and ``crowded`` as
+        in :func:`_next_rung`; a crowded lane's arrival time is then the caller's to choose,
+        from the stretch).  ``flights``: the attempt's per-drone flights, when its drones
+        could not be separated; the first time, the same rung runs again, rescheduled from
+        them (when the planner asks for it and there are repair rounds to run)."""
+        if suspects is not None:
+            self.suspects = suspects
+        if failure is not None:
+            self.failure = failure
         self.attempts.append(reason)
         _log.info("attempt %d did not plan: %s", self.made, reason)
         step = _next_rung(self.rung, self.timing, grid, self.opt, retime=retime,
