@@ -15,6 +15,7 @@ from swarmsync.bezier import (
     elevation_matrix,
     evaluate_many,
     jerk_cost_matrix,
+    split_matrices,
 )
 
 coords = st.floats(-100, 100, allow_nan=False)
@@ -43,6 +44,23 @@ def test_degree_elevation_keeps_the_curve(pts: list[tuple[float, float]], extra:
     tau = np.linspace(0, 1, 23)
     np.testing.assert_allclose(bernstein(n, tau) @ cps, bernstein(n + extra, tau) @ up,
                                atol=1e-9 * (1 + np.abs(cps).max()))
+
+
+@given(st.lists(st.tuples(coords, coords), min_size=4, max_size=9), st.integers(1, 5))
+@settings(max_examples=50, deadline=None)
+def test_split_pieces_are_the_same_curve_and_stay_in_its_hull(
+        pts: list[tuple[float, float]], parts: int) -> None:
+    cps = np.array(pts, dtype=float)
+    n = len(cps) - 1
+    cut = split_matrices(n, parts)
+    tau = np.linspace(0.0, 1.0, 11)
+    for j in range(parts):
+        whole = bernstein(n, (j + tau) / parts) @ cps
+        assert np.allclose(bernstein(n, tau) @ (cut[j] @ cps), whole, atol=1e-9)
+    # convex combinations of the piece's control points: the parts stay in any convex
+    # corridor that holds it
+    assert cut.min() >= 0.0
+    assert np.allclose(cut.sum(axis=2), 1.0)
 
 
 def test_bernstein_is_a_partition_of_unity() -> None:

@@ -334,6 +334,33 @@ def test_lazy_limits_leave_the_per_drone_optima_unchanged(paper_result) -> None:
     assert speed.max() > 0.9 * prob.max_speed  # the limit binds somewhere: cones were added
 
 
+def test_a_drone_whose_merged_program_fails_is_solved_on_the_grid(monkeypatch,
+                                                                  paper_result) -> None:
+    # Stage 6 solves each drone on merged pieces of its own; where that program fails (here:
+    # made infeasible for drone 1), the drone's program on the shared grid is solved instead,
+    # and the other drones keep their merged flights.
+    from swarmsync import pipeline
+    from swarmsync.pipeline import PlannerOptions, _solve_each
+
+    prob = paper_result.problem
+    merged, _, _ = _solve_each(prob, PlannerOptions())
+    on_grid, _, _ = _solve_each(prob, PlannerOptions(initial_span=1))
+    real = pipeline.coarse_problem
+
+    def failing(sub: Any, span: int) -> Any:
+        coarse, parts = real(sub, span)
+        if np.array_equal(sub.starts[0], prob.starts[1]):
+            coarse = replace(coarse, max_speed=1e-3)  # cannot reach the goal in time
+        return coarse, parts
+
+    monkeypatch.setattr(pipeline, "coarse_problem", failing)
+    mixed, failed, _ = _solve_each(prob, PlannerOptions())
+    assert merged is not None and on_grid is not None and mixed is not None and failed == []
+    assert np.array_equal(mixed[1], on_grid[1])
+    assert np.array_equal(np.delete(mixed, 1, axis=0), np.delete(merged, 1, axis=0))
+    assert not np.array_equal(merged[1], on_grid[1])  # the two programs differ
+
+
 def test_after_a_crowded_lane_the_arrival_time_is_the_least_the_lanes_need() -> None:
     """The time after a crowded lane is the least one (from a shortest) at which no lane is
     crowded, to the bisection's step: uncrowded there, crowded one step before; the

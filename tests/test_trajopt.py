@@ -7,14 +7,16 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from swarmsync.bezier import bernstein, elevation_matrix
+from swarmsync.bezier import bernstein, elevation_matrix, jerk_cost_matrix
 from swarmsync.safe_corridors import build_corridors
 from swarmsync.timing import TimeGrid, allocate_pieces
 from swarmsync.trajopt import (
     TrajectoryProblem,
     TrajectoryQP,
     build_trajectory_qp,
+    coarse_problem,
     jerk_cost,
+    refined_control_points,
     solve_trajectory_qp,
 )
 
@@ -54,6 +56,69 @@ def test_min_jerk_line_cost_equals_closed_form(pieces: int) -> None:
     cps = qp.control_points(sol.x)
     assert jerk_cost(cps, duration / pieces) == pytest.approx(720 * length**2 / duration**5,
                                                                rel=1e-5)
+
+
+def test_min_jerk_line_on_uneven_pieces_is_the_quintic() -> None:
+    # One polynomial fits any grid: on pieces of 2, 6, 3 and 9 s the optimum is still the
+    # rest-to-rest quintic, with its closed-form cost.  Continuity across pieces of
+    # different lengths and the per-piece cost scaling must both be right for that.
+    length, duration = 100.0, 20.0
+    prob = _line_problem(length, duration, 4)
+    breaks = np.array([0.0, 2.0, 8.0, 11.0, 20.0])
+    prob = replace(prob, grid=replace(prob.grid, breaks=breaks))
+    qp = build_trajectory_qp(prob)
+    sol = solve_trajectory_qp(qp)
+    assert sol.status == "solved"
+    cps = qp.control_points(sol.x)[0]
+    h = np.diff(breaks)
+    hj = jerk_cost_matrix(7)
+    cost = sum(float(np.einsum("id,ij,jd->", cps[k], hj, cps[k])) / h[k]**5 for k in range(4))
+    assert cost == pytest.approx(720 * length**2 / duration**5, rel=1e-5)
+    for k in range(4):
+        tau = np.linspace(0.0, 1.0, 5)
+        s = (breaks[k] + tau * h[k]) / duration
+        assert np.allclose(bernstein(7, tau) @ cps[k, :, 0],
+                           length * (10 * s**3 - 15 * s**4 + 6 * s**5), atol=1e-3)
+
+
+@pytest.mark.parametrize(("family", "goals", "seed", "drone"),
+                         [("dense", 3, 67, 0), ("dense", 3, 67, 9), ("dense", 3, 67, 12),
+                          ("open", 6, 0, 3)])
+def test_a_coarse_problems_flight_cut_back_is_a_flight_of_the_grid_costing_no_less(
+        family: str, goals: int, seed: int, drone: int) -> None:
+    # The merged pieces' flight, cut back into the grid's pieces, meets every row of the
+    # grid's program (continuity exactly, corridors and limits to the solver's tolerance),
+    # and cannot beat the grid's own optimum; on these fleets it is within 1 % of it.
+    import swarmsync as ss
+    from swarmsync.decomposition import subproblem
+    from swarmsync.generate import generate_scenario
+
+    res = ss.plan_detailed(generate_scenario(family, drones=16, goals=goals, zones=30,
+                                             seed=seed))
+    fine = subproblem(res.problem, [drone])
+    coarse, parts = coarse_problem(fine, 4)
+    assert parts.sum() == fine.grid.n_pieces and parts.max() <= 4
+    assert len(parts) < fine.grid.n_pieces / 2
+    start = np.cumsum(parts) - parts
+    seg = fine.grid.segment[0]
+    for k0, c in zip(start.tolist(), parts.tolist(), strict=True):
+        assert len(set(seg[k0 : k0 + c].tolist())) == 1  # a piece never spans two segments
+    if family == "open":  # the arrival manoeuvre's piece is kept as it is
+        assert fine.final_piece is not None and parts[-1] == 1
+    fine_qp, coarse_qp = build_trajectory_qp(fine), build_trajectory_qp(coarse)
+    fine_sol, coarse_sol = solve_trajectory_qp(fine_qp), solve_trajectory_qp(coarse_qp)
+    assert fine_sol.status == coarse_sol.status == "solved"
+    flight = refined_control_points(coarse_qp.control_points(coarse_sol.x), parts)
+    p = fine_qp.problem
+    slack = p.b - p.A @ fine_qp.to_x(flight)
+    nz, nn = p.n_zero, p.n_nonneg
+    assert np.abs(slack[:nz]).max() < 1e-9
+    assert slack[nz : nz + nn].min() > -1e-8
+    cones = slack[nz + nn :].reshape(-1, 3)
+    assert np.all(np.linalg.norm(cones[:, 1:], axis=1) <= cones[:, 0] + 1e-8)
+    h = fine.grid.piece_duration
+    best = jerk_cost(fine_qp.control_points(fine_sol.x), h)
+    assert best * (1 - 1e-6) <= jerk_cost(flight, h) <= best * 1.01
 
 
 def test_built_program_is_feasible_at_a_known_point() -> None:

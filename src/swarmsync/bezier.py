@@ -22,6 +22,7 @@ __all__ = [
     "elevation_matrix",
     "evaluate_many",
     "jerk_cost_matrix",
+    "split_matrices",
 ]
 
 
@@ -107,6 +108,32 @@ def jerk_cost_matrix(n: int) -> np.ndarray:
     mat = d3.T @ bernstein_gram(n - 3) @ d3
     mat.setflags(write=False)
     return mat
+
+
+@lru_cache(maxsize=64)
+def split_matrices(n: int, parts: int) -> np.ndarray:
+    """(parts, n + 1, n + 1) matrices ``S`` cutting a degree-``n`` piece into ``parts`` pieces
+    of equal duration: ``S[j] @ c`` are the control points of part ``j`` (the same curve on
+    ``[j / parts, (j + 1) / parts]``, exactly).
+
+    Part ``j``'s control point ``i`` is the blossom of the curve at ``n - i`` copies of
+    ``a = j / parts`` and ``i`` copies of ``b = (j + 1) / parts``; each is a convex
+    combination of ``c``, so the parts stay inside any convex set that holds the piece's
+    control points (cached; do not modify).
+    """
+    out = np.zeros((parts, n + 1, n + 1))
+    for j in range(parts):
+        a, b = j / parts, (j + 1) / parts
+        for i in range(n + 1):
+            # the blossom's weight on c_k: the coefficient of x^k in
+            # (1 - a + a x)^(n - i) (1 - b + b x)^i, a product of Bernstein-like sums
+            w = np.ones(1)
+            for t, times in ((a, n - i), (b, i)):
+                for _ in range(times):
+                    w = np.convolve(w, [1.0 - t, t])
+            out[j, i] = w
+    out.setflags(write=False)
+    return out
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,10 @@ cost is a sum over drones.  Two facts make most of that coupling unnecessary:
    projections is met by both with equal room: each drone gets a fixed half-plane of its own,
    and the pair no longer needs to be planned together.
 2. **Relaxation optimality.**  Each drone's initial trajectory is the optimum of its program
-   without any relative constraints.  If it meets all its split half-planes, it is also the
-   optimum of its program with them: such a drone needs no new solve at all.
+   without any relative constraints (on merged pieces of its own, see
+   :func:`~swarmsync.trajopt.coarse_problem`: within a fraction of a percent of the optimum on
+   the grid).  If it meets all its split half-planes, it is also the optimum of that program
+   with them: such a drone needs no new solve at all.
 
 So only the drones joined by constraints the reference *violates* (crossings, drones sharing
 a goal) are re-planned, in groups: the connected components of the graph of violated
@@ -427,7 +429,7 @@ def solve_decomposed(
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
     """Control points of the whole fleet from per-group programs, or ``None`` if one fails.
 
-    ``initial`` (N, K, n + 1, 2) are the per-drone optima without relative constraints (the
+    ``initial`` (N, K, n + 1, 2) are the per-drone flights without relative constraints (the
     reference); ``near`` the constraints imposed from the start; ``far`` the deferred ones
     (met by the reference with room to spare), of which those that a re-planned drone comes
     within ``margin`` [m] of are added back (with all those within ``lookahead`` [m]), for

@@ -62,9 +62,11 @@ from swarmsync.trajopt import (
     TrajectoryProblem,
     TrajectoryQP,
     build_trajectory_qp,
+    coarse_problem,
     jerk_cost,
     jerk_reference,
     pinned_control_points,
+    refined_control_points,
     solve_trajectory_qp,
 )
 from swarmsync.verify import VerifyOptions, VerifyReport, verify_plan
@@ -150,6 +152,15 @@ class PlannerOptions:
         (0.54 -> 0.42 s).  Coupled programs impose every cone: there one drone breaking a cone
         makes the whole program solve again (at 64 drones the joint program takes 67
         iterations instead of 33).
+    initial_span:
+        Most pieces of the shared grid that one piece of a per-drone program (stage 6) may
+        span: each drone's runs of pieces in one segment are merged into pieces of up to
+        this many (:func:`~swarmsync.trajopt.coarse_problem`), and its flight is then cut
+        back into the grid's pieces, exactly.  A drone's own program has no use for the
+        breakpoints of the others (the shared grid is the union of the fleet's): merged,
+        it is a fraction of the size.  Its optimum is a flight of the grid's program, though
+        not always its optimum there; a drone whose merged program fails is solved on the
+        grid.  1 solves every drone on the grid.
     diagnosis_time_limit:
         Time [s] the elastic solve that names the pair to blame may take.
     lazy_rounds:
@@ -230,6 +241,7 @@ class PlannerOptions:
     repair_from_drones: int = 64
     retime_flights: bool = True
     initial_cone_rounds: int = 3
+    initial_span: int = 4
     diagnosis_time_limit: float = 10.0
     lazy_rounds: int = 3
     decompose: bool = True
@@ -579,22 +591,42 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
                 ) -> tuple[np.ndarray | None, list[int], bool]:
     """Every drone's program without relative constraints, solved on its own.
 
-    The programs are independent (the cost is a sum over drones), so this is the joint
-    stage-6 program solved exactly, in pieces that each take fewer interior-point iterations.
-    Returns the (N, K, n + 1, 2) control points, ``[]`` and ``False``; or ``None``, the drones
-    whose programs failed, and whether every failure was a solver stall (no proof that the
-    corridors cannot be followed within the limits by the arrival time).
+    The programs are independent (the cost is a sum over drones), and each is posed on
+    merged pieces of the drone's own (``opt.initial_span``,
+    :func:`~swarmsync.trajopt.coarse_problem`): the other drones' breakpoints are no use to
+    it.  Cut back into the grid's pieces, every flight is one of the stage-6 program on the
+    grid, within a fraction of a percent of its optimum there (at 64 drones the program is a
+    third of the size, and the stage takes half the time).  A drone whose merged program
+    fails is solved on the grid.
+
+    Returns the (N, K, n + 1, 2) control points, ``[]`` and ``False``; or ``None``, the
+    drones whose programs failed, and whether every failure was a solver stall (no proof
+    that the corridors cannot be followed within the limits by the arrival time).
     """
-    def program(d: int) -> Callable[[], TrajectoryQP]:
-        return lambda: build_trajectory_qp(subproblem(prob, [d]))
+    own = [subproblem(prob, [d]) for d in range(prob.n_drones)]
+    coarse = [coarse_problem(p, opt.initial_span) for p in own]
+
+    def program(p: TrajectoryProblem) -> Callable[[], TrajectoryQP]:
+        return lambda: build_trajectory_qp(p)
 
     lazy = _lazy_limits(opt)
-    outcomes = _solve_all_outcomes([program(d) for d in range(prob.n_drones)], lazy, log,
+    outcomes = _solve_all_outcomes([program(p) for p, _ in coarse], lazy, log,
                                    build_ahead=True)
-    failed = [d for d, (cps, _) in enumerate(outcomes) if cps is None]
+    flights: list[np.ndarray | None] = [
+        None if cps is None else refined_control_points(cps, parts)[0]
+        for (cps, _), (_, parts) in zip(outcomes, coarse, strict=True)]
+    stalled = [stall for _, stall in outcomes]
+    # a drone whose merged program fails is solved on the grid (unless it was the grid's)
+    again = [d for d, f in enumerate(flights)
+             if f is None and len(coarse[d][1]) < prob.grid.n_pieces]
+    retried = _solve_all_outcomes([program(own[d]) for d in again], lazy, log)
+    for d, (cps, stall) in zip(again, retried, strict=True):
+        flights[d] = None if cps is None else cps[0]
+        stalled[d] = stall
+    failed = [d for d, f in enumerate(flights) if f is None]
     if failed:
-        return None, failed, all(outcomes[d][1] for d in failed)
-    return np.stack([cps[0] for cps, _ in outcomes if cps is not None]), [], False
+        return None, failed, all(stalled[d] for d in failed)
+    return np.stack([f for f in flights if f is not None]), [], False
 
 
 def _lane_order(prob: TrajectoryProblem, initial: np.ndarray, radii: np.ndarray,

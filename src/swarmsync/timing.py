@@ -97,7 +97,8 @@ class TimeGrid:
     arrival_time:
         Common arrival time T [s].
     breaks:
-        (K + 1,) piece boundaries [s], uniform on [0, T].
+        (K + 1,) piece boundaries [s], uniform on [0, T] (a drone's program on merged pieces
+        of its own, :func:`~swarmsync.trajopt.coarse_problem`, has a grid of unequal ones).
     segment:
         (N, K) index of the path segment (corridor) each drone's piece belongs to.
     """

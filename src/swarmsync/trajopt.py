@@ -19,13 +19,13 @@ block of COO triplets.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property, lru_cache
 
 import numpy as np
 import scipy.sparse as sp
 
-from swarmsync.bezier import jerk_cost_matrix
+from swarmsync.bezier import jerk_cost_matrix, split_matrices
 from swarmsync.relative_corridors import RelativeConstraints
 from swarmsync.safe_corridors import Corridors
 from swarmsync.solvers import ConeProblem, ConeSolution, SolverOptions, solve_cone_problem
@@ -36,9 +36,11 @@ __all__ = [
     "TrajectoryProblem",
     "TrajectoryQP",
     "build_trajectory_qp",
+    "coarse_problem",
     "jerk_cost",
     "jerk_reference",
     "pinned_control_points",
+    "refined_control_points",
     "solve_trajectory_qp",
 ]
 
@@ -245,7 +247,7 @@ def build_trajectory_qp(
     k_pc = prob.grid.n_pieces
     deg = prob.degree
     m = deg + 1
-    h = prob.grid.piece_duration
+    h = _piece_durations(prob.grid)  # (K,): equal on the shared grid
     xmin, ymin, xmax, ymax = prob.bounds
     centre = np.array([(xmin + xmax) / 2, (ymin + ymax) / 2])
     scale = max(xmax - xmin, ymax - ymin) / 2
@@ -257,7 +259,7 @@ def build_trajectory_qp(
         raise ValueError(f"pace must be (drones, pieces) = ({n_dr}, {k_pc}), not "
                          f"{np.shape(prob.pace)}: one mean speed per piece of the grid")
 
-    # -- cost: exact squared jerk, the same block for every piece of the uniform grid ------------
+    # -- cost: exact squared jerk, one block per piece scaled by its duration ------------------
     hj = jerk_cost_matrix(deg)
     # Scale the cost so that straight rest-to-rest lines (jerk 720 L^2 / T^5 each) cost
     # _LINE_COST: the solver's absolute gap tolerance then means the same thing for any world
@@ -267,12 +269,12 @@ def build_trajectory_qp(
     # grid program that stalls at 200 iterations with 1 solves in 38; much smaller values
     # save few further iterations and make each one dearer (iterative refinement).
     j_ref = prob.jerk_reference if prob.jerk_reference is not None else jerk_reference(prob)
-    cost_scale = 2.0 * _LINE_COST * scale**2 / (h**5 * j_ref)
+    cost_scale = 2.0 * _LINE_COST * scale**2 / (_powers(h, 5) * j_ref)  # (K,)
     # On fine grids of slow flights the Hessian grows like h^-5 and swamps the unit-scale
     # rows: its largest entry is capped at _HESSIAN_CAP, and the absolute gap tolerance
     # shrinks with the cost (ConeProblem.cost_unit), so the solve stops at the same accuracy
-    shrink = min(1.0, _HESSIAN_CAP / (cost_scale * float(np.abs(hj).max())))
-    P = _jerk_hessian(deg, n_dr * k_pc, cost_scale * shrink)
+    shrink = min(1.0, _HESSIAN_CAP / (float(cost_scale.max()) * float(np.abs(hj).max())))
+    P = _jerk_hessian(deg, np.tile(cost_scale * shrink, n_dr))
     q = np.zeros(nv)
     if n_slack:
         P = sp.block_diag([P, sp.csc_matrix((n_slack, n_slack))], format="csc")
@@ -304,22 +306,26 @@ def build_trajectory_qp(
         # position: X[k, n] - X[k+1, 0] = 0
         eq.add(np.stack([r, r]), np.stack([left[:, :, deg].ravel(), right[:, :, 0].ravel()]),
                np.stack([np.ones(nr), -np.ones(nr)]), np.zeros(nr))
-        # velocity (uniform h): X[k,n] - X[k,n-1] - X[k+1,1] + X[k+1,0] = 0
+        # with rho = h_k / h_k+1 (1 on the shared grid), for the rows in order
+        # (drone, piece, axis): velocity X[k,n] - X[k,n-1] - rho (X[k+1,1] - X[k+1,0]) = 0
+        rho = np.broadcast_to((h[:-1] / h[1:])[None, :, None], (n_dr, k_pc - 1, 2)).ravel()
+        one = np.ones(nr)
         eq.add(
             np.stack([r] * 4),
             np.stack([left[:, :, deg].ravel(), left[:, :, deg - 1].ravel(),
                       right[:, :, 1].ravel(), right[:, :, 0].ravel()]),
-            np.stack([np.ones(nr), -np.ones(nr), -np.ones(nr), np.ones(nr)]),
+            np.stack([one, -one, -rho, rho]),
             np.zeros(nr),
         )
-        # acceleration: X[k,n] - 2X[k,n-1] + X[k,n-2] - X[k+1,2] + 2X[k+1,1] - X[k+1,0] = 0
+        # acceleration: X[k,n] - 2X[k,n-1] + X[k,n-2]
+        #               - rho^2 (X[k+1,2] - 2X[k+1,1] + X[k+1,0]) = 0
+        rho2 = rho * rho
         eq.add(
             np.stack([r] * 6),
             np.stack([left[:, :, deg].ravel(), left[:, :, deg - 1].ravel(),
                       left[:, :, deg - 2].ravel(), right[:, :, 2].ravel(),
                       right[:, :, 1].ravel(), right[:, :, 0].ravel()]),
-            np.stack([np.ones(nr), -2 * np.ones(nr), np.ones(nr), -np.ones(nr),
-                      2 * np.ones(nr), -np.ones(nr)]),
+            np.stack([one, -2 * one, one, -rho2, 2 * rho2, -rho2]),
             np.zeros(nr),
         )
 
@@ -403,7 +409,7 @@ def build_trajectory_qp(
         (1, prob.max_speed, np.array([-1.0, 1.0])),
         (2, prob.max_acceleration, np.array([1.0, -2.0, 1.0])),
     ):
-        factor = np.prod(np.arange(deg, deg - order, -1)) / h**order  # n(n-1)/h^2 ...
+        factor = np.prod(np.arange(deg, deg - order, -1)) / _powers(h, order)  # n(n-1)/h^2 ..
         rhs_t = bound / (factor * scale)
         nd = m - order
         live = np.ones((k_pc, nd), dtype=bool)
@@ -426,7 +432,7 @@ def build_trajectory_qp(
             for tp in range(taps):
                 rows_l.append(cone_base + 1 + ax)
                 cols_l.append(idx[ii, kk, cc + tp, ax])
-                vals_l.append(np.full(nc, -dmat[tp] / rhs_t))
+                vals_l.append(-dmat[tp] / rhs_t[kk])
         # each cone is scaled by 1 / bound (which keeps it a cone) so that t = 1: rows of unit
         # scale keep the solver's feasibility tolerance meaningful on the limits
         rhs = np.zeros((nc, 3))
@@ -454,17 +460,36 @@ def build_trajectory_qp(
                         likely_cones=np.concatenate(likely) if likely else None)
 
 
-def _jerk_hessian(degree: int, copies: int, factor: float) -> sp.csc_matrix:
-    """Upper triangle of the program's jerk Hessian: ``factor`` times the squared-jerk block
-    of one piece, once per (drone, piece) down the diagonal (what ``sp.kron(I, block)``
-    gives, built from the block's arrays directly: a fifth of a small program's assembly)."""
+def _jerk_hessian(degree: int, factor: np.ndarray) -> sp.csc_matrix:
+    """Upper triangle of the program's jerk Hessian: ``factor[b]`` times the squared-jerk
+    block of one piece, for every (drone, piece) ``b`` down the diagonal (what
+    ``sp.kron(I, block)`` gives for equal factors, built from the block's arrays directly: a
+    fifth of a small program's assembly)."""
     block = _jerk_block(degree)
     size, nnz = block.shape[0], block.nnz
+    copies = len(factor)
     step = np.arange(copies)[:, None]
     indptr = np.append((block.indptr[:-1][None, :] + nnz * step).ravel(), nnz * copies)
     indices = (block.indices[None, :] + size * step).ravel()
-    return sp.csc_matrix((np.tile(block.data, copies) * factor, indices, indptr),
-                         shape=(size * copies, size * copies))
+    data = (block.data[None, :] * np.asarray(factor, dtype=float)[:, None]).ravel()
+    return sp.csc_matrix((data, indices, indptr), shape=(size * copies, size * copies))
+
+
+def _powers(h: np.ndarray, k: int) -> np.ndarray:
+    """``h ** k`` by Python's float power, piece by piece: the same bits as the program had
+    when its pieces shared one duration (numpy's array power can differ in the last one)."""
+    return np.array([x**k for x in h.tolist()])
+
+
+def _piece_durations(grid: TimeGrid) -> np.ndarray:
+    """(K,) piece durations [s] of ``grid``: all ``piece_duration`` on a uniform grid (the
+    shared grid, exactly, whatever the rounding of its breaks), else the steps of its breaks
+    (a drone's own coarser grid, see :func:`coarse_problem`)."""
+    steps = np.diff(grid.breaks)
+    h = grid.piece_duration
+    if np.allclose(steps, h, rtol=1e-9, atol=0.0):
+        return np.full(len(steps), h)
+    return steps
 
 
 @lru_cache(maxsize=8)
@@ -472,6 +497,60 @@ def _jerk_block(degree: int) -> sp.csc_matrix:
     """Upper triangle of one piece's squared-jerk block in the variable order (control
     point, axis): the per-axis block spread with stride 2 (cached; do not modify)."""
     return sp.csc_matrix(np.triu(np.kron(jerk_cost_matrix(degree), np.eye(2))))
+
+
+def coarse_problem(prob: TrajectoryProblem, span: int) -> tuple[TrajectoryProblem, np.ndarray]:
+    """``prob`` on a coarser grid of its own: runs of consecutive pieces in the same segment
+    for every drone become pieces of up to ``span`` pieces each (as equal as the run
+    allows), and the number of the grid's pieces in each.
+
+    Cut back into those pieces (:func:`refined_control_points`), a flight of the coarse
+    problem is a flight of ``prob``: its parts' control points are convex combinations of
+    the coarse piece's, so they stay in its corridor, and its derivatives' within their
+    limits.  The converse does not hold (a polynomial over a longer piece has less freedom),
+    so its optimum costs at least as much as ``prob``'s.  Pieces whose control points
+    ``prob`` pins beyond rest (a window's edge states, the arrival manoeuvre) are kept as
+    they are.
+    """
+    if span < 1:
+        raise ValueError(f"span must be at least 1 piece, not {span}")
+    grid = prob.grid
+    k_pc = grid.n_pieces
+    seg = grid.segment
+    # a new coarse piece may start where any drone changes segment, and must at the pieces
+    # whose points are pinned as they are on the grid
+    cut = np.ones(k_pc + 1, dtype=bool)
+    cut[1:-1] = (seg[:, 1:] != seg[:, :-1]).any(axis=0)
+    if prob.first_points is not None and k_pc > 1:
+        cut[1] = True
+    if (prob.final_piece is not None or prob.last_points is not None) and k_pc > 1:
+        cut[k_pc - 1] = True
+    edges = np.flatnonzero(cut)
+    parts = []
+    for run in np.diff(edges).tolist():
+        n = -(-run // span)  # pieces of the run
+        parts.extend([run // n + 1] * (run % n) + [run // n] * (n - run % n))
+    parts_a = np.array(parts, dtype=np.int64)
+    if len(parts_a) == k_pc:
+        return prob, parts_a
+    start = np.concatenate([[0], np.cumsum(parts_a)[:-1]])
+    breaks = np.append(grid.breaks[start], grid.breaks[-1])
+    coarse = TimeGrid(grid.arrival_time, breaks, seg[:, start])
+    pace = None if prob.pace is None else np.asarray(prob.pace)[:, start]
+    return replace(prob, grid=coarse, pace=pace), parts_a
+
+
+def refined_control_points(cps: np.ndarray, parts: np.ndarray) -> np.ndarray:
+    """(N, sum(parts), n + 1, 2) control points of the grid's pieces, from the (N, K_c, n + 1,
+    2) ones of :func:`coarse_problem`'s pieces that span ``parts`` of them: the same curves,
+    each coarse piece cut into equal parts."""
+    n = cps.shape[2] - 1
+    out = []
+    for k, c in enumerate(np.asarray(parts).tolist()):
+        piece = cps[:, k]
+        out.append(piece[:, None] if c == 1 else
+                   np.einsum("jic,ncd->njid", split_matrices(n, c), piece))
+    return np.concatenate(out, axis=1)
 
 
 def pinned_control_points(prob: TrajectoryProblem) -> np.ndarray:
