@@ -344,7 +344,11 @@ def test_a_drone_whose_merged_program_fails_is_solved_on_the_grid(monkeypatch,
 
     prob = paper_result.problem
     merged, _, _ = _solve_each(prob, PlannerOptions())
-    on_grid, _, _ = _solve_each(prob, PlannerOptions(initial_span=1))
+    on_grid, _, _ = _solve_each(prob, PlannerOptions(initial_piece_time=0.0))
+    # pieces shorter than one of the grid's are the grid's
+    short, _, _ = _solve_each(prob, PlannerOptions(
+        initial_piece_time=0.9 * prob.grid.piece_duration))
+    assert short is not None and on_grid is not None and np.array_equal(short, on_grid)
     real = pipeline.coarse_problem
 
     def failing(sub: Any, span: int) -> Any:

@@ -152,15 +152,21 @@ class PlannerOptions:
         (0.54 -> 0.42 s).  Coupled programs impose every cone: there one drone breaking a cone
         makes the whole program solve again (at 64 drones the joint program takes 67
         iterations instead of 33).
-    initial_span:
-        Most pieces of the shared grid that one piece of a per-drone program (stage 6) may
-        span: each drone's runs of pieces in one segment are merged into pieces of up to
-        this many (:func:`~swarmsync.trajopt.coarse_problem`), and its flight is then cut
-        back into the grid's pieces, exactly.  A drone's own program has no use for the
-        breakpoints of the others (the shared grid is the union of the fleet's): merged,
-        it is a fraction of the size.  Its optimum is a flight of the grid's program, though
-        not always its optimum there; a drone whose merged program fails is solved on the
-        grid.  1 solves every drone on the grid.
+    initial_piece_time:
+        Longest duration [s] of a piece of a per-drone program (stage 6): each drone's runs
+        of pieces in one segment are merged into pieces of as many of the grid's as fit in
+        this time (:func:`~swarmsync.trajopt.coarse_problem`; at least one), and its flight
+        is then cut back into the grid's pieces, exactly.  A drone's own program has no use
+        for the breakpoints of the others (the shared grid is the union of the fleet's):
+        merged, it is a fraction of the size (64 drones: 4 pieces of 2.0 s in one, the
+        stage in 0.31 s instead of 0.50 s; the paper's in 17 ms instead of 30 ms).  Its
+        optimum is a flight of the grid's program, though not its optimum there: 0.24 % more
+        jerk over the 64-drone fleet, 2.5 % for the drone that lost most.  Longer pieces
+        lose more (4 pieces of 4.6 s at 256 drones: 1.4 % over the fleet, 11 % for one
+        drone, whose flight moved 96 m from the grid's optimum), and the plans that follow
+        from the references are then another draw (256 drones seed 2, which planned, did
+        not).  A drone whose merged program fails is solved on the grid.  0 solves every
+        drone on the grid.
     diagnosis_time_limit:
         Time [s] the elastic solve that names the pair to blame may take.
     lazy_rounds:
@@ -241,7 +247,7 @@ class PlannerOptions:
     repair_from_drones: int = 64
     retime_flights: bool = True
     initial_cone_rounds: int = 3
-    initial_span: int = 4
+    initial_piece_time: float = 8.0
     diagnosis_time_limit: float = 10.0
     lazy_rounds: int = 3
     decompose: bool = True
@@ -592,11 +598,11 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
     """Every drone's program without relative constraints, solved on its own.
 
     The programs are independent (the cost is a sum over drones), and each is posed on
-    merged pieces of the drone's own (``opt.initial_span``,
+    merged pieces of the drone's own (``opt.initial_piece_time``,
     :func:`~swarmsync.trajopt.coarse_problem`): the other drones' breakpoints are no use to
     it.  Cut back into the grid's pieces, every flight is one of the stage-6 program on the
     grid, within a fraction of a percent of its optimum there (at 64 drones the program is a
-    third of the size, and the stage takes half the time).  A drone whose merged program
+    third of the size, and the stage takes 40 % less time).  A drone whose merged program
     fails is solved on the grid.
 
     Returns the (N, K, n + 1, 2) control points, ``[]`` and ``False``; or ``None``, the
@@ -604,7 +610,8 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
     that the corridors cannot be followed within the limits by the arrival time).
     """
     own = [subproblem(prob, [d]) for d in range(prob.n_drones)]
-    coarse = [coarse_problem(p, opt.initial_span) for p in own]
+    span = max(1, int(opt.initial_piece_time / prob.grid.piece_duration + 1e-9))
+    coarse = [coarse_problem(p, span) for p in own]
 
     def program(p: TrajectoryProblem) -> Callable[[], TrajectoryQP]:
         return lambda: build_trajectory_qp(p)
