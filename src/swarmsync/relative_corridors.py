@@ -280,7 +280,20 @@ def _wedge_room(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndarray,
     relative corridor in ``lambda n_a + (1 - lambda) n_b``: piecewise linear in lambda, with
     its corners where that direction is square to a rectangle's edge, so the minimum is
     among those lambdas and the two ends.  ``corners_*`` are (J, 4, 2) rectangles.
+
+    A pair's rectangles change only where one of its drones changes segment: each distinct
+    pair of rectangles is computed once (at 256 drones 416 of 1,876 junction pieces).
     """
+    pairs = np.concatenate([corners_i.reshape(len(corners_i), -1),
+                            corners_j.reshape(len(corners_j), -1)], axis=1)
+    _, first, back = np.unique(pairs, axis=0, return_index=True, return_inverse=True)
+    return _distinct_wedge_room(corners_i[first], corners_j[first], dirs,
+                                max_step)[back.ravel()]
+
+
+def _distinct_wedge_room(corners_i: np.ndarray, corners_j: np.ndarray, dirs: np.ndarray,
+                         max_step: int) -> np.ndarray:
+    """:func:`_wedge_room` of every junction piece given, one by one."""
     n_dir = len(dirs)
     shifts = np.arange(-max_step, max_step + 1)
     n_b = dirs  # (D, 2)
