@@ -211,10 +211,10 @@ def test_128_drones_plan_after_the_deconfliction_is_repaired() -> None:
     """128 drones, 28 goals, 77 zones (the benchmark's): drones from one start area share
     lanes, and the prioritised deconfliction leaves some no slot (a group of drones cannot
     be separated on the first grid).  A fleet this large has the repair rounds from the
-    first attempt, which plans them all; without them the second attempt, at the same
-    arrival time with the rounds, does (after the attempt rescheduled from the first one's
-    flights, which fails here).  Without any rounds the ladder needs more time: the third
-    attempt (a longer arrival time) or the fourth (a finer grid) plans."""
+    first attempt, which plans them all; without them the attempt rescheduled from the
+    first one's flights does, at the same arrival time.  Without any rounds the ladder needs
+    more time: the third attempt (a longer arrival time) or the fourth (a finer grid)
+    plans."""
     from swarmsync.pipeline import PlannerOptions
 
     sc = generate_scenario("open", drones=128, goals=28, zones=77, seed=0)
@@ -223,9 +223,9 @@ def test_128_drones_plan_after_the_deconfliction_is_repaired() -> None:
     assert plan.stats["recovery"] == []
     later = ss.plan(sc, PlannerOptions(repair_from_drones=129))
     assert ss.verify_plan(sc, later).ok
-    first, retimed = later.stats["recovery"]
+    (first,) = later.stats["recovery"]
     assert "cannot all be separated on 80 pieces" in first
-    assert "rescheduled from the flights" in retimed
+    assert later.stats["repair_rounds"] > 0  # the rounds, from the flights
     assert f"T = {later.arrival_time:.1f} s" in first  # the time is kept
     assert later.arrival_time == pytest.approx(plan.arrival_time)
     unswept = ss.plan(sc, PlannerOptions(recovery_sweeps=0))
@@ -713,9 +713,11 @@ def test_after_a_failed_attempt_from_flights_the_ladder_goes_on_as_without_it(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("family", "seed", "first"), [("open", 20, 153.85), ("dense", 9, 276.49)])
+@pytest.mark.parametrize(("family", "seed", "first", "why"), [
+    ("open", 20, 153.85, "could not be separated (the joint program of 64 drones is not tried)"),
+    ("dense", 9, 276.49, "cannot all be separated")])
 def test_fleets_the_model_mis_timed_plan_from_their_flights(family: str, seed: int,
-                                                            first: float) -> None:
+                                                            first: float, why: str) -> None:
     """64-drone scenarios whose first attempt cannot separate drones that the least-jerk
     model had scheduled seconds apart plan on the next attempt, rescheduled from their
     flights, at the first attempt's arrival time (without it: a third attempt at a 25 %
@@ -724,5 +726,5 @@ def test_fleets_the_model_mis_timed_plan_from_their_flights(family: str, seed: i
     plan = ss.plan(sc)
     _check(sc, plan)
     (failed,) = plan.stats["recovery"]
-    assert "cannot all be separated" in failed
+    assert why in failed  # proven only where its linear rows show it (before the last rung)
     assert plan.arrival_time == pytest.approx(first, abs=0.01)

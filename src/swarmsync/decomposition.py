@@ -425,7 +425,7 @@ def solve_decomposed(
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
     margin: float, lazy_rounds: int, lookahead: float = 3.0, pad: int | None = 4,
     loose: float = math.inf, loose_drones: int = 48, proof_iterations: int = 60,
-    proved: Callable[[], None] | None = None,
+    proved: Callable[[], None] | None = None, conic_proof: bool = True,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
     """Control points of the whole fleet from per-group programs, or ``None`` if one fails.
 
@@ -452,7 +452,10 @@ def solve_decomposed(
     ``loose`` and ``loose_drones`` split the loose pairs of large programs (fact 5 above;
     ``math.inf`` never does).  ``proof_iterations`` bounds the conic check of a failed
     whole-flight group (:func:`_proven_infeasible`); ``proved``, if given, is called after
-    each proof is made (the planner's clock counts it as solving).
+    each proof is made (the planner's clock counts it as solving).  ``conic_proof=False``
+    leaves that check out (the linear one, made already, decides): for a caller that will
+    not try the joint program either way, it only words the report (at 128 drones, seed 8,
+    it took 13-15 s a failed attempt for groups of 43 and 47 drones).
 
     Returns the control points, the constraints imposed in the end and a report; when a
     group fails, the report says which, and whether its own constraints are provably
@@ -503,7 +506,7 @@ def solve_decomposed(
     report = replace(report, groups=groups)
     if report.failed is not None:
         report = replace(report, proven_infeasible=proofs(
-            report.failed, imposed, cones=True, iterations=proof_iterations))
+            report.failed, imposed, cones=conic_proof, iterations=proof_iterations))
     return cps, imposed, report
 
 

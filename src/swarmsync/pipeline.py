@@ -874,7 +874,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                 prob, initial, rel, deferred, solve, build, opt.rsfc.margin, opt.lazy_rounds,
                 pad=opt.window_pad, loose=opt.loose_split,
                 loose_drones=opt.loose_drones, proof_iterations=opt.group_iterations,
-                proved=lambda: clock.lap("qp_solve"))
+                proved=lambda: clock.lap("qp_solve"),
+                # a fleet beyond the joint program fails the attempt either way: the proof
+                # with the cones would only word its message (but the last one's, the error)
+                conic_proof=len(ids) <= opt.joint_drones or ladder.last())
             clock.lap("qp_solve")
             if cps is not None:
                 rel = rel_dec
