@@ -543,3 +543,39 @@ def test_a_split_program_whose_drones_are_proven_infeasible_is_not_solved_joint(
     assert cps is None and report.proven_infeasible
     assert built[0] > 0 and 0 not in built  # never rebuilt joint
     assert len(proofs) == 1
+
+
+@pytest.mark.parametrize(("lead", "fail", "batches", "failed"), [
+    (None, 3, [[3, 1, 1]], 0),   # one batch: the first failure in order is the answer
+    (0, 3, [[3]], 0),            # the lead fails: nothing after it is solved
+    (1, 3, [[3, 1]], 0),         # the units up to the lead first: the same answer
+    (0, 1, [[3], [1, 1]], 1),    # the lead solves: the rest, and the same answer
+    (None, 1, [[3, 1, 1]], 1),
+])
+def test_a_wave_solves_its_lead_first_and_fails_as_it_would_have(
+        paper_result, lead: int | None, fail: int, batches: list[list[int]],
+        failed: int) -> None:
+    # Three whole-flight units of the paper's fleet in one wave, programs of ``fail`` drones
+    # made to fail: the unit reported failed is the first failure in the wave's order with or
+    # without a lead, and a failing lead spares the solves after it.
+    from swarmsync.decomposition import _solve_waves
+    from swarmsync.trajopt import build_trajectory_qp
+
+    prob = paper_result.problem
+    whole = (0, prob.grid.n_pieces)
+    units = [([0, 1, 2], whole), ([3], whole), ([4], whole)]
+    none = np.zeros(0, dtype=np.int64)
+    imposed = _constraints(none, none, none, np.zeros((0, 2)), np.zeros(0))
+    seen: list[list[int]] = []
+
+    def solve(qps: list) -> list:
+        seen.append([qp.shape[0] for qp in qps])
+        return [None if qp.shape[0] == fail else np.zeros(qp.shape) for qp in qps]
+
+    tally: list = [0, (0, 0)]
+    got = _solve_waves(prob, units, [[0, 1, 2]], 0, np.zeros(3, dtype=int),
+                       paper_result.initial.copy(), imposed, None, solve, build_trajectory_qp,
+                       tally, [0], None, {}, None, lead)
+    assert got == failed
+    assert seen == batches
+    assert tally[0] == sum(len(b) for b in batches)  # programs counted as solved

@@ -469,10 +469,11 @@ def solve_decomposed(
     tally = [0, (0, 0)]  # programs solved and the largest, over every attempt
     if pad is not None and groups:
         units, owner = _window_units(prob, near, margins, pad)
+        lead = None  # the unit grown after it failed: solved first (see _solve_waves)
         for _ in range(_GROWTHS + 1):
             cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                     margin, lazy_rounds, lookahead, units,
-                                                    tally, owner, lax, pad, proofs)
+                                                    tally, owner, lax, pad, proofs, lead)
             if cps is not None:
                 return cps, imposed, replace(report, groups=groups, windows=len(units))
             if failed is None:
@@ -488,13 +489,14 @@ def solve_decomposed(
             grown = _grown(units[failed], near, margins)
             if grown is None:
                 break
-            units[failed] = grown
+            units[failed], lead = grown, failed
     whole = (0, prob.grid.n_pieces)
     units = [(members, whole) for members in groups]
+    lead = None
     for _ in range(_GROWTHS + 1):
         cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                 margin, lazy_rounds, lookahead, units, tally,
-                                                None, lax, pad, proofs)
+                                                None, lax, pad, proofs, lead)
         if cps is not None or failed is None:
             break
         if len(units[failed][0]) > _GROW_MOST:
@@ -502,7 +504,7 @@ def solve_decomposed(
         grown = _grown(units[failed], near, margins)
         if grown is None or proofs(units[failed][0], imposed):
             break
-        units = _absorb(units, failed, grown[0])
+        units, lead = _absorb(units, failed, grown[0]), 0
     report = replace(report, groups=groups)
     if report.failed is not None:
         report = replace(report, proven_infeasible=proofs(
@@ -554,7 +556,7 @@ def _attempt(
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
     margin: float, lazy_rounds: int, lookahead: float, units: list[_Unit],
     tally: list, owner: np.ndarray | None, loose: _Loose | None = None,
-    patch_pad: int | None = None, proofs: _Proofs | None = None,
+    patch_pad: int | None = None, proofs: _Proofs | None = None, lead: int | None = None,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition, int | None]:
     """One decomposed solve of :func:`solve_decomposed`: one program per unit, in waves.
 
@@ -570,6 +572,8 @@ def _attempt(
     keeps everything else it meets; if one of those fails, or without ``patch_pad``, the
     round re-solves the units that the far constraints came close to (and those that
     earlier patches mended), and every unit of the later waves (their references change).
+    ``lead``: a unit likely to fail (grown after it failed), solved ahead of its wave's
+    others (:func:`_solve_waves`).
     At 256 drones the one lazy round re-solved a window of 76 drones over the whole flight
     (4.6 s), for 32 breaches between a few drones each.  The last item is the unit that
     failed.
@@ -596,7 +600,7 @@ def _attempt(
             todo = [[u for u in rounds[r] if r > start or u in pending]
                     for r in range(start, len(rounds))]
             failed = _solve_waves(prob, units, todo, start, wave, cps, imposed, owner, solve,
-                                  build, tally, split, loose, results, proofs)
+                                  build, tally, split, loose, results, proofs, lead)
             if failed is not None:
                 return None, imposed, report(units[failed][0]), failed
         left = far.margins(cps) if len(far) else np.zeros(0)
@@ -658,11 +662,17 @@ def _solve_waves(
     wave: np.ndarray, cps: np.ndarray, imposed: RelativeConstraints,
     owner: np.ndarray | None, solve: Solver, build: Callable[..., TrajectoryQP],
     tally: list, split: list[int], loose: _Loose | None, results: dict[int, np.ndarray],
-    proofs: _Proofs | None = None,
+    proofs: _Proofs | None = None, lead: int | None = None,
 ) -> int | None:
     """Solve the units ``todo[r]`` of waves ``start + r`` in turn, each against ``cps`` as
     the waves before left it (updated in place, and ``results`` per unit); the unit that
     failed, or ``None``.
+
+    In the wave of unit ``lead`` (when no program of it splits loose pairs), the units up to
+    ``lead`` in the wave's order are solved first: when one fails, it is the first failure
+    of the wave, the unit this returns either way, and the others are not solved.  A unit
+    grown after it failed usually fails again (64 drones seed 20: whole-flight groups of 3,
+    6, 13 and 17 drones in turn, each attempt solving the 10-14 groups of the fleet).
 
     A program that fails with its loose pairs split is solved again with all of them joint,
     unless ``proofs`` shows the drones of one such program infeasible over whole flights
@@ -678,7 +688,14 @@ def _solve_waves(
         deferred = wave > r  # solved (again) in a later wave
         built = [_group_program(prob, units[u][0], imposed, cps, busy, build, units[u][1],
                                 owner, deferred, loose) for u in now]
-        sols = solve([qp for qp, _, _ in built])
+        ahead = now.index(lead) + 1 if lead in now and not any(b[2] for b in built) else 0
+        sols = solve([qp for qp, _, _ in built[:ahead]]) if ahead else []
+        first_failure = next((at for at, sol in enumerate(sols) if sol is None), None)
+        if first_failure is not None:  # (no loose splits: no retry and no proof to make)
+            _count(built[:ahead], tally, split)
+            return now[first_failure]
+        if ahead < len(built):
+            sols += solve([qp for qp, _, _ in built[ahead:]])
         # a program whose loose pairs were split and that failed: all of them joint
         again = [at for at, sol in enumerate(sols) if sol is None and built[at][2]]
         # one of them proven infeasible dooms the attempt: no retry, that unit failed
@@ -693,10 +710,7 @@ def _solve_waves(
             for at, sol, b in zip(again, solve([qp for qp, _, _ in rebuilt]), rebuilt,
                                   strict=True):
                 sols[at], built[at] = sol, b
-        for qp, n_split, _ in built:
-            tally[0] += 1
-            tally[1] = max(tally[1], (qp.problem.n_variables, qp.problem.n_constraints))
-            split[0] += n_split
+        _count(built, tally, split)
         if doomed is not None:
             return now[doomed]
         for u, sol in zip(now, sols, strict=True):
@@ -705,6 +719,15 @@ def _solve_waves(
             results[u] = sol
             _place(cps, units[u], sol)
     return None
+
+
+def _count(built: list[tuple[TrajectoryQP, int, int]], tally: list, split: list[int]) -> None:
+    """Add programs ``built`` (as :func:`_group_program` returns them) to the counts of
+    programs, the largest program and the split half-planes."""
+    for qp, n_split, _ in built:
+        tally[0] += 1
+        tally[1] = max(tally[1], (qp.problem.n_variables, qp.problem.n_constraints))
+        split[0] += n_split
 
 
 def _patch(prob: TrajectoryProblem, cps: np.ndarray, imposed: RelativeConstraints,
