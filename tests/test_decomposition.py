@@ -143,6 +143,46 @@ def test_a_fleet_beyond_joint_drones_goes_to_its_next_attempt_instead(monkeypatc
     assert ss.verify_plan(sc, res.plan).ok
 
 
+def test_beyond_joint_drones_only_the_last_rung_proves_a_failed_group_with_its_cones(
+        monkeypatch) -> None:
+    """Every group program made to fail, ``joint_drones`` below the fleet: an attempt fails
+    whatever the proof says, so the check of the failed group with its limit cones (seconds
+    at 128 drones) is made on the ladder's last rung only, whose error it words; within
+    ``joint_drones`` it decides whether the joint program is tried, on every rung."""
+    import swarmsync.decomposition as dc
+    import swarmsync.pipeline as pipeline
+
+    real, real_proof = pipeline.solve_decomposed, dc._proven_infeasible
+    asked: list[bool] = []
+    conic: list[int] = []
+
+    def failing(prob, initial, near, far, solve, build, margin, lazy_rounds, **kwargs):
+        asked.append(kwargs["conic_proof"])
+        return real(prob, initial, near, far, lambda qps: [None] * len(qps), build,
+                    margin, lazy_rounds, **kwargs)
+
+    def proof(*args, **kwargs):
+        if kwargs.get("cones", False):
+            conic.append(len(asked) - 1)  # the attempt that made it
+        return real_proof(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "solve_decomposed", failing)
+    monkeypatch.setattr(dc, "_proven_infeasible", proof)
+    sc = _pair_and_bystander()
+    runs = [(2, 3, False), (2, 1, True), (48, 3, True)]  # joint_drones, rungs, first proves
+    for joint, rungs, proves in runs:
+        asked.clear()
+        conic.clear()
+        try:
+            ss.plan_detailed(sc, replace(CROSSED, joint_drones=joint, window_pad=None,
+                                         recovery_rungs=rungs))
+        except ss.InfeasiblePlanError:
+            pass
+        assert asked[0] is proves
+        assert all(asked[at] for at in conic)  # only attempts that ask make one
+        assert (0 in conic) is proves  # the first attempt's failed group is checked
+
+
 def test_each_attempt_and_why_it_did_not_plan_are_logged(monkeypatch, caplog) -> None:
     """The recovery ladder as it runs (``swarmsync.pipeline`` at level INFO): every attempt
     with its grid, and the reason each failed one gives in the recovery log."""
