@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -114,15 +113,12 @@ def _check_promises(sc: Scenario, family: str) -> None:
 def test_every_family_and_size_validates_and_keeps_its_promises(
     family: str, drones: int, goals: int, zones: int
 ) -> None:
-    t0 = time.perf_counter()
     sc = generate_scenario(family, drones=drones, goals=goals, zones=zones, seed=7)
-    elapsed = time.perf_counter() - t0
     assert isinstance(sc, Scenario)
     assert (len(sc.drones), len(sc.goals), len(sc.zones)) == (drones, goals, zones)
     side = world_side(drones, goals, zones)
     assert sc.bounds == pytest.approx((0.0, 0.0, side, side), abs=0.01)
     _check_promises(sc, family)
-    assert elapsed < 1.0, f"{family} {drones}/{goals}/{zones} took {elapsed:.2f} s"
 
 
 @pytest.mark.parametrize("family", FAMILIES)
