@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from swarmsync.bezier import bernstein, elevation_matrix, jerk_cost_matrix
+from swarmsync.bezier import bernstein, elevation_matrix
 from swarmsync.safe_corridors import build_corridors
 from swarmsync.timing import TimeGrid, allocate_pieces
 from swarmsync.trajopt import (
@@ -71,8 +71,7 @@ def test_min_jerk_line_on_uneven_pieces_is_the_quintic() -> None:
     assert sol.status == "solved"
     cps = qp.control_points(sol.x)[0]
     h = np.diff(breaks)
-    hj = jerk_cost_matrix(7)
-    cost = sum(float(np.einsum("id,ij,jd->", cps[k], hj, cps[k])) / h[k]**5 for k in range(4))
+    cost = sum(jerk_cost(cps[k : k + 1], h[k]) for k in range(4))  # piece by piece
     assert cost == pytest.approx(720 * length**2 / duration**5, rel=1e-5)
     for k in range(4):
         tau = np.linspace(0.0, 1.0, 5)
