@@ -198,19 +198,38 @@ def test_catches_two_drones_too_close_on_different_grids(paper, paper_result) ->
     assert "separation" in kinds
 
 
-def test_the_report_does_not_depend_on_the_thread_count(paper, paper_result,
-                                                        monkeypatch) -> None:
-    """Speeds and accelerations evaluated on a second thread, or on the caller's: the same
-    violations and figures, on a good plan, one with drones too close and inside a zone, and
-    one with a drone far from everything (the paper's plans made large enough to thread)."""
-    from swarmsync import verify
+def test_peaks_are_those_of_every_sample(paper, paper_result) -> None:
+    """The peak speed and acceleration of each drone and the first sample reaching it, from
+    the few pieces whose control points could hold it: the same as evaluating every sample.
+    On the paper plan, one three times faster (beyond both limits), and a fleet with a
+    drone's pieces on a grid of its own and a drone at rest throughout (every sample ties).
+    """
+    from swarmsync.bezier import evaluate_many
+    from swarmsync.verify import _peaks
+
+    plan = paper_result.plan
+    flights = [d.trajectory for d in plan.drones]
+    fast = [BezierTrajectory(c.breaks / 3, c.control_points) for c in flights]
+    tr = flights[2]
+    uneven = np.sort(np.r_[tr.breaks, tr.breaks[:-1] + 0.3 * np.diff(tr.breaks)])
+    pieces = tr.control_points[tr.piece_index(uneven[:-1])]
+    regridded = BezierTrajectory(uneven, pieces)  # another grid (not the same curve)
+    still = BezierTrajectory(tr.breaks, np.broadcast_to(tr.control_points[:1, :1],
+                                                        tr.control_points.shape).copy())
+    for curves in (flights, fast, [*flights[:2], regridded, still]):
+        t = np.linspace(0.0, float(curves[0].breaks[-1]), 7919)
+        for order in (1, 2):
+            v = evaluate_many(curves, t, order)
+            every = np.hypot(v[..., 0], v[..., 1])
+            peak, first = _peaks(curves, [c.derivative_control_points(order) for c in curves], t)
+            np.testing.assert_allclose(peak, every.max(axis=1), rtol=1e-12, atol=1e-12)
+            np.testing.assert_array_equal(first, every.argmax(axis=1))
+    assert peak[-1] == 0 and first[-1] == 0  # at rest: the first sample
+
+
+def test_thread_option_is_deprecated(paper, paper_result) -> None:
     from swarmsync.verify import VerifyOptions
 
-    monkeypatch.setattr(verify, "_THREADED_SAMPLES", 0)
-    for plan in _plans_near_and_far(paper, paper_result):
-        one = ss.verify_plan(paper, plan, VerifyOptions(threads=1))
-        two = ss.verify_plan(paper, plan, VerifyOptions(threads=2))
-        assert one.violations == two.violations
-        for name in ("min_separation", "min_clearance", "peak_speed", "peak_acceleration",
-                     "path_length"):
-            np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
+    with pytest.warns(DeprecationWarning, match="threads"):
+        report = ss.verify_plan(paper, paper_result.plan, VerifyOptions(threads=2))
+    assert report.ok

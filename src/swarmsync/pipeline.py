@@ -917,9 +917,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     stats["recovery"] = ladder.attempts
     stats["arrival_manoeuvre"] = manoeuvre
     plan_obj = _make_plan(sc, asg, arrivals, paths, grid, cps, stats)
-    checks = opt.verify if opt.verify.threads is not None else replace(opt.verify,
-                                                                       threads=opt.threads)
-    report = verify_plan(sc, plan_obj, checks)
+    report = verify_plan(sc, plan_obj, opt.verify)
     clock.lap("verify")
     if not report.ok:
         raise InfeasiblePlanError(

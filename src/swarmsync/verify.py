@@ -18,22 +18,22 @@ margin is below that slack are re-checked on a grid 64 times finer around them, 
 unresolved slack of a few millimetres at most; that residual is what ``tolerance`` absorbs.
 Pairs of drones, and drones and zones, that bounding circles of 32 samples at a time prove
 apart by more than that slack plus 10 m are not sampled there: the violations and figures are
-exactly those of sampling everything, for a fraction of the pairs at fleet scale.
+exactly those of sampling everything, for a fraction of the pairs at fleet scale.  Speeds
+and accelerations are sampled four times finer, on the pieces whose control points could
+hold a drone's peak only (the others' hulls prove them below it).
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from swarmsync.bezier import BezierTrajectory, bernstein, evaluate_many
 from swarmsync.errors import Violation
 from swarmsync.plan import Plan
 from swarmsync.scenario import Scenario
-from swarmsync.solvers import worker_threads
 
 __all__ = ["VerifyOptions", "VerifyReport", "verify_plan"]
 
@@ -53,10 +53,9 @@ class VerifyOptions:
     min_approach_angle:
         Least angle [deg] between approach bearings of drones sharing a goal.
     threads:
-        With 2 or more (``None``: when the machine has more than one CPU) the speed and
-        acceleration samples of a large plan are evaluated on a second thread while the
-        clearance and separation are checked (256 drones: about 1.0 s instead of 1.5-1.7 s);
-        1 does all on the caller's thread.  The report is the same.
+        Deprecated and ignored (a value other than ``None`` warns).  It put the speed and
+        acceleration samples on a second thread; they are now taken on the few pieces whose
+        control points could hold a drone's peak (:func:`_peaks`), in a few milliseconds.
     """
 
     dt: float = 0.05
@@ -109,15 +108,69 @@ def _fine_times(t: np.ndarray, bad: np.ndarray, dt: float, refine: int, t_end: f
     return np.unique(np.clip(ft, 0.0, t_end))
 
 
-def _norms(curves: list[BezierTrajectory], t: np.ndarray, order: int,
-           chunk: int = 32) -> np.ndarray:
-    """(N, T) norms of every curve's ``order``-th derivative at ``t`` (a few curves at a
-    time, so that memory stays small for large fleets)."""
-    out = np.empty((len(curves), len(t)))
-    for first in range(0, len(curves), chunk):
-        v = evaluate_many(curves[first : first + chunk], t, order)
-        out[first : first + chunk] = np.sqrt(np.square(v[..., 0]) + np.square(v[..., 1]))
-    return out
+def _lengths(v: np.ndarray) -> np.ndarray:
+    """Norms of the planar vectors ``v`` (..., 2): the same values as
+    ``np.linalg.norm(v, axis=-1)``, several times faster on large arrays."""
+    x, y = v[..., 0], v[..., 1]
+    return np.sqrt(x * x + y * y)
+
+
+def _peaks(curves: list[BezierTrajectory], derived: list[np.ndarray],
+           t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per curve, the largest norm of a derivative at the times ``t`` (sorted), and the index
+    of the first time that reaches it: what evaluating every sample gives (to rounding in the
+    last digit), from the samples of a few pieces only.
+
+    ``derived[i]`` holds the (K, m + 1, 2) control points of curve ``i``'s derivative.  By the
+    convex hull property no sample of a piece exceeds the largest norm of its control points,
+    so once some samples reach ``m``, the pieces whose bound is below ``m`` cannot hold the
+    peak (nor tie it).  Each curve's samples are taken first on its piece of the largest
+    bound, then on every piece whose bound reaches what those gave: at 64 drones 2-3 % of
+    the pieces.
+    """
+    n = len(curves)
+    peak, first = np.zeros(n), np.zeros(n, dtype=np.int64)
+    groups: dict[tuple[int, bytes], list[int]] = {}
+    for i, c in enumerate(curves):
+        groups.setdefault((derived[i].shape[1], np.asarray(c.breaks, dtype=float).tobytes()),
+                          []).append(i)
+    for members in groups.values():
+        cps = np.stack([derived[i] for i in members])
+        peak[members], first[members] = _group_peaks(curves[members[0]], cps, t)
+    return peak, first
+
+
+def _group_peaks(shape: BezierTrajectory, cps: np.ndarray,
+                 t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_peaks` of curves on the breaks of ``shape``, with (G, K, m + 1, 2) control
+    points ``cps``."""
+    breaks = shape.breaks
+    bound = _lengths(cps).max(axis=-1)  # (G, K)
+    tc = np.clip(t, breaks[0], breaks[-1])
+    k = shape.piece_index(tc)
+    basis = bernstein(cps.shape[2] - 1, (tc - breaks[k]) / np.diff(breaks)[k])
+    cut = np.searchsorted(k, np.arange(len(breaks)))  # piece p: samples cut[p]:cut[p+1]
+
+    def values(g: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Norms at the samples of pieces ``p`` of curves ``g``: owner, sample, value."""
+        size = cut[p + 1] - cut[p]
+        owner = np.repeat(g, size)
+        sample = np.repeat(cut[p] - np.cumsum(size) + size, size) + np.arange(size.sum())
+        v = np.einsum("tj,tjd->td", basis[sample], cps[owner, k[sample]])
+        return owner, sample, _lengths(v)
+
+    everyone = np.arange(len(cps))
+    owner, _, value = values(everyone, np.argmax(bound, axis=1))
+    found = np.zeros(len(cps))
+    np.maximum.at(found, owner, value)
+    # every piece that could reach it (the first one again among them: the same values)
+    owner, sample, value = values(*np.nonzero(bound >= found[:, None]))
+    top = found.copy()
+    np.maximum.at(top, owner, value)
+    at = np.full(len(cps), len(t))
+    hit = value == top[owner]
+    np.minimum.at(at, owner[hit], sample[hit])
+    return top, at
 
 
 def _zone_margins(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
@@ -130,19 +183,18 @@ def _zone_margins(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
     return d
 
 
-def _least_clearance(p: np.ndarray, centers: np.ndarray, radii: np.ndarray,
-                     radius: float) -> float:
-    """The least margin of :func:`_zone_margins` over every point and zone, from the points
-    nearest each zone's centre only (a k-d tree of the points): each zone's least margin is
-    at its nearest point, and the others' margins there are margins of points too."""
-    nearest = cKDTree(p).query(centers)[1]
-    return float(_zone_margins(p[nearest], centers, radii, radius).min())
+def _least_clearance(p: np.ndarray, blocks: np.ndarray, low: np.ndarray, high: np.ndarray,
+                     centers: np.ndarray, radii: np.ndarray, radius: float) -> float:
+    """The least margin of :func:`_zone_margins` over every point ``p`` and zone, from the
+    samples of a few blocks only: ``low`` and ``high`` (B, Z) bound the margins of each
+    block's samples (its circle's nearest and furthest reach), so only the blocks and zones
+    whose lower bound is within the least upper bound can hold the least margin.  The value
+    is the one every point gives (the same margin of the same point and zone)."""
+    cand = low <= high.min() + 1e-6  # (a micrometre of rounding to spare)
+    samples = np.unique(blocks[np.flatnonzero(cand.any(axis=1))])
+    zones = cand.any(axis=0)
+    return float(_zone_margins(p[samples], centers[zones], radii[zones], radius).min())
 
-
-#: Fewer speed and acceleration samples (drones x times) than this are evaluated on the
-#: caller's thread: the paper's 5 drones (35,000) take 5.4 ms so, 6.3-7.2 ms with a second
-#: thread; 64 drones (810,000) 87-92 ms with it, 124-150 ms without.
-_THREADED_SAMPLES = 1 << 18
 
 #: Samples per block of the verifier's prefilter.
 _BLOCK = 32
@@ -152,15 +204,26 @@ _BLOCK = 32
 _REACH = 10.0
 
 
+def _halving(a: np.ndarray, op: np.ufunc) -> np.ndarray:
+    """``op`` (``np.minimum`` or ``np.maximum``) reduced over axis 2 of ``a`` by halving it:
+    the same extremes as ``a.min(axis=2)``, 4 times faster on the (N, B, 32, 2) blocks
+    (elementwise on contiguous halves instead of a strided reduction)."""
+    while a.shape[2] > 1:
+        half = a.shape[2] // 2
+        head = op(a[:, :, :half], a[:, :, half : 2 * half])
+        a = head if a.shape[2] % 2 == 0 else np.concatenate([head, a[:, :, 2 * half :]], axis=2)
+    return a[:, :, 0]
+
+
 def _block_circles(pos: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray]:
     """(N, B, 2) centres and (N, B) radii of circles that hold each drone's samples
     ``block`` at a time (the last block may be short)."""
     n, n_t, _ = pos.shape
     n_b = -(-n_t // block)
     padded = np.concatenate([pos, np.repeat(pos[:, -1:], n_b * block - n_t, axis=1)], axis=1)
-    padded = padded.reshape(n, n_b, block, 2)
-    lo, hi = padded.min(axis=2), padded.max(axis=2)
-    return (lo + hi) / 2, np.linalg.norm(hi - lo, axis=-1) / 2
+    cells = padded.reshape(n, n_b, block, 2)
+    lo, hi = _halving(cells, np.minimum), _halving(cells, np.maximum)
+    return (lo + hi) / 2, _lengths(hi - lo) / 2
 
 
 #: Blocks per group of the prefilter's first, coarser pass.
@@ -198,7 +261,7 @@ def _near_pairs(pos: np.ndarray, ii: np.ndarray, jj: np.ndarray, need: np.ndarra
     c_pad = c_pad.reshape(len(centre), n_g, _GROUP, 2)
     r_pad = r_pad.reshape(len(centre), n_g, _GROUP)
     g_centre = (c_pad.min(axis=2) + c_pad.max(axis=2)) / 2
-    g_spread = (np.linalg.norm(c_pad - g_centre[:, :, None, :], axis=-1) + r_pad).max(axis=2)
+    g_spread = (_lengths(c_pad - g_centre[:, :, None, :]) + r_pad).max(axis=2)
     in_group = np.arange(_GROUP)
     per = max(1, chunk // max(n_g, 1))
     for first in range(0, len(ii), per):
@@ -215,7 +278,7 @@ def _near_pairs(pos: np.ndarray, ii: np.ndarray, jj: np.ndarray, need: np.ndarra
         if len(p) == 0:
             continue
         s = blocks[b]  # (M, _BLOCK)
-        dist = np.linalg.norm(pos[ii[p][:, None], s] - pos[jj[p][:, None], s], axis=-1)
+        dist = _lengths(pos[ii[p][:, None], s] - pos[jj[p][:, None], s])
         marg = dist - need[p, None]
         np.minimum.at(mins, p, marg.min(axis=1))
         np.minimum.at(ratio, p, (dist / need[p, None]).min(axis=1))
@@ -240,7 +303,7 @@ def _least_ratio(pos: np.ndarray, ii: np.ndarray, jj: np.ndarray, need: np.ndarr
     per = max(1, chunk // pos.shape[1])
     for first in range(0, len(ii), per):
         pa, pb = ii[first : first + per], jj[first : first + per]
-        dist = np.linalg.norm(pos[pa] - pos[pb], axis=-1)
+        dist = _lengths(pos[pa] - pos[pb])
         least = min(least, float((dist / need[first : first + per, None]).min()))
     return least
 
@@ -282,6 +345,9 @@ def _pair_gaps(curves: list[BezierTrajectory], ia: np.ndarray, ib: np.ndarray,
 def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) -> VerifyReport:
     """Check ``plan`` against scenario ``sc``; returns a report (never raises on violations)."""
     opt = options or VerifyOptions()
+    if opt.threads is not None:
+        warnings.warn("VerifyOptions.threads is ignored: the verifier runs on the caller's "
+                      "thread", DeprecationWarning, stacklevel=2)
     tol = opt.tolerance
     out: list[Violation] = []
     drones = {d.id: d for d in sc.drones}
@@ -371,27 +437,16 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
                                              f"{dth:.1f} deg apart", (na, nb), T))
 
     # -- dense checks ---------------------------------------------------------------------------
-    vbound = np.array([np.linalg.norm(h[1], axis=-1).max() for h in hulls])
+    vbound = np.array([_lengths(h[1]).max() for h in hulls])
     t = np.arange(0.0, T + opt.dt, opt.dt)
     t[-1] = min(t[-1], T)
     t = np.unique(np.append(t, T))
 
     curves = [d.trajectory for d in plan.drones]
-    # speeds and accelerations on a grid 4 times finer (for the limits, last): evaluated on
-    # another thread meanwhile (numpy's products release the GIL)
+    # speeds and accelerations on a grid 4 times finer (for the limits, last)
     tf = np.linspace(0.0, T, max(len(t) * 4, 200))
-
-    def limits() -> tuple[np.ndarray, np.ndarray]:
-        return _norms(curves, tf, 1), _norms(curves, tf, 2)
-
-    alone = worker_threads(opt.threads) <= 1 or n * len(tf) < _THREADED_SAMPLES
-    norms = None
-    if not alone:
-        pool = ThreadPoolExecutor(max_workers=1)
-        norms = pool.submit(limits)
-        pool.shutdown(wait=False)  # the thread ends with the work; its result is read below
     pos = evaluate_many(curves, t)  # (N, T, 2)
-    flown = np.linalg.norm(np.diff(pos, axis=1), axis=-1).sum(axis=1)
+    flown = _lengths(np.diff(pos, axis=1)).sum(axis=1)
 
     # Near contacts are found block by block: a block's samples lie in a circle, and a pair
     # (or a drone and a zone) whose circles stay ``slack + _REACH`` apart is proven apart over
@@ -408,8 +463,9 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
         for idx in range(n):
             slack = vbound[idx] * opt.dt / 2
             reach = slack + _REACH
-            gap = np.linalg.norm(centre[idx][:, None, :] - zc[None], axis=-1)
-            near = gap - spread[idx][:, None] - zr - radii[idx] < reach  # (B, Z)
+            gap = _lengths(centre[idx][:, None, :] - zc[None]) - zr - radii[idx]
+            low = gap - spread[idx][:, None]  # (B, Z): no sample of block b nearer zone z
+            near = low < reach
             near_blocks = np.flatnonzero(near.any(axis=1))
             samples = np.unique(blocks[near_blocks])
             m_t = np.full(len(t), np.inf)
@@ -420,7 +476,9 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
             if not m_t.min() <= reach:
                 # never near a zone: its least clearance, from each zone's nearest sample
                 # (every sample is more than the reach, hence the slack, from every zone)
-                m_t = np.full(len(t), _least_clearance(pos[idx], zc, zr, radii[idx]))
+                m_t = np.full(len(t), _least_clearance(pos[idx], blocks, low,
+                                                       gap + spread[idx][:, None], zc, zr,
+                                                       radii[idx]))
             flagged = m_t < slack
             if flagged.any():
                 ft = _fine_times(t, flagged, opt.dt, opt.refine, T)
@@ -470,36 +528,33 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
         # gets its least separation in full
         for lone in np.flatnonzero(~(min_sep <= reach)):
             others = np.flatnonzero(np.arange(n) != lone)
-            dist = np.linalg.norm(pos[others] - pos[lone], axis=-1)
+            dist = _lengths(pos[others] - pos[lone])
             min_sep[lone] = float((dist - (radii[others] + radii[lone])[:, None]).min())
         min_ratio = float(ratio.min())
         if not min_ratio <= 1.0 + reach / float(need.max()):
             min_ratio = _least_ratio(pos, ii, jj, need)
 
     # limits and bounds
-    peak_v = np.zeros(n)
-    peak_a = np.zeros(n)
     xmin, ymin, xmax, ymax = sc.bounds
-    speed, accel = limits() if norms is None else norms.result()
+    peak_v, at_v = _peaks(curves, [h[1] for h in hulls], tf)
+    peak_a, at_a = _peaks(curves, [h[2] for h in hulls], tf)
     for idx, d in enumerate(plan.drones):
         tr = d.trajectory
-        sp_, ac_ = speed[idx], accel[idx]
         # The control-point hulls bound |v| and |a| rigorously; where a hull exceeds a limit the
         # fine samples decide, widened by the derivative's own hull times half the step.
         half = (tf[1] - tf[0]) / 2 if len(tf) > 1 else 0.0
         v_hull = float(vbound[idx])
-        a_hull = float(np.linalg.norm(hulls[idx][2], axis=-1).max())
-        j_hull = float(np.linalg.norm(tr.derivative_control_points(3), axis=-1).max())
-        peak_v[idx], peak_a[idx] = float(sp_.max()), float(ac_.max())
+        a_hull = float(_lengths(hulls[idx][2]).max())
+        j_hull = float(_lengths(tr.derivative_control_points(3)).max())
         v_lim, a_lim = lim.max_speed * (1 + tol), lim.max_acceleration * (1 + tol)
         if v_hull > v_lim and peak_v[idx] + a_hull * half > v_lim:
-            at = int(np.argmax(sp_))
+            at = int(at_v[idx])
             out.append(Violation("speed", f"{d.id} reaches {peak_v[idx]:.2f} m/s (max "
                                  f"{lim.max_speed:g}) at t = {tf[at]:.2f} s", (d.id,),
                                  float(tf[at]),
                                  peak_v[idx] - lim.max_speed))
         if a_hull > a_lim and peak_a[idx] + j_hull * half > a_lim:
-            at = int(np.argmax(ac_))
+            at = int(at_a[idx])
             out.append(Violation("acceleration", f"{d.id} reaches {peak_a[idx]:.2f} m/s^2 (max "
                                  f"{lim.max_acceleration:g}) at t = {tf[at]:.2f} s", (d.id,),
                                  float(tf[at]), peak_a[idx] - lim.max_acceleration))
