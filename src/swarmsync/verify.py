@@ -528,8 +528,8 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
         # gets its least separation in full
         for lone in np.flatnonzero(~(min_sep <= reach)):
             others = np.flatnonzero(np.arange(n) != lone)
-            dist = _lengths(pos[others] - pos[lone])
-            min_sep[lone] = float((dist - (radii[others] + radii[lone])[:, None]).min())
+            apart = _lengths(pos[others] - pos[lone])
+            min_sep[lone] = float((apart - (radii[others] + radii[lone])[:, None]).min())
         min_ratio = float(ratio.min())
         if not min_ratio <= 1.0 + reach / float(need.max()):
             min_ratio = _least_ratio(pos, ii, jj, need)
