@@ -393,6 +393,41 @@ def test_rescheduling_finds_the_least_cost_piece_counts(
         assert found < _schedule_cost(counts, *program)  # a change only when it pays
 
 
+@pytest.mark.parametrize("seed", range(8))
+def test_order_tables_hold_each_reachable_schedules_shortfall(seed: int) -> None:
+    """Every cell of the shortfall tables that a schedule can reach (at most ``spare``
+    pieces before and in a segment together, none before the first, all that are left in
+    the last) is the weighted shortfall of its rows written out one by one, for one to five
+    segments, with rows cut into chunks or not."""
+    rng = np.random.default_rng(300 + seed)
+    n_s, h, spare = 1 + seed % 5, 0.7, int(rng.integers(1, 9))
+    floor = rng.integers(1, 6, size=n_s)
+    n = 90
+    seg, frac = rng.integers(0, n_s, size=n), rng.random(n)
+    sg = rng.choice([-1.0, 1.0], size=n)
+    active = rng.normal(10.0, 8.0, size=n)
+    row_cost = rng.random(n) + 0.1
+    who, slot = rng.integers(0, 4, size=n), rng.integers(-1, 2, size=n)
+    base = np.concatenate([[0], np.cumsum(floor)[:-1]])
+    for chunk in (timing._CHUNK, 7 * (spare + 1) ** 2):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(timing, "_CHUNK", chunk)
+            tables = timing._order_tables(h, floor, spare, seg, frac, sg, active, row_cost,
+                                          who, slot)
+        for k in range(n_s):
+            for b in range(spare + 1):
+                for c in range(spare + 1 - b):
+                    if (k == 0 and b) or (k == n_s - 1 and b + c != spare):
+                        continue  # not a schedule
+                    for j in range(int(who.max()) + 1):
+                        for z in (0, 1):
+                            rows = np.flatnonzero((seg == k) & (who == j) & np.isin(slot, (-1, z)))
+                            t = h * (base[k] + b + frac[rows] * (floor[k] + c))
+                            want = float(np.sum(row_cost[rows] * np.maximum(
+                                0.0, active[rows] - sg[rows] * t)))
+                            assert tables[k, j, z, b, c] == pytest.approx(want, abs=1e-9)
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_rescheduling_keeps_the_count_of_a_lane_segment(
         seed: int, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -22,6 +22,7 @@ import itertools
 from collections.abc import Set as AbstractSet
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -1352,34 +1353,78 @@ def _order_tables(h: float, floor: np.ndarray, spare: int, seg: np.ndarray, frac
 
     A row's passage time ``h (C_k + f c_k)`` depends only on its segment's count and the
     pieces before it, so the program's cost is a sum of these tables along the segments.
+    Only the cells a schedule can reach are filled (the others hold 0 and are never read):
+    at most ``spare`` pieces before and in a segment together, none before the first
+    segment, and all that are left in the last (at 64 drones 40 % of the cells).
     """
     n_s, n_w = len(floor), int(who.max()) + 1
+    width = spare + 1
     base = np.concatenate([[0], np.cumsum(floor)[:-1]])
-    steps = np.arange(spare + 1, dtype=float)
+    steps = np.arange(width, dtype=float)
     both = slot < 0  # such a row goes into both orders' tables
     rows = np.concatenate([np.flatnonzero(~both), np.flatnonzero(both), np.flatnonzero(both)])
     orders = np.concatenate([slot[~both], np.zeros(both.sum(), int), np.ones(both.sum(), int)])
     key = seg[rows] * (2 * n_w) + who[rows] * 2 + orders
     order = np.argsort(key, kind="stable")
     rows, key = rows[order], key[order]
-    tables = np.zeros((n_s * 2 * n_w, spare + 1, spare + 1))
-    step = max(1, _CHUNK // (spare + 1) ** 2)
-    for lo in range(0, len(rows), step):
-        mine, keys = rows[lo : lo + step], key[lo : lo + step]
-        k = seg[mine]
-        # cost * max(0, active - sg t), t = h (C_k + s_before + f (c_k + s_in)), in place and
-        # in the same floating-point operations (sg = +-1: its products are exact), as a
-        # (spare before, spare in, row) table: the sums over each key's rows then run along
-        # contiguous memory (the same pairwise sums; 1.6 x faster than across rows)
-        short = (base[k][None, :] + steps[:, None])[:, None, :] + (
-            frac[mine][None, :] * (floor[k][None, :] + steps[:, None]))[None, :, :]
-        short *= -h * sg[mine]
-        short += active[mine]
-        np.maximum(short, 0.0, out=short)
-        short *= row_cost[mine]
-        starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
-        tables[keys[starts]] += np.add.reduceat(short, starts, axis=2).transpose(2, 0, 1)
-    return tables.reshape(n_s, n_w, 2, spare + 1, spare + 1)
+    new_key = np.concatenate([[True], key[1:] != key[:-1]])
+    tables = np.zeros((n_s * 2 * n_w, width * width))
+    # the rows by segment (sorted by key): the first, the middle ones, the last; and the
+    # cells (before * width + in) each can reach
+    s = np.arange(width)
+    square = np.flatnonzero((s[:, None] + s[None, :] <= spare).ravel())
+    cut = np.searchsorted(seg[rows], [1, n_s - 1]) if n_s > 1 else [len(rows), len(rows)]
+    parts = [("first", 0, cut[0], s), ("middle", cut[0], cut[1], square),
+             ("last", cut[1], len(rows), (spare - s) * width + s)]
+    # chunks of rows cut where the whole square's would be (a key's rows are then summed in
+    # the same parts, to the same bits)
+    step = max(1, _CHUNK // (width * width))
+    for part, first, stop, cells in parts:
+        if stop <= first:
+            continue
+        for grid in range(first - first % step, stop, step):
+            lo, hi = max(first, grid), min(stop, grid + step)
+            mine, keys = rows[lo:hi], key[lo:hi]
+            k = seg[mine]
+            # cost * max(0, active - sg t), t = h (C_k + s_before + f (c_k + s_in)), in place
+            # and in the same floating-point operations (sg = +-1: its products are exact),
+            # as a (cell, row) table: the sums over each key's rows run along contiguous
+            # memory (the same pairwise sums; 1.6 x faster than across rows)
+            before = base[k][None, :] + steps[:, None]  # (spare before, row)
+            inside = frac[mine][None, :] * (floor[k][None, :] + steps[:, None])  # (in, row)
+            if part == "middle":
+                short = (before[:, None, :] + inside[None, :, :]).reshape(width * width, -1)
+                short = short[cells]
+            elif part == "first":
+                short = before[0][None, :] + inside  # none before it
+            else:
+                short = before[::-1] + inside  # the last: spare - s before, s in it
+            short *= -h * sg[mine]
+            short += active[mine]
+            np.maximum(short, 0.0, out=short)
+            short *= row_cost[mine]
+            starts = np.flatnonzero(new_key[lo:hi])
+            if not len(starts) or starts[0] != 0:  # a key's rows go on from the chunk before
+                starts = np.concatenate([[0], starts])
+            block = np.zeros((len(starts), width * width))
+            block[:, cells] = np.add.reduceat(short, starts, axis=1).T
+            tables[keys[starts]] += block
+    return tables.reshape(n_s, n_w, 2, width, width)
+
+
+@lru_cache(maxsize=128)
+def _steps(spare: int) -> tuple[np.ndarray, np.ndarray]:
+    """The steps of :func:`_least_cost_counts`'s shortest path, from ``before`` spare pieces
+    to ``reach``, as (spare + 1, spare + 1) tables over (before, reach): the cell of a
+    segment's table each takes (``before * (spare + 1) + reach - before``; the cell of no
+    pieces where ``reach < before``), and where ``reach < before`` (cached; read-only)."""
+    s = np.arange(spare + 1)
+    before_of, reach_of = np.meshgrid(s, s, indexing="ij")
+    back = reach_of < before_of
+    cell = before_of * (spare + 1) + np.maximum(reach_of - before_of, 0)
+    for table in (cell, back):
+        table.setflags(write=False)
+    return cell, back
 
 
 def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.ndarray,
@@ -1404,11 +1449,7 @@ def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.
     tables = _order_tables(h, floor, spare, seg, frac, sg, active, row_cost, who, slot)
     n_w = tables.shape[1]
     s = np.arange(spare + 1)
-    # a step from "before" spare pieces to "reach" spare pieces puts reach - before in it
-    before_of, reach_of = np.meshgrid(s, s, indexing="ij")
-    inside = reach_of - before_of
-    ok = inside >= 0
-    inside = np.maximum(inside, 0)
+    cell, back = _steps(spare)
     moves = np.abs(floor[:, None] + s[None, :] - counts[:, None]).astype(float)
     if fixed is not None:
         moves[fixed, 1:] = np.inf  # a lane segment keeps its count (its floor)
@@ -1428,7 +1469,8 @@ def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.
         value[0] = 0.0
         came = np.zeros((n_s, spare + 1), dtype=int)
         # every segment's steps at once, from "before" to "reach" (inf where reach < before)
-        steps = np.where(ok, step_cost[:-1, before_of, inside], np.inf)
+        steps = step_cost[:-1].reshape(n_s - 1, (spare + 1) ** 2)[:, cell]
+        steps[:, back] = np.inf
         for k in range(n_s - 1):
             total = value[:, None] + steps[k]
             came[k + 1] = np.argmin(total, axis=0)
