@@ -1392,9 +1392,12 @@ def _order_tables(h: float, floor: np.ndarray, spare: int, seg: np.ndarray, frac
             # memory (the same pairwise sums; 1.6 x faster than across rows)
             before = base[k][None, :] + steps[:, None]  # (spare before, row)
             inside = frac[mine][None, :] * (floor[k][None, :] + steps[:, None])  # (in, row)
-            if part == "middle":
-                short = (before[:, None, :] + inside[None, :, :]).reshape(width * width, -1)
-                short = short[cells]
+            if part == "middle":  # row after row of the triangle, before + in <= spare
+                short = np.empty((len(cells), len(mine)))
+                at = 0
+                for b in range(width):
+                    np.add(before[b], inside[: width - b], out=short[at : at + width - b])
+                    at += width - b
             elif part == "first":
                 short = before[0][None, :] + inside  # none before it
             else:
@@ -1406,9 +1409,7 @@ def _order_tables(h: float, floor: np.ndarray, spare: int, seg: np.ndarray, frac
             starts = np.flatnonzero(new_key[lo:hi])
             if not len(starts) or starts[0] != 0:  # a key's rows go on from the chunk before
                 starts = np.concatenate([[0], starts])
-            block = np.zeros((len(starts), width * width))
-            block[:, cells] = np.add.reduceat(short, starts, axis=1).T
-            tables[keys[starts]] += block
+            tables[np.ix_(keys[starts], cells)] += np.add.reduceat(short, starts, axis=1).T
     return tables.reshape(n_s, n_w, 2, width, width)
 
 
