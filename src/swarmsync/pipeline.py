@@ -747,103 +747,176 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         When no verified plan can be found; the message names the drones, goals, pairs or
         zones and the stage.
     """
-    opt = options or PlannerOptions()
-    clock = _Clock()
-    log = _Programs()
-    rm = build_roadmap(sc, opt.roadmap)
-    clock.lap("roadmap")
-    table = search_paths(rm, opt.search)
-    clock.lap("search")
-    asg = assign_goals(sc, rm, table, opt.assignment)
-    arrivals = _arrival_points(sc, rm, asg)
-    _check_arrivals(sc, arrivals)
-    clock.lap("assignment")
-    paths = _paths(sc, rm, table, asg, arrivals)
-    clock.lap("search")
-    margin = opt.roadmap.margin
-    corridors = build_corridors(paths, sc.drone_radii, sc.zone_centers, sc.zone_radii, sc.bounds,
-                                margin, opt.corridors)
-    clock.lap("corridors")
-    lim = sc.limits
-    stats: dict[str, Any] = {}
-    ladder = _Ladder(opt, _first_rung(opt, len(sc.drones)), sc.arrival_time)
-    ids = sc.drone_ids
-    goal_ids = [sc.goals[g].id for g in asg.goal]
-    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
-    widths = [np.linalg.norm(c.corners[:, 3] - c.corners[:, 0], axis=1) for c in corridors]
-    capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations,
-                                         time_limit=opt.group_time_limit))
+    planner = _Planner(sc, options or PlannerOptions())
+    route = planner.route()
+    return planner.verified(route, planner.fly(route))
 
-    def build(*args: Any, **kwargs: Any) -> TrajectoryQP:
+
+@dataclass(frozen=True)
+class _Route:
+    """Stages 1-4 of a plan: where each drone flies, and through which corridors."""
+
+    roadmap: Roadmap
+    assignment: Assignment
+    arrivals: np.ndarray
+    paths: list[np.ndarray]
+    corridors: list[Corridors]
+    lengths: list[np.ndarray]  # per drone, its segments' lengths [m]
+    widths: list[np.ndarray]  # per drone, its corridors' widths across the path [m]
+
+
+@dataclass(frozen=True)
+class _Flight:
+    """Stages 5-8 of the attempt that planned: its grid and program, the per-drone flights
+    (the reference), the fleet's flights and the relative constraints they meet."""
+
+    grid: TimeGrid
+    problem: TrajectoryProblem
+    initial: np.ndarray
+    control_points: np.ndarray
+    relative: RelativeConstraints
+    candidates: RelativeConstraints  # every relative constraint found, before the split
+    decomposition: Decomposition | None
+    manoeuvre: dict[str, Any] | None
+
+
+class _Planner:
+    """One plan of a scenario: the stages in order, and the recovery ladder's attempts
+    (:meth:`fly`), timed by one clock and counting the programs solved."""
+
+    def __init__(self, sc: Scenario, opt: PlannerOptions) -> None:
+        self.sc, self.opt = sc, opt
+        self.clock = _Clock()
+        self.log = _Programs()
+        self.stats: dict[str, Any] = {}
+        self.ids = sc.drone_ids
+        # group and window programs: capped in iterations and time
+        self.capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations,
+                                                  time_limit=opt.group_time_limit))
+
+    def route(self) -> _Route:
+        """Stages 1-4: roadmap, paths, assignment and corridors."""
+        sc, opt, clock = self.sc, self.opt, self.clock
+        rm = build_roadmap(sc, opt.roadmap)
+        clock.lap("roadmap")
+        table = search_paths(rm, opt.search)
+        clock.lap("search")
+        asg = assign_goals(sc, rm, table, opt.assignment)
+        arrivals = _arrival_points(sc, rm, asg)
+        _check_arrivals(sc, arrivals)
+        clock.lap("assignment")
+        paths = _paths(sc, rm, table, asg, arrivals)
+        clock.lap("search")
+        corridors = build_corridors(paths, sc.drone_radii, sc.zone_centers, sc.zone_radii,
+                                    sc.bounds, opt.roadmap.margin, opt.corridors)
+        clock.lap("corridors")
+        return _Route(
+            roadmap=rm, assignment=asg, arrivals=arrivals, paths=paths, corridors=corridors,
+            lengths=[np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths],
+            widths=[np.linalg.norm(c.corners[:, 3] - c.corners[:, 0], axis=1)
+                    for c in corridors])
+
+    def build(self, *args: Any, **kwargs: Any) -> TrajectoryQP:
+        """A trajectory program (:func:`~swarmsync.trajopt.build_trajectory_qp`), timed."""
         qp = build_trajectory_qp(*args, **kwargs)
-        clock.lap("qp_build")
+        self.clock.lap("qp_build")
         return qp
 
-    def solve(qps: list[TrajectoryQP]) -> list[np.ndarray | None]:
-        out = _solve_all(qps, capped, log)
-        clock.lap("qp_solve")
+    def solve(self, qps: list[TrajectoryQP]) -> list[np.ndarray | None]:
+        """Group and window programs, solved with the capped settings, timed."""
+        out = _solve_all(qps, self.capped, self.log)
+        self.clock.lap("qp_solve")
         return out
 
-    decomposition: Decomposition | None = None
-    deconfliction = _Deconfliction(paths, sc.drone_radii, widths, lim, opt.threads)
-    while True:
-        if not ladder.next_attempt():
-            raise _infeasible(sc, ladder.attempts, ladder.failure, opt)
-        timing = ladder.timing
-        flights = ladder.begin()
-        flown, flown_rounds = None, 0
-        if flights is not None:  # the attempt before, rescheduled from its flights
-            grid, flown, flown_rounds = flights
-        else:
-            grid = build_time_grid(lengths, lim.cruise_speed, lim.max_speed,
-                                   lim.max_acceleration, ladder.arrival_time, timing, ids,
-                                   goal_ids)
-        crowded: list[list[int]] = []
-        _log.info("attempt %d: %d drones, %s", ladder.made, len(ids),
-                  _attempt_label(grid, timing, flown is not None),
-                  extra={"attempt": ladder.made})
-        # a crowded lane ends this attempt (below), except the last
-        lane_check = opt.lane_capacity_check and not ladder.last()
-        if opt.deconflict:
-            # once a lane has been crowded, its entries are shared out and kept: drones
-            # rescheduled one at a time crowd it again
-            keep = timing.keep_lane_entries or ladder.lanes_crowded
-            # rescheduling from flights is repair rounds alone, from the grid they flew
-            sweeps = timing.repair_sweeps if flown is None else flown_rounds
-            grid, moved = deconfliction.run(grid, timing, keep, ladder.suspects, sweeps,
-                                            crowded, lane_check, flown)
-            stats["rescheduled_drones"] = moved
-            stats["repair_rounds"] = sweeps  # asked for (they stop when idle)
-            ladder.lanes_crowded = ladder.lanes_crowded or bool(crowded)
-        if crowded and lane_check:
-            # drones would enter a narrow lane in the same piece (found before any repair
-            # round runs): on to the next rung (more time) without the trajectory programs,
-            # which at 256 drones took minutes to fail
-            lane = _names([ids[d] for d in crowded[0]])
-            ladder.failed(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
-                          f"entry pieces than drones on "
-                          f"{_attempt_label(grid, replace(timing, repair_sweeps=0))}",
-                          grid, retime=True, crowded=True)
-            stretch = ladder.arrival_time
-            if stretch is not None:  # half the stretch, or what the lanes need
-                ladder.whole = stretch
-                half = grid.arrival_time + 0.5 * (stretch - grid.arrival_time)
-                ladder.suspects = frozenset(d for lane in crowded for d in lane)
-                ladder.arrival_time = _uncrowded_time(paths, lengths, widths, sc.drone_radii,
-                                                      lim, ladder.timing, half, stretch,
-                                                      suspects=ladder.suspects)
-            clock.lap("timing")
-            continue
-        final, manoeuvre = _arrival_manoeuvre(paths, arrivals, grid, opt, lim.max_acceleration,
-                                              lim.max_speed)
-        prob = TrajectoryProblem(
-            starts=sc.starts, arrivals=arrivals, grid=grid, corridors=corridors,
-            degree=opt.degree, max_speed=lim.max_speed * opt.limit_factor,
-            max_acceleration=lim.max_acceleration * opt.limit_factor, bounds=sc.bounds,
-            final_piece=final, pace=_pace(lengths, grid),
-        )
-        prob = replace(prob, jerk_reference=jerk_reference(prob))
-        clock.lap("timing")
+    def fly(self, route: _Route) -> _Flight:
+        """Stages 5-8, attempt after attempt along the recovery ladder, until one plans.
+
+        Raises
+        ------
+        InfeasiblePlanError
+            When the ladder ends without a plan.
+        """
+        sc, opt, lim, ids = self.sc, self.opt, self.sc.limits, self.ids
+        self.ladder = ladder = _Ladder(opt, _first_rung(opt, len(sc.drones)), sc.arrival_time)
+        goal_ids = [sc.goals[g].id for g in route.assignment.goal]
+        deconfliction = _Deconfliction(route.paths, sc.drone_radii, route.widths, lim,
+                                       opt.threads)
+        while True:
+            if not ladder.next_attempt():
+                raise _infeasible(sc, ladder.attempts, ladder.failure, opt)
+            timing = ladder.timing
+            flights = ladder.begin()
+            flown, flown_rounds = None, 0
+            if flights is not None:  # the attempt before, rescheduled from its flights
+                grid, flown, flown_rounds = flights
+            else:
+                grid = build_time_grid(route.lengths, lim.cruise_speed, lim.max_speed,
+                                       lim.max_acceleration, ladder.arrival_time, timing, ids,
+                                       goal_ids)
+            crowded: list[list[int]] = []
+            _log.info("attempt %d: %d drones, %s", ladder.made, len(ids),
+                      _attempt_label(grid, timing, flown is not None),
+                      extra={"attempt": ladder.made})
+            # a crowded lane ends this attempt (below), except the last
+            lane_check = opt.lane_capacity_check and not ladder.last()
+            if opt.deconflict:
+                # once a lane has been crowded, its entries are shared out and kept: drones
+                # rescheduled one at a time crowd it again
+                keep = timing.keep_lane_entries or ladder.lanes_crowded
+                # rescheduling from flights is repair rounds alone, from the grid they flew
+                sweeps = timing.repair_sweeps if flown is None else flown_rounds
+                grid, moved = deconfliction.run(grid, timing, keep, ladder.suspects, sweeps,
+                                                crowded, lane_check, flown)
+                self.stats["rescheduled_drones"] = moved
+                self.stats["repair_rounds"] = sweeps  # asked for (they stop when idle)
+                ladder.lanes_crowded = ladder.lanes_crowded or bool(crowded)
+            if crowded and lane_check:
+                self._crowded(route, grid, timing, crowded)
+                self.clock.lap("timing")
+                continue
+            final, manoeuvre = _arrival_manoeuvre(route.paths, route.arrivals, grid, opt,
+                                                  lim.max_acceleration, lim.max_speed)
+            prob = TrajectoryProblem(
+                starts=sc.starts, arrivals=route.arrivals, grid=grid,
+                corridors=route.corridors, degree=opt.degree,
+                max_speed=lim.max_speed * opt.limit_factor,
+                max_acceleration=lim.max_acceleration * opt.limit_factor, bounds=sc.bounds,
+                final_piece=final, pace=_pace(route.lengths, grid),
+            )
+            prob = replace(prob, jerk_reference=jerk_reference(prob))
+            self.clock.lap("timing")
+            flight = self._trajectories(route, prob, timing, flown is not None)
+            if flight is not None:
+                return replace(flight, manoeuvre=manoeuvre)
+
+    def _crowded(self, route: _Route, grid: TimeGrid, timing: TimingOptions,
+                 crowded: list[list[int]]) -> None:
+        """Fail the attempt whose narrow lane is crowded: drones would enter it in the same
+        piece (found before any repair round runs).  On to the next rung (more time) without
+        the trajectory programs, which at 256 drones took minutes to fail."""
+        ladder, lim = self.ladder, self.sc.limits
+        lane = _names([self.ids[d] for d in crowded[0]])
+        ladder.failed(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
+                      f"entry pieces than drones on "
+                      f"{_attempt_label(grid, replace(timing, repair_sweeps=0))}",
+                      grid, retime=True, crowded=True)
+        stretch = ladder.arrival_time
+        if stretch is not None:  # half the stretch, or what the lanes need
+            ladder.whole = stretch
+            half = grid.arrival_time + 0.5 * (stretch - grid.arrival_time)
+            ladder.suspects = frozenset(d for lane in crowded for d in lane)
+            ladder.arrival_time = _uncrowded_time(route.paths, route.lengths, route.widths,
+                                                  self.sc.drone_radii, lim, ladder.timing,
+                                                  half, stretch, suspects=ladder.suspects)
+
+    def _trajectories(self, route: _Route, prob: TrajectoryProblem, timing: TimingOptions,
+                      from_flights: bool) -> _Flight | None:
+        """Stages 6-8 of one attempt: the per-drone flights, the relative constraints and
+        the fleet's program (decomposed, or joint); ``None`` when the attempt failed (then
+        recorded on the ladder)."""
+        sc, opt, clock, log, ladder, ids = (self.sc, self.opt, self.clock, self.log,
+                                            self.ladder, self.ids)
+        grid = prob.grid
         initial, lonely, stalled = _solve_each(prob, opt, log)
         clock.lap("initial")
         if initial is None:
@@ -855,24 +928,25 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                      if ladder.failure is None or ladder.failure.relative is None else None)
             ladder.failed(f"{what} on {_attempt_label(grid, timing)}", grid, retime=True,
                           suspects=frozenset(lonely), failure=blame)
-            continue
-        corners = np.stack([corridors[i].corners[grid.segment[i]] for i in range(len(ids))])
+            return None
+        corners = np.stack([route.corridors[i].corners[grid.segment[i]]
+                            for i in range(len(ids))])
         # the pairs and pieces whose corridors may meet: the same for every reference
         candidates = candidate_pieces(corridor_boxes(corners, sc.bounds), sc.drone_radii)
         initial, in_order = _lane_order(prob, initial, sc.drone_radii, corners, sc.bounds,
                                         opt, log, candidates)
-        stats["lane_order_repaired"] = [ids[d] for d in in_order]
+        self.stats["lane_order_repaired"] = [ids[d] for d in in_order]
         clock.lap("initial")
         rel_all = build_relative_constraints(initial, sc.drone_radii, corners, sc.bounds,
                                              opt.rsfc, pinned=pinned_control_points(prob),
                                              candidates=candidates)
         rel, deferred = rel_all.split_far(opt.rsfc.reach)
         clock.lap("rsfc")
-        cps = None
+        cps, decomposition = None, None
         if opt.decompose:
             cps, rel_dec, decomposition = solve_decomposed(
-                prob, initial, rel, deferred, solve, build, opt.rsfc.margin, opt.lazy_rounds,
-                pad=opt.window_pad, loose=opt.loose_split,
+                prob, initial, rel, deferred, self.solve, self.build, opt.rsfc.margin,
+                opt.lazy_rounds, pad=opt.window_pad, loose=opt.loose_split,
                 loose_drones=opt.loose_drones, proof_iterations=opt.group_iterations,
                 proved=lambda: clock.lap("qp_solve"),
                 # a fleet beyond the joint program fails the attempt either way: the proof
@@ -889,10 +963,10 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
                        f"could not be separated (the joint program of {len(ids)} drones "
                        "is not tried)")
                 ladder.failed(f"drones {_names([ids[d] for d in group])} {why} on "
-                              f"{_attempt_label(grid, timing, flown is not None)}", grid,
+                              f"{_attempt_label(grid, timing, from_flights)}", grid,
                               flights=initial, suspects=frozenset(group),
                               failure=_Failure(prob, rel_dec, grid, [], group))
-                continue
+                return None
         if cps is None:
             cps, rel = _solve_lazily(prob, rel, deferred, opt, clock, log)
             if decomposition is not None:
@@ -900,7 +974,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
         if cps is None:
             ladder.failed(f"joint program not solved on {_attempt_label(grid, timing)}", grid,
                           suspects=frozenset(), failure=_Failure(prob, rel, grid, []))
-            continue
+            return None
         for _ in range(opt.relinearise):
             rel2 = build_relative_constraints(cps, sc.drone_radii, corners, sc.bounds, opt.rsfc,
                                               strategy="max-margin", candidates=candidates)
@@ -909,40 +983,59 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
             if cps2 is None:
                 break
             cps, rel = cps2, rel2
-        break
-    base_t = sc.arrival_time if sc.arrival_time is not None else \
-        max(float(s.sum()) for s in lengths) / lim.cruise_speed
-    if grid.arrival_time > base_t * (1 + 1e-9):
-        stats["arrival_time_extended"] = {"from": base_t, "to": grid.arrival_time}
-    stats["recovery"] = ladder.attempts
-    stats["arrival_manoeuvre"] = manoeuvre
-    plan_obj = _make_plan(sc, asg, arrivals, paths, grid, cps, stats)
-    report = verify_plan(sc, plan_obj, opt.verify)
-    clock.lap("verify")
-    if not report.ok:
-        raise InfeasiblePlanError(
-            "the optimised plan failed independent verification (a planner bug, please report): "
-            + "; ".join(v.message for v in report.violations[:3]),
-            stage="verify",
-            constraint=report.violations[0].kind,
-        )
-    seconds = {name: 0.0 for name in STAGES} | clock.seconds
-    seconds["total"] = float(sum(clock.seconds.values()))
-    plan_obj.stats.update({
-        "stage_seconds": {k: round(v, 6) for k, v in seconds.items()},
-        "solver": {"name": "clarabel", "programs": log.programs, "iterations": log.iterations,
-                   "variables": log.largest[0], "constraints": log.largest[1]},
-        "decomposition": None if decomposition is None else decomposition.summary(),
-        "rsfc": {"pairs": rel.n_pairs, "all_pairs": len(ids) * (len(ids) - 1) // 2,
-                 "constraints": len(rel), "candidates": len(rel_all)},
-        "pieces": grid.n_pieces,
-        "jerk_cost": jerk_cost(cps, grid.piece_duration),
-        "min_separation_ratio": report.min_separation_ratio,
-        "min_clearance": float(np.min(report.min_clearance)) if len(report.min_clearance) else None,
-    })
-    return PlanResult(plan=plan_obj, roadmap=rm, assignment=asg, paths=paths,
-                      corridors=corridors, grid=grid, initial=initial, relative=rel,
-                      problem=prob, decomposition=decomposition, report=report)
+        return _Flight(grid=grid, problem=prob, initial=initial, control_points=cps,
+                       relative=rel, candidates=rel_all, decomposition=decomposition,
+                       manoeuvre=None)
+
+    def verified(self, route: _Route, flight: _Flight) -> PlanResult:
+        """Stage 9: the plan, checked by the independent verifier, with its statistics.
+
+        Raises
+        ------
+        InfeasiblePlanError
+            When the plan fails verification (a planner bug).
+        """
+        sc, opt, clock, log, stats = self.sc, self.opt, self.clock, self.log, self.stats
+        grid, cps, rel = flight.grid, flight.control_points, flight.relative
+        base_t = sc.arrival_time if sc.arrival_time is not None else \
+            max(float(s.sum()) for s in route.lengths) / sc.limits.cruise_speed
+        if grid.arrival_time > base_t * (1 + 1e-9):
+            stats["arrival_time_extended"] = {"from": base_t, "to": grid.arrival_time}
+        stats["recovery"] = self.ladder.attempts
+        stats["arrival_manoeuvre"] = flight.manoeuvre
+        plan_obj = _make_plan(sc, route.assignment, route.arrivals, route.paths, grid, cps,
+                              stats)
+        report = verify_plan(sc, plan_obj, opt.verify)
+        clock.lap("verify")
+        if not report.ok:
+            raise InfeasiblePlanError(
+                "the optimised plan failed independent verification (a planner bug, please "
+                "report): " + "; ".join(v.message for v in report.violations[:3]),
+                stage="verify",
+                constraint=report.violations[0].kind,
+            )
+        seconds = {name: 0.0 for name in STAGES} | clock.seconds
+        seconds["total"] = float(sum(clock.seconds.values()))
+        n = len(self.ids)
+        plan_obj.stats.update({
+            "stage_seconds": {k: round(v, 6) for k, v in seconds.items()},
+            "solver": {"name": "clarabel", "programs": log.programs,
+                       "iterations": log.iterations, "variables": log.largest[0],
+                       "constraints": log.largest[1]},
+            "decomposition": (None if flight.decomposition is None
+                              else flight.decomposition.summary()),
+            "rsfc": {"pairs": rel.n_pairs, "all_pairs": n * (n - 1) // 2,
+                     "constraints": len(rel), "candidates": len(flight.candidates)},
+            "pieces": grid.n_pieces,
+            "jerk_cost": jerk_cost(cps, grid.piece_duration),
+            "min_separation_ratio": report.min_separation_ratio,
+            "min_clearance": (float(np.min(report.min_clearance))
+                              if len(report.min_clearance) else None),
+        })
+        return PlanResult(plan=plan_obj, roadmap=route.roadmap, assignment=route.assignment,
+                          paths=route.paths, corridors=route.corridors, grid=grid,
+                          initial=flight.initial, relative=rel, problem=flight.problem,
+                          decomposition=flight.decomposition, report=report)
 
 
 class _Deconfliction:
