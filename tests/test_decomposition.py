@@ -619,3 +619,70 @@ def test_a_wave_solves_its_lead_first_and_fails_as_it_would_have(
     assert got == failed
     assert seen == batches
     assert tally[0] == sum(len(b) for b in batches)  # programs counted as solved
+
+
+def _spy_holds(monkeypatch, fail_held: bool) -> list[tuple]:
+    """Record every group program that holds pieces, with its drones' reference there;
+    with ``fail_held``, every such program is reported failed."""
+    import swarmsync.decomposition as dec
+    import swarmsync.pipeline as pipeline
+
+    real_program, real_solve_all = dec._group_program, pipeline._solve_all
+    held: list[tuple] = []
+
+    def program(prob, members, imposed, reference, busy, build, window, *args, **kwargs):
+        out = real_program(prob, members, imposed, reference, busy, build, window, *args,
+                           **kwargs)
+        if out[0].free is not None:
+            held.append((out[0], reference[members, window[0]:window[1]].copy()))
+        return out
+
+    def solve_all(qps, opt, log=None):
+        out = real_solve_all(qps, opt, log)
+        return [None if fail_held and q.free is not None else x
+                for q, x in zip(qps, out, strict=True)]
+
+    monkeypatch.setattr(dec, "_group_program", program)
+    monkeypatch.setattr(pipeline, "_solve_all", solve_all)
+    return held
+
+
+def _sixteen() -> ss.Scenario:
+    from swarmsync.generate import generate_scenario
+
+    return generate_scenario("open", drones=16, goals=6, zones=30, seed=0)
+
+
+def test_a_window_holds_its_drones_pieces_far_from_their_close_approaches(monkeypatch) -> None:
+    """16 drones: a window's drones are re-planned near the pieces where they come close
+    only: the program is smaller, its held pieces are the reference exactly, and the plan
+    verifies."""
+    sc = _sixteen()
+    held = _spy_holds(monkeypatch, fail_held=False)
+    res = ss.plan_detailed(sc)
+    assert res.decomposition is not None and res.decomposition.windows >= 1
+    assert held, "no window held a piece"
+    for qp, reference in held:
+        assert qp.problem.n_variables < int(np.prod(qp.shape))
+        var_held = np.ones(int(np.prod(qp.shape)), dtype=bool)
+        var_held[qp.free] = False
+        kept = var_held.reshape(qp.shape).all(axis=(2, 3))  # the held pieces
+        assert kept.any()
+        cps = qp.control_points(np.zeros(qp.problem.n_variables))
+        np.testing.assert_allclose(cps[kept], reference[kept], rtol=0, atol=1e-9)
+    assert ss.verify_plan(sc, res.plan).ok
+
+
+def test_a_window_that_fails_with_pieces_held_is_solved_with_every_piece_free(
+        monkeypatch) -> None:
+    """When the program holding pieces fails, the window is solved with every piece free
+    instead: the plan is the one without holds."""
+    sc = _sixteen()
+    free = ss.plan_detailed(sc, PlannerOptions(window_holds=False))
+    held = _spy_holds(monkeypatch, fail_held=True)
+    res = ss.plan_detailed(sc)
+    assert held
+    assert res.decomposition is not None and not res.decomposition.fallback
+    np.testing.assert_allclose(np.stack([d.trajectory.control_points for d in res.plan.drones]),
+                               np.stack([d.trajectory.control_points for d in free.plan.drones]),
+                               atol=1e-9)

@@ -15,6 +15,7 @@ from swarmsync.trajopt import (
     TrajectoryQP,
     build_trajectory_qp,
     coarse_problem,
+    hold_pieces,
     jerk_cost,
     refined_control_points,
     solve_trajectory_qp,
@@ -132,6 +133,66 @@ def test_built_program_is_feasible_at_a_known_point() -> None:
     assert s[nz : nz + nn].min() > -1e-9  # corridor rows
     cones = s[nz + nn :].reshape(-1, 3)
     assert np.all(np.linalg.norm(cones[:, 1:], axis=1) <= cones[:, 0] + 1e-12)  # limits
+
+
+def _min_snap_control_points(length: float, duration: float, pieces: int) -> np.ndarray:
+    """The rest-to-rest least-snap line (degree 7, at rest to acceleration at both ends)."""
+    breaks = np.linspace(0, duration, pieces + 1)
+    cps = np.zeros((1, pieces, 8, 2))
+    for k in range(pieces):
+        tau = np.linspace(0, 1, 8)
+        s = (breaks[k] + tau * (breaks[k + 1] - breaks[k])) / duration
+        x = length * (35 * s**4 - 84 * s**5 + 70 * s**6 - 20 * s**7)
+        cps[0, k, :, 0] = np.linalg.solve(bernstein(7, tau), x)
+    return cps
+
+
+def test_holding_pieces_of_the_optimum_leaves_the_optimum() -> None:
+    """The least-jerk line with three of its eight pieces held at the quintic: the smaller
+    program's optimum is still the quintic, held pieces exactly, at its closed-form cost."""
+    length, duration, pieces = 100.0, 20.0, 8
+    qp = build_trajectory_qp(_line_problem(length, duration, pieces))
+    quintic = _quintic_control_points(length, duration, pieces)
+    held = np.zeros((1, pieces), dtype=bool)
+    held[0, [0, 3, 7]] = True
+    small = hold_pieces(qp, held, quintic)
+    assert small is not None
+    assert small.problem.n_variables == 5 * 8 * 2 and small.problem.n_constraints < \
+        qp.problem.n_constraints
+    sol = solve_trajectory_qp(small)
+    assert sol.status == "solved"
+    cps = small.control_points(sol.x)
+    np.testing.assert_array_equal(cps[held], quintic[held])
+    np.testing.assert_allclose(cps, quintic, atol=1e-4)
+    assert jerk_cost(cps, duration / pieces) == pytest.approx(720 * length**2 / duration**5,
+                                                               rel=1e-5)
+    assert np.abs(small.equality_residual(small.to_x(quintic))).max() < 1e-12
+
+
+def test_held_pieces_give_a_flight_of_the_whole_program() -> None:
+    """Held at another flight (the least-snap line), the free pieces' optimum meets every
+    row of the whole program, continuity across the held pieces included, and costs
+    between the quintic's (the whole program's optimum) and the least-snap line's; a
+    flight that leaves its corridor where it is held has no such program."""
+    length, duration, pieces = 100.0, 20.0, 8
+    qp = build_trajectory_qp(_line_problem(length, duration, pieces))
+    snap = _min_snap_control_points(length, duration, pieces)
+    held = np.zeros((1, pieces), dtype=bool)
+    held[0, [1, 2, 6]] = True
+    small = hold_pieces(qp, held, snap)
+    assert small is not None
+    cps = small.control_points(solve_trajectory_qp(small).x)
+    np.testing.assert_array_equal(cps[held], snap[held])
+    p = qp.problem
+    s = p.b - p.A @ qp.to_x(cps)
+    assert np.abs(s[: p.n_zero]).max() < 1e-7
+    assert s[p.n_zero : p.n_zero + p.n_nonneg].min() > -1e-7
+    h = duration / pieces
+    assert 720 * length**2 / duration**5 < jerk_cost(cps, h) < jerk_cost(snap, h)
+    away = snap.copy()
+    away[0, 2, :, 1] += 5000.0  # far outside the corridor (and the bounds)
+    assert hold_pieces(qp, held, away) is None
+    assert hold_pieces(qp, np.zeros_like(held), snap) is qp
 
 
 def test_speed_cone_binds_and_holds() -> None:

@@ -77,6 +77,7 @@ from swarmsync.trajopt import (
     HalfPlanes,
     TrajectoryProblem,
     TrajectoryQP,
+    hold_pieces,
     jerk_reference,
     solve_trajectory_qp,
 )
@@ -303,6 +304,7 @@ def _group_program(
     reference: np.ndarray, busy: np.ndarray, build: Callable[..., TrajectoryQP],
     window: tuple[int, int], owner: np.ndarray | None = None,
     deferred: np.ndarray | None = None, loose: _Loose | None = None,
+    hold: int | None = None,
 ) -> tuple[TrajectoryQP, int, int]:
     """The program of one group: joint RSFC inside, fixed half-planes against the rest.
 
@@ -315,6 +317,12 @@ def _group_program(
     :func:`window_problem`), with the constraints of those pieces.  With ``loose``, in a
     program of at least ``loose.drones`` drones, the constraints inside that the reference
     meets by ``loose.room`` [m] or more are midpoint splits too (fact 5 of the module).
+    With ``hold`` (pieces), a window (not a whole flight) re-plans each drone only within
+    ``hold`` pieces of the window's constraints that the reference has it closer than twice
+    their separation (its breaches among them), and holds its other pieces at the reference
+    (:func:`~swarmsync.trajopt.hold_pieces`): the window's drones over its whole span were
+    most of a window's variables (at 256 drones the largest program has 36,036 variables
+    instead of 49,500, and the stage takes 5.3 s instead of 7.1 s).
     Returns the built program, its number of half-planes and how many of them are such
     splits.
     """
@@ -348,6 +356,15 @@ def _group_program(
                     np.vstack([p.normal for p in parts]), np.vstack([p.bound for p in parts]))
     qp = build(window_problem(prob, members, first, stop, reference),
                group_constraints(imposed.select(~lax), members, prob.n_drones), halfplanes=hp)
+    if hold is not None and (first, stop) != (0, prob.grid.n_pieces):
+        near = imposed.margins(reference_w) < imposed.offset
+        free = np.zeros((len(members), stop - first), dtype=bool)
+        for end, mine in ((imposed.i, in_i & near), (imposed.j, in_j & near)):
+            for off in range(-hold, hold + 1):
+                free[index[end[mine]], np.clip(imposed.piece[mine] + off, 0, stop - first - 1)] \
+                    = True
+        held = hold_pieces(qp, ~free, reference[members, first:stop])
+        qp = qp if held is None else held  # (None: the reference breaks a held piece's row)
     return qp, len(hp), 2 * int(lax.sum())
 
 
@@ -425,7 +442,7 @@ def solve_decomposed(
     far: RelativeConstraints, solve: Solver, build: Callable[..., TrajectoryQP],
     margin: float, lazy_rounds: int, lookahead: float = 3.0, pad: int | None = 4,
     loose: float = math.inf, loose_drones: int = 48, proof_iterations: int = 60,
-    proved: Callable[[], None] | None = None, conic_proof: bool = True,
+    proved: Callable[[], None] | None = None, conic_proof: bool = True, hold: bool = False,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
     """Control points of the whole fleet from per-group programs, or ``None`` if one fails.
 
@@ -455,7 +472,10 @@ def solve_decomposed(
     each proof is made (the planner's clock counts it as solving).  ``conic_proof=False``
     leaves that check out (the linear one, made already, decides): for a caller that will
     not try the joint program either way, it only words the report (at 128 drones, seed 8,
-    it took 13-15 s a failed attempt for groups of 43 and 47 drones).
+    it took 13-15 s a failed attempt for groups of 43 and 47 drones).  With ``hold``, each
+    window re-plans its drones only near their close approaches (``pad`` pieces around
+    them) and holds their other pieces (:func:`_group_program`); a window that fails so is
+    solved again with every piece free before it counts as failed.
 
     Returns the control points, the constraints imposed in the end and a report; when a
     group fails, the report says which, and whether its own constraints are provably
@@ -473,7 +493,8 @@ def solve_decomposed(
         for _ in range(_GROWTHS + 1):
             cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                     margin, lazy_rounds, lookahead, units,
-                                                    tally, owner, lax, pad, proofs, lead)
+                                                    tally, owner, lax, pad, proofs, lead,
+                                                    pad if hold else None)
             if cps is not None:
                 return cps, imposed, replace(report, groups=groups, windows=len(units))
             if failed is None:
@@ -496,7 +517,8 @@ def solve_decomposed(
     for _ in range(_GROWTHS + 1):
         cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                 margin, lazy_rounds, lookahead, units, tally,
-                                                None, lax, pad, proofs, lead)
+                                                None, lax, pad, proofs, lead,
+                                                pad if hold else None)
         if cps is not None or failed is None:
             break
         if len(units[failed][0]) > _GROW_MOST:
@@ -557,6 +579,7 @@ def _attempt(
     margin: float, lazy_rounds: int, lookahead: float, units: list[_Unit],
     tally: list, owner: np.ndarray | None, loose: _Loose | None = None,
     patch_pad: int | None = None, proofs: _Proofs | None = None, lead: int | None = None,
+    hold: int | None = None,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition, int | None]:
     """One decomposed solve of :func:`solve_decomposed`: one program per unit, in waves.
 
@@ -600,7 +623,7 @@ def _attempt(
             todo = [[u for u in rounds[r] if r > start or u in pending]
                     for r in range(start, len(rounds))]
             failed = _solve_waves(prob, units, todo, start, wave, cps, imposed, owner, solve,
-                                  build, tally, split, loose, results, proofs, lead)
+                                  build, tally, split, loose, results, proofs, lead, hold)
             if failed is not None:
                 return None, imposed, report(units[failed][0]), failed
         left = far.margins(cps) if len(far) else np.zeros(0)
@@ -617,7 +640,8 @@ def _attempt(
         ends = set(zip(added.i.tolist(), pieces, strict=True)) | set(
             zip(added.j.tolist(), pieces, strict=True))
         patched = None if patch_pad is None else _patch(prob, cps, imposed, solve, build,
-                                                        patch_pad, tally, split, loose, proofs)
+                                                        patch_pad, tally, split, loose, proofs,
+                                                        hold)
         if patched is not None:
             cps, pending = patched, set()
             mended |= ends
@@ -662,7 +686,7 @@ def _solve_waves(
     wave: np.ndarray, cps: np.ndarray, imposed: RelativeConstraints,
     owner: np.ndarray | None, solve: Solver, build: Callable[..., TrajectoryQP],
     tally: list, split: list[int], loose: _Loose | None, results: dict[int, np.ndarray],
-    proofs: _Proofs | None = None, lead: int | None = None,
+    proofs: _Proofs | None = None, lead: int | None = None, hold: int | None = None,
 ) -> int | None:
     """Solve the units ``todo[r]`` of waves ``start + r`` in turn, each against ``cps`` as
     the waves before left it (updated in place, and ``results`` per unit); the unit that
@@ -687,17 +711,19 @@ def _solve_waves(
             busy[members, first:stop] = True
         deferred = wave > r  # solved (again) in a later wave
         built = [_group_program(prob, units[u][0], imposed, cps, busy, build, units[u][1],
-                                owner, deferred, loose) for u in now]
+                                owner, deferred, loose, hold) for u in now]
         ahead = now.index(lead) + 1 if lead in now and not any(b[2] for b in built) else 0
         sols = solve([qp for qp, _, _ in built[:ahead]]) if ahead else []
-        first_failure = next((at for at, sol in enumerate(sols) if sol is None), None)
-        if first_failure is not None:  # (no loose splits: no retry and no proof to make)
+        first_failure = next((at for at, sol in enumerate(sols)
+                              if sol is None and not _relaxable(built[at])), None)
+        if first_failure is not None:  # (nothing to retry, no proof to make)
             _count(built[:ahead], tally, split)
             return now[first_failure]
         if ahead < len(built):
             sols += solve([qp for qp, _, _ in built[ahead:]])
-        # a program whose loose pairs were split and that failed: all of them joint
-        again = [at for at, sol in enumerate(sols) if sol is None and built[at][2]]
+        # a program that held pieces or split loose pairs, and that failed: again with every
+        # piece free and every pair joint
+        again = [at for at, sol in enumerate(sols) if sol is None and _relaxable(built[at])]
         # one of them proven infeasible dooms the attempt: no retry, that unit failed
         doomed = next((at for at in again
                        if proofs is not None and proofs(units[now[at]][0], imposed)), None)
@@ -721,6 +747,12 @@ def _solve_waves(
     return None
 
 
+def _relaxable(built: tuple[TrajectoryQP, int, int]) -> bool:
+    """Whether a program (as :func:`_group_program` returns it) held pieces or split loose
+    pairs: built without either, it has more room."""
+    return built[0].free is not None or built[2] > 0
+
+
 def _count(built: list[tuple[TrajectoryQP, int, int]], tally: list, split: list[int]) -> None:
     """Add programs ``built`` (as :func:`_group_program` returns them) to the counts of
     programs, the largest program and the split half-planes."""
@@ -733,7 +765,7 @@ def _count(built: list[tuple[TrajectoryQP, int, int]], tally: list, split: list[
 def _patch(prob: TrajectoryProblem, cps: np.ndarray, imposed: RelativeConstraints,
            solve: Solver, build: Callable[..., TrajectoryQP], pad: int, tally: list,
            split: list[int], loose: _Loose | None,
-           proofs: _Proofs | None = None) -> np.ndarray | None:
+           proofs: _Proofs | None = None, hold: int | None = None) -> np.ndarray | None:
     """``cps`` with the breaches of ``imposed`` mended, or ``None`` if a program fails.
 
     The breaches get windows of their own (:func:`coupled_windows`, ``pad`` pieces, with the
@@ -747,7 +779,7 @@ def _patch(prob: TrajectoryProblem, cps: np.ndarray, imposed: RelativeConstraint
     rounds, wave = _waves_of(units)
     out = cps.copy()
     failed = _solve_waves(prob, units, rounds, 0, wave, out, imposed, owner, solve, build,
-                          tally, split, loose, {}, proofs)
+                          tally, split, loose, {}, proofs, hold=hold)
     return None if failed is not None else out
 
 

@@ -205,6 +205,13 @@ class PlannerOptions:
         Groups are first re-planned only in time windows around the constraints their
         reference trajectories break, this many pieces either side (the rest of each flight
         keeps its reference); ``None`` re-plans groups over the whole flight at once.
+    window_holds:
+        A window re-plans each of its drones only within ``window_pad`` pieces of the
+        window's constraints that its reference has closer than twice their separation, and
+        holds its other pieces at the reference; a window that fails so is solved again
+        with every piece free.  (A window spans every piece its drones' breaches join in
+        time, and most of a drone's pieces in it were far from any other drone.)  At 256
+        drones the largest program has 36,036 variables instead of 49,500.
     joint_drones:
         The most drones whose joint program is tried when a group's program fails without
         a proof that the joint one is infeasible too; a larger fleet goes on to its next
@@ -257,6 +264,7 @@ class PlannerOptions:
     loose_split: float = 5.0
     loose_drones: int = 48
     window_pad: int | None = 4
+    window_holds: bool = True
     joint_drones: int = 48
     threads: int | None = None
 
@@ -951,7 +959,8 @@ class _Planner:
                 proved=lambda: clock.lap("qp_solve"),
                 # a fleet beyond the joint program fails the attempt either way: the proof
                 # with the cones would only word its message (but the last one's, the error)
-                conic_proof=len(ids) <= opt.joint_drones or ladder.last())
+                conic_proof=len(ids) <= opt.joint_drones or ladder.last(),
+                hold=opt.window_holds)
             clock.lap("qp_solve")
             if cps is not None:
                 rel = rel_dec

@@ -37,6 +37,7 @@ __all__ = [
     "TrajectoryQP",
     "build_trajectory_qp",
     "coarse_problem",
+    "hold_pieces",
     "jerk_cost",
     "jerk_reference",
     "pinned_control_points",
@@ -148,6 +149,10 @@ class TrajectoryQP:
     likely_cones:
         Boolean per cone: the limits expected to bind (see ``TrajectoryProblem.pace``), or
         ``None``.
+    free, held:
+        For a program with some pieces held (:func:`hold_pieces`): the control-point
+        variables left free (indices into the whole vector, in order), and the whole vector
+        with the held ones' values; ``None`` when every control point is a variable.
     """
 
     problem: ConeProblem
@@ -157,22 +162,34 @@ class TrajectoryQP:
     relative_rows: np.ndarray
     counts: dict[str, int]
     likely_cones: np.ndarray | None = None
+    free: np.ndarray | None = None
+    held: np.ndarray | None = None
+
+    @property
+    def n_control_variables(self) -> int:
+        """Variables of the program that are control points (the rest are slacks)."""
+        return int(np.prod(self.shape)) if self.free is None else len(self.free)
 
     def control_points(self, x: np.ndarray) -> np.ndarray:
         """(N, K, n + 1, 2) control points [m] of a solution vector ``x``."""
-        return self.centre + self.scale * np.asarray(x).reshape(self.shape)
+        x = np.asarray(x)
+        if self.free is not None and self.held is not None:
+            whole = self.held.copy()
+            whole[self.free] = x[: len(self.free)]
+            x = whole
+        return self.centre + self.scale * x[: int(np.prod(self.shape))].reshape(self.shape)
 
     def to_x(self, cps: np.ndarray) -> np.ndarray:
         """Solution vector of control points ``cps`` (N, K, n + 1, 2) [m]."""
-        return ((np.asarray(cps) - self.centre) / self.scale).ravel()
+        whole = ((np.asarray(cps) - self.centre) / self.scale).ravel()
+        return whole if self.free is None else whole[self.free]
 
     @cached_property
     def equalities(self) -> tuple[sp.csc_matrix, np.ndarray]:
         """``(A_eq, b_eq)``: the equality rows (boundary states, C2 continuity) on the
         control-point variables."""
         p = self.problem
-        nv = int(np.prod(self.shape))
-        return p.A[: p.n_zero, :nv].tocsc(), p.b[: p.n_zero]
+        return p.A[: p.n_zero, : self.n_control_variables].tocsc(), p.b[: p.n_zero]
 
     def equality_residual(self, x: np.ndarray) -> np.ndarray:
         """``b_eq - A_eq x`` of a solution vector ``x`` (slack variables, if any, ignored)."""
@@ -458,6 +475,61 @@ def build_trajectory_qp(
     return TrajectoryQP(problem=cone, shape=shape, centre=centre, scale=float(scale),
                         relative_rows=rel_first + eq.n, counts=counts,
                         likely_cones=np.concatenate(likely) if likely else None)
+
+
+def hold_pieces(qp: TrajectoryQP, held: np.ndarray, cps: np.ndarray,
+                tolerance: float = 1e-7) -> TrajectoryQP | None:
+    """``qp`` with the control points of the (drone, piece) cells ``held`` ((N, K) boolean)
+    kept at ``cps`` ((N, K, n + 1, 2) [m]): a smaller program over the other control points.
+
+    The held variables are substituted into the cost and every row; a row (or a cone) left
+    with no variable is a condition on ``cps`` alone and is dropped when ``cps`` meets it
+    (to ``tolerance``, in the program's scaled units).  A free piece next to a held one is
+    then pinned to it by the continuity rows, position, velocity and acceleration, as a
+    window's edge is to the reference.  Returns ``None`` when ``cps`` breaks such a row
+    (the program with those cells held has no solution), and ``qp`` itself when nothing is
+    held.  Not for programs with slack variables.
+    """
+    p = qp.problem
+    nv = int(np.prod(qp.shape))
+    if p.n_variables != nv:
+        raise ValueError("hold_pieces takes programs without slack variables")
+    if qp.free is not None:
+        raise ValueError("the program already holds pieces")
+    var_held = np.repeat(np.asarray(held, dtype=bool).ravel(), qp.shape[2] * qp.shape[3])
+    if not var_held.any():
+        return qp
+    free = np.flatnonzero(~var_held)
+    x_held = np.where(var_held, qp.to_x(cps), 0.0)
+    a = p.A.tocsc()
+    b = p.b - a @ x_held
+    # the cost's gradient from the held part: (P + P' - diag P) x_held on the free ones
+    grad = p.P @ x_held + p.P.T @ x_held - p.P.diagonal() * x_held
+    a_free = a[:, free]
+    used = np.bincount(a_free.indices, minlength=a.shape[0]) > 0
+    n_lin = p.n_zero + p.n_nonneg
+    keep = used.copy()
+    const_eq = ~used[: p.n_zero]
+    const_in = ~used[p.n_zero : n_lin]
+    if (np.abs(b[: p.n_zero][const_eq]) > tolerance).any() or \
+            (b[p.n_zero : n_lin][const_in] < -tolerance).any():
+        return None
+    cone_used = used[n_lin:].reshape(-1, 3).any(axis=1)
+    s = b[n_lin:].reshape(-1, 3)[~cone_used]
+    if (s[:, 0] - np.hypot(s[:, 1], s[:, 2]) < -tolerance).any():
+        return None
+    keep[n_lin:] = np.repeat(cone_used, 3)
+    new_row = np.cumsum(keep) - 1
+    rel_rows = np.where(keep[qp.relative_rows], new_row[qp.relative_rows], -1) \
+        if len(qp.relative_rows) else qp.relative_rows
+    reduced = ConeProblem(
+        P=p.P.tocsc()[free][:, free].tocsc(), q=(p.q + grad)[free],
+        A=a_free[keep].tocsc(), b=b[keep], n_zero=int(keep[: p.n_zero].sum()),
+        n_nonneg=int(keep[p.n_zero : n_lin].sum()), n_soc3=int(cone_used.sum()),
+        cost_unit=p.cost_unit)
+    likely = None if qp.likely_cones is None else qp.likely_cones[cone_used]
+    return replace(qp, problem=reduced, relative_rows=rel_rows, likely_cones=likely, free=free,
+                   held=x_held)
 
 
 def _jerk_hessian(degree: int, factor: np.ndarray) -> sp.csc_matrix:
