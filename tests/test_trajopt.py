@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -34,17 +35,30 @@ def _line_problem(length: float, duration: float, pieces: int) -> TrajectoryProb
                              bounds=(-1000, -1000, 1000, 1000))
 
 
-def _quintic_control_points(length: float, duration: float, pieces: int) -> np.ndarray:
-    """The rest-to-rest minimum-jerk line, restricted to each piece and raised to degree 7."""
+def _line_control_points(length: float, duration: float, pieces: int, degree: int,
+                         progress: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """The rest-to-rest line ``x = length * progress(t / duration)`` (a polynomial of
+    ``degree``), restricted to each piece and raised to degree 7."""
     breaks = np.linspace(0, duration, pieces + 1)
     cps = np.zeros((1, pieces, 8, 2))
     for k in range(pieces):
-        tau = np.linspace(0, 1, 6)
+        tau = np.linspace(0, 1, degree + 1)
         s = (breaks[k] + tau * (breaks[k + 1] - breaks[k])) / duration
-        x = length * (10 * s**3 - 15 * s**4 + 6 * s**5)
-        c5 = np.linalg.solve(bernstein(5, tau), x)  # interpolate the quintic exactly
-        cps[0, k, :, 0] = elevation_matrix(5, 7) @ c5
+        c = np.linalg.solve(bernstein(degree, tau), length * progress(s))  # exactly
+        cps[0, k, :, 0] = c if degree == 7 else elevation_matrix(degree, 7) @ c
     return cps
+
+
+def _quintic_control_points(length: float, duration: float, pieces: int) -> np.ndarray:
+    """The rest-to-rest minimum-jerk line."""
+    return _line_control_points(length, duration, pieces, 5,
+                                lambda s: 10 * s**3 - 15 * s**4 + 6 * s**5)
+
+
+def _min_snap_control_points(length: float, duration: float, pieces: int) -> np.ndarray:
+    """The rest-to-rest least-snap line (degree 7, at rest to acceleration at both ends)."""
+    return _line_control_points(length, duration, pieces, 7,
+                                lambda s: 35 * s**4 - 84 * s**5 + 70 * s**6 - 20 * s**7)
 
 
 @pytest.mark.parametrize("pieces", [1, 3, 8])
@@ -133,18 +147,6 @@ def test_built_program_is_feasible_at_a_known_point() -> None:
     assert s[nz : nz + nn].min() > -1e-9  # corridor rows
     cones = s[nz + nn :].reshape(-1, 3)
     assert np.all(np.linalg.norm(cones[:, 1:], axis=1) <= cones[:, 0] + 1e-12)  # limits
-
-
-def _min_snap_control_points(length: float, duration: float, pieces: int) -> np.ndarray:
-    """The rest-to-rest least-snap line (degree 7, at rest to acceleration at both ends)."""
-    breaks = np.linspace(0, duration, pieces + 1)
-    cps = np.zeros((1, pieces, 8, 2))
-    for k in range(pieces):
-        tau = np.linspace(0, 1, 8)
-        s = (breaks[k] + tau * (breaks[k + 1] - breaks[k])) / duration
-        x = length * (35 * s**4 - 84 * s**5 + 70 * s**6 - 20 * s**7)
-        cps[0, k, :, 0] = np.linalg.solve(bernstein(7, tau), x)
-    return cps
 
 
 def test_holding_pieces_of_the_optimum_leaves_the_optimum() -> None:
