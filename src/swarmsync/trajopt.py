@@ -143,7 +143,8 @@ class TrajectoryQP:
     centre, scale:
         ``p = centre + scale * X``.
     relative_rows:
-        (M,) first row (in ``problem.A``) of each relative constraint's ``n + 1`` rows.
+        (M,) first row (in ``problem.A``) of each relative constraint's ``n + 1`` rows (-1
+        where :func:`hold_pieces` dropped it).
     counts:
         Row counts per constraint family, for reports.
     likely_cones:
