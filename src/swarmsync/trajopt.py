@@ -617,9 +617,12 @@ def refined_control_points(cps: np.ndarray, parts: np.ndarray) -> np.ndarray:
     """(N, sum(parts), n + 1, 2) control points of the grid's pieces, from the (N, K_c, n + 1,
     2) ones of :func:`coarse_problem`'s pieces that span ``parts`` of them: the same curves,
     each coarse piece cut into equal parts."""
+    parts = np.asarray(parts)
+    if (parts == 1).all():  # nothing merged (the grid's own pieces)
+        return np.asarray(cps)
     n = cps.shape[2] - 1
     out = []
-    for k, c in enumerate(np.asarray(parts).tolist()):
+    for k, c in enumerate(parts.tolist()):
         piece = cps[:, k]
         out.append(piece[:, None] if c == 1 else
                    np.einsum("jic,ncd->njid", split_matrices(n, c), piece))
