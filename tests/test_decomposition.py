@@ -686,3 +686,18 @@ def test_a_window_that_fails_with_pieces_held_is_solved_with_every_piece_free(
     np.testing.assert_allclose(np.stack([d.trajectory.control_points for d in res.plan.drones]),
                                np.stack([d.trajectory.control_points for d in free.plan.drones]),
                                atol=1e-9)
+
+
+def test_a_window_none_of_whose_pairs_come_close_holds_nothing() -> None:
+    """A window whose constraints all keep their drones far apart (none here) is re-planned
+    whole: holding every piece would leave a program without a variable."""
+    from swarmsync.decomposition import _group_program
+    from swarmsync.trajopt import build_trajectory_qp
+
+    res = ss.plan_detailed(_sixteen())
+    none = np.zeros(0, dtype=np.int64)
+    imposed = _constraints(none, none, none, np.zeros((0, 2)), np.zeros(0))
+    busy = np.zeros(res.initial.shape[:2], dtype=bool)
+    qp, _, _ = _group_program(res.problem, [0, 1], imposed, res.initial, busy,
+                              build_trajectory_qp, (10, 20), hold=4)
+    assert qp.free is None and qp.problem.n_variables == int(np.prod(qp.shape))

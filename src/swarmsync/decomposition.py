@@ -363,8 +363,9 @@ def _group_program(
             for off in range(-hold, hold + 1):
                 free[index[end[mine]], np.clip(imposed.piece[mine] + off, 0, stop - first - 1)] \
                     = True
-        held = hold_pieces(qp, ~free, reference[members, first:stop])
-        qp = qp if held is None else held  # (None: the reference breaks a held piece's row)
+        # (None: the reference breaks a held piece's row; nothing close: all re-planned)
+        held = hold_pieces(qp, ~free, reference[members, first:stop]) if free.any() else None
+        qp = qp if held is None else held
     return qp, len(hp), 2 * int(lax.sum())
 
 
