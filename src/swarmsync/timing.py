@@ -1439,7 +1439,10 @@ def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.
     shortest path over (segment, pieces so far): a dynamic program.  Letting each segment
     pick each other drone's order for itself gives a lower bound by the same program; where
     the path it finds uses one order for every drone, it is optimal.  Otherwise the drone
-    whose mixed orders cost the most is branched on (before, after), best bound first.
+    whose mixed orders cost the most is branched on (before, after), best bound first; a
+    node keeps its program's steps, and a child's are its parent's plus the cost of the
+    order it fixes (one addition, not one per fixed drone: at 256 drones, with up to 20
+    nodes a program, summing them from the root was 40 % of the branch and bound).
     ``who`` numbers the other drone of each row, ``slot`` is the order that makes the row
     bind (1 after, 0 before, -1 both).  After ``_NODES`` nodes the best schedule found is
     kept.  Ties go to the current counts.  ``entry`` (>= 0 where fixed) is the number of
@@ -1498,25 +1501,19 @@ def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.
 
     fixing: dict[tuple[int, int], np.ndarray] = {}  # what fixing drone j's order z adds
 
-    def bound(fixed: np.ndarray) -> tuple[float, np.ndarray]:
-        step_cost = free_cost.copy()
-        for j in np.flatnonzero(fixed >= 0).tolist():
-            z = int(fixed[j])
-            add = fixing.get((j, z))
-            if add is None:
-                add = fixing[j, z] = tables[:, j, z] - free[:, j]
-            step_cost += add
+    def bound(step_cost: np.ndarray) -> tuple[float, np.ndarray]:
+        """The least-cost path's cost with these steps, and its spare counts."""
         d = path(step_cost)
         before = np.cumsum(d) - d
         return float(step_cost[np.arange(n_s), before, d].sum()), d
 
     best_cost, best = costs(counts - floor)[0], counts - floor
     root = np.full(n_w, -1)
-    lb, d = bound(root)
-    heap = [(lb, 0, root, d)]
+    lb, d = bound(free_cost)
+    heap = [(lb, 0, root, d, free_cost)]
     opened = 0
     while heap and opened < _NODES:
-        lb, _, fixed, d = heapq.heappop(heap)
+        lb, _, fixed, d, steps = heapq.heappop(heap)
         if lb >= best_cost - 1e-9:
             break
         opened += 1
@@ -1530,9 +1527,13 @@ def _least_cost_counts(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.
         for z in (0, 1):
             child = fixed.copy()
             child[j] = z
-            clb, cd = bound(child)
+            add = fixing.get((j, z))
+            if add is None:
+                add = fixing[j, z] = tables[:, j, z] - free[:, j]
+            child_steps = steps + add  # the parent's steps and this order's cost
+            clb, cd = bound(child_steps)
             if clb < best_cost - 1e-9:
-                heapq.heappush(heap, (clb, opened * 2 + z, child, cd))
+                heapq.heappush(heap, (clb, opened * 2 + z, child, cd, child_steps))
     return floor + best
 
 
