@@ -9,7 +9,7 @@ import pytest
 import scipy.sparse as sp
 
 from swarmsync.safe_corridors import build_corridors
-from swarmsync.solvers import SolverOptions, _rows_of, solve_cone_problem
+from swarmsync.solvers import SolverOptions, rows_of, solve_cone_problem
 from swarmsync.timing import TimeGrid, allocate_pieces
 from swarmsync.trajopt import (
     LIKELY_PACE,
@@ -97,8 +97,8 @@ def test_rows_of_keeps_the_rows_asked_for() -> None:
     rng = np.random.default_rng(3)
     a = sp.random(60, 25, density=0.2, format="csc", random_state=rng)
     rows = rng.random(60) < 0.4
-    assert abs(_rows_of(a, rows) - a.tocsr()[rows]).max() == 0.0
-    assert _rows_of(a, np.zeros(60, dtype=bool)).shape == (0, 25)
+    assert abs(rows_of(a, rows) - a.tocsr()[rows]).max() == 0.0
+    assert rows_of(a, np.zeros(60, dtype=bool)).shape == (0, 25)
 
 
 @pytest.mark.parametrize("bound", [-5.0, 39.0, 41.0, 60.0])

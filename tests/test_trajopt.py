@@ -149,16 +149,24 @@ def test_built_program_is_feasible_at_a_known_point() -> None:
     assert np.all(np.linalg.norm(cones[:, 1:], axis=1) <= cones[:, 0] + 1e-12)  # limits
 
 
+def _held_line(flight: Callable[[float, float, int], np.ndarray], pieces_held: list[int],
+               ) -> tuple[TrajectoryQP, np.ndarray, np.ndarray, TrajectoryQP]:
+    """The program of a 100 m line in 20 s on 8 pieces, a ``flight`` of it, the cells of
+    ``pieces_held`` and the program with them held at the flight."""
+    qp = build_trajectory_qp(_line_problem(100.0, 20.0, 8))
+    cps = flight(100.0, 20.0, 8)
+    held = np.zeros((1, 8), dtype=bool)
+    held[0, pieces_held] = True
+    small = hold_pieces(qp, held, cps)
+    assert small is not None
+    return qp, cps, held, small
+
+
 def test_holding_pieces_of_the_optimum_leaves_the_optimum() -> None:
     """The least-jerk line with three of its eight pieces held at the quintic: the smaller
     program's optimum is still the quintic, held pieces exactly, at its closed-form cost."""
     length, duration, pieces = 100.0, 20.0, 8
-    qp = build_trajectory_qp(_line_problem(length, duration, pieces))
-    quintic = _quintic_control_points(length, duration, pieces)
-    held = np.zeros((1, pieces), dtype=bool)
-    held[0, [0, 3, 7]] = True
-    small = hold_pieces(qp, held, quintic)
-    assert small is not None
+    qp, quintic, held, small = _held_line(_quintic_control_points, [0, 3, 7])
     assert small.problem.n_variables == 5 * 8 * 2 and small.problem.n_constraints < \
         qp.problem.n_constraints
     sol = solve_trajectory_qp(small)
@@ -177,12 +185,7 @@ def test_held_pieces_give_a_flight_of_the_whole_program() -> None:
     between the quintic's (the whole program's optimum) and the least-snap line's; a
     flight that leaves its corridor where it is held has no such program."""
     length, duration, pieces = 100.0, 20.0, 8
-    qp = build_trajectory_qp(_line_problem(length, duration, pieces))
-    snap = _min_snap_control_points(length, duration, pieces)
-    held = np.zeros((1, pieces), dtype=bool)
-    held[0, [1, 2, 6]] = True
-    small = hold_pieces(qp, held, snap)
-    assert small is not None
+    qp, snap, held, small = _held_line(_min_snap_control_points, [1, 2, 6])
     cps = small.control_points(solve_trajectory_qp(small).x)
     np.testing.assert_array_equal(cps[held], snap[held])
     p = qp.problem

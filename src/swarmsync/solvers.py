@@ -16,8 +16,8 @@ import numpy as np
 import scipy.sparse as sp
 
 __all__ = ["ConeProblem", "ConeSolution", "LinearSolution", "MilpSolution", "SolverOptions",
-           "linear_part_infeasible", "solve_cone_problem", "solve_linear_part", "solve_milp",
-           "worker_threads"]
+           "linear_part_infeasible", "rows_of", "solve_cone_problem", "solve_linear_part",
+           "solve_milp", "worker_threads"]
 
 
 def worker_threads(threads: int | None) -> int:
@@ -128,7 +128,7 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None,
     spent, seconds = 0, 0.0
     for _ in range(opt.cone_rounds):
         rows = np.concatenate([np.ones(n_lin, dtype=bool), np.repeat(keep, 3)])
-        sub = replace(prob, A=_rows_of(prob.A, rows), b=prob.b[rows], n_soc3=int(keep.sum()))
+        sub = replace(prob, A=rows_of(prob.A, rows), b=prob.b[rows], n_soc3=int(keep.sum()))
         sol = _solve_clarabel(sub, opt)
         spent, seconds = spent + sol.iterations, seconds + sol.seconds
         if sol.x is None:  # infeasible (a proof for prob), or failed: as prob would
@@ -147,7 +147,7 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None,
 _CONE_ROOM = 0.05
 
 
-def _rows_of(a: sp.csc_matrix, rows: np.ndarray) -> sp.csc_matrix:
+def rows_of(a: sp.csc_matrix, rows: np.ndarray) -> sp.csc_matrix:
     """The rows of CSC matrix ``a`` where boolean ``rows`` is true, renumbered in order
     (a mask on the stored entries: no conversion to rows and back)."""
     take = rows[a.indices]
@@ -302,7 +302,7 @@ def linear_part_infeasible(prob: ConeProblem, time_limit: float = 30.0) -> bool:
 
     nz, nn = prob.n_zero, prob.n_nonneg
     b = prob.b[: nz + nn]
-    h = _highs(prob.q, _rows_of(prob.A, np.arange(prob.A.shape[0]) < nz + nn),
+    h = _highs(prob.q, rows_of(prob.A, np.arange(prob.A.shape[0]) < nz + nn),
                np.concatenate([b[:nz], np.full(nn, -np.inf)]), b,
                np.full(prob.A.shape[1], -np.inf), np.full(prob.A.shape[1], np.inf))
     h.setOptionValue("solver", "ipx")

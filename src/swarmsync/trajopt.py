@@ -28,7 +28,13 @@ import scipy.sparse as sp
 from swarmsync.bezier import jerk_cost_matrix, split_matrices
 from swarmsync.relative_corridors import RelativeConstraints
 from swarmsync.safe_corridors import Corridors
-from swarmsync.solvers import ConeProblem, ConeSolution, SolverOptions, solve_cone_problem
+from swarmsync.solvers import (
+    ConeProblem,
+    ConeSolution,
+    SolverOptions,
+    rows_of,
+    solve_cone_problem,
+)
 from swarmsync.timing import TimeGrid
 
 __all__ = [
@@ -525,7 +531,7 @@ def hold_pieces(qp: TrajectoryQP, held: np.ndarray, cps: np.ndarray,
         if len(qp.relative_rows) else qp.relative_rows
     reduced = ConeProblem(
         P=p.P.tocsc()[free][:, free].tocsc(), q=(p.q + grad)[free],
-        A=a_free[keep].tocsc(), b=b[keep], n_zero=int(keep[: p.n_zero].sum()),
+        A=rows_of(a_free, keep), b=b[keep], n_zero=int(keep[: p.n_zero].sum()),
         n_nonneg=int(keep[p.n_zero : n_lin].sum()), n_soc3=int(cone_used.sum()),
         cost_unit=p.cost_unit)
     likely = None if qp.likely_cones is None else qp.likely_cones[cone_used]
