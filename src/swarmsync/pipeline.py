@@ -798,6 +798,7 @@ class _Planner:
         self.log = _Programs()
         self.stats: dict[str, Any] = {}
         self.ids = sc.drone_ids
+        self.ladder = _Ladder(opt, _first_rung(opt, len(sc.drones)), sc.arrival_time)
         # group and window programs: capped in iterations and time
         self.capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations,
                                                   time_limit=opt.group_time_limit))
@@ -845,7 +846,7 @@ class _Planner:
             When the ladder ends without a plan.
         """
         sc, opt, lim, ids = self.sc, self.opt, self.sc.limits, self.ids
-        self.ladder = ladder = _Ladder(opt, _first_rung(opt, len(sc.drones)), sc.arrival_time)
+        ladder = self.ladder
         goal_ids = [sc.goals[g].id for g in route.assignment.goal]
         deconfliction = _Deconfliction(route.paths, sc.drone_radii, route.widths, lim,
                                        opt.threads)
