@@ -231,7 +231,9 @@ class PlannerOptions:
     threads:
         Threads that solve independent programs (per drone, per group, and the
         deconfliction's reschedules) at once; ``None``:
-        one per CPU (at most 8).  The plan does not depend on it.
+        one per CPU (at most 8).  The plan does not depend on it.  Small per-drone programs
+        (fewer than 400 variables on average) and fleets of fewer than 192 drones'
+        reschedules use one: threads only slow them down.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
@@ -625,6 +627,9 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
         return lambda: build_trajectory_qp(p)
 
     lazy = _lazy_limits(opt)
+    pieces = sum(p.grid.n_pieces for p, _ in coarse) / max(len(coarse), 1)
+    if pieces * (prob.degree + 1) * 2 < _THREADED_VARIABLES:
+        lazy = replace(lazy, threads=1)
     outcomes = _solve_all_outcomes([program(p) for p, _ in coarse], lazy, log,
                                    build_ahead=True)
     flights: list[np.ndarray | None] = [
@@ -642,6 +647,16 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
     if failed:
         return None, failed, all(stalled[d] for d in failed)
     return np.stack([f for f in flights if f is not None]), [], False
+
+
+#: Per-drone programs with fewer variables than this (on average) are solved on one thread:
+#: the Python around a small program (its assembly, Clarabel's setup: they hold the GIL) is
+#: as long as its solve, and the threads only contend for the GIL.  The stage in plans, on
+#: two cores, two threads against one: the paper (156 variables) 14.3-14.9 ms against
+#: 12.9 ms; 16 drones (131) 54 against 47 ms; 32 drones (198) 120 against 107 ms; 64 drones
+#: (268) 264 against 258 ms; 128 drones (500) 824 against 872 ms; 256 drones (960) about
+#: 1.8 s against 3.0 s.
+_THREADED_VARIABLES = 400
 
 
 def _lane_order(prob: TrajectoryProblem, initial: np.ndarray, radii: np.ndarray,

@@ -566,7 +566,7 @@ def _piece_durations(grid: TimeGrid) -> np.ndarray:
     (a drone's own coarser grid, see :func:`coarse_problem`)."""
     steps = np.diff(grid.breaks)
     h = grid.piece_duration
-    if np.allclose(steps, h, rtol=1e-9, atol=0.0):
+    if (np.abs(steps - h) <= 1e-9 * abs(h)).all():  # (np.allclose's test, a tenth of its time)
         return np.full(len(steps), h)
     return steps
 
