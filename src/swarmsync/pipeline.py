@@ -232,7 +232,7 @@ class PlannerOptions:
         Threads that solve independent programs (per drone, per group, and the
         deconfliction's reschedules) at once; ``None``:
         one per CPU (at most 8).  The plan does not depend on it.  Small per-drone programs
-        (fewer than 400 variables on average) and fleets of fewer than 192 drones'
+        (fewer than 400 variables on average) and fleets of fewer than 384 drones'
         reschedules use one: threads only slow them down.
     """
 

@@ -558,11 +558,13 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
 
 
 #: Fleets smaller than this are rescheduled on one thread: their programs are too small for
-#: the thread pool's hand-offs to pay.  Measured on two cores, one thread against two: 5
-#: drones 3.6 against 4.0 ms; 64 drones (the benchmark's first attempt) 214-234 against
-#: 305-356 ms, and with three repair rounds 631 against 855 ms; 128 drones 1.05 against
-#: 1.16 s, and 2.95 against 3.09 s; 256 drones, three repair rounds, 27-28 against 22.7 s.
-_THREADED_DRONES = 192
+#: the thread pool's hand-offs to pay, and the GIL is held for most of each one.  Measured on
+#: two cores, one thread against two, on the benchmark's recorded calls: 256 drones, the
+#: prioritised pass 1.72-1.94 s against 2.23-2.38 s, with three repair rounds 6.6-6.7 s
+#: against 7.2-7.5 s (256 drones seed 4's pass: 1.75-1.79 s against 2.15-2.19 s); 384
+#: drones (160 zones, 64 goals), the pass 4.27-4.38 s against 4.20-4.55 s.  (When the
+#: programs were slower, two threads gained at 128 drones and up.)
+_THREADED_DRONES = 384
 
 
 def deconflict_waypoints(
