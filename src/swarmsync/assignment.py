@@ -3,8 +3,8 @@
 
 The paper's cost is total path cost plus a *spread* term (goals covered) and a *force* term
 (drones per goal).  We solve it exactly as a small mixed-integer program on HiGHS
-(the relaxation through ``scipy.optimize.milp``, branch and bound through ``highspy``,
-:func:`swarmsync.solvers.solve_milp`):
+through ``highspy`` (the relaxation by :func:`swarmsync.solvers.solve_lp`, branch and bound
+by :func:`swarmsync.solvers.solve_milp`):
 
 * ``x[d, g, a]`` = 1 when drone ``d`` flies to goal ``g`` through approach slot ``a``;
 * ``y[g, m]`` = 1 when goal ``g`` has at least ``m`` drones.
@@ -36,7 +36,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse import coo_matrix, csc_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
@@ -46,7 +45,7 @@ from swarmsync.geometry import segment_distance
 from swarmsync.roadmap import Roadmap
 from swarmsync.scenario import Scenario
 from swarmsync.search import PathTable
-from swarmsync.solvers import MilpSolution, solve_milp
+from swarmsync.solvers import MilpSolution, solve_lp, solve_milp
 
 __all__ = [
     "Assignment",
@@ -391,32 +390,27 @@ class _Program:
 
 
 def _solve(program: _Program, lb: np.ndarray, ub: np.ndarray, integer: bool) -> MilpSolution:
-    """``program`` within the bounds ``lb <= v <= ub``: its linear relaxation, or with every
-    variable integer (branch and bound, :func:`~swarmsync.solvers.solve_milp`).
+    """``program`` within the bounds ``lb <= v <= ub``: its linear relaxation
+    (:func:`~swarmsync.solvers.solve_lp`), or with every variable integer (branch and bound,
+    :func:`~swarmsync.solvers.solve_milp`).
 
-    The relaxation is solved by HiGHS through ``scipy.optimize.milp``, as in earlier
-    releases.  Its optimum is rarely one vertex: drones whose paths join at a node can swap
-    slots at no cost, and the ties that tell them apart are below the simplex method's
+    The relaxation's optimum is rarely one vertex: drones whose paths join at a node can
+    swap slots at no cost, and the ties that tell them apart are below the simplex method's
     tolerances.  Which vertex comes back decides plans one by one, no better or worse on
-    average.  Through ``highspy`` (HiGHS 1.16, Devex pricing), 40 of the 64-drone
-    benchmark's drones take other slots at the same cost and its deconfliction needs a
-    program over whole flights (3.2 s instead of 1.6 s), while on 40 seeds there were 34
-    first attempts instead of 32.  By column generation (0.9 s instead of 3.5-4.6 s at 256 drones),
-    the 256-drone benchmark's vertex sends 22 drones through one narrow lane, and it plans on
-    its fourth attempt (124 s instead of about 22 s).  So scipy's vertex is kept: the plans
-    measured stay.  An assignment that saw lanes could choose among equal costs on purpose.
+    average.  The relaxation is solved as earlier releases solved it through
+    ``scipy.optimize.milp`` (HiGHS's dual simplex with presolve, which gives the same vertex
+    on every program measured).  With Devex pricing, 40 of the 64-drone benchmark's drones
+    take other slots at the same cost and its deconfliction needs a program over whole
+    flights (3.2 s instead of 1.6 s), while on 40 seeds there were 34 first attempts instead
+    of 32.  By column generation (0.9 s instead of 3.5-4.6 s at 256 drones), the 256-drone
+    benchmark's vertex sends 22 drones through one narrow lane, and it plans on its fourth
+    attempt (124 s instead of about 22 s).  So that vertex is kept: the plans measured stay.
+    An assignment that saw lanes could choose among equal costs on purpose.
     """
     if integer:
         return solve_milp(program.cost, program.rows, program.lower, program.upper, lb, ub,
                           program.gap)
-    res = milp(program.cost, constraints=LinearConstraint(program.rows, program.lower,
-                                                          program.upper),
-               integrality=np.zeros(len(program.cost)), bounds=Bounds(lb, ub),
-               options={"presolve": True})
-    if res.status == 0 and res.x is not None:
-        return MilpSolution("optimal", np.asarray(res.x), float(res.fun), str(res.message))
-    return MilpSolution("infeasible" if res.status == 2 else "failed", None, float("nan"),
-                       str(res.message))
+    return solve_lp(program.cost, program.rows, program.lower, program.upper, lb, ub)
 
 
 def _round_fractional(program: _Program, relaxed: MilpSolution, drone_of: np.ndarray,

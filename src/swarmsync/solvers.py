@@ -17,7 +17,7 @@ import scipy.sparse as sp
 
 __all__ = ["ConeProblem", "ConeSolution", "LinearSolution", "MilpSolution", "SolverOptions",
            "linear_part_infeasible", "rows_of", "solve_cone_problem", "solve_linear_part",
-           "solve_milp", "worker_threads"]
+           "solve_lp", "solve_milp", "worker_threads"]
 
 
 def worker_threads(threads: int | None) -> int:
@@ -243,6 +243,33 @@ class MilpSolution:
     x: np.ndarray | None
     objective: float
     message: str
+
+
+def solve_lp(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
+             row_upper: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> MilpSolution:
+    """Minimise ``cost'x`` subject to ``row_lower <= a x <= row_upper`` and ``lower <= x <=
+    upper`` (infinite bounds are ``inf``): HiGHS's dual simplex method with its presolve,
+    through ``highspy``; the status is ``optimal``, ``infeasible`` or ``failed``.
+
+    The same settings as ``scipy.optimize.milp`` with continuous variables, without its
+    wrapper's Python loop over the columns (0.3 s of the 256-drone assignment's 4 s).  On
+    the assignment's relaxations (the paper; 64 drones seeds 0-19; ``dense``, ``ring`` and
+    ``swap`` 48 drones seeds 0-7; 16 drones seeds 0-4; 128 drones seeds 0-3; 256 drones
+    seed 0) HiGHS 1.16 here returns the vertex of scipy 1.17's HiGHS 1.12 bit for bit (the
+    vertex decides plans, see :mod:`swarmsync.assignment`).
+    """
+    import highspy
+
+    h = _highs(cost, a, row_lower, row_upper, lower, upper)
+    h.setOptionValue("presolve", "on")
+    h.run()
+    model = h.getModelStatus()
+    message = h.modelStatusToString(model)
+    if model == highspy.HighsModelStatus.kOptimal:
+        x = np.asarray(h.getSolution().col_value, dtype=float)
+        return MilpSolution("optimal", x, float(h.getInfo().objective_function_value), message)
+    infeasible = model == highspy.HighsModelStatus.kInfeasible
+    return MilpSolution("infeasible" if infeasible else "failed", None, float("nan"), message)
 
 
 #: HiGHS's presolve rule number of probing (``kPresolveRuleProbing``), switched off through
