@@ -9,7 +9,7 @@ import pytest
 import scipy.sparse as sp
 
 from swarmsync.safe_corridors import build_corridors
-from swarmsync.solvers import SolverOptions, rows_of, solve_cone_problem
+from swarmsync.solvers import SolverOptions, rows_of, solve_cone_problem, solve_lp
 from swarmsync.timing import TimeGrid, allocate_pieces
 from swarmsync.trajopt import (
     LIKELY_PACE,
@@ -121,3 +121,20 @@ def test_the_linear_proof_of_infeasibility_agrees_with_the_simplex_method(
     assert linear_part_infeasible(qp.problem) == infeasible
     monkeypatch.setattr(solvers, "_IPX_ROWS", 0)  # the interior-point method, whatever size
     assert linear_part_infeasible(qp.problem) == infeasible
+
+
+def test_solve_lp_finds_the_vertex_of_a_small_program() -> None:
+    # max x + y with x + 2y <= 4, 3x + y <= 6, x, y >= 0: the corner (8/5, 6/5)
+    a = sp.csc_matrix(np.array([[1.0, 2.0], [3.0, 1.0]]))
+    sol = solve_lp(-np.ones(2), a, np.full(2, -np.inf), np.array([4.0, 6.0]), np.zeros(2),
+                   np.full(2, np.inf))
+    assert sol.status == "optimal"
+    assert sol.x is not None
+    np.testing.assert_allclose(sol.x, [1.6, 1.2], atol=1e-9)
+    assert sol.objective == pytest.approx(-2.8, abs=1e-9)
+    # x + y >= 3 cannot hold with x + y <= 2
+    rows = sp.csc_matrix(np.ones((2, 2)))
+    none = solve_lp(np.zeros(2), rows, np.array([3.0, -np.inf]), np.array([np.inf, 2.0]),
+                    np.zeros(2), np.full(2, np.inf))
+    assert none.status == "infeasible"
+    assert none.x is None

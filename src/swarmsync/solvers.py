@@ -258,18 +258,9 @@ def solve_lp(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
     seed 0) HiGHS 1.16 here returns the vertex of scipy 1.17's HiGHS 1.12 bit for bit (the
     vertex decides plans, see :mod:`swarmsync.assignment`).
     """
-    import highspy
-
     h = _highs(cost, a, row_lower, row_upper, lower, upper)
     h.setOptionValue("presolve", "on")
-    h.run()
-    model = h.getModelStatus()
-    message = h.modelStatusToString(model)
-    if model == highspy.HighsModelStatus.kOptimal:
-        x = np.asarray(h.getSolution().col_value, dtype=float)
-        return MilpSolution("optimal", x, float(h.getInfo().objective_function_value), message)
-    infeasible = model == highspy.HighsModelStatus.kInfeasible
-    return MilpSolution("infeasible" if infeasible else "failed", None, float("nan"), message)
+    return _run(h)
 
 
 #: HiGHS's presolve rule number of probing (``kPresolveRuleProbing``), switched off through
@@ -291,21 +282,12 @@ def solve_milp(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
     either off), probing being 0.13 s of it (HiGHS itself suggests switching it off when it
     runs long), to the same optimal objective.
     """
-    import highspy
-
     h = _highs(cost, a, row_lower, row_upper, lower, upper, integer=True)
     h.setOptionValue("presolve_rule_off", 1 << _HIGHS_PROBING)
     h.setOptionValue("mip_heuristic_run_feasibility_jump", False)
     h.setOptionValue("mip_rel_gap", 0.0)
     h.setOptionValue("mip_abs_gap", float(gap))
-    h.run()
-    model = h.getModelStatus()
-    message = h.modelStatusToString(model)
-    if model == highspy.HighsModelStatus.kOptimal:
-        x = np.asarray(h.getSolution().col_value, dtype=float)
-        return MilpSolution("optimal", x, float(h.getInfo().objective_function_value), message)
-    infeasible = model == highspy.HighsModelStatus.kInfeasible
-    return MilpSolution("infeasible" if infeasible else "failed", None, float("nan"), message)
+    return _run(h)
 
 
 def linear_part_infeasible(prob: ConeProblem, time_limit: float = 30.0) -> bool:
@@ -342,6 +324,20 @@ def linear_part_infeasible(prob: ConeProblem, time_limit: float = 30.0) -> bool:
 #: Rows from which :func:`linear_part_infeasible` uses the interior-point method (at about
 #: 50,000-60,000 rows the two methods take the same time).
 _IPX_ROWS = 100_000
+
+
+def _run(h: Any) -> MilpSolution:
+    """Run the ``highspy`` solver ``h`` (see :func:`_highs`) and read its result."""
+    import highspy
+
+    h.run()
+    model = h.getModelStatus()
+    message = h.modelStatusToString(model)
+    if model == highspy.HighsModelStatus.kOptimal:
+        x = np.asarray(h.getSolution().col_value, dtype=float)
+        return MilpSolution("optimal", x, float(h.getInfo().objective_function_value), message)
+    infeasible = model == highspy.HighsModelStatus.kInfeasible
+    return MilpSolution("infeasible" if infeasible else "failed", None, float("nan"), message)
 
 
 def _highs(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray, row_upper: np.ndarray,
