@@ -26,7 +26,8 @@ from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import solveh_banded
+from scipy.linalg import LinAlgError
+from scipy.linalg.lapack import dpbsv
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -537,7 +538,7 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
             gram[lag, t : n - 2 + t] += taps[t] * taps[t + lag]
     pos = np.full(n + 1, -1)
     pos[free] = np.arange(len(free))
-    normal = np.zeros((4, len(free)))  # upper banded form for solveh_banded
+    normal = np.zeros((4, len(free)))  # upper banded form (LAPACK pbsv)
     for lag in range(4):
         i = free[free + lag <= n]
         j = i + lag
@@ -551,7 +552,13 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
         back[t : n - 2 + t] += w * d3
     grad = -back[free]
     x = value.copy()
-    x[free] = solveh_banded(normal, grad, check_finite=False)
+    if len(free):
+        # LAPACK's banded Cholesky solve, as scipy's solveh_banded calls it, without that
+        # wrapper's checks and copies (75 us of a call's 110; the same numbers)
+        _, x_free, info = dpbsv(normal, grad, lower=0, overwrite_ab=1, overwrite_b=1)
+        if info > 0:
+            raise LinAlgError(f"{info}th leading minor not positive definite")
+        x[free] = x_free
     prog = np.maximum.accumulate(x) + 1e-9 * np.arange(n + 1)  # monotone for the inverse
     arc = np.concatenate([[0.0], np.cumsum(lengths)])[seg] + frac * lengths[seg]
     return np.interp(arc, prog, (h / sub) * np.arange(n + 1))
