@@ -16,8 +16,8 @@ import numpy as np
 import scipy.sparse as sp
 
 __all__ = ["ConeProblem", "ConeSolution", "LinearSolution", "MilpSolution", "SolverOptions",
-           "linear_part_infeasible", "rows_of", "solve_cone_problem", "solve_linear_part",
-           "solve_lp", "solve_milp", "worker_threads"]
+           "cone_room", "linear_part_infeasible", "rows_of", "solve_cone_problem",
+           "solve_linear_part", "solve_lp", "solve_milp", "worker_threads"]
 
 
 def worker_threads(threads: int | None) -> int:
@@ -134,12 +134,18 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None,
         if sol.x is None:  # infeasible (a proof for prob), or failed: as prob would
             return replace(sol, iterations=spent, seconds=seconds)
         s = (prob.b[n_lin:] - (prob.A @ sol.x)[n_lin:]).reshape(-1, 3)
-        room = s[:, 0] - np.hypot(s[:, 1], s[:, 2])
+        room = cone_room(s)
         if not (room[~keep] < 0.0).any():
             return replace(sol, iterations=spent, seconds=seconds)
         keep |= room < _CONE_ROOM * np.maximum(s[:, 0], 1e-12)
     sol = _solve_clarabel(prob, opt)
     return replace(sol, iterations=spent + sol.iterations, seconds=seconds + sol.seconds)
+
+
+def cone_room(s: np.ndarray) -> np.ndarray:
+    """How far inside its second-order cone each (C, 3) slack ``s = b - A x`` of 3-cones
+    lies: ``s_0 - |(s_1, s_2)|`` (negative: the cone is broken)."""
+    return s[:, 0] - np.hypot(s[:, 1], s[:, 2])
 
 
 #: Cones a lazy round adds besides those broken: those within this fraction of their bound

@@ -32,6 +32,7 @@ from swarmsync.solvers import (
     ConeProblem,
     ConeSolution,
     SolverOptions,
+    cone_room,
     rows_of,
     solve_cone_problem,
 )
@@ -523,7 +524,7 @@ def hold_pieces(qp: TrajectoryQP, held: np.ndarray, cps: np.ndarray,
         return None
     cone_used = used[n_lin:].reshape(-1, 3).any(axis=1)
     s = b[n_lin:].reshape(-1, 3)[~cone_used]
-    if (s[:, 0] - np.hypot(s[:, 1], s[:, 2]) < -tolerance).any():
+    if (cone_room(s) < -tolerance).any():
         return None
     keep[n_lin:] = np.repeat(cone_used, 3)
     new_row = np.cumsum(keep) - 1

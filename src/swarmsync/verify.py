@@ -232,8 +232,7 @@ _GROUP = 8
 
 def _circle_gaps(ca: np.ndarray, cb: np.ndarray, ra: np.ndarray, rb: np.ndarray) -> np.ndarray:
     """Distances between circles (centres ``ca``, ``cb`` (..., 2), radii ``ra``, ``rb``)."""
-    d = ca - cb
-    return np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) - ra - rb
+    return _lengths(ca - cb) - ra - rb
 
 
 def _near_pairs(pos: np.ndarray, ii: np.ndarray, jj: np.ndarray, need: np.ndarray,
