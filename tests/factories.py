@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Generator, Sequence
 from typing import Any
 
 import numpy as np
@@ -33,3 +33,15 @@ def lane_queue() -> list[np.ndarray]:
     starts = [[45.0, -106.8], [-7.7, 98.3], [-47.2, 76.1], [28.8, -59.0], [-9.7, -89.0]]
     goals = [[989.7, -56.5], [881.8, 14.9], [907.6, -51.1], [890.7, -109.8], [852.5, 75.1]]
     return [np.array([s, *lane, g]) for s, g in zip(starts, goals, strict=True)]
+
+
+def as_solves(solve: Callable[..., Any]) -> Callable[..., Any]:
+    """A stand-in for ``trajectory_qp_solves`` made from one for ``solve_trajectory_qp``
+    (``solve(qp, options) -> ConeSolution``): a step generator that answers at once,
+    handing no Clarabel solve over."""
+
+    def steps(qp: Any, options: Any) -> Generator[Any, None, Any]:
+        return solve(qp, options)
+        yield  # (a generator that never yields)
+
+    return steps

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import swarmsync as ss
-from factories import lane_queue, open_field
+from factories import as_solves, lane_queue, open_field
 from swarmsync.errors import InfeasiblePlanError, NoPathError
 from swarmsync.generate import FAMILIES, generate_scenario
 
@@ -153,6 +153,77 @@ def test_long_lists_of_drones_are_shortened_in_messages() -> None:
     assert _names([f"D{i}" for i in range(10)]) == "D0, D1, D2, D3, D4, D5 and 4 more"
 
 
+def _paper_programs(result: ss.PlanResult) -> list[Any]:
+    """Every paper drone's stage-6 program, alone on the grid, twice over (ten programs):
+    the second time without the cones expected to bind, so that lazy cones add some in a
+    second solve."""
+    from swarmsync.decomposition import subproblem
+    from swarmsync.trajopt import build_trajectory_qp
+
+    alone = [build_trajectory_qp(subproblem(result.problem, [d]))
+             for d in range(result.problem.n_drones)]
+    return alone + [replace(qp, likely_cones=None) for qp in alone]
+
+
+def test_solves_handed_to_a_worker_give_the_serial_results_in_order(monkeypatch,
+                                                                    paper_result) -> None:
+    """The per-drone programs' scheduler (programs built and set up here, only Clarabel's
+    solves on workers) returns what solving them one after the other does, bit for bit and
+    in order (lazy cones: some programs take two solves); the set-ups all run on the
+    calling thread and the solves on a worker or, when the workers fall behind, on it."""
+    import threading
+
+    import swarmsync.pipeline as pipeline
+    from swarmsync.solvers import ClarabelSolve
+
+    opt = pipeline._lazy_limits(ss.PlannerOptions())
+    qps = _paper_programs(paper_result)
+    serial = [pipeline._solve_one(qp, opt) for qp in qps]
+    set_up, solved = [], []
+    real_init, real_solve = ClarabelSolve.__init__, ClarabelSolve.solve
+
+    def init(self, *args):  # type: ignore[no-untyped-def]
+        set_up.append(threading.get_ident())
+        real_init(self, *args)
+
+    def solve(self):  # type: ignore[no-untyped-def]
+        solved.append(threading.get_ident())
+        real_solve(self)
+
+    monkeypatch.setattr(ClarabelSolve, "__init__", init)
+    monkeypatch.setattr(ClarabelSolve, "solve", solve)
+    ahead = pipeline._solve_ahead(qps, opt, workers=1)
+    assert all(qp is given for (qp, _), given in zip(ahead, qps, strict=True))
+    assert len(solved) == len(set_up) > len(qps)  # (some took a second, lazy round)
+    assert set(set_up) == {threading.get_ident()}
+    assert set(solved) - {threading.get_ident()}
+    for (cps, iterations, stalled), (_, (cps2, iterations2, stalled2)) in zip(
+            serial, ahead, strict=True):
+        assert cps is not None and np.array_equal(cps, cps2)
+        assert (iterations, stalled) == (iterations2, stalled2)
+
+
+def test_a_solve_that_fails_on_a_worker_fails_the_call(monkeypatch, paper_result) -> None:
+    """An error raised inside a handed-over solve reaches the caller (no lost error, no
+    wait for a result that never comes)."""
+    import swarmsync.pipeline as pipeline
+    from swarmsync.solvers import ClarabelSolve
+
+    opt = pipeline._lazy_limits(ss.PlannerOptions())
+    real_solve = ClarabelSolve.solve
+    calls = []
+
+    def solve(self):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        if len(calls) == 3:
+            raise RuntimeError("the solver broke")
+        real_solve(self)
+
+    monkeypatch.setattr(ClarabelSolve, "solve", solve)
+    with pytest.raises(RuntimeError, match="the solver broke"):
+        pipeline._solve_ahead(_paper_programs(paper_result), opt, workers=1)
+
+
 def test_an_almost_solved_point_off_the_equalities_is_refused(monkeypatch, paper_result) -> None:
     """An "almost solved" point whose start or continuity rows are off by more than a few
     millimetres is no solution: projecting it onto the equalities would bend the curve
@@ -169,7 +240,7 @@ def test_an_almost_solved_point_off_the_equalities_is_refused(monkeypatch, paper
     off = good.x.copy()
     off[qp.problem.n_variables // 2] += 1e-3  # about a metre in the scaled frame
     bad = replace(good, x=off, raw_status="AlmostSolved")
-    monkeypatch.setattr(pipeline, "solve_trajectory_qp", lambda *_: bad)
+    monkeypatch.setattr(pipeline, "trajectory_qp_solves", as_solves(lambda *_: bad))
     cps, _, stalled = pipeline._solve_one(qp, opt)
     assert cps is None and stalled
 
@@ -187,7 +258,7 @@ def test_a_solver_stall_is_not_reported_as_infeasibility(monkeypatch, paper) -> 
             return sol
         return replace(sol, x=sol.x + 1e-3, raw_status="AlmostSolved")
 
-    monkeypatch.setattr(pipeline, "solve_trajectory_qp", stalling)
+    monkeypatch.setattr(pipeline, "trajectory_qp_solves", as_solves(stalling))
     with pytest.raises(InfeasiblePlanError) as info:
         ss.plan(paper)
     err = info.value
@@ -458,14 +529,14 @@ def test_group_programs_are_bounded_by_iterations_not_time(monkeypatch) -> None:
     solver's time limit."""
     import swarmsync.pipeline as pipeline
 
-    real = pipeline._solve_one
+    real = pipeline._solve_one_steps
     seen: list[tuple[int, float]] = []
 
     def spy(qp, opt):
         seen.append((opt.solver.max_iter, opt.solver.time_limit))
         return real(qp, opt)
 
-    monkeypatch.setattr(pipeline, "_solve_one", spy)
+    monkeypatch.setattr(pipeline, "_solve_one_steps", spy)
     sc = generate_scenario("open", drones=16, goals=6, zones=30, seed=0)
     opt = pipeline.PlannerOptions()
     res = pipeline.plan_detailed(sc, opt)

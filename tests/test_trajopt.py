@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from factories import as_solves
 from swarmsync.bezier import bernstein, elevation_matrix
 from swarmsync.safe_corridors import build_corridors
 from swarmsync.timing import TimeGrid, allocate_pieces
@@ -323,18 +324,20 @@ def test_the_planners_solve_walks_its_retries_after_a_stall(
                                 0.0, 7, 0.0, raw)
         return solve
 
-    monkeypatch.setattr(pipeline, "solve_trajectory_qp",
-                        scripted(["InsufficientProgress", "NumericalError", "Solved"]))
+    monkeypatch.setattr(pipeline, "trajectory_qp_solves",
+                        as_solves(scripted(["InsufficientProgress", "NumericalError", "Solved"])))
     cps, iterations, stalled = _solve_one(qp, PlannerOptions(solver=lazy))
     assert cps is not None and not stalled
     assert seen == [(False, 3), (True, 3), (True, 0)]
     assert iterations == 14 + optimum.iterations
     seen.clear()
-    monkeypatch.setattr(pipeline, "solve_trajectory_qp", scripted(["PrimalInfeasible"]))
+    monkeypatch.setattr(pipeline, "trajectory_qp_solves",
+                        as_solves(scripted(["PrimalInfeasible"])))
     cps, _, stalled = _solve_one(qp, PlannerOptions(solver=lazy))
     assert cps is None and not stalled and len(seen) == 1
     seen.clear()
-    monkeypatch.setattr(pipeline, "solve_trajectory_qp", scripted(["NumericalError"] * 4))
+    monkeypatch.setattr(pipeline, "trajectory_qp_solves",
+                        as_solves(scripted(["NumericalError"] * 4)))
     cps, _, stalled = _solve_one(qp, PlannerOptions(solver=lazy))
     assert cps is None and stalled and len(seen) == 4
 

@@ -16,8 +16,8 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from collections.abc import Callable, Generator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -48,7 +48,14 @@ from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
 from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
 from swarmsync.scenario import Limits, Scenario
 from swarmsync.search import SearchOptions, extract_path, search_paths, shorten_path
-from swarmsync.solvers import SolverOptions, solve_linear_part, worker_threads
+from swarmsync.solvers import (
+    ClarabelSolve,
+    SolverOptions,
+    Solves,
+    run_solves,
+    solve_linear_part,
+    worker_threads,
+)
 from swarmsync.timing import (
     CloseRuns,
     TimeGrid,
@@ -68,6 +75,7 @@ from swarmsync.trajopt import (
     pinned_control_points,
     refined_control_points,
     solve_trajectory_qp,
+    trajectory_qp_solves,
 )
 from swarmsync.verify import VerifyOptions, VerifyReport, verify_plan
 
@@ -231,9 +239,10 @@ class PlannerOptions:
     threads:
         Threads that solve independent programs (per drone, per group, and the
         deconfliction's reschedules) at once; ``None``:
-        one per CPU (at most 8).  The plan does not depend on it.  Small per-drone programs
-        (fewer than 400 variables on average) and fleets of fewer than 384 drones'
-        reschedules use one: threads only slow them down.
+        one per CPU (at most 8).  The plan does not depend on it.  The per-drone programs
+        are built on the calling thread, which hands their solves to the others (and
+        solves too when they fall behind); fleets of fewer than 384 drones' reschedules
+        use one thread: more only slow them down.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
@@ -472,9 +481,17 @@ def _solve_one(qp: TrajectoryQP, opt: PlannerOptions) -> tuple[np.ndarray | None
     :func:`_retries`, in turn, until one solves; a proof of infeasibility, or a solve that
     ran out of iterations with refinement on (or out of time), is not retried.
     """
+    result: tuple[np.ndarray | None, int, bool] = run_solves(_solve_one_steps(qp, opt))
+    return result
+
+
+def _solve_one_steps(qp: TrajectoryQP, opt: PlannerOptions,
+                     ) -> Generator[ClarabelSolve, None, tuple[np.ndarray | None, int, bool]]:
+    """:func:`_solve_one` as :data:`~swarmsync.solvers.Solves` (its Clarabel solves are
+    run by the caller)."""
     iterations = 0
     for solver in [opt.solver, *_retries(opt.solver)]:
-        sol = solve_trajectory_qp(qp, solver)
+        sol = yield from trajectory_qp_solves(qp, solver)
         iterations += sol.iterations
         resid = None if sol.x is None else qp.equality_residual(sol.x)
         if sol.x is not None and resid is not None and not _off_equalities(resid):
@@ -510,12 +527,13 @@ def _solve_all(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]], opt: Pl
 
 def _solve_all_outcomes(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
                         opt: PlannerOptions, log: _Programs | None = None,
-                        build_ahead: bool = False,
+                        solve_ahead: bool = False,
                         ) -> list[tuple[np.ndarray | None, bool]]:
     """:func:`_solve_all`, with whether each failure was a solver stall.
 
-    With ``build_ahead`` the programs given as functions are built on this thread, one at a
-    time, while the workers solve the ones before (for many small programs, see below).
+    With ``solve_ahead`` the programs are built and set up on this thread and only
+    Clarabel's solves are handed to workers, one fewer than the threads
+    (:func:`_solve_ahead`: for many small programs).
     """
     def built(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> TrajectoryQP:
         return item if isinstance(item, TrajectoryQP) else item()
@@ -527,27 +545,93 @@ def _solve_all_outcomes(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]]
     threads = worker_threads(opt.threads)
     if threads <= 1 or len(qps) <= 1:
         results = [run(item) for item in qps]
-    elif not build_ahead:
+    elif not solve_ahead:
         with ThreadPoolExecutor(max_workers=threads) as pool:
             results = list(pool.map(run, qps))
     else:
-        # The assembly of a small program holds the GIL for about as long as its solve
-        # does not: built on the workers, the first programs were built side by side at
-        # half speed each, and the first solve started late (paper: the per-drone
-        # programs took about 25 ms instead of 22).  At most ``2 threads`` built programs
-        # wait, so that a fleet's programs are not all in memory at once.
-        results = []
-        with ThreadPoolExecutor(max_workers=threads) as pool:
-            waiting: deque[Future[tuple[TrajectoryQP, Any]]] = deque()
-            for item in qps:
-                waiting.append(pool.submit(run, built(item)))
-                if len(waiting) >= 2 * threads:
-                    results.append(waiting.popleft().result())
-            results.extend(f.result() for f in waiting)
+        results = _solve_ahead(qps, opt, threads - 1)
     if log is not None:
         for qp, (_, iterations, _) in results:
             log.add(qp, iterations)
     return [(cps, stalled) for _, (cps, _, stalled) in results]
+
+
+def _solve_ahead(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
+                 opt: PlannerOptions, workers: int,
+                 ) -> list[tuple[TrajectoryQP, tuple[np.ndarray | None, int, bool]]]:
+    """:func:`_solve_one` of every program, in order, with the Clarabel solves on ``workers``
+    threads: this thread builds each program, sets up its solves and reads their results,
+    while the workers solve the ones before; when they fall behind, it solves too.
+
+    The assembly of a small program, Clarabel's set-up and the reading of its solution hold
+    the GIL for longer than its solve does not.  Run whole on the workers, programs were
+    built side by side at half speed each, and a worker whose solve ended waited for the
+    GIL (up to the interpreter's 5 ms switch interval) while another built: two threads were
+    no faster than one below 400 variables.  Here only the solves are handed over.  At most
+    ``2 workers + 1`` solves are set up at once, so that a fleet's programs are not all in
+    memory; with that many waiting, this thread solves the next one itself.
+    """
+    out: list[Any] = [None] * len(qps)
+    flying: deque[tuple[int, TrajectoryQP, Solves, _Handover]] = deque()
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+
+        def advance(k: int, qp: TrajectoryQP, steps: Solves) -> None:
+            """Run program k on to its next solve (handed over), or to its end."""
+            try:
+                step = next(steps)
+            except StopIteration as done:
+                out[k] = (qp, done.value)
+                return
+            handover = _Handover(step)
+            pool.submit(handover.run)
+            flying.append((k, qp, steps, handover))
+
+        def land() -> None:
+            """Run the oldest program on from its solve, solving a waiting one meanwhile."""
+            if not flying[0][3].done.is_set():
+                for *_, handover in flying:
+                    if handover.run():
+                        break
+            k, qp, steps, handover = flying.popleft()
+            handover.result()
+            advance(k, qp, steps)
+
+        for k, item in enumerate(qps):
+            qp = item if isinstance(item, TrajectoryQP) else item()
+            advance(k, qp, _solve_one_steps(qp, opt))
+            while len(flying) > 2 * workers or (flying and flying[0][3].done.is_set()):
+                land()
+        while flying:
+            land()
+    return out
+
+
+class _Handover:
+    """A Clarabel solve set up on one thread, run by whichever thread claims it first."""
+
+    def __init__(self, step: ClarabelSolve) -> None:
+        self.step = step
+        self.done = threading.Event()
+        self._claim = threading.Lock()
+        self._error: BaseException | None = None
+
+    def run(self) -> bool:
+        """Solve, unless another thread has claimed the solve; whether this one did."""
+        if not self._claim.acquire(blocking=False):
+            return False
+        try:
+            self.step.solve()
+        except BaseException as e:  # (re-raised on the thread that reads the result)
+            self._error = e
+        finally:
+            self.done.set()
+        return True
+
+    def result(self) -> None:
+        """Wait for the solve; raise what it raised."""
+        self.done.wait()
+        if self._error is not None:
+            raise self._error
 
 
 def _meet_equalities(qp: TrajectoryQP, x: np.ndarray, resid: np.ndarray) -> np.ndarray:
@@ -627,11 +711,8 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
         return lambda: build_trajectory_qp(p)
 
     lazy = _lazy_limits(opt)
-    pieces = sum(p.grid.n_pieces for p, _ in coarse) / max(len(coarse), 1)
-    if pieces * (prob.degree + 1) * 2 < _THREADED_VARIABLES:
-        lazy = replace(lazy, threads=1)
     outcomes = _solve_all_outcomes([program(p) for p, _ in coarse], lazy, log,
-                                   build_ahead=True)
+                                   solve_ahead=True)
     flights: list[np.ndarray | None] = [
         None if cps is None else refined_control_points(cps, parts)[0]
         for (cps, _), (_, parts) in zip(outcomes, coarse, strict=True)]
@@ -649,14 +730,6 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
     return np.stack([f for f in flights if f is not None]), [], False
 
 
-#: Per-drone programs with fewer variables than this (on average) are solved on one thread:
-#: the Python around a small program (its assembly, Clarabel's setup: they hold the GIL) is
-#: as long as its solve, and the threads only contend for the GIL.  The stage in plans, on
-#: two cores, two threads against one: the paper (156 variables) 14.3-14.9 ms against
-#: 12.9 ms; 16 drones (131) 54 against 47 ms; 32 drones (198) 120 against 107 ms; 64 drones
-#: (268) 264 against 258 ms; 128 drones (500) 824 against 872 ms; 256 drones (960) about
-#: 1.8 s against 3.0 s.
-_THREADED_VARIABLES = 400
 
 
 def _lane_order(prob: TrajectoryProblem, initial: np.ndarray, radii: np.ndarray,

@@ -9,14 +9,16 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Generator
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["ConeProblem", "ConeSolution", "LinearSolution", "MilpSolution", "SolverOptions",
-           "cone_room", "linear_part_infeasible", "rows_of", "solve_cone_problem",
+__all__ = ["ClarabelSolve", "ConeProblem", "ConeSolution", "LinearSolution", "MilpSolution",
+           "SolverOptions", "Solves", "cone_problem_solves", "cone_room",
+           "linear_part_infeasible", "rows_of", "run_solves", "solve_cone_problem",
            "solve_linear_part", "solve_lp", "solve_milp", "worker_threads"]
 
 
@@ -120,16 +122,95 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None,
     ``likely_cones`` (boolean, one per cone) are imposed from the first solve: cones the
     caller expects to bind, which saves a round.
     """
+    return run_solves(cone_problem_solves(prob, options, likely_cones))
+
+
+class ClarabelSolve:
+    """One Clarabel solve, set up (the solver built from the program: this holds the GIL)
+    and waiting for :meth:`solve` (which releases it, so it may run on another thread)."""
+
+    def __init__(self, prob: ConeProblem, opt: SolverOptions) -> None:
+        import clarabel
+
+        settings = clarabel.DefaultSettings()
+        settings.verbose = opt.verbose
+        settings.tol_gap_abs = opt.tol_gap_abs * prob.cost_unit
+        settings.tol_gap_rel = opt.tol_gap_rel
+        settings.tol_feas = opt.tol_feas
+        settings.max_iter = opt.max_iter
+        settings.time_limit = opt.time_limit
+        settings.equilibrate_enable = opt.equilibrate
+        settings.iterative_refinement_enable = opt.refine
+        cones = []
+        if prob.n_zero:
+            cones.append(clarabel.ZeroConeT(prob.n_zero))
+        if prob.n_nonneg:
+            cones.append(clarabel.NonnegativeConeT(prob.n_nonneg))
+        cones.extend(clarabel.SecondOrderConeT(3) for _ in range(prob.n_soc3))
+        t0 = time.perf_counter()
+        self._solver = clarabel.DefaultSolver(prob.P, prob.q, prob.A, prob.b, cones, settings)
+        self.seconds = time.perf_counter() - t0  # set-up, then set-up and solve
+        self._result: Any = None
+
+    def solve(self) -> None:
+        """Run the solver (once)."""
+        t0 = time.perf_counter()
+        self._result = self._solver.solve()
+        self.seconds += time.perf_counter() - t0
+
+    def solution(self) -> ConeSolution:
+        """The result of :meth:`solve`, read."""
+        sol = self._result
+        raw = str(sol.status)
+        if raw in ("Solved", "AlmostSolved"):
+            status = "solved"
+        elif "Infeasible" in raw:
+            status = "infeasible"
+        else:
+            status = "failed"
+        x = np.asarray(sol.x, dtype=float) if status == "solved" else None
+        return ConeSolution(
+            status=status,
+            x=x,
+            objective=float(sol.obj_val),
+            iterations=int(sol.iterations),
+            seconds=self.seconds,
+            raw_status=raw,
+            last_iterate=np.asarray(sol.x, dtype=float) if len(sol.x) else None,
+        )
+
+
+#: A computation that needs Clarabel solves along the way: it yields each one set up, to be
+#: run (:meth:`ClarabelSolve.solve`, on any thread) before it is resumed, and returns its
+#: result.
+Solves = Generator[ClarabelSolve, None, Any]
+
+
+def run_solves(steps: Solves) -> Any:
+    """The result of ``steps``, its solves run on this thread as they come."""
+    try:
+        while True:
+            next(steps).solve()
+    except StopIteration as done:
+        return done.value
+
+
+def cone_problem_solves(prob: ConeProblem, options: SolverOptions | None = None,
+                        likely_cones: np.ndarray | None = None,
+                        ) -> Generator[ClarabelSolve, None, ConeSolution]:
+    """:func:`solve_cone_problem` as :data:`Solves`: a caller with many programs sets up
+    the next one while Clarabel solves the last on another thread (the set-up and the
+    Python around a solve hold the GIL, the solve does not)."""
     opt = options or SolverOptions()
     if opt.cone_rounds <= 0 or prob.n_soc3 == 0:
-        return _solve_clarabel(prob, opt)
+        return (yield from _clarabel_solves(prob, opt))
     n_lin = prob.n_zero + prob.n_nonneg
     keep = np.zeros(prob.n_soc3, dtype=bool) if likely_cones is None else likely_cones.copy()
     spent, seconds = 0, 0.0
     for _ in range(opt.cone_rounds):
         rows = np.concatenate([np.ones(n_lin, dtype=bool), np.repeat(keep, 3)])
         sub = replace(prob, A=rows_of(prob.A, rows), b=prob.b[rows], n_soc3=int(keep.sum()))
-        sol = _solve_clarabel(sub, opt)
+        sol = yield from _clarabel_solves(sub, opt)
         spent, seconds = spent + sol.iterations, seconds + sol.seconds
         if sol.x is None:  # infeasible (a proof for prob), or failed: as prob would
             return replace(sol, iterations=spent, seconds=seconds)
@@ -138,8 +219,16 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None,
         if not (room[~keep] < 0.0).any():
             return replace(sol, iterations=spent, seconds=seconds)
         keep |= room < _CONE_ROOM * np.maximum(s[:, 0], 1e-12)
-    sol = _solve_clarabel(prob, opt)
+    sol = yield from _clarabel_solves(prob, opt)
     return replace(sol, iterations=spent + sol.iterations, seconds=seconds + sol.seconds)
+
+
+def _clarabel_solves(prob: ConeProblem, opt: SolverOptions,
+                     ) -> Generator[ClarabelSolve, None, ConeSolution]:
+    """One Clarabel solve of ``prob`` as it is (every cone it lists), as :data:`Solves`."""
+    step = ClarabelSolve(prob, opt)
+    yield step
+    return step.solution()
 
 
 def cone_room(s: np.ndarray) -> np.ndarray:
@@ -161,48 +250,6 @@ def rows_of(a: sp.csc_matrix, rows: np.ndarray) -> sp.csc_matrix:
     kept = np.concatenate([[0], np.cumsum(take)])
     return sp.csc_matrix((a.data[take], new_row[a.indices[take]], kept[a.indptr]),
                          shape=(int(rows.sum()), a.shape[1]))
-
-
-def _solve_clarabel(prob: ConeProblem, opt: SolverOptions) -> ConeSolution:
-    """One Clarabel solve of ``prob`` as it is (every cone it lists)."""
-    import clarabel
-
-    settings = clarabel.DefaultSettings()
-    settings.verbose = opt.verbose
-    settings.tol_gap_abs = opt.tol_gap_abs * prob.cost_unit
-    settings.tol_gap_rel = opt.tol_gap_rel
-    settings.tol_feas = opt.tol_feas
-    settings.max_iter = opt.max_iter
-    settings.time_limit = opt.time_limit
-    settings.equilibrate_enable = opt.equilibrate
-    settings.iterative_refinement_enable = opt.refine
-    cones = []
-    if prob.n_zero:
-        cones.append(clarabel.ZeroConeT(prob.n_zero))
-    if prob.n_nonneg:
-        cones.append(clarabel.NonnegativeConeT(prob.n_nonneg))
-    cones.extend(clarabel.SecondOrderConeT(3) for _ in range(prob.n_soc3))
-    t0 = time.perf_counter()
-    solver = clarabel.DefaultSolver(prob.P, prob.q, prob.A, prob.b, cones, settings)
-    sol = solver.solve()
-    seconds = time.perf_counter() - t0
-    raw = str(sol.status)
-    if raw in ("Solved", "AlmostSolved"):
-        status = "solved"
-    elif "Infeasible" in raw:
-        status = "infeasible"
-    else:
-        status = "failed"
-    x = np.asarray(sol.x, dtype=float) if status == "solved" else None
-    return ConeSolution(
-        status=status,
-        x=x,
-        objective=float(sol.obj_val),
-        iterations=int(sol.iterations),
-        seconds=seconds,
-        raw_status=raw,
-        last_iterate=np.asarray(sol.x, dtype=float) if len(sol.x) else None,
-    )
 
 
 @dataclass(frozen=True)

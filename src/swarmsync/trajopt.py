@@ -19,6 +19,7 @@ block of COO triplets.
 
 from __future__ import annotations
 
+from collections.abc import Generator
 from dataclasses import dataclass, replace
 from functools import cached_property, lru_cache
 
@@ -29,9 +30,11 @@ from swarmsync.bezier import jerk_cost_matrix, split_matrices
 from swarmsync.relative_corridors import RelativeConstraints
 from swarmsync.safe_corridors import Corridors
 from swarmsync.solvers import (
+    ClarabelSolve,
     ConeProblem,
     ConeSolution,
     SolverOptions,
+    cone_problem_solves,
     cone_room,
     rows_of,
     solve_cone_problem,
@@ -50,6 +53,7 @@ __all__ = [
     "pinned_control_points",
     "refined_control_points",
     "solve_trajectory_qp",
+    "trajectory_qp_solves",
 ]
 
 
@@ -662,6 +666,13 @@ def jerk_reference(prob: TrajectoryProblem) -> float:
 def solve_trajectory_qp(qp: TrajectoryQP, options: SolverOptions | None = None) -> ConeSolution:
     """Solve a built trajectory program (Clarabel)."""
     return solve_cone_problem(qp.problem, options, qp.likely_cones)
+
+
+def trajectory_qp_solves(qp: TrajectoryQP, options: SolverOptions | None = None,
+                         ) -> Generator[ClarabelSolve, None, ConeSolution]:
+    """:func:`solve_trajectory_qp` step by step (:data:`~swarmsync.solvers.Solves`): each
+    Clarabel solve is handed to the caller, set up, to run on any thread."""
+    return (yield from cone_problem_solves(qp.problem, options, qp.likely_cones))
 
 
 def jerk_cost(control_points: np.ndarray, piece_duration: float) -> float:
