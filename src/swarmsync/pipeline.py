@@ -564,10 +564,13 @@ def _solve_ahead(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
     while the workers solve the ones before; when they fall behind, it solves too.
 
     The assembly of a small program, Clarabel's set-up and the reading of its solution hold
-    the GIL for longer than its solve does not.  Run whole on the workers, programs were
-    built side by side at half speed each, and a worker whose solve ended waited for the
-    GIL (up to the interpreter's 5 ms switch interval) while another built: two threads were
-    no faster than one below 400 variables.  Here only the solves are handed over.  At most
+    the GIL; the solve does not, and takes less time than they do.  Run whole on the
+    workers, programs were built side by side at half speed each, and a worker whose solve
+    ended waited for the GIL (up to the interpreter's 5 ms switch interval) while another
+    built: two threads were no faster than one below 400 variables.  Here only the solves
+    are handed over.  Stage 6 alone, in one process, interleaved with the code before (two
+    threads, medians): the paper 10.0 ms instead of 11.2 ms, 64 drones 171 ms instead of
+    227 ms, 128 drones 587 ms instead of 756 ms, 256 drones the same (2.3 s).  At most
     ``2 workers + 1`` solves are set up at once, so that a fleet's programs are not all in
     memory; with that many waiting, this thread solves the next one itself.
     """
