@@ -7,7 +7,7 @@
 Measures, on this machine:
 
 1. the packaged paper scenario, load to verified plan (``load_scenario`` of the file, then
-   ``plan_detailed``): median and min over >= 7 runs of the whole and of every stage;
+   ``plan_detailed``): median and min over >= 11 runs of the whole and of every stage;
 2. generated scenarios (family ``open``, seed 0) at 5, 16, 64, 128 and 256 drones (3, 6,
    16, 28, 48 goals; 14, 30, 50, 77, 120 zones; 128 interpolated between the targets): the
    same, plus peak memory, the size of the joint program and the RSFC pairs kept out of all
@@ -61,8 +61,10 @@ FORMAT = "swarmsync.bench/1"
 # 256, a point between the two that the scaling fit can use.
 SIZES: dict[int, tuple[int, int]] = {5: (3, 14), 16: (6, 30), 64: (16, 50), 128: (28, 77),
                                      256: (48, 120)}
-REPEATS: dict[int, int] = {5: 5, 16: 3, 64: 2, 128: 1, 256: 1}
-PAPER_REPEATS = 7
+# (64 drones: five runs, so that the median is a run after the first, which pays the imports,
+# and one slow run of the shared machine does not decide the target)
+REPEATS: dict[int, int] = {5: 5, 16: 5, 64: 5, 128: 1, 256: 1}
+PAPER_REPEATS = 11
 QUICK_REPEATS = 3
 WARMUP_MAX_DRONES = 16  # an untimed warm-up run first (imports, caches) only where it is cheap
 PACKAGES = ("numpy", "scipy", "highspy", "clarabel", "osqp", "cvxpy", "networkx", "matplotlib",
