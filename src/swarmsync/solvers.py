@@ -161,6 +161,8 @@ class ClarabelSolve:
     def solution(self) -> ConeSolution:
         """The result of :meth:`solve`, read."""
         sol = self._result
+        if sol is None:
+            raise RuntimeError("ClarabelSolve.solution() before solve()")
         raw = str(sol.status)
         if raw in ("Solved", "AlmostSolved"):
             status = "solved"
