@@ -224,6 +224,27 @@ def test_a_solve_that_fails_on_a_worker_fails_the_call(monkeypatch, paper_result
         pipeline._solve_ahead(_paper_programs(paper_result), opt, workers=1)
 
 
+def test_a_cancelled_handover_is_not_solved() -> None:
+    """A solve still waiting when its batch fails is not run by a worker afterwards, and
+    nobody waits for it; one already claimed is not cancelled."""
+    import swarmsync.pipeline as pipeline
+
+    class Step:
+        solved = 0
+
+        def solve(self) -> None:
+            Step.solved += 1
+
+    waiting = pipeline._Handover(Step())  # type: ignore[arg-type]
+    waiting.cancel()
+    assert not waiting.run() and Step.solved == 0
+    waiting.result()  # (returns at once)
+    started = pipeline._Handover(Step())  # type: ignore[arg-type]
+    assert started.run() and Step.solved == 1
+    started.cancel()
+    assert not started.run() and Step.solved == 1
+
+
 def test_an_almost_solved_point_off_the_equalities_is_refused(monkeypatch, paper_result) -> None:
     """An "almost solved" point whose start or continuity rows are off by more than a few
     millimetres is no solution: projecting it onto the equalities would bend the curve

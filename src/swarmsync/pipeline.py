@@ -599,13 +599,18 @@ def _solve_ahead(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
             handover.result()
             advance(k, qp, steps)
 
-        for k, item in enumerate(qps):
-            qp = item if isinstance(item, TrajectoryQP) else item()
-            advance(k, qp, _solve_one_steps(qp, opt))
-            while len(flying) > 2 * workers or (flying and flying[0][3].done.is_set()):
+        try:
+            for k, item in enumerate(qps):
+                qp = item if isinstance(item, TrajectoryQP) else item()
+                advance(k, qp, _solve_one_steps(qp, opt))
+                while len(flying) > 2 * workers or (flying and flying[0][3].done.is_set()):
+                    land()
+            while flying:
                 land()
-        while flying:
-            land()
+        except BaseException:  # (an error, or an interrupt): the waiting solves are not run
+            for *_, handover in flying:
+                handover.cancel()
+            raise
     return out
 
 
@@ -629,6 +634,11 @@ class _Handover:
         finally:
             self.done.set()
         return True
+
+    def cancel(self) -> None:
+        """Make sure the solve is not run, unless it has started."""
+        if self._claim.acquire(blocking=False):
+            self.done.set()
 
     def result(self) -> None:
         """Wait for the solve; raise what it raised."""
