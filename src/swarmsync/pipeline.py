@@ -339,13 +339,15 @@ class _Clock:
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
         self._t = time.perf_counter()
+        self._lock = threading.Lock()  # (laps come from worker threads too)
 
     def lap(self, name: str) -> None:
-        now = time.perf_counter()
-        self.seconds[name] = self.seconds.get(name, 0.0) + now - self._t
-        _log.debug("stage %s: %.3f s (%.3f s in all)", name, now - self._t, self.seconds[name],
-                   extra={"stage": name, "seconds": now - self._t})
-        self._t = now
+        with self._lock:
+            now = time.perf_counter()
+            spent, self._t = now - self._t, now
+            self.seconds[name] = self.seconds.get(name, 0.0) + spent
+        _log.debug("stage %s: %.3f s (%.3f s in all)", name, spent, self.seconds[name],
+                   extra={"stage": name, "seconds": spent})
 
 
 def _arrival_points(sc: Scenario, rm: Roadmap, asg: Assignment) -> np.ndarray:
