@@ -537,11 +537,8 @@ def _solve_all_outcomes(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]]
     Clarabel's solves are handed to workers, one fewer than the threads
     (:func:`_solve_ahead`: for many small programs).
     """
-    def built(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> TrajectoryQP:
-        return item if isinstance(item, TrajectoryQP) else item()
-
     def run(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> tuple[TrajectoryQP, Any]:
-        qp = built(item)
+        qp = _built(item)
         return qp, _solve_one(qp, opt)
 
     threads = worker_threads(opt.threads)
@@ -556,6 +553,11 @@ def _solve_all_outcomes(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]]
         for qp, (_, iterations, _) in results:
             log.add(qp, iterations)
     return [(cps, stalled) for _, (cps, _, stalled) in results]
+
+
+def _built(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> TrajectoryQP:
+    """A program, or the program a function builds."""
+    return item if isinstance(item, TrajectoryQP) else item()
 
 
 def _solve_ahead(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
@@ -603,7 +605,7 @@ def _solve_ahead(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
 
         try:
             for k, item in enumerate(qps):
-                qp = item if isinstance(item, TrajectoryQP) else item()
+                qp = _built(item)
                 advance(k, qp, _solve_one_steps(qp, opt))
                 while len(flying) > 2 * workers or (flying and flying[0][3].done.is_set()):
                     land()
@@ -743,8 +745,6 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
     if failed:
         return None, failed, all(stalled[d] for d in failed)
     return np.stack([f for f in flights if f is not None]), [], False
-
-
 
 
 def _lane_order(prob: TrajectoryProblem, initial: np.ndarray, radii: np.ndarray,
