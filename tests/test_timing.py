@@ -796,6 +796,56 @@ def test_close_runs_are_exactly_the_close_points(seed: int) -> None:
     _check_close_runs(paths, radii)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_the_runs_against_earlier_drones_are_those_of_all_the_runs_in_order(seed: int) -> None:
+    """With a priority order, the runs found are exactly the runs against drones placed
+    before the point's drone, in the order all the runs have (the order decides ties)."""
+    rng = np.random.default_rng(seed)
+    paths = _random_paths(rng, int(rng.integers(4, 9)))
+    radii = np.full(len(paths), 1.5)
+    step = 0.75
+    pts, owner, segs, _, parts = timing._path_samples(paths, step)
+    every = timing._close_runs(paths, pts, owner, segs, parts, radii, step)
+    pos = rng.permutation(len(paths))
+    some = timing._close_runs(paths, pts, owner, segs, parts, radii, step, pos)
+    seg_owner = np.concatenate([np.full(len(p) - 1, i) for i, p in enumerate(paths)])
+    before = pos[seg_owner[every[1]]] < pos[owner[every[0]]]
+    assert 0 < before.sum() < len(before)
+    for mine, theirs in zip(some, every, strict=True):
+        np.testing.assert_array_equal(mine, theirs[before])
+
+
+def test_a_call_without_repair_rounds_finds_the_runs_against_earlier_drones_only(
+        monkeypatch) -> None:
+    """Without repair rounds the deconfliction finds only the runs it reads, against
+    earlier-ranked drones, and schedules as with all of them; a later call with rounds
+    finds them all, once."""
+    paths = lane_queue()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    radii = np.full(5, 3.0)
+    found: list[bool] = []
+    real = timing._close_runs
+
+    def counting(*args, **kwargs):
+        found.append(len(args) > 7 and args[7] is not None)
+        return real(*args, **kwargs)
+
+    grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0, 120.0)
+    every = timing.CloseRuns()  # all the runs (found for the rounds), read without them
+    deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=2, close=every)
+    alone, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=0, close=every)
+    assert every.earlier is None
+    monkeypatch.setattr(timing, "_close_runs", counting)
+    close = timing.CloseRuns()
+    for sweeps in (0, 0, 2, 0):
+        out, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=sweeps,
+                                      close=close)
+        if sweeps == 0:
+            assert np.array_equal(out.segment, alone.segment)
+    assert found == [True, False]  # the earlier ones first, all of them for the rounds
+    assert close.earlier is not None and close.runs is not None
+
+
 def test_close_runs_hold_the_point_of_a_segment_of_no_length() -> None:
     """A path with a waypoint twice has a segment of no length, whose one point is close to
     the drones that pass by it (and the points of its neighbours to the others' points)."""

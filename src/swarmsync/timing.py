@@ -132,10 +132,15 @@ class CloseRuns:
         :func:`_path_samples` of the paths, or ``None`` until found.
     runs:
         :func:`_close_runs` of those samples, or ``None`` until found.
+    earlier:
+        The runs against earlier-ranked drones only (:func:`_close_runs` with ``pos``): all
+        that a call without repair rounds reads, found when no call has needed ``runs``
+        yet.  At 256 drones they are half the runs, in half the time.
     """
 
     samples: tuple[np.ndarray, ...] | None = None
     runs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    earlier: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def min_duration(
@@ -329,6 +334,7 @@ _ROOT_DOUBT = 1e-4
 
 def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, segs: np.ndarray,
                 parts: np.ndarray, radii: np.ndarray, step: float,
+                pos: np.ndarray | None = None,
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The close points of other drones of every path point, as runs along their segments.
 
@@ -344,7 +350,8 @@ def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, seg
     Returns (R,) arrays: the point, the other drone's segment (numbered over every drone's
     segments in order), and the first and last point of the run (indices into ``pts``),
     in the order of the point's segment, the other segment, then the point (so drone by
-    drone).
+    drone).  With ``pos`` (each drone's place in the order of priority), only the runs
+    against drones placed before the point's: those of all the runs, in the same order.
     """
     none = np.zeros(0, dtype=np.int64)
     reach = 2.0 * float(np.max(radii)) + step
@@ -383,6 +390,9 @@ def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, seg
     own, oth = np.concatenate([g1, g2]), np.concatenate([g2, g1])
     by_own = np.argsort(own * n_seg + oth)
     own, oth = own[by_own], oth[by_own]
+    if pos is not None:
+        before = pos[seg_owner[oth]] < pos[seg_owner[own]]
+        own, oth = own[before], oth[before]
     # the part of `own` within the reach of segment `oth` (a capsule: a strip and two
     # disks), as an interval of its fraction; then its points, one more either side
     a0, d = seg_start[own], seg_along[own]
@@ -662,7 +672,9 @@ def deconflict_waypoints(
 
     ``close`` (:class:`CloseRuns`, kept by the caller) holds the samples of the paths and
     their close pairs, which do not depend on the grid: calls with the same paths and radii
-    find them once (the planner's attempts: 0.85 s a call at 256 drones).
+    find them once (the planner's attempts: 0.85 s a call at 256 drones).  A call without
+    repair rounds finds only the runs it reads, against earlier-ranked drones: half of them
+    (at 256 drones the deconfliction without rounds takes 2.3 s instead of 3.2 s).
 
     ``flown`` ((N, K, n + 1, 2) control points) are flights on ``grid``, each piece in the
     corridor of its segment (the planner's per-drone programs of an attempt on it): the
@@ -701,25 +713,36 @@ def deconflict_waypoints(
     if len(pts) == 0:
         return grid, 0
     uniform = bool(np.all(radii == radii[0]))
-    # every other drone's points close to each point, as runs along that drone's segments
-    if close.runs is None:
-        close.runs = _close_runs(paths, pts, owner, segs, parts, radii, step)
-    run_at, run_seg, run_lo, run_hi = close.runs
-    if len(run_at) == 0:
-        return grid, 0
-    seg_owner = np.concatenate([np.full(len(p) - 1, i) for i, p in enumerate(paths)])
-    run_who = seg_owner[run_seg]
     # Prioritised: the drones with the longest paths (least slack) keep their schedule; each
     # later one is rescheduled only against those before it, so nothing oscillates.
     rank = np.argsort(-np.array([float(x.sum()) for x in lengths]), kind="stable")
     pos = np.empty(len(paths), dtype=int)
     pos[rank] = np.arange(len(paths))
+    # every other drone's points close to each point, as runs along that drone's segments
+    # (without repair rounds, only those against earlier-ranked drones are read)
+    found = close.runs if close.runs is not None or sweeps > 0 else close.earlier
+    if found is None:
+        found = _close_runs(paths, pts, owner, segs, parts, radii, step,
+                            None if sweeps > 0 else pos)
+        if sweeps > 0:
+            close.runs = found
+        else:
+            close.earlier = found
+    run_at, run_seg, run_lo, run_hi = found
+    if len(run_at) == 0:
+        return grid, 0
+    seg_owner = np.concatenate([np.full(len(p) - 1, i) for i, p in enumerate(paths)])
+    run_who = seg_owner[run_seg]
 
     # samples come drone by drone: drone i's are the slice span[i]; so do the runs
     first = np.searchsorted(owner, np.arange(len(paths) + 1))
     span = [slice(int(first[i]), int(first[i + 1])) for i in range(len(paths))]
-    cut = np.searchsorted(owner[run_at], np.arange(len(paths) + 1))
-    earlier = pos[run_who] < pos[owner[run_at]]  # a run against an earlier-ranked drone
+    run_owner = owner[run_at]
+    cut = np.searchsorted(run_owner, np.arange(len(paths) + 1))
+    # a run against an earlier-ranked drone (all of them, when only those were found)
+    earlier = (pos[run_who] < pos[run_owner] if close.runs is not None
+               else np.ones(len(run_at), dtype=bool))
+    del run_owner
     has_lanes = any((e >= 0).any() for e in entry)
     if has_lanes:  # the lane of every segment (-1: none)
         lane_seg = np.concatenate(lane_of)
