@@ -701,3 +701,62 @@ def test_a_window_none_of_whose_pairs_come_close_holds_nothing() -> None:
     qp, _, _ = _group_program(res.problem, [0, 1], imposed, res.initial, busy,
                               build_trajectory_qp, (10, 20), hold=4)
     assert qp.free is None and qp.problem.n_variables == int(np.prod(qp.shape))
+
+
+def test_window_programs_impose_first_the_limits_their_reference_nearly_reaches(
+        monkeypatch) -> None:
+    """16 drones: each window program starts from the limit cones its reference comes
+    within 30 % of (a strict subset), and solved so it reaches the optimum of the program
+    with every cone, meeting every cone.  Programs over whole flights impose every cone."""
+    import swarmsync.decomposition as dec
+    from swarmsync.solvers import cone_room
+    from swarmsync.trajopt import solve_trajectory_qp
+
+    programs: list[tuple] = []
+    real = dec._group_program
+
+    def program(prob, members, imposed, reference, busy, build, window, *args, **kwargs):
+        out = real(prob, members, imposed, reference, busy, build, window, *args, **kwargs)
+        programs.append((out[0], reference[members, window[0]:window[1]].copy()))
+        return out
+
+    monkeypatch.setattr(dec, "_group_program", program)
+    opt = PlannerOptions()
+    res = ss.plan_detailed(_sixteen(), opt)
+    assert programs and ss.verify_plan(_sixteen(), res.plan).ok
+    capped = replace(opt.solver, max_iter=opt.group_iterations, cone_rounds=2)
+    for qp, reference in programs[:4]:
+        p = qp.problem
+        likely = qp.likely_cones
+        assert likely is not None and len(likely) == p.n_soc3 and 0 < likely.sum() < p.n_soc3
+        n_lin = p.n_zero + p.n_nonneg
+        at_ref = (p.b - p.A @ qp.to_x(reference))[n_lin:].reshape(-1, 3)
+        np.testing.assert_array_equal(likely, cone_room(at_ref) < 0.3 * at_ref[:, 0])
+        lazy = solve_trajectory_qp(qp, capped)
+        every = solve_trajectory_qp(qp, replace(capped, cone_rounds=0))
+        assert lazy.status == every.status == "solved"
+        s = (p.b - p.A @ lazy.x)[n_lin:].reshape(-1, 3)
+        assert cone_room(s).min() > -1e-7  # every cone, those left out too
+        assert lazy.objective == pytest.approx(every.objective, rel=1e-6, abs=1e-9)
+        np.testing.assert_allclose(qp.control_points(lazy.x), qp.control_points(every.x),
+                                   atol=1e-4)
+    programs.clear()
+    ss.plan_detailed(_sixteen(), replace(opt, window_pad=None))  # groups over whole flights
+    assert programs and all(qp.likely_cones.all() for qp, _ in programs)
+
+
+def test_a_flight_at_rest_comes_near_no_limit() -> None:
+    """A program's cones near the limit at a flight that stays at its start: none (no
+    speed, no acceleration); at the program's own optimum, some."""
+    from swarmsync.generate import generate_scenario
+    from swarmsync.trajopt import build_trajectory_qp, cones_near_limit, solve_trajectory_qp
+
+    res = ss.plan_detailed(generate_scenario("open", drones=5, goals=3, zones=14, seed=0))
+    from swarmsync.decomposition import subproblem
+
+    prob = subproblem(res.problem, [0])
+    qp = build_trajectory_qp(prob)
+    rest = np.broadcast_to(prob.starts[0], qp.shape).copy()
+    assert not cones_near_limit(qp, rest, 0.3).any()
+    flight = qp.control_points(solve_trajectory_qp(qp).x)
+    assert cones_near_limit(qp, flight, 0.3).any()

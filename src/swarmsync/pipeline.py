@@ -157,9 +157,10 @@ class PlannerOptions:
         and acceleration limits lazily (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`):
         solved first with the cones of the fast pieces only, then with those a solution
         breaks; the optimum is the same.  At 64 drones the stage takes a fifth less time
-        (0.54 -> 0.42 s).  Coupled programs impose every cone: there one drone breaking a cone
-        makes the whole program solve again (at 64 drones the joint program takes 67
-        iterations instead of 33).
+        (0.54 -> 0.42 s).  The joint program imposes every cone: there one drone breaking a
+        cone makes the whole program solve again (at 64 drones the joint program takes 67
+        iterations instead of 33); window programs start from the cones their reference
+        nearly reaches (``window_cone_rounds``).
     initial_piece_time:
         Longest duration [s] of a piece of a per-drone program (stage 6): each drone's runs
         of pieces in one segment are merged into pieces of as many of the grid's as fit in
@@ -220,6 +221,16 @@ class PlannerOptions:
         with every piece free.  (A window spans every piece its drones' breaches join in
         time, and most of a drone's pieces in it were far from any other drone.)  At 256
         drones the largest program has 36,036 variables instead of 49,500.
+    window_cone_rounds:
+        Window programs impose first the speed and acceleration limits that their reference
+        comes within 30 % of, and the others lazily, in up to this many solves before one
+        with every cone (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`; the optimum
+        is the same).  A window's reference is a flight that its program only moves near its
+        breaches: the limits it binds are those the reference nearly reaches.  At 256 drones
+        the largest window has 2,605 of its 20,925 cones at first, and its solution meets
+        the others by a quarter of their limit or more (one solve, 1.5 s instead of 2.5 s).
+        Programs over whole flights, which come after failed windows and fail more often
+        (a failure would take a solve a round), impose every cone; so does 0.
     joint_drones:
         The most drones whose joint program is tried when a group's program fails without
         a proof that the joint one is infeasible too; a larger fleet goes on to its next
@@ -276,6 +287,7 @@ class PlannerOptions:
     loose_drones: int = 48
     window_pad: int | None = 4
     window_holds: bool = True
+    window_cone_rounds: int = 2
     joint_drones: int = 48
     threads: int | None = None
 
@@ -904,7 +916,8 @@ class _Planner:
         self.ladder = _Ladder(opt, _first_rung(opt, len(sc.drones)), sc.arrival_time)
         # group and window programs: capped in iterations and time
         self.capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations,
-                                                  time_limit=opt.group_time_limit))
+                                                  time_limit=opt.group_time_limit,
+                                                  cone_rounds=opt.window_cone_rounds))
 
     def route(self) -> _Route:
         """Stages 1-4: roadmap, paths, assignment and corridors."""

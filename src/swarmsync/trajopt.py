@@ -47,6 +47,7 @@ __all__ = [
     "TrajectoryQP",
     "build_trajectory_qp",
     "coarse_problem",
+    "cones_near_limit",
     "hold_pieces",
     "jerk_cost",
     "jerk_reference",
@@ -542,6 +543,25 @@ def hold_pieces(qp: TrajectoryQP, held: np.ndarray, cps: np.ndarray,
     likely = None if qp.likely_cones is None else qp.likely_cones[cone_used]
     return replace(qp, problem=reduced, relative_rows=rel_rows, likely_cones=likely, free=free,
                    held=x_held)
+
+
+def cones_near_limit(qp: TrajectoryQP, cps: np.ndarray, room: float) -> np.ndarray:
+    """The limit cones of ``qp`` (speed and acceleration) that control points ``cps``
+    ((N, K, n + 1, 2) [m], the whole program's) come within ``room`` of, as a fraction of
+    the limit: one boolean per cone of ``qp.problem``, in order.
+
+    A program re-planned near a reference (a window of :mod:`swarmsync.decomposition`)
+    binds the limits that the reference nearly reaches, and few others: these are the
+    cones to impose from its first solve, the others lazily
+    (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`).
+    """
+    p = qp.problem
+    n_lin = p.n_zero + p.n_nonneg
+    x = qp.to_x(cps)
+    if len(x) < p.n_variables:  # (slack variables, at zero)
+        x = np.concatenate([x, np.zeros(p.n_variables - len(x))])
+    slack = (p.b - p.A @ x)[n_lin:].reshape(-1, 3)
+    return cone_room(slack) < room * slack[:, 0]
 
 
 def _jerk_hessian(degree: int, factor: np.ndarray) -> sp.csc_matrix:
