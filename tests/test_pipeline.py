@@ -820,3 +820,47 @@ def test_fleets_the_model_mis_timed_plan_from_their_flights(family: str, seed: i
     (failed,) = plan.stats["recovery"]
     assert why in failed  # proven only where its linear rows show it (before the last rung)
     assert plan.arrival_time == pytest.approx(first, abs=0.01)
+
+
+def test_a_group_program_solved_before_in_the_plan_is_not_solved_again(monkeypatch, paper,
+                                                                     paper_result) -> None:
+    """The planner's group and window solves: a program it has solved (the same, built
+    again) gets the same solution without a solve; one that differs in any bound is
+    solved."""
+    import swarmsync.pipeline as pipeline
+    from swarmsync.decomposition import subproblem
+    from swarmsync.trajopt import build_trajectory_qp
+
+    solved: list[int] = []
+    real = pipeline._solve_all
+
+    def counting(qps, opt, log=None):
+        solved.append(len(qps))
+        return real(qps, opt, log)
+
+    monkeypatch.setattr(pipeline, "_solve_all", counting)
+    planner = pipeline._Planner(paper, ss.PlannerOptions())
+
+    def program(d: int) -> Any:
+        return build_trajectory_qp(subproblem(paper_result.problem, [d]))
+
+    first = planner.solve([program(0), program(1)])
+    again = planner.solve([program(1), program(0)])  # built anew, in another order
+    assert solved == [2, 0] and planner.log.reused == 2
+    np.testing.assert_array_equal(again[0], first[1])
+    np.testing.assert_array_equal(again[1], first[0])
+    assert not again[0].flags.writeable  # shared: nobody may change it
+    moved = program(0)
+    b = moved.problem.b.copy()
+    b[moved.problem.n_zero] += 1e-9  # one corridor row, a nanometre looser
+    planner.solve([replace(moved, problem=replace(moved.problem, b=b))])
+    assert solved == [2, 0, 1]
+
+
+def test_a_plan_that_grows_its_windows_reuses_the_programs_it_builds_again() -> None:
+    """Failed windows grow and their attempt is made again: the units unchanged are not
+    solved again, and the plan is the one each solve would give (it verifies)."""
+    sc = generate_scenario("open", drones=64, goals=16, zones=50, seed=20)
+    res = ss.plan_detailed(sc, ss.PlannerOptions(threads=1))
+    assert res.plan.stats["solver"]["reused"] > 0
+    assert ss.verify_plan(sc, res.plan).ok

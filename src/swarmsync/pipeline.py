@@ -11,6 +11,7 @@ returned.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import threading
@@ -445,17 +446,45 @@ def _check_arrivals(sc: Scenario, arrivals: np.ndarray) -> None:
 
 
 class _Programs:
-    """Counts the programs solved during one plan, their iterations and the largest size."""
+    """Counts the programs solved during one plan, their iterations and the largest size,
+    and the group and window programs not solved again (``reused``: their solution was
+    that of the same program solved before)."""
 
     def __init__(self) -> None:
         self.programs = 0
         self.iterations = 0
         self.largest = (0, 0)
+        self.reused = 0
 
     def add(self, qp: TrajectoryQP, iterations: int) -> None:
         self.programs += 1
         self.iterations += iterations
         self.largest = max(self.largest, (qp.problem.n_variables, qp.problem.n_constraints))
+
+
+def _program_key(qp: TrajectoryQP) -> bytes:
+    """A digest of everything a program's solution depends on: its conic problem, the cones
+    it imposes first, and the map from its variables back to control points.
+
+    Group and window programs recur within a plan, bit for bit.  A window that fails grows
+    and the attempt is made again: every other unit of its waves is built again as it was.
+    After a failed whole-flight group the others are solved again too.  At 256 drones
+    (seed 1) 40 s of the plan's 72 s were group and window solves, and half of them were
+    of programs solved before (one of 66,240 variables, 8.8 s).  The solver is
+    deterministic, so their solution is the one already found.
+    """
+    p = qp.problem
+    digest = hashlib.blake2b(digest_size=20)
+    for part in (p.P.indptr, p.P.indices, p.P.data, p.q, p.A.indptr, p.A.indices, p.A.data,
+                 p.b, np.array([p.n_zero, p.n_nonneg, p.n_soc3, *qp.shape]),
+                 np.array([p.cost_unit, qp.scale]), qp.centre,
+                 np.zeros(0) if qp.likely_cones is None else qp.likely_cones,
+                 np.zeros(0) if qp.free is None else qp.free,
+                 np.zeros(0) if qp.held is None else qp.held):
+        data = np.ascontiguousarray(part).tobytes()
+        digest.update(len(data).to_bytes(8, "little"))
+        digest.update(data)
+    return digest.digest()
 
 
 #: Largest equality residual (scaled units, a few millimetres) of a solution that the
@@ -914,6 +943,8 @@ class _Planner:
         self.stats: dict[str, Any] = {}
         self.ids = sc.drone_ids
         self.ladder = _Ladder(opt, _first_rung(opt, len(sc.drones)), sc.arrival_time)
+        # group and window programs: capped in iterations and time; the solutions by program
+        self.solved: dict[bytes, np.ndarray | None] = {}
         # group and window programs: capped in iterations and time
         self.capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations,
                                                   time_limit=opt.group_time_limit,
@@ -948,10 +979,19 @@ class _Planner:
         return qp
 
     def solve(self, qps: list[TrajectoryQP]) -> list[np.ndarray | None]:
-        """Group and window programs, solved with the capped settings, timed."""
-        out = _solve_all(qps, self.capped, self.log)
+        """Group and window programs, solved with the capped settings, timed; a program
+        the plan has solved before (the same one, bit for bit) is not solved again
+        (:class:`_Solved`)."""
+        keys = [_program_key(qp) for qp in qps]
+        todo = [at for at, key in enumerate(keys) if key not in self.solved]
+        for at, cps in zip(todo, _solve_all([qps[at] for at in todo], self.capped, self.log),
+                           strict=True):
+            if cps is not None:
+                cps.setflags(write=False)  # (handed out again, to any later caller)
+            self.solved[keys[at]] = cps
+        self.log.reused += len(qps) - len(todo)
         self.clock.lap("qp_solve")
-        return out
+        return [self.solved[key] for key in keys]
 
     def fly(self, route: _Route) -> _Flight:
         """Stages 5-8, attempt after attempt along the recovery ladder, until one plans.
@@ -1147,7 +1187,7 @@ class _Planner:
             "stage_seconds": {k: round(v, 6) for k, v in seconds.items()},
             "solver": {"name": "clarabel", "programs": log.programs,
                        "iterations": log.iterations, "variables": log.largest[0],
-                       "constraints": log.largest[1]},
+                       "constraints": log.largest[1], "reused": log.reused},
             "decomposition": (None if flight.decomposition is None
                               else flight.decomposition.summary()),
             "rsfc": {"pairs": rel.n_pairs, "all_pairs": n * (n - 1) // 2,
