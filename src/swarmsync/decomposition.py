@@ -368,8 +368,8 @@ def _group_program(
         held = hold_pieces(qp, ~free, reference[members, first:stop]) if free.any() else None
         qp = qp if held is None else held
     # a window's limits that its reference comes near: the cones to impose first (when the
-    # caller's solver imposes them lazily); a whole flight's, every cone
-    likely = (np.ones(qp.problem.n_soc3, dtype=bool) if (first, stop) == (0, prob.grid.n_pieces)
+    # caller's solver imposes them lazily); a whole-flight group's, every cone
+    likely = (np.ones(qp.problem.n_soc3, dtype=bool) if owner is None
               else cones_near_limit(qp, reference[members, first:stop], _NEAR_LIMIT))
     qp = replace(qp, likely_cones=likely)
     return qp, len(hp), 2 * int(lax.sum())
