@@ -318,8 +318,10 @@ def _group_program(
     :func:`window_problem`), with the constraints of those pieces.  With ``loose``, in a
     program of at least ``loose.drones`` drones, the constraints inside that the reference
     meets by ``loose.room`` [m] or more are midpoint splits too (fact 5 of the module).
-    With ``hold`` (pieces), a window (not a whole flight) re-plans each drone only within
-    ``hold`` pieces of the window's constraints that the reference has it closer than twice
+    With ``hold`` (pieces), a window (given ``owner``, even one whose breaches span the
+    whole flight; not a whole-flight group, which comes after failed windows) re-plans each
+    drone only within ``hold`` pieces of the window's constraints that the reference has it
+    closer than twice
     their separation (its breaches among them), and holds its other pieces at the reference
     (:func:`~swarmsync.trajopt.hold_pieces`): the window's drones over its whole span were
     most of a window's variables (at 256 drones the largest program has 36,036 variables
@@ -357,7 +359,7 @@ def _group_program(
                     np.vstack([p.normal for p in parts]), np.vstack([p.bound for p in parts]))
     qp = build(window_problem(prob, members, first, stop, reference),
                group_constraints(imposed.select(~lax), members, prob.n_drones), halfplanes=hp)
-    if hold is not None and (first, stop) != (0, prob.grid.n_pieces):
+    if hold is not None and owner is not None:  # a window (not a whole-flight group)
         near = imposed.margins(reference_w) < imposed.offset
         free = np.zeros((len(members), stop - first), dtype=bool)
         for end, mine in ((imposed.i, in_i & near), (imposed.j, in_j & near)):

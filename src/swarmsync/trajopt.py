@@ -497,7 +497,8 @@ def hold_pieces(qp: TrajectoryQP, held: np.ndarray, cps: np.ndarray,
 
     The held variables are substituted into the cost and every row; a row (or a cone) left
     with no variable is a condition on ``cps`` alone and is dropped when ``cps`` meets it
-    (to ``tolerance``, in the program's scaled units).  A free piece next to a held one is
+    (to ``tolerance``, in the program's scaled units; a limit cone to
+    :data:`_HELD_CONE_SLACK` of its limit).  A free piece next to a held one is
     then pinned to it by the continuity rows, position, velocity and acceleration, as a
     window's edge is to the reference.  Returns ``None`` when ``cps`` breaks such a row
     (the program with those cells held has no solution), and ``qp`` itself when nothing is
@@ -529,7 +530,7 @@ def hold_pieces(qp: TrajectoryQP, held: np.ndarray, cps: np.ndarray,
         return None
     cone_used = used[n_lin:].reshape(-1, 3).any(axis=1)
     s = b[n_lin:].reshape(-1, 3)[~cone_used]
-    if (cone_room(s) < -tolerance).any():
+    if (cone_room(s) < -_HELD_CONE_SLACK * s[:, 0]).any():
         return None
     keep[n_lin:] = np.repeat(cone_used, 3)
     new_row = np.cumsum(keep) - 1
@@ -543,6 +544,15 @@ def hold_pieces(qp: TrajectoryQP, held: np.ndarray, cps: np.ndarray,
     likely = None if qp.likely_cones is None else qp.likely_cones[cone_used]
     return replace(qp, problem=reduced, relative_rows=rel_rows, likely_cones=likely, free=free,
                    held=x_held)
+
+
+#: How far (a fraction of the limit) a held piece may break a limit cone: as far as the
+#: per-drone flights that windows hold do.  Their solves meet the cones to the solver's
+#: tolerance, and the projection onto the equalities moves them by a few 1e-7 of the limit
+#: (at 256 drones, seed 5, 2.3e-7 over on one of a 76-drone window's 13,249 held cones).
+#: The planner's limits are ``limit_factor`` (0.995) of the scenario's, which the verifier
+#: checks.
+_HELD_CONE_SLACK = 1e-6
 
 
 def cones_near_limit(qp: TrajectoryQP, cps: np.ndarray, room: float) -> np.ndarray:
