@@ -698,9 +698,32 @@ def test_a_window_none_of_whose_pairs_come_close_holds_nothing() -> None:
     none = np.zeros(0, dtype=np.int64)
     imposed = _constraints(none, none, none, np.zeros((0, 2)), np.zeros(0))
     busy = np.zeros(res.initial.shape[:2], dtype=bool)
+    owner = np.full(res.initial.shape[:2], -1)
     qp, _, _ = _group_program(res.problem, [0, 1], imposed, res.initial, busy,
-                              build_trajectory_qp, (10, 20), hold=4)
+                              build_trajectory_qp, (10, 20), owner, hold=4)
     assert qp.free is None and qp.problem.n_variables == int(np.prod(qp.shape))
+
+
+def test_a_window_over_the_whole_flight_holds_pieces_and_a_whole_flight_group_none() -> None:
+    """Held pieces are a window's (given the owners of its cells), whatever its span: a
+    window whose breaches span the flight holds the pieces far from its close approaches;
+    the same drones as a whole-flight group (after failed windows) hold none."""
+    from swarmsync.decomposition import _group_program
+    from swarmsync.trajopt import build_trajectory_qp
+
+    res = ss.plan_detailed(_sixteen())
+    assert res.decomposition is not None
+    members = res.decomposition.groups[0]
+    busy = np.zeros(res.initial.shape[:2], dtype=bool)
+    whole = (0, res.problem.grid.n_pieces)
+    owner = np.full(res.initial.shape[:2], -1)
+    window, _, _ = _group_program(res.problem, members, res.relative, res.initial, busy,
+                                  build_trajectory_qp, whole, owner, hold=4)
+    group, _, _ = _group_program(res.problem, members, res.relative, res.initial, busy,
+                                 build_trajectory_qp, whole, hold=4)
+    assert window.free is not None and group.free is None
+    assert window.problem.n_variables < group.problem.n_variables == int(np.prod(group.shape))
+    assert group.likely_cones is not None and group.likely_cones.all()
 
 
 def test_window_programs_impose_first_the_limits_their_reference_nearly_reaches(

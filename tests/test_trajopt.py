@@ -201,6 +201,25 @@ def test_held_pieces_give_a_flight_of_the_whole_program() -> None:
     assert hold_pieces(qp, np.zeros_like(held), snap) is qp
 
 
+@pytest.mark.parametrize(("over", "holds"), [(5e-7, True), (1e-5, False)])
+def test_a_held_piece_may_pass_its_speed_limit_by_the_solver_s_tolerance_only(
+        over: float, holds: bool) -> None:
+    """The quintic held on its fastest pieces, with the speed limit set so that the
+    fastest held point passes it by ``over`` of the limit: held within 1e-6 of it (what a
+    solved and projected flight may be over), refused beyond."""
+    length, duration, pieces = 100.0, 20.0, 8
+    quintic = _quintic_control_points(length, duration, pieces)
+    h = duration / pieces
+    speeds = np.linalg.norm(np.diff(quintic, axis=2), axis=3) * 7 / h  # hull points, m/s
+    held = np.zeros((1, pieces), dtype=bool)
+    held[0, [3, 4]] = True  # the middle: the fastest
+    top = float(speeds[held].max())
+    assert top > float(speeds[~held].max())
+    prob = replace(_line_problem(length, duration, pieces), max_speed=top / (1.0 + over))
+    qp = build_trajectory_qp(prob)
+    assert (hold_pieces(qp, held, quintic) is not None) == holds
+
+
 def test_speed_cone_binds_and_holds() -> None:
     # the quintic peaks at 1.875 L / T = 7.5 m/s; with a 6 m/s limit the optimum must slow down
     length, duration, pieces = 80.0, 20.0, 10
