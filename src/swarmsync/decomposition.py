@@ -327,9 +327,6 @@ def _group_program(
     (:func:`~swarmsync.trajopt.hold_pieces`): the window's drones over its whole span were
     most of a window's variables (at 256 drones the largest program has 36,036 variables
     instead of 49,500, and the stage takes 5.3 s instead of 7.1 s).
-    A window's program carries the cones and rows its reference comes near
-    (:data:`_NEAR_LIMIT`, :data:`_NEAR_ROW`) as the ones to impose first, for a solver that
-    imposes the others lazily; ``lazy_rows=False`` leaves every row in from the start.
     Returns the built program, its number of half-planes and how many of them are such
     splits.
     """
