@@ -676,9 +676,7 @@ def test_a_window_holds_its_drones_pieces_far_from_their_close_approaches(monkey
 def test_a_window_that_fails_with_pieces_held_is_solved_with_every_piece_free(
         monkeypatch) -> None:
     """When the program holding pieces fails, the window is solved with every piece free
-    instead: the plan is the one without holds (to the solver's tolerance: the retry
-    imposes every row from its first solve, the plan without holds only those its
-    reference comes near)."""
+    instead: the plan is the one without holds."""
     sc = _sixteen()
     free = ss.plan_detailed(sc, PlannerOptions(window_holds=False))
     held = _spy_holds(monkeypatch, fail_held=True)
@@ -687,7 +685,7 @@ def test_a_window_that_fails_with_pieces_held_is_solved_with_every_piece_free(
     assert res.decomposition is not None and not res.decomposition.fallback
     np.testing.assert_allclose(np.stack([d.trajectory.control_points for d in res.plan.drones]),
                                np.stack([d.trajectory.control_points for d in free.plan.drones]),
-                               atol=1e-4)
+                               atol=1e-9)
 
 
 def test_a_window_none_of_whose_pairs_come_close_holds_nothing() -> None:
@@ -726,15 +724,13 @@ def test_a_window_over_the_whole_flight_holds_pieces_and_a_whole_flight_group_no
     assert window.free is not None and group.free is None
     assert window.problem.n_variables < group.problem.n_variables == int(np.prod(group.shape))
     assert group.likely_cones is not None and group.likely_cones.all()
-    assert group.likely_rows is None and window.likely_rows is not None
 
 
 def test_window_programs_impose_first_the_limits_their_reference_nearly_reaches(
         monkeypatch) -> None:
     """16 drones: each window program starts from the limit cones its reference comes
-    within 30 % of (a strict subset) and the rows it meets by less than 16 m, and solved so
-    it reaches the optimum of the program with every cone and row, meeting them all.
-    Programs over whole flights impose every cone and row."""
+    within 30 % of (a strict subset), and solved so it reaches the optimum of the program
+    with every cone, meeting every cone.  Programs over whole flights impose every cone."""
     import swarmsync.decomposition as dec
     from swarmsync.solvers import cone_room
     from swarmsync.trajopt import solve_trajectory_qp
@@ -759,21 +755,17 @@ def test_window_programs_impose_first_the_limits_their_reference_nearly_reaches(
         n_lin = p.n_zero + p.n_nonneg
         at_ref = (p.b - p.A @ qp.to_x(reference))[n_lin:].reshape(-1, 3)
         np.testing.assert_array_equal(likely, cone_room(at_ref) < 0.3 * at_ref[:, 0])
-        rows_at_ref = (p.b - p.A @ qp.to_x(reference))[p.n_zero:n_lin]
-        np.testing.assert_array_equal(qp.likely_rows, rows_at_ref < 16.0 / qp.scale)
         lazy = solve_trajectory_qp(qp, capped)
         every = solve_trajectory_qp(qp, replace(capped, cone_rounds=0))
         assert lazy.status == every.status == "solved"
         s = (p.b - p.A @ lazy.x)[n_lin:].reshape(-1, 3)
         assert cone_room(s).min() > -1e-7  # every cone, those left out too
-        assert (p.b - p.A @ lazy.x)[p.n_zero:n_lin].min() > -1e-7  # and every row
         assert lazy.objective == pytest.approx(every.objective, rel=1e-6, abs=1e-9)
         np.testing.assert_allclose(qp.control_points(lazy.x), qp.control_points(every.x),
                                    atol=1e-4)
     programs.clear()
     ss.plan_detailed(_sixteen(), replace(opt, window_pad=None))  # groups over whole flights
-    assert programs and all(qp.likely_cones.all() and qp.likely_rows is None
-                            for qp, _ in programs)
+    assert programs and all(qp.likely_cones.all() for qp, _ in programs)
 
 
 def test_a_flight_at_rest_comes_near_no_limit() -> None:

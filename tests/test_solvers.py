@@ -138,28 +138,3 @@ def test_solve_lp_finds_the_vertex_of_a_small_program() -> None:
                     np.zeros(2), np.full(2, np.inf))
     assert none.status == "infeasible"
     assert none.x is None
-
-
-def test_lazy_rows_find_the_optimum_with_every_row() -> None:
-    """A line pushed 3 m sideways on its middle piece by half-planes: left out, the rows
-    are broken by the first solve (the straight line) and the next has them all; imposed
-    from the start (the corridor's rows, 20 m off, left out), one solve.  Both end on the
-    optimum with every row."""
-    from swarmsync.trajopt import HalfPlanes
-
-    prob = _line(80.0, 20.0, 10, max_speed=50.0)
-    push = HalfPlanes(np.array([0]), np.array([5]), np.array([[0.0, 1.0]]), np.full((1, 6), 3.0))
-    qp = build_trajectory_qp(prob, halfplanes=push)
-    p = qp.problem
-    pushed = np.zeros(p.n_nonneg, dtype=bool)
-    pushed[-qp.counts["split"]:] = True  # the half-planes come after the corridor rows
-    full = solve_cone_problem(p, ALL)
-    blind = solve_cone_problem(p, LAZY, likely_rows=np.zeros(p.n_nonneg, dtype=bool))
-    aware = solve_cone_problem(p, LAZY, likely_rows=pushed)
-    assert full.status == blind.status == aware.status == "solved"
-    for lazy in (blind, aware):
-        assert lazy.objective == pytest.approx(full.objective, rel=1e-6)
-        assert np.abs(lazy.x - full.x).max() < 1e-5
-        y = qp.control_points(lazy.x)[0, 5, :, 1]
-        assert y.min() >= 3.0 - 1e-6
-    assert aware.iterations < blind.iterations  # one solve against two

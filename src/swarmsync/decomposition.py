@@ -80,7 +80,6 @@ from swarmsync.trajopt import (
     cones_near_limit,
     hold_pieces,
     jerk_reference,
-    rows_near,
     solve_trajectory_qp,
 )
 
@@ -306,7 +305,7 @@ def _group_program(
     reference: np.ndarray, busy: np.ndarray, build: Callable[..., TrajectoryQP],
     window: tuple[int, int], owner: np.ndarray | None = None,
     deferred: np.ndarray | None = None, loose: _Loose | None = None,
-    hold: int | None = None, lazy_rows: bool = True,
+    hold: int | None = None,
 ) -> tuple[TrajectoryQP, int, int]:
     """The program of one group: joint RSFC inside, fixed half-planes against the rest.
 
@@ -370,15 +369,11 @@ def _group_program(
         # (None: the reference breaks a held piece's row; nothing close: all re-planned)
         held = hold_pieces(qp, ~free, reference[members, first:stop]) if free.any() else None
         qp = qp if held is None else held
-    # a window's limits and rows that its reference comes near: those to impose first (when
-    # the caller's solver imposes the others lazily); a whole-flight group's, all of them
-    if owner is None:
-        qp = replace(qp, likely_cones=np.ones(qp.problem.n_soc3, dtype=bool), likely_rows=None)
-    else:
-        ref_w = reference[members, first:stop]
-        qp = replace(qp, likely_cones=cones_near_limit(qp, ref_w, _NEAR_LIMIT),
-                     likely_rows=(rows_near(qp, ref_w, _NEAR_ROW)
-                                  if lazy_rows and not lax.any() else None))
+    # a window's limits that its reference comes near: the cones to impose first (when the
+    # caller's solver imposes them lazily); a whole-flight group's, every cone
+    likely = (np.ones(qp.problem.n_soc3, dtype=bool) if owner is None
+              else cones_near_limit(qp, reference[members, first:stop], _NEAR_LIMIT))
+    qp = replace(qp, likely_cones=likely)
     return qp, len(hp), 2 * int(lax.sum())
 
 
@@ -387,16 +382,6 @@ def _group_program(
 #: that is 2,605 of the largest window's 20,925 cones, and its solution meets all the others
 #: with a quarter of their limit to spare, or more: one solve, in 1.5 s instead of 2.5 s.
 _NEAR_LIMIT = 0.3
-
-#: ... and the inequality rows (corridor sides, relative corridors, half-planes) its reference
-#: meets by less than this [m], unless it splits loose pairs or is a retry with every piece
-#: free and every pair joint.  The captured 256-drone windows of 8,676-13,860 variables
-#: start with a third of their rows and take 18-25 % less time than with the cones alone;
-#: their solutions meet the other rows by 4.8 m or more.  A program with loose pairs split
-#: fails more often, and fails worse so: at 256 drones seed 5 the 76-drone window's split
-#: program, proven infeasible in 45 iterations with every row, ran out of its 60 without
-#: the far ones (twice: 7.8 s instead of 2.8 s).
-_NEAR_ROW = 16.0
 
 
 @dataclass(frozen=True)
@@ -762,10 +747,8 @@ def _solve_waves(
             again = []
         if again:
             tally[0] += len(again)
-            # (with every row too: such a program moves its drones far from the reference)
             rebuilt = [_group_program(prob, units[now[at]][0], imposed, cps, busy, build,
-                                      units[now[at]][1], owner, deferred, lazy_rows=False)
-                       for at in again]
+                                      units[now[at]][1], owner, deferred) for at in again]
             for at, sol, b in zip(again, solve([qp for qp, _, _ in rebuilt]), rebuilt,
                                   strict=True):
                 sols[at], built[at] = sol, b

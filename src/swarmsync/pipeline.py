@@ -224,16 +224,14 @@ class PlannerOptions:
         drones the largest program has 36,036 variables instead of 49,500.
     window_cone_rounds:
         Window programs impose first the speed and acceleration limits that their reference
-        comes within 30 % of (and, without loose pairs split, the inequality rows it meets by
-        less than 16 m), and the others lazily, in up to this many solves before one with
-        every cone and row (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`; the
-        optimum is the same).  A window's reference is a flight that its program only moves
-        near its breaches: what binds is what the reference nearly reaches.  At 256 drones
+        comes within 30 % of, and the others lazily, in up to this many solves before one
+        with every cone (:attr:`~swarmsync.solvers.SolverOptions.cone_rounds`; the optimum
+        is the same).  A window's reference is a flight that its program only moves near its
+        breaches: the limits it binds are those the reference nearly reaches.  At 256 drones
         the largest window has 2,605 of its 20,925 cones at first, and its solution meets
-        the others by a quarter of their limit or more (one solve, 1.5 s instead of 2.5 s);
-        smaller windows also start with a third of their rows (18-25 % less time again).
+        the others by a quarter of their limit or more (one solve, 1.5 s instead of 2.5 s).
         Programs over whole flights, which come after failed windows and fail more often
-        (a failure would take a solve a round), impose every cone and row; so does 0.
+        (a failure would take a solve a round), impose every cone; so does 0.
     joint_drones:
         The most drones whose joint program is tried when a group's program fails without
         a proof that the joint one is infeasible too; a larger fleet goes on to its next
@@ -481,7 +479,6 @@ def _program_key(qp: TrajectoryQP) -> bytes:
                  p.b, np.array([p.n_zero, p.n_nonneg, p.n_soc3, *qp.shape]),
                  np.array([p.cost_unit, qp.scale]), qp.centre,
                  np.zeros(0) if qp.likely_cones is None else qp.likely_cones,
-                 np.zeros(0) if qp.likely_rows is None else qp.likely_rows,
                  np.zeros(0) if qp.free is None else qp.free,
                  np.zeros(0) if qp.held is None else qp.held):
         data = np.ascontiguousarray(part).tobytes()

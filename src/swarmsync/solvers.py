@@ -107,8 +107,7 @@ class ConeSolution:
 
 
 def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None,
-                       likely_cones: np.ndarray | None = None,
-                       likely_rows: np.ndarray | None = None) -> ConeSolution:
+                       likely_cones: np.ndarray | None = None) -> ConeSolution:
     """Solve ``prob`` with Clarabel; ``status`` is ``solved``, ``infeasible`` or ``failed``.
 
     The second-order cones are generated lazily (``options.cone_rounds``): the problem is
@@ -121,12 +120,9 @@ def solve_cone_problem(prob: ConeProblem, options: SolverOptions | None = None,
     cone.  Iterations and seconds are summed over the solves, and ``max_iter`` and
     ``time_limit`` hold for each.
     ``likely_cones`` (boolean, one per cone) are imposed from the first solve: cones the
-    caller expects to bind, which saves a round.  ``likely_rows`` (boolean, one per
-    inequality row; default all) leaves the other inequality rows out of the lazy solves
-    in the same way: a solution that meets them all as well solves ``prob``; one that
-    breaks any has every row in the next round.
+    caller expects to bind, which saves a round.
     """
-    return run_solves(cone_problem_solves(prob, options, likely_cones, likely_rows))
+    return run_solves(cone_problem_solves(prob, options, likely_cones))
 
 
 class ClarabelSolve:
@@ -203,37 +199,28 @@ def run_solves(steps: Solves) -> Any:
 
 def cone_problem_solves(prob: ConeProblem, options: SolverOptions | None = None,
                         likely_cones: np.ndarray | None = None,
-                        likely_rows: np.ndarray | None = None,
                         ) -> Generator[ClarabelSolve, None, ConeSolution]:
     """:func:`solve_cone_problem` as :data:`Solves`: a caller with many programs sets up
     the next one while Clarabel solves the last on another thread (the set-up and the
     Python around a solve hold the GIL, the solve does not)."""
     opt = options or SolverOptions()
-    lazy_rows = likely_rows is not None and not likely_rows.all()
-    if opt.cone_rounds <= 0 or (prob.n_soc3 == 0 and not lazy_rows):
+    if opt.cone_rounds <= 0 or prob.n_soc3 == 0:
         return (yield from _clarabel_solves(prob, opt))
-    nz, n_lin = prob.n_zero, prob.n_zero + prob.n_nonneg
+    n_lin = prob.n_zero + prob.n_nonneg
     keep = np.zeros(prob.n_soc3, dtype=bool) if likely_cones is None else likely_cones.copy()
-    keep_rows = (np.ones(prob.n_nonneg, dtype=bool) if likely_rows is None
-                 else likely_rows.copy())
     spent, seconds = 0, 0.0
     for _ in range(opt.cone_rounds):
-        rows = np.concatenate([np.ones(nz, dtype=bool), keep_rows, np.repeat(keep, 3)])
-        sub = replace(prob, A=rows_of(prob.A, rows), b=prob.b[rows],
-                      n_nonneg=int(keep_rows.sum()), n_soc3=int(keep.sum()))
+        rows = np.concatenate([np.ones(n_lin, dtype=bool), np.repeat(keep, 3)])
+        sub = replace(prob, A=rows_of(prob.A, rows), b=prob.b[rows], n_soc3=int(keep.sum()))
         sol = yield from _clarabel_solves(sub, opt)
         spent, seconds = spent + sol.iterations, seconds + sol.seconds
         if sol.x is None:  # infeasible (a proof for prob), or failed: as prob would
             return replace(sol, iterations=spent, seconds=seconds)
-        slack = prob.b - prob.A @ sol.x
-        s = slack[n_lin:].reshape(-1, 3)
+        s = (prob.b[n_lin:] - (prob.A @ sol.x)[n_lin:]).reshape(-1, 3)
         room = cone_room(s)
-        broken_rows = (slack[nz:n_lin][~keep_rows] < 0.0).any()
-        if not (room[~keep] < 0.0).any() and not broken_rows:
+        if not (room[~keep] < 0.0).any():
             return replace(sol, iterations=spent, seconds=seconds)
         keep |= room < _CONE_ROOM * np.maximum(s[:, 0], 1e-12)
-        if broken_rows:
-            keep_rows[:] = True
     sol = yield from _clarabel_solves(prob, opt)
     return replace(sol, iterations=spent + sol.iterations, seconds=seconds + sol.seconds)
 

@@ -53,7 +53,6 @@ __all__ = [
     "jerk_reference",
     "pinned_control_points",
     "refined_control_points",
-    "rows_near",
     "solve_trajectory_qp",
     "trajectory_qp_solves",
 ]
@@ -163,9 +162,6 @@ class TrajectoryQP:
     likely_cones:
         Boolean per cone: the limits expected to bind (see ``TrajectoryProblem.pace``), or
         ``None``.
-    likely_rows:
-        Boolean per inequality row: the rows expected to bind, the others left to lazy
-        solves (:func:`~swarmsync.solvers.solve_cone_problem`); ``None``: every row.
     free, held:
         For a program with some pieces held (:func:`hold_pieces`): the control-point
         variables left free (indices into the whole vector, in order), and the whole vector
@@ -179,7 +175,6 @@ class TrajectoryQP:
     relative_rows: np.ndarray
     counts: dict[str, int]
     likely_cones: np.ndarray | None = None
-    likely_rows: np.ndarray | None = None
     free: np.ndarray | None = None
     held: np.ndarray | None = None
 
@@ -547,9 +542,8 @@ def hold_pieces(qp: TrajectoryQP, held: np.ndarray, cps: np.ndarray,
         n_nonneg=int(keep[p.n_zero : n_lin].sum()), n_soc3=int(cone_used.sum()),
         cost_unit=p.cost_unit)
     likely = None if qp.likely_cones is None else qp.likely_cones[cone_used]
-    rows = None if qp.likely_rows is None else qp.likely_rows[keep[p.n_zero : n_lin]]
-    return replace(qp, problem=reduced, relative_rows=rel_rows, likely_cones=likely,
-                   likely_rows=rows, free=free, held=x_held)
+    return replace(qp, problem=reduced, relative_rows=rel_rows, likely_cones=likely, free=free,
+                   held=x_held)
 
 
 #: How far (a fraction of the limit) a held piece may break a limit cone: as far as the
@@ -559,21 +553,6 @@ def hold_pieces(qp: TrajectoryQP, held: np.ndarray, cps: np.ndarray,
 #: The planner's limits are ``limit_factor`` (0.995) of the scenario's, which the verifier
 #: checks.
 _HELD_CONE_SLACK = 1e-6
-
-
-def rows_near(qp: TrajectoryQP, cps: np.ndarray, room: float) -> np.ndarray:
-    """The inequality rows of ``qp`` (corridor sides, relative corridors, half-planes) that
-    control points ``cps`` ((N, K, n + 1, 2) [m], the whole program's) meet by less than
-    ``room`` [m], or break: one boolean per row, in order.
-
-    Like :func:`cones_near_limit`, the rows to impose from a window's first solve: its
-    drones move near their breaches, and rows their reference keeps far from stay far.
-    """
-    p = qp.problem
-    x = qp.to_x(cps)
-    if len(x) < p.n_variables:  # (slack variables, at zero)
-        x = np.concatenate([x, np.zeros(p.n_variables - len(x))])
-    return (p.b - p.A @ x)[p.n_zero : p.n_zero + p.n_nonneg] < room / qp.scale
 
 
 def cones_near_limit(qp: TrajectoryQP, cps: np.ndarray, room: float) -> np.ndarray:
@@ -716,15 +695,14 @@ def jerk_reference(prob: TrajectoryProblem) -> float:
 
 def solve_trajectory_qp(qp: TrajectoryQP, options: SolverOptions | None = None) -> ConeSolution:
     """Solve a built trajectory program (Clarabel)."""
-    return solve_cone_problem(qp.problem, options, qp.likely_cones, qp.likely_rows)
+    return solve_cone_problem(qp.problem, options, qp.likely_cones)
 
 
 def trajectory_qp_solves(qp: TrajectoryQP, options: SolverOptions | None = None,
                          ) -> Generator[ClarabelSolve, None, ConeSolution]:
     """:func:`solve_trajectory_qp` step by step (:data:`~swarmsync.solvers.Solves`): each
     Clarabel solve is handed to the caller, set up, to run on any thread."""
-    return (yield from cone_problem_solves(qp.problem, options, qp.likely_cones,
-                                           qp.likely_rows))
+    return (yield from cone_problem_solves(qp.problem, options, qp.likely_cones))
 
 
 def jerk_cost(control_points: np.ndarray, piece_duration: float) -> float:
