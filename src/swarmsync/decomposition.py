@@ -326,6 +326,9 @@ def _group_program(
     (:func:`~swarmsync.trajopt.hold_pieces`): the window's drones over its whole span were
     most of a window's variables (at 256 drones the largest program has 36,036 variables
     instead of 49,500, and the stage takes 5.3 s instead of 7.1 s).
+    A window's program carries the limit cones its reference comes near
+    (:data:`_NEAR_LIMIT`) as the ones to impose first, for a solver that imposes the others
+    lazily; a whole-flight group's, every cone.
     Returns the built program, its number of half-planes and how many of them are such
     splits.
     """

@@ -943,7 +943,7 @@ class _Planner:
         self.stats: dict[str, Any] = {}
         self.ids = sc.drone_ids
         self.ladder = _Ladder(opt, _first_rung(opt, len(sc.drones)), sc.arrival_time)
-        # group and window programs: capped in iterations and time; the solutions by program
+        # the group and window programs solved, by program (see solve)
         self.solved: dict[bytes, np.ndarray | None] = {}
         # group and window programs: capped in iterations and time
         self.capped = replace(opt, solver=replace(opt.solver, max_iter=opt.group_iterations,
