@@ -204,7 +204,8 @@ def cone_problem_solves(prob: ConeProblem, options: SolverOptions | None = None,
     the next one while Clarabel solves the last on another thread (the set-up and the
     Python around a solve hold the GIL, the solve does not)."""
     opt = options or SolverOptions()
-    if opt.cone_rounds <= 0 or prob.n_soc3 == 0:
+    every = likely_cones is not None and bool(likely_cones.all())  # (nothing to leave out)
+    if opt.cone_rounds <= 0 or prob.n_soc3 == 0 or every:
         return (yield from _clarabel_solves(prob, opt))
     n_lin = prob.n_zero + prob.n_nonneg
     keep = np.zeros(prob.n_soc3, dtype=bool) if likely_cones is None else likely_cones.copy()
