@@ -161,18 +161,89 @@ def test_odd_cycles_of_clashes_are_solved_exactly(monkeypatch) -> None:
     import swarmsync.assignment as asg
 
     calls = {"relaxed": 0, "integer": 0}
-    real = asg._solve
+    real, relax = asg._solve, asg.LinearRelaxation
 
     def counted(program, lb, ub, integer):
         calls["integer" if integer else "relaxed"] += 1
         return real(program, lb, ub, integer)
 
+    def relaxation(*args):
+        calls["relaxed"] += 1
+        return relax(*args)
+
     monkeypatch.setattr(asg, "_solve", counted)
+    monkeypatch.setattr(asg, "LinearRelaxation", relaxation)
     for cost, conflicts, force in _odd_cycle_instances():
         res = assign(cost, conflicts, force)
         assert res.objective == pytest.approx(_brute_force(cost, conflicts, force), abs=1e-6)
     assert calls["relaxed"] == 40
     assert calls["integer"] > 0  # some relaxations were fractional
+
+
+def _record_relaxations(monkeypatch) -> list[str]:
+    """Patch the assignment to log its relaxations' solves (``integral`` or ``fractional``),
+    the capacity rows added (``rows``) and its branch and bound (``branch``)."""
+    import swarmsync.assignment as asg
+
+    log: list[str] = []
+    relax, real = asg.LinearRelaxation, asg._solve
+
+    class Logged(relax):
+        def solve(self):
+            res = super().solve()
+            log.append("fractional" if np.abs(res.x - np.round(res.x)).max() > 1e-6
+                       else "integral")
+            return res
+
+        def add_rows(self, rows, lower, upper):
+            log.append("rows")
+            super().add_rows(rows, lower, upper)
+
+    def branch(program, lb, ub, integer):
+        log.append("branch")
+        return real(program, lb, ub, integer)
+
+    monkeypatch.setattr(asg, "LinearRelaxation", Logged)
+    monkeypatch.setattr(asg, "_solve", branch)
+    return log
+
+
+def test_a_goal_holding_fewer_drones_than_its_relaxation_gets_a_capacity_row(
+        monkeypatch) -> None:
+    """A cheap goal whose five approaches clash around a cycle holds two drones; the
+    relaxation puts half a drone on each (2.5).  The row ``sum u <= 2`` makes it integral,
+    with no branch and bound, at brute force's optimum."""
+    log = _record_relaxations(monkeypatch)
+    cycle = [(a, (a + 1) % 5) for a in range(5)]
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        cost = [rng.uniform(10, 20, (4, 5)), rng.uniform(80, 100, (4, 3))]
+        force = float(rng.uniform(0, 5))
+        log.clear()
+        res = assign(cost, [cycle, []], force)
+        assert log == ["fractional", "rows", "integral"]
+        assert res.objective == pytest.approx(_brute_force(cost, [cycle, []], force), abs=1e-6)
+        assert np.sum(res.goal == 0) == 2
+
+
+def test_goals_joined_by_clashes_get_a_capacity_row_of_their_own(monkeypatch) -> None:
+    """Two goals whose slots clash around a cycle through both (three slots of the first, two
+    of the second) hold two drones together, though one by one they would hold three; the
+    relaxation puts 2.5 there.  The row over both goals' slots settles it."""
+    log = _record_relaxations(monkeypatch)
+    inside = [[(0, 1), (0, 2)], [(0, 1)], []]
+    cross = [(0, 1, 1, 0), (0, 2, 1, 1)]
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        cost = [rng.uniform(10, 20, (4, 3)), rng.uniform(10, 20, (4, 2)),
+                rng.uniform(80, 100, (4, 3))]
+        force = float(rng.uniform(0, 5))
+        log.clear()
+        res = assign(cost, inside, force, cross=cross)
+        assert log == ["fractional", "rows", "integral"]
+        assert res.objective == pytest.approx(_brute_force(cost, inside, force, cross),
+                                              abs=1e-6)
+        assert np.sum(res.goal < 2) == 2
 
 
 def test_cliques_of_clashes_are_maximal_and_cover_every_clash() -> None:

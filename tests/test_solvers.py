@@ -9,7 +9,13 @@ import pytest
 import scipy.sparse as sp
 
 from swarmsync.safe_corridors import build_corridors
-from swarmsync.solvers import SolverOptions, rows_of, solve_cone_problem, solve_lp
+from swarmsync.solvers import (
+    LinearRelaxation,
+    SolverOptions,
+    rows_of,
+    solve_cone_problem,
+    solve_lp,
+)
 from swarmsync.timing import TimeGrid, allocate_pieces
 from swarmsync.trajopt import (
     LIKELY_PACE,
@@ -138,3 +144,18 @@ def test_solve_lp_finds_the_vertex_of_a_small_program() -> None:
                     np.zeros(2), np.full(2, np.inf))
     assert none.status == "infeasible"
     assert none.x is None
+
+
+def test_a_relaxation_takes_rows_and_solves_again_from_its_basis() -> None:
+    # the program above, then with x <= 1 (the optimum moves to (1, 1.5)), then with
+    # x + y >= 3 (infeasible with both)
+    a = sp.csc_matrix(np.array([[1.0, 2.0], [3.0, 1.0]]))
+    lp = LinearRelaxation(-np.ones(2), a, np.full(2, -np.inf), np.array([4.0, 6.0]),
+                          np.zeros(2), np.full(2, np.inf))
+    np.testing.assert_allclose(lp.solve().x, [1.6, 1.2], atol=1e-9)
+    lp.add_rows(sp.csr_matrix(np.array([[1.0, 0.0]])), np.array([-np.inf]), np.array([1.0]))
+    sol = lp.solve()
+    np.testing.assert_allclose(sol.x, [1.0, 1.5], atol=1e-9)
+    assert sol.objective == pytest.approx(-2.5, abs=1e-9)
+    lp.add_rows(sp.csr_matrix(np.ones((1, 2))), np.array([3.0]), np.array([np.inf]))
+    assert lp.solve().status == "infeasible"

@@ -3,8 +3,8 @@
 
 The paper's cost is total path cost plus a *spread* term (goals covered) and a *force* term
 (drones per goal).  We solve it exactly as a small mixed-integer program on HiGHS
-through ``highspy`` (the relaxation by :func:`swarmsync.solvers.solve_lp`, branch and bound
-by :func:`swarmsync.solvers.solve_milp`):
+through ``highspy`` (the relaxation by :class:`swarmsync.solvers.LinearRelaxation`, branch
+and bound by :func:`swarmsync.solvers.solve_milp`):
 
 * ``x[d, g, a]`` = 1 when drone ``d`` flies to goal ``g`` through approach slot ``a``;
 * ``y[g, m]`` = 1 when goal ``g`` has at least ``m`` drones.
@@ -20,10 +20,15 @@ made the trajectory program infeasible); goals joined by such clashes share thei
 With those rows the linear relaxation is solved first; its optimum has been integral on
 every scenario measured without clashes between goals, and is then the program's (64
 drones: 0.09 s instead of 0.40 s of branch and bound, 256 drones: 2.8 s instead of 8.6 s).
-The clashes between goals can leave it fractional (the 64-drone benchmark: 63 fractional
-variables): branch and bound over those drones alone, the others kept, settles it when its
-objective is within the optimality gap of the relaxation's (0.06-0.09 s instead of 1.9 s
-over the whole program); otherwise branch and bound runs over everything.  The objective is
+Odd cycles of clashes can leave it fractional.  Where a goal, or a set of goals joined by
+clashes, then gets more drones than it can hold (half a drone on each slot of a cycle),
+that capacity becomes a row and the relaxation is solved again from its last basis
+(:func:`_cut_capacities`; 256 drones seed 1: 0.14 s to an integral optimum instead of 7.9 s
+of branch and bound).  Cycles through goals that hold their counts can leave it fractional
+still (the 64-drone benchmark: 63 fractional variables): branch and bound over those
+drones alone, the others kept, settles it when its objective is within the optimality gap
+of the relaxation's (0.06-0.09 s instead of 1.9 s over the whole program); otherwise branch
+and bound runs over everything.  The objective is
 ``sum c x - sum_g sum_m value_m y[g, m]`` with
 ``value_1`` large when there are fewer drones than goals (spread: cover as many goals as
 possible; with at least as many drones as goals every goal is covered by constraint) and
@@ -36,7 +41,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix, csc_matrix, csr_matrix
+from scipy.sparse import coo_matrix, csc_matrix, csr_matrix, vstack
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -45,7 +50,7 @@ from swarmsync.geometry import segment_distance
 from swarmsync.roadmap import Roadmap
 from swarmsync.scenario import Scenario
 from swarmsync.search import PathTable
-from swarmsync.solvers import MilpSolution, solve_lp, solve_milp
+from swarmsync.solvers import LinearRelaxation, MilpSolution, solve_lp, solve_milp
 
 __all__ = [
     "Assignment",
@@ -295,9 +300,11 @@ def assign(
         sel = by_slot[bounds_s[s_i] : bounds_s[s_i + 1]]
         add(np.append(sel, u_off + s_i), np.append(np.ones(len(sel)), -1.0), 0.0, 0.0)
     u_index = {int(k): u_off + i for i, k in enumerate(slot_keys)}
+    uses: list[np.ndarray] = []  # each goal's slot-use columns
     for g in range(n_goals):
         us = np.array([u_index[k] for k in (g * max_a + np.arange(cost[g].shape[1]))
                        if k in u_index], dtype=np.int64)
+        uses.append(us)
         ys = y_off[g] + np.arange(caps[g])
         add(np.concatenate([us, ys]), np.concatenate([np.ones(len(us)), -np.ones(len(ys))]),
             0.0, 0.0)
@@ -345,7 +352,16 @@ def assign(
     # relaxation is the program's.  A fractional one goes to branch and bound over its
     # fractional drones, then if need be over everything.
     zeros, ones = np.zeros(nv), np.ones(nv)
-    res = _solve(program, zeros, ones, integer=False)
+    relaxation = LinearRelaxation(program.cost, program.rows, program.lower, program.upper,
+                                  zeros, ones)
+    res = relaxation.solve()
+    if res.x is not None and np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
+        members: dict[int, list[int]] = {}
+        for g in range(n_goals):
+            members.setdefault(root(g), []).append(g)
+        sets = [goals for goals in members.values() if len(goals) > 1]  # joined by clashes
+        program, res = _cut_capacities(program, relaxation, res, uses, sets, cost, conflicts,
+                                       cross or [])
     if res.x is not None and np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
         res = _round_fractional(program, res, xd_a, nx)
     if res.x is None or np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
@@ -411,6 +427,73 @@ def _solve(program: _Program, lb: np.ndarray, ub: np.ndarray, integer: bool) -> 
         return solve_milp(program.cost, program.rows, program.lower, program.upper, lb, ub,
                           program.gap)
     return solve_lp(program.cost, program.rows, program.lower, program.upper, lb, ub)
+
+
+def _cut_capacities(program: _Program, relaxation: LinearRelaxation, relaxed: MilpSolution,
+                    uses: list[np.ndarray], sets: list[list[int]], cost: list[np.ndarray],
+                    conflicts: list[list[tuple[int, int]]],
+                    cross: list[tuple[int, int, int, int]]) -> tuple[_Program, MilpSolution]:
+    """The relaxation tightened by the goals' capacities, where its solution breaks them:
+    the program with those rows, and the relaxation's solution with them.
+
+    The clique rows allow half a drone on every slot of an odd cycle of clashes: a goal whose
+    15 slots clash with their neighbours holds 6 drones, but the relaxation put 6.5 there (256
+    drones, seed 1).  No assignment uses more slots of a goal than the largest clash-free
+    set of them (:func:`_capacity`), nor of a set of goals joined by clashes between goals
+    (:func:`fleet_capacity` over the set): each broken count becomes a row, ``sum u <=
+    capacity``, and the relaxation is solved again from its last basis
+    (:class:`~swarmsync.solvers.LinearRelaxation`), for up to ``_CUT_ROUNDS`` rounds.  The rows
+    hold for every assignment, so the program's optimum stays, and the relaxation's bound
+    only rises.  There it made the relaxation integral: 0.14 s instead of 7.9 s of branch and
+    bound (the small program's optimum was 215 above the relaxation's bound, beyond the gap,
+    so the whole program went to branch and bound).
+    """
+    capacity: dict[tuple[int, ...], int] = {}
+
+    def limit(goals: tuple[int, ...]) -> int:
+        if goals not in capacity:
+            if len(goals) == 1:
+                g = goals[0]
+                capacity[goals] = _capacity(cost[g].shape[1], conflicts[g])
+            else:
+                at = {g: i for i, g in enumerate(goals)}
+                capacity[goals] = fleet_capacity(
+                    [cost[g].shape[1] for g in goals], [conflicts[g] for g in goals],
+                    [(at[g], a, at[h], b) for g, a, h, b in cross if g in at])
+        return capacity[goals]
+
+    cut: set[tuple[int, ...]] = set()
+    candidates = [(g,) for g in range(len(uses))] + [tuple(s) for s in sets]
+    for _ in range(_CUT_ROUNDS):
+        x = relaxed.x
+        if x is None or np.abs(x - np.round(x)).max() <= _INTEGRAL:
+            break
+        broken = []
+        for goals in candidates:
+            if goals in cut:
+                continue
+            cols = np.concatenate([uses[g] for g in goals])
+            if len(cols) and x[cols].sum() > limit(goals) + _INTEGRAL:
+                broken.append((goals, cols))
+        if not broken:
+            break
+        cut.update(goals for goals, _ in broken)
+        size = [len(c) for _, c in broken]
+        rows = csr_matrix((np.ones(sum(size)), (np.repeat(np.arange(len(broken)), size),
+                                                np.concatenate([c for _, c in broken]))),
+                          shape=(len(broken), program.rows.shape[1]))
+        upper = np.array([float(limit(goals)) for goals, _ in broken])
+        lower = np.full(len(broken), -np.inf)
+        relaxation.add_rows(rows, lower, upper)
+        program = _Program(program.cost, vstack([program.rows, rows]).tocsc(),
+                           np.concatenate([program.lower, lower]),
+                           np.concatenate([program.upper, upper]), program.gap)
+        relaxed = relaxation.solve()
+    return program, relaxed
+
+
+#: Most rounds of capacity rows :func:`_cut_capacities` adds to a fractional relaxation.
+_CUT_ROUNDS = 4
 
 
 def _round_fractional(program: _Program, relaxed: MilpSolution, drone_of: np.ndarray,

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["ClarabelSolve", "ConeProblem", "ConeSolution", "LinearSolution", "MilpSolution",
-           "SolverOptions", "Solves", "cone_problem_solves", "cone_room",
+__all__ = ["ClarabelSolve", "ConeProblem", "ConeSolution", "LinearRelaxation", "LinearSolution",
+           "MilpSolution", "SolverOptions", "Solves", "cone_problem_solves", "cone_room",
            "linear_part_infeasible", "rows_of", "run_solves", "solve_cone_problem",
            "solve_linear_part", "solve_lp", "solve_milp", "worker_threads"]
 
@@ -314,9 +314,38 @@ def solve_lp(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
     seed 0) HiGHS 1.16 here returns the vertex of scipy 1.17's HiGHS 1.12 bit for bit (the
     vertex decides plans, see :mod:`swarmsync.assignment`).
     """
-    h = _highs(cost, a, row_lower, row_upper, lower, upper)
-    h.setOptionValue("presolve", "on")
-    return _run(h)
+    return LinearRelaxation(cost, a, row_lower, row_upper, lower, upper).solve()
+
+
+class LinearRelaxation:
+    """A linear program on HiGHS, as :func:`solve_lp` solves it, that can take more rows and
+    be solved again from its last basis: cutting planes for a few dual simplex iterations
+    each, not a solve from scratch.  At 256 drones (seed 1) the assignment's relaxation took
+    20,592 iterations (3.6 s); with one more row, 111 (0.14 s).
+
+    Parameters
+    ----------
+    cost, a, row_lower, row_upper, lower, upper:
+        ``min cost'x`` subject to ``row_lower <= a x <= row_upper`` and
+        ``lower <= x <= upper`` (infinite bounds are ``inf``).
+    """
+
+    def __init__(self, cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
+                 row_upper: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+        self._h = _highs(cost, a, row_lower, row_upper, lower, upper)
+        self._h.setOptionValue("presolve", "on")
+
+    def solve(self) -> MilpSolution:
+        """Solve the program as it now stands (from the last basis, after the first time)."""
+        return _run(self._h)
+
+    def add_rows(self, rows: sp.csr_matrix, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Add the constraints ``lower <= rows x <= upper`` (one per row of ``rows``)."""
+        rows = sp.csr_matrix(rows)
+        self._h.addRows(rows.shape[0], np.asarray(lower, dtype=float),
+                        np.asarray(upper, dtype=float), rows.nnz,
+                        rows.indptr[:-1].astype(np.int32), rows.indices.astype(np.int32),
+                        rows.data.astype(float))
 
 
 #: HiGHS's presolve rule number of probing (``kPresolveRuleProbing``), switched off through
