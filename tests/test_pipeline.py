@@ -855,6 +855,9 @@ def test_a_group_program_solved_before_in_the_plan_is_not_solved_again(monkeypat
     b[moved.problem.n_zero] += 1e-9  # one corridor row, a nanometre looser
     planner.solve([replace(moved, problem=replace(moved.problem, b=b))])
     assert solved == [2, 0, 1]
+    twice = planner.solve([program(2), program(3), program(2)])  # one twice in one call
+    assert solved == [2, 0, 1, 2] and planner.log.reused == 3
+    np.testing.assert_array_equal(twice[0], twice[2])
 
 
 def test_a_plan_that_grows_its_windows_reuses_the_programs_it_builds_again() -> None:

@@ -981,9 +981,10 @@ class _Planner:
     def solve(self, qps: list[TrajectoryQP]) -> list[np.ndarray | None]:
         """Group and window programs, solved with the capped settings, timed; a program
         the plan has solved before (the same one, bit for bit, :func:`_program_key`) is
-        not solved again."""
+        not solved again, nor twice in one call."""
         keys = [_program_key(qp) for qp in qps]
-        todo = [at for at, key in enumerate(keys) if key not in self.solved]
+        first = {key: at for at, key in reversed(list(enumerate(keys)))}
+        todo = [at for at, key in enumerate(keys) if key not in self.solved and first[key] == at]
         for at, cps in zip(todo, _solve_all([qps[at] for at in todo], self.capped, self.log),
                            strict=True):
             if cps is not None:

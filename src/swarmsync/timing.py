@@ -739,9 +739,8 @@ def deconflict_waypoints(
     span = [slice(int(first[i]), int(first[i + 1])) for i in range(len(paths))]
     run_owner = owner[run_at]
     cut = np.searchsorted(run_owner, np.arange(len(paths) + 1))
-    # a run against an earlier-ranked drone (all of them, when only those were found)
-    earlier = (pos[run_who] < pos[run_owner] if close.runs is not None
-               else np.ones(len(run_at), dtype=bool))
+    # a run against an earlier-ranked drone (None: all of them, when only those were found)
+    earlier = pos[run_who] < pos[run_owner] if close.runs is not None else None
     del run_owner
     has_lanes = any((e >= 0).any() for e in entry)
     if has_lanes:  # the lane of every segment (-1: none)
@@ -761,7 +760,8 @@ def deconflict_waypoints(
     t_all = np.concatenate([smooth(i, counts[i]) for i in range(len(paths))])  # by owner
     # the earlier-ranked drones each drone comes close to, which it waits for in every pass
     # (see run below), and the reverse
-    waits = [set(np.unique(run_who[cut[d] : cut[d + 1]][earlier[cut[d] : cut[d + 1]]]).tolist())
+    waits = [set(np.unique(run_who[cut[d] : cut[d + 1]] if earlier is None else
+                           run_who[cut[d] : cut[d + 1]][earlier[cut[d] : cut[d + 1]]]).tolist())
              for d in range(len(paths))]
     unblocks: list[list[int]] = [[] for _ in paths]
     for d, w in enumerate(waits):
@@ -773,7 +773,7 @@ def deconflict_waypoints(
         ``both``, against every one)."""
         runs = slice(cut[d], cut[d + 1])
         at, seg, lo, hi = run_at[runs], run_seg[runs], run_lo[runs], run_hi[runs]
-        if not both:
+        if not both and earlier is not None:
             pick = earlier[runs]
             at, seg, lo, hi = at[pick], seg[pick], lo[pick], hi[pick]
         mine = span[d]
@@ -796,7 +796,8 @@ def deconflict_waypoints(
 
     workers = worker_threads(threads)
     # drones with rows against earlier-ranked drones, and against any
-    rows_of = np.bincount(owner[run_at[earlier]], minlength=len(paths)) > 0
+    rows_of = np.bincount(owner[run_at if earlier is None else run_at[earlier]],
+                          minlength=len(paths)) > 0
     rows_both = cut[1:] > cut[:-1]
 
     def run(both: bool) -> bool:
