@@ -161,17 +161,17 @@ def test_odd_cycles_of_clashes_are_solved_exactly(monkeypatch) -> None:
     import swarmsync.assignment as asg
 
     calls = {"relaxed": 0, "integer": 0}
-    real, relax = asg._solve, asg.LinearRelaxation
+    real, relax = asg._branch_and_bound, asg.LinearRelaxation
 
-    def counted(program, lb, ub, integer):
-        calls["integer" if integer else "relaxed"] += 1
-        return real(program, lb, ub, integer)
+    def counted(program, lb, ub):
+        calls["integer"] += 1
+        return real(program, lb, ub)
 
     def relaxation(*args):
         calls["relaxed"] += 1
         return relax(*args)
 
-    monkeypatch.setattr(asg, "_solve", counted)
+    monkeypatch.setattr(asg, "_branch_and_bound", counted)
     monkeypatch.setattr(asg, "LinearRelaxation", relaxation)
     for cost, conflicts, force in _odd_cycle_instances():
         res = assign(cost, conflicts, force)
@@ -186,7 +186,7 @@ def _record_relaxations(monkeypatch) -> list[str]:
     import swarmsync.assignment as asg
 
     log: list[str] = []
-    relax, real = asg.LinearRelaxation, asg._solve
+    relax, real = asg.LinearRelaxation, asg._branch_and_bound
 
     class Logged(relax):
         def solve(self):
@@ -199,12 +199,12 @@ def _record_relaxations(monkeypatch) -> list[str]:
             log.append("rows")
             super().add_rows(rows, lower, upper)
 
-    def branch(program, lb, ub, integer):
+    def branch(program, lb, ub):
         log.append("branch")
-        return real(program, lb, ub, integer)
+        return real(program, lb, ub)
 
     monkeypatch.setattr(asg, "LinearRelaxation", Logged)
-    monkeypatch.setattr(asg, "_solve", branch)
+    monkeypatch.setattr(asg, "_branch_and_bound", branch)
     return log
 
 
@@ -360,14 +360,13 @@ def test_a_fractional_relaxation_is_settled_by_the_small_program(monkeypatch) ->
     import swarmsync.assignment as asg
 
     settled = {"small": 0, "whole": 0}
-    real = asg._solve
+    real = asg._branch_and_bound
 
-    def counted(program, lb, ub, integer):
-        if integer:
-            settled["whole" if np.all(lb == 0) and np.all(ub == 1) else "small"] += 1
-        return real(program, lb, ub, integer)
+    def counted(program, lb, ub):
+        settled["whole" if np.all(lb == 0) and np.all(ub == 1) else "small"] += 1
+        return real(program, lb, ub)
 
-    monkeypatch.setattr(asg, "_solve", counted)
+    monkeypatch.setattr(asg, "_branch_and_bound", counted)
     for cost, conflicts, force in _odd_cycle_instances():
         best = _brute_force(cost, conflicts, force)
         res = assign(cost, conflicts, force)

@@ -17,18 +17,18 @@ Slots of two goals clash too when the ends of their approach legs run side by si
 than a separation (:func:`leg_conflicts`: goals a few dozen metres apart whose rings face
 each other; at 256 drones two such legs, 6.3 m apart and flown in the same last seconds,
 made the trajectory program infeasible); goals joined by such clashes share their cliques.
-With those rows the linear relaxation is solved first; its optimum has been integral on
-every scenario measured without clashes between goals, and is then the program's (64
-drones: 0.09 s instead of 0.40 s of branch and bound, 256 drones: 2.8 s instead of 8.6 s).
-Odd cycles of clashes can leave it fractional.  Where a goal, or a set of goals joined by
-clashes, then gets more drones than it can hold (half a drone on each slot of a cycle),
-that capacity becomes a row and the relaxation is solved again from its last basis
-(:func:`_cut_capacities`; 256 drones seed 1: 0.14 s to an integral optimum instead of 7.9 s
-of branch and bound).  Cycles through goals that hold their counts can leave it fractional
-still (the 64-drone benchmark: 63 fractional variables): branch and bound over those
-drones alone, the others kept, settles it when its objective is within the optimality gap
-of the relaxation's (0.06-0.09 s instead of 1.9 s over the whole program); otherwise branch
-and bound runs over everything.  The objective is
+With those rows the linear relaxation is solved first; its optimum is integral on most
+scenarios measured, and is then the program's (64 drones: 0.09 s instead of 0.40 s of
+branch and bound, 256 drones: 2.8 s instead of 8.6 s).  Odd cycles of clashes can leave it
+fractional (of 256-drone seeds 0-10, five; of 64-drone seeds 0-39, four).  Where a goal,
+or a set of goals joined by clashes, then gets more drones than it can hold (half a drone
+on each slot of a cycle), that capacity becomes a row and the relaxation is solved again
+from its last basis (:func:`_cut_capacities`; 256 drones seed 1: 0.14 s to an integral
+optimum instead of 7.9 s of branch and bound).  Cycles through goals that hold their
+counts can leave it fractional still (the 64-drone benchmark: 63 fractional variables):
+branch and bound over those drones alone, the others kept, settles it when its objective
+is within the optimality gap of the relaxation's (0.06-0.09 s instead of 1.9 s over the
+whole program); otherwise branch and bound runs over everything.  The objective is
 ``sum c x - sum_g sum_m value_m y[g, m]`` with
 ``value_1`` large when there are fewer drones than goals (spread: cover as many goals as
 possible; with at least as many drones as goals every goal is covered by constraint) and
@@ -50,7 +50,7 @@ from swarmsync.geometry import segment_distance
 from swarmsync.roadmap import Roadmap
 from swarmsync.scenario import Scenario
 from swarmsync.search import PathTable
-from swarmsync.solvers import LinearRelaxation, MilpSolution, solve_lp, solve_milp
+from swarmsync.solvers import LinearRelaxation, MilpSolution, solve_milp
 
 __all__ = [
     "Assignment",
@@ -347,13 +347,11 @@ def assign(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r, nv)
     ).tocsc(), np.array(lo), np.array(hi), _MIP_GAP * max(float(least.sum()), 1.0))
     # The linear relaxation first: with a row per clique of clashing slots (not per pair) its
-    # optimum has been integral on every scenario measured without clashes between goals
-    # (paper, generated fleets of 16 to 256, swap, ring, dense), and an integral optimum of a
-    # relaxation is the program's.  A fractional one goes to branch and bound over its
+    # optimum is integral on most scenarios measured (paper, generated fleets of 16 to 256,
+    # swap, ring, dense), and an integral optimum of a relaxation is the program's.  A
+    # fractional one gets the capacity rows it breaks, then goes to branch and bound over its
     # fractional drones, then if need be over everything.
-    zeros, ones = np.zeros(nv), np.ones(nv)
-    relaxation = LinearRelaxation(program.cost, program.rows, program.lower, program.upper,
-                                  zeros, ones)
+    relaxation = _relaxation(program)
     res = relaxation.solve()
     if res.x is not None and np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
         members: dict[int, list[int]] = {}
@@ -365,7 +363,7 @@ def assign(
     if res.x is not None and np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
         res = _round_fractional(program, res, xd_a, nx)
     if res.x is None or np.abs(res.x - np.round(res.x)).max() > _INTEGRAL:
-        res = _solve(program, zeros, ones, integer=True)
+        res = _branch_and_bound(program, np.zeros(nv), np.ones(nv))
     if res.x is None:
         raise InfeasiblePlanError(
             f"no assignment of drones to goals meets the constraints ({res.message})",
@@ -405,28 +403,33 @@ class _Program:
     gap: float  # absolute optimality gap of branch and bound
 
 
-def _solve(program: _Program, lb: np.ndarray, ub: np.ndarray, integer: bool) -> MilpSolution:
-    """``program`` within the bounds ``lb <= v <= ub``: its linear relaxation
-    (:func:`~swarmsync.solvers.solve_lp`), or with every variable integer (branch and bound,
-    :func:`~swarmsync.solvers.solve_milp`).
+def _relaxation(program: _Program) -> LinearRelaxation:
+    """The linear relaxation of ``program`` (every variable in ``[0, 1]``), to be solved.
 
-    The relaxation's optimum is rarely one vertex: drones whose paths join at a node can
-    swap slots at no cost, and the ties that tell them apart are below the simplex method's
-    tolerances.  Which vertex comes back decides plans one by one, no better or worse on
-    average.  The relaxation is solved as earlier releases solved it through
-    ``scipy.optimize.milp`` (HiGHS's dual simplex with presolve, which gives the same vertex
-    on every program measured).  With Devex pricing, 40 of the 64-drone benchmark's drones
-    take other slots at the same cost and its deconfliction needs a program over whole
-    flights (3.2 s instead of 1.6 s), while on 40 seeds there were 34 first attempts instead
-    of 32.  By column generation (0.9 s instead of 3.5-4.6 s at 256 drones), the 256-drone
-    benchmark's vertex sends 22 drones through one narrow lane, and it plans on its fourth
-    attempt (124 s instead of about 22 s).  So that vertex is kept: the plans measured stay.
-    An assignment that saw lanes could choose among equal costs on purpose.
+    Its optimum is rarely one vertex: drones whose paths join at a node can swap slots at no
+    cost, and the ties that tell them apart are below the simplex method's tolerances.
+    Which vertex comes back decides plans one by one, no better or worse on average.  The
+    relaxation is solved as earlier releases solved it through ``scipy.optimize.milp``
+    (HiGHS's dual simplex with presolve, which gives the same vertex on every program
+    measured).  With Devex pricing, 40 of the 64-drone benchmark's drones take other slots
+    at the same cost and its deconfliction needs a program over whole flights (3.2 s instead
+    of 1.6 s), while on 40 seeds there were 34 first attempts instead of 32.  By column
+    generation (0.9 s instead of 3.5-4.6 s at 256 drones), the 256-drone benchmark's vertex
+    sends 22 drones through one narrow lane, and it plans on its fourth attempt (124 s
+    instead of about 22 s).  So that vertex is kept: the plans measured stay.  An assignment
+    that saw lanes could choose among equal costs on purpose.
     """
-    if integer:
-        return solve_milp(program.cost, program.rows, program.lower, program.upper, lb, ub,
-                          program.gap)
-    return solve_lp(program.cost, program.rows, program.lower, program.upper, lb, ub)
+    n = len(program.cost)
+    return LinearRelaxation(program.cost, program.rows, program.lower, program.upper,
+                            np.zeros(n), np.ones(n))
+
+
+def _branch_and_bound(program: _Program, lb: np.ndarray, ub: np.ndarray) -> MilpSolution:
+    """``program`` with every variable integer within the bounds ``lb <= v <= ub``, by
+    HiGHS's branch and bound to the program's gap
+    (:func:`~swarmsync.solvers.solve_milp`)."""
+    return solve_milp(program.cost, program.rows, program.lower, program.upper, lb, ub,
+                      program.gap)
 
 
 def _cut_capacities(program: _Program, relaxation: LinearRelaxation, relaxed: MilpSolution,
@@ -516,7 +519,7 @@ def _round_fractional(program: _Program, relaxed: MilpSolution, drone_of: np.nda
     free = np.isin(drone_of, np.unique(drone_of[frac]))
     lo, hi = np.zeros(len(x)), np.ones(len(x))
     lo[:nx][~free] = hi[:nx][~free] = np.round(x[:nx][~free])
-    res = _solve(program, lo, hi, integer=True)
+    res = _branch_and_bound(program, lo, hi)
     if res.x is None:
         return relaxed
     if res.objective > relaxed.objective + program.gap:
