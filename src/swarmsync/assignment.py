@@ -350,8 +350,9 @@ def assign(
     # The linear relaxation first: with a row per clique of clashing slots (not per pair) its
     # optimum is integral on most scenarios measured (paper, generated fleets of 16 to 256,
     # swap, ring, dense), and an integral optimum of a relaxation is the program's.  A
-    # fractional one gets the capacity rows it breaks, then goes to branch and bound over its
-    # fractional drones, then if need be over everything.
+    # fractional one goes to branch and bound over its fractional drones; if that is no
+    # certificate, it gets the capacity rows it breaks (and the small program again); then if
+    # need be branch and bound runs over everything.
     relaxation = _relaxation(program)
     res = relaxation.solve()
     if _fractional(res):
@@ -393,6 +394,7 @@ def _fractional(res: MilpSolution) -> bool:
     """Whether ``res`` is a solution with a variable off 0 and 1 (by more than
     :data:`_INTEGRAL`)."""
     return res.x is not None and bool(np.abs(res.x - np.round(res.x)).max() > _INTEGRAL)
+
 
 #: Gap at which an assignment is taken as optimal, relative to the fleet's least path cost
 #: (each drone's cheapest choice): branch and bound stops there.  Relative to the objective,
