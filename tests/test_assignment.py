@@ -211,10 +211,8 @@ def _record_relaxations(monkeypatch) -> list[str]:
 def test_a_goal_holding_fewer_drones_than_its_relaxation_gets_a_capacity_row(
         monkeypatch) -> None:
     """A cheap goal whose five approaches clash around a cycle holds two drones; the
-    relaxation puts half a drone on each (2.5).  Branch and bound over the fractional drones
-    alone ends far above the relaxation's bound (half a drone's way to the dear goal), so it
-    is no certificate; the row ``sum u <= 2`` then makes the relaxation integral, with no
-    branch and bound over the whole program, at brute force's optimum."""
+    relaxation puts half a drone on each (2.5).  The row ``sum u <= 2`` makes it integral,
+    with no branch and bound, at brute force's optimum."""
     log = _record_relaxations(monkeypatch)
     cycle = [(a, (a + 1) % 5) for a in range(5)]
     for seed in range(10):
@@ -223,7 +221,7 @@ def test_a_goal_holding_fewer_drones_than_its_relaxation_gets_a_capacity_row(
         force = float(rng.uniform(0, 5))
         log.clear()
         res = assign(cost, [cycle, []], force)
-        assert log == ["fractional", "branch", "rows", "integral"]
+        assert log == ["fractional", "rows", "integral"]
         assert res.objective == pytest.approx(_brute_force(cost, [cycle, []], force), abs=1e-6)
         assert np.sum(res.goal == 0) == 2
 
@@ -231,8 +229,7 @@ def test_a_goal_holding_fewer_drones_than_its_relaxation_gets_a_capacity_row(
 def test_goals_joined_by_clashes_get_a_capacity_row_of_their_own(monkeypatch) -> None:
     """Two goals whose slots clash around a cycle through both (three slots of the first, two
     of the second) hold two drones together, though one by one they would hold three; the
-    relaxation puts 2.5 there.  The row over both goals' slots settles it (after the small
-    branch and bound, as above)."""
+    relaxation puts 2.5 there.  The row over both goals' slots settles it."""
     log = _record_relaxations(monkeypatch)
     inside = [[(0, 1), (0, 2)], [(0, 1)], []]
     cross = [(0, 1, 1, 0), (0, 2, 1, 1)]
@@ -243,7 +240,7 @@ def test_goals_joined_by_clashes_get_a_capacity_row_of_their_own(monkeypatch) ->
         force = float(rng.uniform(0, 5))
         log.clear()
         res = assign(cost, inside, force, cross=cross)
-        assert log == ["fractional", "branch", "rows", "integral"]
+        assert log == ["fractional", "rows", "integral"]
         assert res.objective == pytest.approx(_brute_force(cost, inside, force, cross),
                                               abs=1e-6)
         assert np.sum(res.goal < 2) == 2

@@ -20,16 +20,16 @@ made the trajectory program infeasible); goals joined by such clashes share thei
 With those rows the linear relaxation is solved first; its optimum is integral on most
 scenarios measured, and is then the program's (64 drones: 0.09 s instead of 0.40 s of
 branch and bound, 256 drones: 2.8 s instead of 8.6 s).  Odd cycles of clashes can leave it
-fractional (of 256-drone seeds 0-13, six; of 64-drone seeds 0-39, four).  Branch and
-bound over the fractional drones alone, the others kept, settles it when its objective is
-within the optimality gap of the relaxation's (the 64-drone benchmark: 63 fractional
-variables, 0.06-0.09 s instead of 1.9 s over the whole program).  When it does not, and the
-relaxation puts more drones at a goal, or at a set of goals joined by clashes, than its
-slots hold (half a drone on each slot of a cycle), those capacities become rows and the
-relaxation is solved again from its last basis (:func:`_cut_capacities`; 256 drones seed 1:
-integral in 0.14 s instead of 7.9 s of branch and bound over the whole program), and if
-it is fractional still, branch and bound over its fractional drones is tried again;
-otherwise branch and bound runs over everything.  The objective is
+fractional (of 256-drone seeds 0-13, six; of 64-drone seeds 0-39, four).  Where it then
+puts more drones at a goal, or at a set of goals joined by clashes, than its slots hold
+(half a drone on each slot of a cycle), those capacities become rows and the relaxation is
+solved again from its last basis (:func:`_cut_capacities`; 256 drones seed 1: integral in
+0.14 s instead of 7.9 s of branch and bound over the whole program).  Cycles through goals
+that hold their counts can leave it fractional still (the 64-drone benchmark: 63
+fractional variables): branch and bound over those drones alone, the others kept, settles
+it when its objective is within the optimality gap of the relaxation's (0.06-0.09 s
+instead of 1.9 s over the whole program); otherwise branch and bound runs over everything.
+The objective is
 ``sum c x - sum_g sum_m value_m y[g, m]`` with
 ``value_1`` large when there are fewer drones than goals (spread: cover as many goals as
 possible; with at least as many drones as goals every goal is covered by constraint) and
@@ -350,24 +350,19 @@ def assign(
     # The linear relaxation first: with a row per clique of clashing slots (not per pair) its
     # optimum is integral on most scenarios measured (paper, generated fleets of 16 to 256,
     # swap, ring, dense), and an integral optimum of a relaxation is the program's.  A
-    # fractional one goes to branch and bound over its fractional drones; if that is no
-    # certificate, it gets the capacity rows it breaks (and the small program again); then if
-    # need be branch and bound runs over everything.
+    # fractional one gets the capacity rows it breaks, then goes to branch and bound over its
+    # fractional drones, then if need be over everything.
     relaxation = _relaxation(program)
     res = relaxation.solve()
-    if _fractional(res):
-        res = _round_fractional(program, res, xd_a, nx)
-    if _fractional(res):  # not settled: the capacities it breaks, and again
+    if _fractional(res):  # the capacities it breaks
         members: dict[int, list[int]] = {}
         for g in range(n_goals):
             members.setdefault(root(g), []).append(g)
         sets = [goals for goals in members.values() if len(goals) > 1]  # joined by clashes
-        cut, res = _cut_capacities(program, relaxation, res, uses, sets, cost, conflicts,
-                                   cross or [])
-        if cut is not program:  # (rows added; none: the small program would be the same)
-            program = cut
-            if _fractional(res):
-                res = _round_fractional(program, res, xd_a, nx)
+        program, res = _cut_capacities(program, relaxation, res, uses, sets, cost, conflicts,
+                                       cross or [])
+    if _fractional(res):
+        res = _round_fractional(program, res, xd_a, nx)
     if res.x is None or _fractional(res):
         res = _branch_and_bound(program, np.zeros(nv), np.ones(nv))
     if res.x is None:
@@ -462,13 +457,12 @@ def _cut_capacities(program: _Program, relaxation: LinearRelaxation, relaxed: Mi
     hold for every assignment, so the program's optimum stays, and the relaxation's bound
     only rises.  There it made the relaxation integral: 0.14 s instead of 7.9 s of branch and
     bound (the small program's optimum was 215 above the relaxation's bound, beyond the gap,
-    so the whole program went to branch and bound).  Returns ``program`` itself when it
-    breaks no capacity.
+    so the whole program went to branch and bound).
 
-    The caller tries the small program first and cuts only when that is no certificate.
-    Cutting first gives the same assignments where the small program fails (at 256 drones
-    seeds 1, 6, 7, 9 and 10), but other optimal ones where it succeeds, as on seed 13:
-    that one then did not plan.
+    The rows come before the small program, not only when it is no certificate: where it
+    is one (256 drones seed 13, ``dense`` 64 drones seed 3) they give another optimal
+    assignment, which plans as the other did or fails sooner (seed 13: no plan after 153 s
+    instead of 1,556 s), and where it is not the small program's time is spent for nothing.
     """
     capacity: dict[tuple[int, ...], int] = {}
 
