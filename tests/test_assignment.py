@@ -246,6 +246,24 @@ def test_goals_joined_by_clashes_get_a_capacity_row_of_their_own(monkeypatch) ->
         assert np.sum(res.goal < 2) == 2
 
 
+@pytest.mark.parametrize("seed", range(12))
+def test_capacity_rows_keep_the_optimum_of_random_cycles(seed: int) -> None:
+    """A cycle of five clashing slots at a goal (it holds two drones), its neighbour's
+    slots clashing with some of them, four drones and random costs: whether or not the
+    capacity rows come in (on half of these), the assignment equals brute force."""
+    rng = np.random.default_rng(900 + seed)
+    ring = 5
+    cycle = [(a, (a + 1) % ring) for a in range(ring)]
+    cost = [rng.uniform(10, 30, (4, ring)), rng.uniform(20, 80, (4, 3))]
+    cross = [(0, a, 1, b) for a in range(ring) for b in range(3) if rng.uniform() < 0.15]
+    force = float(rng.uniform(0, 20))
+    expected = _brute_force(cost, [cycle, []], force, cross)
+    res = assign(cost, [cycle, []], force, cross=cross)
+    assert res.objective == pytest.approx(expected, abs=1e-6)
+    assert assignment_objective(cost, res.goal, res.slot, force) == pytest.approx(expected,
+                                                                                 abs=1e-6)
+
+
 def test_cliques_of_clashes_are_maximal_and_cover_every_clash() -> None:
     from swarmsync.assignment import _cliques
 
