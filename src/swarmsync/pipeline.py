@@ -983,8 +983,11 @@ class _Planner:
         the plan has solved before (the same one, bit for bit, :func:`_program_key`) is
         not solved again, nor twice in one call."""
         keys = [_program_key(qp) for qp in qps]
-        first = {key: at for at, key in reversed(list(enumerate(keys)))}
-        todo = [at for at, key in enumerate(keys) if key not in self.solved and first[key] == at]
+        first: dict[bytes, int] = {}  # each new program's first place
+        for at, key in enumerate(keys):
+            if key not in self.solved:
+                first.setdefault(key, at)
+        todo = list(first.values())
         for at, cps in zip(todo, _solve_all([qps[at] for at in todo], self.capped, self.log),
                            strict=True):
             if cps is not None:
