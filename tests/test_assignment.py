@@ -86,6 +86,19 @@ def test_goal_capacity_is_the_largest_conflict_free_set_of_approaches() -> None:
     assert _capacity(12, slot_conflicts(bearings, 6.0, 7.0, 15.0)) == 4  # needs 90 deg steps
 
 
+@pytest.mark.timeout(10)
+@pytest.mark.parametrize("slots", [36, 48, 72])
+def test_goal_capacity_of_a_large_ring_is_its_slots_over_each_clash_span(slots: int) -> None:
+    """A ring of many approaches (``approach_bearings`` raised), each clashing with the next
+    ``w``: it holds ``slots // (w + 1)`` (a branch and bound without memory took 15 s for
+    36 slots with ``w = 1``)."""
+    from swarmsync.assignment import _capacity
+
+    for w in (1, 2, 3):
+        ring = [(a, (a + k) % slots) for a in range(slots) for k in range(1, w + 1)]
+        assert _capacity(slots, ring) == slots // (w + 1)
+
+
 def test_fleet_capacity_counts_clashes_between_goals() -> None:
     """Known optima: two goals of four free slots whose legs clash slot by slot hold 4 (not
     8); five goals of one slot whose legs clash around a cycle hold 2 (the largest
