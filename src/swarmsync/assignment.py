@@ -525,29 +525,19 @@ def _round_fractional(program: _Program, relaxed: MilpSolution, drone_of: np.nda
     clash rows between goals leave 63 fractional variables (15 drones); the small program
     takes 0.08 s instead of 1.9 s over the whole program, to an assignment of the same
     objective (70,814.5, relaxation 70,812.4).
-
-    The small program holds only the free columns: the kept choices are constants, moved
-    into the row bounds and the objective (0.044 s instead of 0.061 s at 64 drones, 0.035 s
-    instead of 0.26 s at 256 drones seed 13, where HiGHS's presolve removed them itself).
     """
     x = relaxed.x
     assert x is not None
     frac = np.abs(x[:nx] - np.round(x[:nx])) > _INTEGRAL
-    kept = np.zeros(len(x), dtype=bool)
-    kept[:nx] = ~np.isin(drone_of, np.unique(drone_of[frac]))
-    value = np.where(kept, np.round(x), 0.0)
-    shift = program.rows @ value
-    cols = np.flatnonzero(~kept)
-    small = _Program(program.cost[cols], program.rows[:, cols].tocsc(), program.lower - shift,
-                     program.upper - shift, program.gap)
-    res = _branch_and_bound(small, np.zeros(len(cols)), np.ones(len(cols)))
+    free = np.isin(drone_of, np.unique(drone_of[frac]))
+    lo, hi = np.zeros(len(x)), np.ones(len(x))
+    lo[:nx][~free] = hi[:nx][~free] = np.round(x[:nx][~free])
+    res = _branch_and_bound(program, lo, hi)
     if res.x is None:
         return relaxed
-    objective = res.objective + float(program.cost @ value)
-    if objective > relaxed.objective + program.gap:
+    if res.objective > relaxed.objective + program.gap:
         return relaxed
-    value[cols] = res.x
-    return MilpSolution(res.status, value, objective, res.message)
+    return res
 
 
 def _cliques(slots: list[int], conflicts: list[tuple[int, int]]) -> list[tuple[int, ...]]:
