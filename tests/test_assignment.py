@@ -403,6 +403,8 @@ def test_a_fractional_relaxation_is_settled_by_the_small_program(monkeypatch) ->
         res = assign(cost, conflicts, force)
         least = sum(min(c[d].min() for c in cost) for d in range(cost[0].shape[0]))
         assert res.objective <= best + asg._MIP_GAP * least + 1e-9
+        assert assignment_objective(cost, res.goal, res.slot, force) == pytest.approx(
+            res.objective, abs=1e-6)
     assert settled["small"] > 0
 
 
