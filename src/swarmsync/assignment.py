@@ -481,15 +481,19 @@ def _cut_capacities(program: _Program, relaxation: LinearRelaxation, relaxed: Mi
     cut: set[tuple[int, ...]] = set()
     candidates = [(g,) for g in range(len(uses))] + [tuple(s) for s in sets]
     for _ in range(_CUT_ROUNDS):
-        x = relaxed.x
-        if x is None or not _fractional(relaxed):
+        if not _fractional(relaxed):
             break
+        x = relaxed.x
+        assert x is not None
         broken = []
         for goals in candidates:
             if goals in cut:
                 continue
             cols = np.concatenate([uses[g] for g in goals])
-            if len(cols) and x[cols].sum() > limit(goals) + _INTEGRAL:
+            # slots used whole are clash-free (every clash is in a clique row): only a count
+            # with fractions can break a capacity, so only those are worth computing
+            if (len(cols) and np.abs(x[cols] - np.round(x[cols])).max() > _INTEGRAL
+                    and x[cols].sum() > limit(goals) + _INTEGRAL):
                 broken.append((goals, cols))
         if not broken:
             break
