@@ -161,3 +161,102 @@ def test_progress_shows_a_long_stage_so_far(monkeypatch) -> None:
     progress.print_pending()
     assert printed == ["qp_build 0.250 s so far", "qp_build 0.250 s, qp_solve 1.000 s so far",
                        "qp_build 0.250 s, qp_solve 1.000 s"]
+
+
+def _tiny(tmp_path: Path, zones: str = "[{center: [50, 50], radius: 10}]",
+          drones: str = "[{id: A, start: [10, 10]}, {id: B, start: [10, 90]}]",
+          extra: str = "") -> Path:
+    """A two-goal scenario of 100 m with the given zones and drones (YAML flow text)."""
+    path = tmp_path / "tiny.yaml"
+    path.write_text(f"bounds: [0, 0, 100, 100]\nzones: {zones}\ndrones: {drones}\n"
+                    "goals: [{id: G1, position: [90, 90]}, {id: G2, position: [90, 10]}]\n"
+                    + extra)
+    return path
+
+
+def _clean(res: object, code: int) -> str:
+    """The output of a run that ended with ``code`` through the CLI's own exit, no traceback."""
+    assert res.exit_code == code, res.output  # type: ignore[attr-defined]
+    exc = res.exception  # type: ignore[attr-defined]
+    assert exc is None or isinstance(exc, SystemExit), repr(exc)
+    assert "Traceback" not in res.output  # type: ignore[attr-defined]
+    return str(res.output)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(("zones", "drones", "key"), [
+    ("[]", "[{id: A, start: [10, 10]}, {id: B, start: [10, 90]}]", "min_clearance"),
+    ("[{center: [50, 50], radius: 10}]", "[{id: A, start: [10, 10]}]", "min_separation_ratio"),
+])
+def test_plan_without_zones_or_pairs_writes_null_figures(tmp_path: Path, zones: str,
+                                                         drones: str, key: str) -> None:
+    # no zone: no clearance; one drone: no separation (JSON has no infinity)
+    res = runner.invoke(app, ["plan", str(_tiny(tmp_path, zones, drones)), "-o",
+                              str(tmp_path / "o"), "--no-figures"])
+    _clean(res, 0)
+    stats = json.loads((tmp_path / "o" / "plan.json").read_text())["stats"]
+    assert stats[key] is None
+    other = "min_separation_ratio" if key == "min_clearance" else "min_clearance"
+    assert stats[other] > 0
+
+
+def test_markup_in_ids_and_paths_is_printed_as_text(tmp_path: Path) -> None:
+    scenario = _tiny(tmp_path, drones="[{id: '[/]', start: [10, 10]}, {id: '[b]B', "
+                                      "start: [10, 90]}]")
+    out = tmp_path / "o[/]"
+    text = _clean(runner.invoke(app, ["plan", str(scenario), "-o", str(out),
+                                      "--no-figures"]), 0)
+    assert "[/]" in text and "[b]B" in text
+    text = _clean(runner.invoke(app, ["verify", str(scenario), str(out / "plan.json")]), 0)
+    assert "o[/]" in text
+
+
+def test_unusable_output_paths_exit_2_before_planning(tmp_path: Path) -> None:
+    scenario = _tiny(tmp_path)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    for args in (["plan", str(scenario), "-o", str(blocker)],
+                 ["plan", str(scenario), "-o", str(blocker / "sub")],
+                 ["generate", "-o", str(tmp_path)],
+                 ["batch", str(scenario), "-o", str(tmp_path)]):
+        text = _clean(runner.invoke(app, args), 2)
+        assert "-o" in text, text
+    assert not (tmp_path / "results.csv").exists()
+
+
+def test_a_figure_that_cannot_be_written_keeps_the_plan(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    (out / "map.png").mkdir(parents=True)  # a folder where the figure goes
+    text = _clean(runner.invoke(app, ["plan", str(_tiny(tmp_path)), "-o", str(out)]), 2)
+    assert "figures" in text and "--no-figures" in text
+    assert (out / "plan.json").is_file()
+
+
+@pytest.mark.parametrize(("args", "says"), [
+    (["generate", "-o", "scenario.txt"], ".yaml"),
+    (["generate", "--seed", "-1", "-o", "s.yaml"], "seed"),
+    (["export", "PLAN", "-f", "csv", "--rate", "inf"], "--rate"),
+    (["animate", "SCENARIO", "PLAN", "--duration", "inf"], "--duration"),
+    (["animate", "SCENARIO", "PLAN", "--duration", "1e9"], "frames"),
+    (["batch", "DIR"], "folder"),
+])
+def test_bad_options_exit_2_naming_the_option(tmp_path: Path, planned: Path, args: list[str],
+                                              says: str) -> None:
+    given = {"PLAN": str(planned / "plan.json"), "SCENARIO": str(PAPER), "DIR": str(tmp_path)}
+    args = [given.get(a, a) for a in args]
+    args = [str(tmp_path / a) if a in ("scenario.txt", "s.yaml") else a for a in args]
+    assert says in _clean(runner.invoke(app, args), 2)
+
+
+def test_simulate_refuses_a_plan_of_another_scenario(tmp_path: Path, planned: Path) -> None:
+    text = _clean(runner.invoke(app, ["simulate", str(_tiny(tmp_path)),
+                                      str(planned / "plan.json"), "-o", str(tmp_path / "o"),
+                                      "--no-figures"]), 2)
+    assert "is not a plan of" in text and "UAV1" in text
+    assert not (tmp_path / "o" / "tracking.json").exists()
+
+
+def test_limits_too_low_for_any_flight_exit_2(tmp_path: Path) -> None:
+    # 1e-9 m/s^2 would take ten days to cover 100 m: refused before any program
+    scenario = _tiny(tmp_path, extra="limits: {max_acceleration: 1.0e-9}\n")
+    text = _clean(runner.invoke(app, ["plan", str(scenario), "-o", str(tmp_path / "o")]), 2)
+    assert "limits" in text and "three hours" in text

@@ -42,7 +42,7 @@ BAD_FILES = sorted(p.name for p in BAD.iterdir() if p.name != "EXPECTED.yaml")
 # every message ends its explanation with "; <what to do>"
 FIX_HINT = re.compile(
     r";\s*(add|remove|use|give|move|write|fix|indent|lower|swap|shrink|flatten|check|choose"
-    r"|merge)\b"
+    r"|merge|keep)\b"
 )
 
 
@@ -449,3 +449,128 @@ def test_random_files_load_or_raise_scenario_error_long(
     tmp_path_factory: pytest.TempPathFactory, content: bytes, suffix: str
 ) -> None:
     _check_random_file(tmp_path_factory.mktemp("fuzz", numbered=True), content, suffix)
+
+
+# -- repeated keys and binary values: refused, never resolved silently -------------------------
+
+_ONE_DRONE_YAML = """\
+bounds: [0, 0, 100, 100]
+drones:
+  - {id: A, start: [10, 10]}
+goals:
+  - {id: G, position: [90, 90]}
+"""
+
+_TWO_DRONES_REPEATED_START_YAML = """\
+bounds: [0, 0, 100, 100]
+drones:
+  - {id: A, start: [10, 10]}
+  - id: B
+    start: [30, 30]
+    start: [40, 40]
+goals:
+  - {id: G, position: [90, 90]}
+"""
+
+
+def _load_text(folder: Path, text: str, suffix: str) -> ScenarioError:
+    """Write ``text`` to a scenario file, load it and return the ScenarioError it must raise."""
+    path = folder / f"scenario{suffix}"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    _assert_well_formed(info.value, str(path))
+    return info.value
+
+
+def test_repeated_top_level_key_in_yaml_is_refused(tmp_path: Path) -> None:
+    # without the check the second bounds silently wins and the file loads
+    err = _load_text(tmp_path, _ONE_DRONE_YAML + "bounds: [0, 0, 200, 200]\n", ".yaml")
+    assert err.field == "bounds"
+    assert err.message == "key 'bounds' appears twice (lines 1 and 6); keep one"
+
+
+def test_repeated_top_level_key_in_json_is_refused(tmp_path: Path) -> None:
+    text = json.dumps(_minimal())[:-1] + ', "bounds": [0, 0, 200, 200]}'
+    err = _load_text(tmp_path, text, ".json")
+    assert err.field == "bounds"
+    assert err.message == "key 'bounds' appears twice; keep one"
+
+
+def test_repeated_key_inside_a_drone_is_refused_in_yaml(tmp_path: Path) -> None:
+    err = _load_text(tmp_path, _TWO_DRONES_REPEATED_START_YAML, ".yaml")
+    assert err.field == "drones[1].start"
+    assert err.message == "key 'start' appears twice (lines 5 and 6); keep one"
+
+
+def test_repeated_key_inside_a_drone_is_refused_in_json(tmp_path: Path) -> None:
+    doc = _minimal()
+    doc["drones"].append({"id": "B", "start": [30, 30]})
+    text = json.dumps(doc).replace('"start": [30, 30]', '"start": [30, 30], "start": [40, 40]')
+    err = _load_text(tmp_path, text, ".json")
+    assert err.field == "drones[1].start"
+    assert "'start' appears twice" in err.message
+
+
+@pytest.mark.parametrize(
+    ("extra", "field"),
+    [
+        ("limits: {max_speed: 20, cruise_speed: 5, max_speed: 30}\n", "limits.max_speed"),
+        ("origin: {lat: 47.4, lon: 8.5, lat: 47.5}\n", "origin.lat"),
+        ("zones: [{center: [50, 50], radius: 5, radius: 6}]\n", "zones[0].radius"),
+    ],
+)
+def test_repeated_key_at_any_depth_is_refused(tmp_path: Path, extra: str, field: str) -> None:
+    err = _load_text(tmp_path, _ONE_DRONE_YAML + extra, ".yaml")
+    assert err.field == field
+    assert f"{field.rsplit('.', 1)[-1]!r} appears twice (both on line 6); keep one" in err.message
+
+
+def test_keys_written_differently_but_equal_are_one_key(tmp_path: Path) -> None:
+    err = _load_text(tmp_path, _ONE_DRONE_YAML + "'bounds': [0, 0, 200, 200]\n", ".yaml")
+    assert err.field == "bounds"
+
+
+def test_overriding_a_merged_key_is_not_a_repeat(tmp_path: Path) -> None:
+    text = _ONE_DRONE_YAML.replace(
+        "  - {id: A, start: [10, 10]}\n",
+        "  - &a {id: A, start: [10, 10], radius: 2}\n  - {<<: *a, id: B, start: [30, 30]}\n",
+    )
+    path = tmp_path / "merge.yaml"
+    path.write_text(text, encoding="utf-8")
+    sc = load_scenario(path)
+    assert sc.drone_ids == ["A", "B"]
+    assert sc.drones[1].start == (30.0, 30.0) and sc.drones[1].radius == 2.0
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        ("{id: A,", "{id: !!binary aGVsbG8=,", "drones[0].id"),  # b"hello"
+        ("{id: G,", "{id: !!binary aGVsbG8=,", "goals[0].id"),
+        ("bounds:", "name: !!binary aGVsbG8=\nbounds:", "name"),
+    ],
+)
+def test_binary_text_is_refused(tmp_path: Path, old: str, new: str, field: str) -> None:
+    # pydantic's lax str decodes bytes: without strict ids this loads with the id "hello"
+    err = _load_text(tmp_path, _ONE_DRONE_YAML.replace(old, new), ".yaml")
+    assert err.field == field
+    assert err.message.startswith("is binary data (a !!binary value), not text")
+    assert FIX_HINT.search(err.message)
+
+
+def test_binary_number_is_refused(tmp_path: Path) -> None:
+    # b"1.5": lax float parsing would read it as a 1.5 m radius
+    text = _ONE_DRONE_YAML.replace("start: [10, 10]}", "start: [10, 10], radius: !!binary MS41}")
+    err = _load_text(tmp_path, text, ".yaml")
+    assert err.field == "drones[0].radius"
+    assert "binary data" in err.message
+
+
+def test_binary_id_in_memory_is_refused() -> None:
+    doc = _minimal()
+    doc["drones"][0]["id"] = b"A"
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(doc, source="mem")
+    assert info.value.field == "drones[0].id"
+    assert "binary" in info.value.message

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -57,16 +58,52 @@ def _run(fn: Callable[[], T]) -> T:
     except SwarmsyncError as e:
         err.print(f"[bold red]error:[/] {escape(str(e))}", highlight=False)
         raise typer.Exit(EXIT_INFEASIBLE) from None
+    except OSError as e:  # a file that cannot be read or written (checked up front mostly)
+        raise _input_error(f"{_os_why(e)}; check the path and its permissions") from None
+
+
+def _os_why(e: OSError) -> str:
+    """``"out/plan.json: Permission denied"``: an OS error on one line."""
+    where = f"{e.filename}: " if e.filename else ""
+    return where + (e.strerror or type(e).__name__)
+
+
+def _out_dir(path: Path) -> Path:
+    """``path`` (the ``-o`` option) as an output folder, made before any work is done, so
+    that a folder that cannot be written loses nothing."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise _input_error(f"-o {path}: cannot make the output folder ({_os_why(e)}); choose "
+                           "another folder") from None
+    if not os.access(path, os.W_OK):
+        raise _input_error(f"-o {path}: the folder is not writable; choose another folder")
+    return path
+
+
+def _out_file(path: Path) -> Path:
+    """``path`` (the ``-o`` option) as an output file, its folder made before any work."""
+    if path.is_dir():
+        raise _input_error(f"-o {path}: is a folder; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise _input_error(f"-o {path}: cannot make its folder ({_os_why(e)}); choose another "
+                           "place") from None
+    if not os.access(path.parent, os.W_OK):
+        raise _input_error(f"-o {path}: its folder is not writable; choose another place")
+    return path
 
 
 def _summary(scenario: Any, plan: Any, report: Any) -> Table:
-    table = Table(title=f"{plan.scenario}: common arrival at {plan.arrival_time:.2f} s")
+    table = Table(title=f"{escape(plan.scenario)}: common arrival at {plan.arrival_time:.2f} s")
     for col in ("drone", "goal", "path \\[m]", "arrival \\[s]", "min sep \\[m]", "min clear \\[m]",
                 "peak v \\[m/s]", "peak a \\[m/s²]"):
         table.add_column(col, justify="left" if col in ("drone", "goal") else "right")
     for i, d in enumerate(plan.drones):
         table.add_row(
-            d.id, d.goal, f"{report.path_length[i]:.1f}", f"{d.trajectory.breaks[-1]:.2f}",
+            escape(d.id), escape(d.goal), f"{report.path_length[i]:.1f}",
+            f"{d.trajectory.breaks[-1]:.2f}",
             f"{report.min_separation[i]:+.2f}" if len(plan.drones) > 1 else "-",
             f"{report.min_clearance[i]:+.2f}" if len(scenario.zones) else "-",
             f"{report.peak_speed[i]:.2f}", f"{report.peak_acceleration[i]:.2f}",
@@ -175,6 +212,8 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
     from swarmsync.plan import save_plan
     from swarmsync.scenario import load_scenario, packaged_scenario
 
+    _out_dir(out_dir)
+
     def go() -> tuple[Any, Any, Any]:
         sc = packaged_scenario(packaged) if packaged else load_scenario(scenario_path or "")
         with _progress(verbose):
@@ -185,13 +224,21 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
     sc, result, report = _run(go)
     out.print(_summary(sc, result.plan, report))
     out.print(_stage_line(result.plan), highlight=False)
-    out.print(f"min separation ratio {report.min_separation_ratio:.3f} (>= 1 is safe); "
-              f"plan verified; wrote {out_dir / 'plan.json'}", highlight=False)
+    ratio = report.min_separation_ratio
+    ratio_text = f"{ratio:.3f} (>= 1 is safe)" if math.isfinite(ratio) else "- (one drone)"
+    out.print(f"min separation ratio {ratio_text}; plan verified; wrote "
+              f"{out_dir / 'plan.json'}", highlight=False, markup=False)
     if figures:
         from swarmsync import plotting
 
-        paths = plotting.save_plan_figures(sc, result, out_dir)
-        out.print("figures: " + ", ".join(str(p) for p in paths), highlight=False)
+        try:
+            paths = plotting.save_plan_figures(sc, result, out_dir)
+        except OSError as e:
+            raise _input_error(f"{out_dir / 'plan.json'} is written, but not its figures "
+                               f"({_os_why(e)}); free the path or plan with --no-figures"
+                               ) from None
+        out.print("figures: " + ", ".join(str(p) for p in paths), highlight=False,
+                  markup=False)
     return sc, result, report
 
 
@@ -228,13 +275,13 @@ def verify_cmd(
     report = verify_plan(sc, pl)
     if report.ok:
         out.print(_summary(sc, pl, report))
-        out.print(f"[bold green]ok[/]: {plan} satisfies every check of {scenario}",
-                  highlight=False)
+        out.print(f"[bold green]ok[/]: {escape(str(plan))} satisfies every check of "
+                  f"{escape(str(scenario))}", highlight=False)
         return
     for v in report.violations:
-        err.print(f"[bold red]violation[/] {v.kind}: {v.message}", highlight=False)
+        err.print(f"[bold red]violation[/] {v.kind}: {escape(v.message)}", highlight=False)
     err.print(f"{len(report.violations)} violation(s): {plan} fails verification",
-              highlight=False)
+              highlight=False, markup=False)
     raise typer.Exit(EXIT_VERIFY)
 
 
@@ -243,7 +290,7 @@ def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
     from swarmsync.tracking import simulate, write_tracking
 
     res = _run(lambda: simulate(sc, pl, plant=plant, disturbance=disturbance))  # type: ignore[arg-type]
-    files = write_tracking(res, out_dir)
+    files = _run(lambda: write_tracking(res, out_dir))
     table = Table(title=f"MPC tracking on the {plant} plant")
     for col in ("drone", "planned arrival \\[s]", "tracked arrival \\[s]", "lag \\[s]",
                 "max pos err \\[m]", "rms pos err \\[m]", "max vel err \\[m/s]"):
@@ -252,8 +299,9 @@ def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
         return "-" if x is None or not math.isfinite(x) else format(x, fmt)
 
     for d in res.drones:
-        table.add_row(d.id, f(d.planned_arrival, ".2f"), f(d.tracked_arrival, ".2f"), f(d.lag),
-                      f(d.max_position_error), f(d.rms_position_error), f(d.max_velocity_error))
+        table.add_row(escape(d.id), f(d.planned_arrival, ".2f"), f(d.tracked_arrival, ".2f"),
+                      f(d.lag), f(d.max_position_error), f(d.rms_position_error),
+                      f(d.max_velocity_error))
     out.print(table)
     out.print(f"arrival spread {f(res.arrival_spread)} s, min separation ratio "
               f"{f(res.min_separation_ratio)}, min clearance {f(res.min_clearance)} m",
@@ -261,8 +309,8 @@ def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
     if figures:
         from swarmsync import plotting
 
-        files += plotting.save_tracking_figures(sc, pl, res, out_dir)
-    out.print("wrote " + ", ".join(str(p) for p in files), highlight=False)
+        files += _run(lambda: plotting.save_tracking_figures(sc, pl, res, out_dir))
+    out.print("wrote " + ", ".join(str(p) for p in files), highlight=False, markup=False)
 
 
 @app.command("simulate")
@@ -279,11 +327,34 @@ def simulate_cmd(
     from swarmsync.scenario import load_scenario
 
     if plant not in ("integrator", "rotorpy"):
-        err.print(f"[bold red]error:[/] --plant: unknown plant {plant!r}; use integrator or "
-                  "rotorpy", highlight=False)
-        raise typer.Exit(EXIT_INPUT)
+        raise _input_error(f"--plant: unknown plant {plant!r}; use integrator or rotorpy")
+    _out_dir(output)
     sc, pl = _run(lambda: (load_scenario(scenario), load_plan(plan)))
+    _check_fits(sc, pl, plan, scenario)
     _simulate(sc, pl, output, plant, disturbance, figures)
+
+
+#: Verifier findings that make a plan another scenario's (or no plan at all): tracking it
+#: would measure nothing.
+_MISFITS = ("drones", "goal", "timing", "radius", "continuity")
+
+
+def _check_fits(sc: Any, pl: Any, plan: Path, scenario: Path) -> None:
+    """Refuse a plan that does not belong to the scenario (other drones, goals, radii, times,
+    or broken flights: invalid input); say when it belongs but fails verification."""
+    from swarmsync.verify import verify_plan
+
+    report = verify_plan(sc, pl)
+    misfits = [v for v in report.violations if v.kind in _MISFITS]
+    if misfits:
+        more = f" (and {len(misfits) - 1} more)" if len(misfits) > 1 else ""
+        raise _input_error(f"{plan}: is not a plan of {scenario}: {misfits[0].message}{more}; "
+                           f"plan it with swarmsync plan {scenario}")
+    if report.violations:
+        first = report.violations[0]
+        err.print(f"warning: {plan} fails verification ({len(report.violations)} violation(s); "
+                  f"{first.kind}: {first.message}); tracking it as it is", highlight=False,
+                  markup=False)
 
 
 @app.command("demo")
@@ -311,6 +382,11 @@ def generate_cmd(
     """Write a seeded random scenario of one family."""
     from swarmsync.generate import generate_scenario, write_scenario
 
+    if output.suffix.lower() not in (".yaml", ".yml", ".json"):
+        raise _input_error(f"-o {output}: cannot tell the format; use a .yaml, .yml or .json "
+                           "name")
+    _out_file(output)
+
     def go() -> Any:
         try:
             sc = generate_scenario(family, drones=drones, goals=goals, zones=zones, seed=seed)
@@ -323,12 +399,19 @@ def generate_cmd(
 
     sc = _run(go)
     out.print(f"wrote {output}: {len(sc.drones)} drones, {len(sc.goals)} goals, "
-              f"{len(sc.zones)} zones", highlight=False)
+              f"{len(sc.zones)} zones", highlight=False, markup=False)
 
 
 def _input_error(message: str) -> typer.Exit:
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False)
     return typer.Exit(EXIT_INPUT)
+
+
+#: Most samples per second ``export --rate`` takes (a setpoint stream needs far fewer).
+_MOST_RATE = 1000.0
+
+#: Most frames ``animate`` draws (an hour at 30 frames per second).
+_MOST_FRAMES = 108_000
 
 
 @app.command("export")
@@ -353,8 +436,10 @@ def export_cmd(
     if fmt in GEODETIC_FORMATS and scenario is None:
         raise _input_error(f"--format {fmt} needs --scenario SCENARIO: its origin anchors the "
                            "geodetic coordinates")
-    if rate is not None and not rate > 0:
-        raise _input_error(f"--rate: must be a positive number of samples per second, got {rate}")
+    if rate is not None and not 0 < rate <= _MOST_RATE:
+        raise _input_error(f"--rate: must be a positive number of samples per second, at most "
+                           f"{_MOST_RATE:g}, got {rate}")
+    _out_dir(output)
 
     def go() -> list[Path]:
         pl = load_plan(plan)
@@ -366,14 +451,16 @@ def export_cmd(
         try:
             return export(pl, output, fmt, scenario=sc, rate=rate)
         except ExportError as e:  # the plan does not fit the format: invalid input, not exit 3
-            raise _input_error(str(e)) from None
+            message = str(e)
+            where = "" if message.startswith(str(output)) else f"{plan}: "
+            raise _input_error(f"{where}{message}") from None
 
     files = _run(go)
     if fmt == "crazyswarm" and rate is not None:
         out.print("note: --rate is ignored by crazyswarm (its polynomials are exact)",
                   highlight=False)
     out.print(f"wrote {len(files)} file(s): " + ", ".join(str(p) for p in files),
-              highlight=False)
+              highlight=False, markup=False)
 
 
 @app.command("animate")
@@ -398,13 +485,17 @@ def animate_cmd(
         raise _input_error(f"-o: {output} is neither .gif nor .mp4; name the file so")
     if fps <= 0 or (duration is not None and not duration > 0):
         raise _input_error("--fps and --duration must be positive")
+    if duration is not None and not duration * fps <= _MOST_FRAMES:
+        raise _input_error(f"--duration {duration:g} at --fps {fps} is more than "
+                           f"{_MOST_FRAMES} frames; give a shorter video")
+    _out_file(output)
     sc, pl = _run(lambda: (load_scenario(scenario), load_plan(plan)))
     try:
         tracked = load_tracked_paths(tracking) if tracking is not None else None
     except TrackingFileError as e:
         raise _input_error(str(e)) from None
     path = _run(lambda: animate(sc, pl, output, tracking=tracked, fps=fps, duration=duration))
-    out.print(f"wrote {path}", highlight=False)
+    out.print(f"wrote {path}", highlight=False, markup=False)
 
 
 @app.command("batch")
@@ -446,6 +537,9 @@ def batch_cmd(
 
     def prepare() -> tuple[list[bt.BatchTask], bt.ExecutorSpec]:
         for p in scenarios or []:
+            if p.is_dir():
+                raise ScenarioError("is a folder, not a scenario file; give the files in it",
+                                    source=str(p))
             if not p.is_file():
                 raise ScenarioError("file not found; check the path", source=str(p))
         tasks = bt.file_tasks(scenarios or [], simulate=simulate)
@@ -457,6 +551,7 @@ def batch_cmd(
         return tasks, bt.parse_executor_spec(executor)
 
     tasks, spec = _run(prepare)
+    _out_file(output)
 
     def go() -> list[bt.BatchResult]:
         failed = 0
@@ -498,11 +593,11 @@ def batch_cmd(
         cells += [f(r.arrival_spread, ".3f"), f(r.max_position_error, ".3f")] if simulate else []
         table.add_row(*cells, Text(r.reason, no_wrap=True, overflow="ellipsis"))
     if len(results) > 20:
-        table.caption = f"first 20 of {len(results)} rows; all in {output}"
+        table.caption = f"first 20 of {len(results)} rows; all in {escape(str(output))}"
     out.print(table)
     for line in bt.summarise(results).lines():
         out.print(line, highlight=False, markup=False)
-    out.print(f"wrote {output}", highlight=False)
+    out.print(f"wrote {output}", highlight=False, markup=False)
 
 
 @app.command("schema")

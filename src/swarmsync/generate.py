@@ -168,6 +168,8 @@ def generate_scenario(
     ):
         if not isinstance(n, int) or isinstance(n, bool) or not lo <= n <= hi:
             raise ValueError(f"{what} must be an integer in [{lo}, {hi}], got {n!r}")
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     side = world_side(drones, goals, zones) if size is None else float(size)
     if not (math.isfinite(side) and side > 0.0):
         raise ValueError(f"size must be a positive number of metres, got {size!r}")

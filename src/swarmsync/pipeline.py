@@ -35,7 +35,7 @@ from swarmsync.decomposition import (
     solve_decomposed,
     subproblem,
 )
-from swarmsync.errors import InfeasiblePlanError
+from swarmsync.errors import InfeasiblePlanError, ScenarioError
 from swarmsync.plan import DronePlan, Plan
 from swarmsync.relative_corridors import (
     RelativeConstraints,
@@ -47,7 +47,7 @@ from swarmsync.relative_corridors import (
 )
 from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
 from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
-from swarmsync.scenario import Limits, Scenario
+from swarmsync.scenario import MAX_ARRIVAL_TIME, Limits, Scenario
 from swarmsync.search import SearchOptions, extract_path, search_paths, shorten_path
 from swarmsync.solvers import (
     ClarabelSolve,
@@ -898,6 +898,9 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     NoPathError, InfeasiblePlanError
         When no verified plan can be found; the message names the drones, goals, pairs or
         zones and the stage.
+    ScenarioError
+        When the common arrival time (forced, or what the limits give) would be more than
+        :data:`~swarmsync.scenario.MAX_ARRIVAL_TIME`.
     """
     planner = _Planner(sc, options or PlannerOptions())
     route = planner.route()
@@ -1022,6 +1025,8 @@ class _Planner:
                 grid = build_time_grid(route.lengths, lim.cruise_speed, lim.max_speed,
                                        lim.max_acceleration, ladder.arrival_time, timing, ids,
                                        goal_ids)
+                if ladder.made == 1:
+                    _check_arrival_time(sc, grid.arrival_time)
             crowded: list[list[int]] = []
             _log.info("attempt %d: %d drones, %s", ladder.made, len(ids),
                       _attempt_label(grid, timing, flown is not None),
@@ -1198,14 +1203,30 @@ class _Planner:
                      "constraints": len(rel), "candidates": len(flight.candidates)},
             "pieces": grid.n_pieces,
             "jerk_cost": jerk_cost(cps, grid.piece_duration),
-            "min_separation_ratio": report.min_separation_ratio,
-            "min_clearance": (float(np.min(report.min_clearance))
-                              if len(report.min_clearance) else None),
+            # (None without a pair of drones, or without a zone: JSON has no infinity)
+            "min_separation_ratio": _finite_or_none(report.min_separation_ratio),
+            "min_clearance": _finite_or_none(float(np.min(report.min_clearance, initial=math.inf))),
         })
         return PlanResult(plan=plan_obj, roadmap=route.roadmap, assignment=route.assignment,
                           paths=route.paths, corridors=route.corridors, grid=grid,
                           initial=flight.initial, relative=rel, problem=flight.problem,
                           decomposition=flight.decomposition, report=report)
+
+
+def _check_arrival_time(sc: Scenario, arrival_time: float) -> None:
+    """Refuse a common arrival time above :data:`~swarmsync.scenario.MAX_ARRIVAL_TIME`:
+    invalid input, limits too low for the scenario's distances (a forced ``arrival_time``
+    is held to it when the scenario is read)."""
+    if arrival_time > MAX_ARRIVAL_TIME:
+        raise ScenarioError(
+            f"the common arrival time would be {arrival_time:.0f} s, more than "
+            f"{MAX_ARRIVAL_TIME:.0f} s (three hours); raise limits.cruise_speed or "
+            "limits.max_acceleration, or shorten the flights", source=sc.name, field="limits")
+
+
+def _finite_or_none(value: float) -> float | None:
+    """``value``, or ``None`` where it is infinite (no pair of drones, no zone)."""
+    return float(value) if math.isfinite(value) else None
 
 
 class _Deconfliction:

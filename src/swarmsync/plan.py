@@ -9,9 +9,12 @@ trajectory; plus the common arrival time and statistics.  ``save_plan`` writes i
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
+from collections import Counter
 from dataclasses import dataclass, field
+from itertools import chain
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +22,7 @@ import numpy as np
 
 from swarmsync.bezier import BezierTrajectory
 from swarmsync.errors import PlanFileError
+from swarmsync.scenario import MAX_ARRIVAL_TIME
 
 __all__ = ["PLAN_FORMAT", "DronePlan", "Plan", "load_plan", "plan_from_dict", "save_plan"]
 
@@ -124,6 +128,26 @@ def save_plan(plan: Plan, path: str | Path, *, reproducible: bool = False) -> Pa
     return p
 
 
+_MIN_DEGREE = 3
+"""Least Bezier degree a plan's pieces may have: the verifier bounds the jerk (the third
+derivative) by its control points and the CSV export writes accelerations; below degree 3
+those derivatives have no control points and both fail."""
+
+_JSON_KINDS: dict[type, str] = {bool: "true/false", str: "a string", type(None): "null",
+                                list: "a list", dict: "an object", int: "a number",
+                                float: "a number"}
+
+
+def _kind(val: Any) -> str:
+    """What ``val`` is, in the words of JSON (for messages)."""
+    return _JSON_KINDS.get(type(val), type(val).__name__)
+
+
+def _kinds(types: set[type]) -> str:
+    """What values of ``types`` are, in the words of JSON: ``"a list or a string"``."""
+    return " or ".join(sorted({_JSON_KINDS.get(t, t.__name__) for t in types}))
+
+
 def _need(obj: Any, key: str, kind: type | tuple[type, ...], source: str, where: str) -> Any:
     if not isinstance(obj, dict) or key not in obj:
         raise PlanFileError("required field is missing", source=source, field=f"{where}{key}")
@@ -134,66 +158,231 @@ def _need(obj: Any, key: str, kind: type | tuple[type, ...], source: str, where:
     return val
 
 
-def _array(val: Any, shape_tail: tuple[int, ...], source: str, fld: str) -> np.ndarray:
+def _number(obj: Any, key: str, source: str, where: str, *, unit: str,
+            positive: bool = False) -> float:
+    """The finite number ``obj[key]`` (and > 0 if ``positive``) as a float."""
+    val = _need(obj, key, (int, float), source, where)
+    try:
+        x = float(val)
+        shown = f"{x:g}"
+    except OverflowError:  # an integer beyond the float range
+        x, shown = math.inf, "an integer too large for a float"
+    if not (math.isfinite(x) and (x > 0 or not positive)):
+        need = "a positive finite number" if positive else "a finite number"
+        raise PlanFileError(f"must be {need} of {unit} (got {shown})", source=source,
+                            field=f"{where}{key}")
+    return x
+
+
+def _points(val: list, source: str, fld: str, what: str = "a list of [x, y] points") -> np.ndarray:
+    """``val``, a list of [x, y] number pairs, as an (n, 2) float array [m]."""
+    if not val:
+        return np.zeros((0, 2))
+    if not set(map(type, val)) <= {list}:
+        raise PlanFileError(f"must be {what}", source=source, field=fld)
+    # numpy would quietly read true/false as 1/0 (even among floats: dtype float64) and a
+    # string such as "1.5" as a number, so the element types are checked first: one pass in C
+    bad = {t for t in set(map(type, chain.from_iterable(val)))
+           if t is bool or not issubclass(t, (int, float))}
+    if bad:
+        raise PlanFileError(f"coordinates must be numbers, not {_kinds(bad)}", source=source,
+                            field=fld)
     try:
         arr = np.asarray(val, dtype=float)
-    except (TypeError, ValueError):
-        raise PlanFileError("is not an array of numbers", source=source, field=fld) from None
-    if arr.ndim != len(shape_tail) + 1 or arr.shape[1:] != shape_tail or not np.all(
-        np.isfinite(arr)
-    ):
-        raise PlanFileError(f"must be a finite array of shape (*, {shape_tail})", source=source,
-                            field=fld)
+    except OverflowError:
+        raise PlanFileError("holds an integer too large for a float", source=source,
+                            field=fld) from None
+    except ValueError:  # rows of different lengths
+        raise PlanFileError(f"must be {what}", source=source, field=fld) from None
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise PlanFileError(f"must be {what}", source=source, field=fld)
+    if not np.all(np.isfinite(arr)):
+        raise PlanFileError("coordinates must be finite numbers (no NaN or Infinity)",
+                            source=source, field=fld)
     return arr
 
 
+def _trajectory(dd: dict, arrival: float, source: str, w: str) -> BezierTrajectory:
+    """The drone ``dd``'s pieces as a trajectory over [0, arrival] (``w``: its field prefix).
+
+    The values are checked a whole drone at a time (a plan holds up to ~10^5 pieces); only
+    when a check fails are the pieces walked one by one, to name the field.
+    """
+    pieces = _need(dd, "pieces", list, source, w)
+    if not pieces:
+        raise PlanFileError("needs at least one piece", source=source, field=f"{w}pieces")
+    t0s: list[float] = []
+    t1s: list[float] = []
+    raws: list[list] = []
+    for k, pc in enumerate(pieces):
+        wk = f"{w}pieces[{k}]."
+        if not isinstance(pc, dict):
+            raise PlanFileError(f"must be an object, not {_kind(pc)}", source=source,
+                                field=wk[:-1])
+        t0s.append(_need(pc, "t0", (int, float), source, wk))
+        t1s.append(_need(pc, "t1", (int, float), source, wk))
+        raw = _need(pc, "control_points", list, source, wk)
+        if len(raw) < _MIN_DEGREE + 1:
+            raise PlanFileError(f"has {len(raw)} control point(s); a piece needs at least "
+                                f"{_MIN_DEGREE + 1} (degree >= {_MIN_DEGREE}: the verifier "
+                                "bounds the jerk, the third derivative)", source=source,
+                                field=f"{wk}control_points")
+        if raws and len(raw) != len(raws[0]):
+            raise PlanFileError(f"has {len(raw)} control points, pieces[0] has {len(raws[0])}: "
+                                "all pieces of a drone must have the same degree", source=source,
+                                field=f"{wk}control_points")
+        raws.append(raw)
+
+    try:
+        t0, t1 = np.array([t0s, t1s], dtype=float)
+    except OverflowError:  # an integer beyond the float range: named below
+        t0 = t1 = np.full(len(pieces), np.inf)
+    if not (np.all(np.isfinite(t0)) and np.all(np.isfinite(t1))):
+        for k, pc in enumerate(pieces):
+            for key in ("t0", "t1"):
+                _number(pc, key, source, f"{w}pieces[{k}].", unit="seconds")
+    tol = 1e-6 * arrival
+    if abs(t0[0]) > tol:
+        raise PlanFileError(f"the first piece must start at 0 s, not {t0[0]:.10g} s",
+                            source=source, field=f"{w}pieces[0].t0")
+    gaps = np.flatnonzero(np.abs(t0[1:] - t1[:-1]) > tol)
+    if len(gaps):
+        k = int(gaps[0]) + 1
+        raise PlanFileError(f"must equal the previous piece's t1 ({t1[k - 1]:.10g} s), not "
+                            f"{t0[k]:.10g} s: pieces must join", source=source,
+                            field=f"{w}pieces[{k}].t0")
+    starts = np.append(t0[0], t1[:-1])
+    backwards = np.flatnonzero(~(t1 > starts))
+    if len(backwards):
+        k = int(backwards[0])
+        raise PlanFileError(f"must be later than t0 ({starts[k]:.10g} s), not {t1[k]:.10g} s: "
+                            "piece times must increase", source=source, field=f"{w}pieces[{k}].t1")
+    if abs(t1[-1] - arrival) > tol:
+        raise PlanFileError(f"the last piece must end at arrival_time ({arrival:.10g} s), not "
+                            f"{t1[-1]:.10g} s", source=source,
+                            field=f"{w}pieces[{len(pieces) - 1}].t1")
+
+    try:
+        cps = _points(list(chain.from_iterable(raws)), source, f"{w}pieces")
+    except PlanFileError:
+        for k, raw in enumerate(raws):  # name the piece
+            _points(raw, source, f"{w}pieces[{k}].control_points")
+        raise
+    return BezierTrajectory(breaks=np.append(t0[0], t1),
+                            control_points=cps.reshape(len(raws), len(raws[0]), 2))
+
+
 def plan_from_dict(doc: Any, *, source: str = "<plan>") -> Plan:
-    """Check a decoded ``swarmsync.plan/1`` document and build a :class:`Plan`."""
+    """Check a decoded ``swarmsync.plan/1`` document and build a :class:`Plan`.
+
+    Every number must be finite (the arrival time and the radii also positive), coordinates
+    numbers (not true/false), drone ids unique, pieces of degree >= 3 joined end to end from
+    t = 0 to ``arrival_time``.  Raises
+    :class:`PlanFileError` naming the first field that breaks the contract.
+    """
     if not isinstance(doc, dict) or doc.get("format") != PLAN_FORMAT:
         raise PlanFileError(f"not a {PLAN_FORMAT} document (field 'format')", source=source,
                             field="format")
     scenario = _need(doc, "scenario", str, source, "")
-    arrival = float(_need(doc, "arrival_time", (int, float), source, ""))
+    arrival = _number(doc, "arrival_time", source, "", unit="seconds", positive=True)
+    if arrival > MAX_ARRIVAL_TIME:
+        raise PlanFileError(f"must be at most {MAX_ARRIVAL_TIME:.0f} s (three hours), not "
+                            f"{arrival:g} s", source=source, field="arrival_time")
+    listed = _need(doc, "drones", list, source, "")
+    if not listed:
+        raise PlanFileError("needs at least one drone", source=source, field="drones")
     drones = []
-    for i, dd in enumerate(_need(doc, "drones", list, source, "")):
+    index_of: dict[str, int] = {}
+    for i, dd in enumerate(listed):
         w = f"drones[{i}]."
-        pieces = _need(dd, "pieces", list, source, w)
-        if not pieces:
-            raise PlanFileError("needs at least one piece", source=source, field=f"{w}pieces")
-        breaks = [float(_need(pieces[0], "t0", (int, float), source, f"{w}pieces[0]."))]
-        cps = []
-        for k, pc in enumerate(pieces):
-            breaks.append(float(_need(pc, "t1", (int, float), source, f"{w}pieces[{k}].")))
-            cps.append(_array(_need(pc, "control_points", list, source, f"{w}pieces[{k}]."),
-                              (2,), source, f"{w}pieces[{k}].control_points"))
-        if len({c.shape for c in cps}) != 1:
-            raise PlanFileError("all pieces of a drone must have the same degree", source=source,
-                                field=f"{w}pieces")
-        b = np.asarray(breaks)
-        if not np.all(np.diff(b) > 0):
-            raise PlanFileError("piece times must increase", source=source, field=f"{w}pieces")
+        if not isinstance(dd, dict):
+            raise PlanFileError(f"must be an object, not {_kind(dd)}", source=source,
+                                field=f"drones[{i}]")
+        drone_id = _need(dd, "id", str, source, w)
+        if drone_id in index_of:
+            raise PlanFileError(f"{drone_id!r} is already the id of drones[{index_of[drone_id]}]; "
+                                "drone ids must be unique", source=source, field=f"{w}id")
+        index_of[drone_id] = i
+        path = dd.get("path")
         drones.append(
             DronePlan(
-                id=_need(dd, "id", str, source, w),
+                id=drone_id,
                 goal=_need(dd, "goal", str, source, w),
-                radius=float(_need(dd, "radius", (int, float), source, w)),
-                arrival_point=_array([_need(dd, "arrival_point", list, source, w)], (2,), source,
-                                     f"{w}arrival_point")[0],
-                path=_array(dd.get("path", []) or np.zeros((0, 2)), (2,), source, f"{w}path"),
-                trajectory=BezierTrajectory(breaks=b, control_points=np.stack(cps)),
+                radius=_number(dd, "radius", source, w, unit="metres", positive=True),
+                arrival_point=_points([_need(dd, "arrival_point", list, source, w)], source,
+                                      f"{w}arrival_point", what="an [x, y] point")[0],
+                path=np.zeros((0, 2)) if path is None else _points(
+                    _need(dd, "path", list, source, w), source, f"{w}path"),
+                trajectory=_trajectory(dd, arrival, source, w),
             )
         )
+    stats = doc.get("stats")
+    if stats is not None and not isinstance(stats, dict):
+        raise PlanFileError(f"must be an object (statistics by name), not {_kind(stats)}",
+                            source=source, field="stats")
     return Plan(scenario=scenario, arrival_time=arrival, drones=tuple(drones),
-                stats=dict(doc.get("stats", {}) or {}))
+                stats=dict(stats or {}))
+
+
+class _HugeInteger(Exception):
+    """An integer literal too long for Python to read (raised while decoding)."""
+
+
+def _json_int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:  # more digits than ``sys.get_int_max_str_digits()``
+        raise _HugeInteger(text) from None
+
+
+def _decode(text: str) -> tuple[Any, list[tuple[dict, str]]]:
+    """JSON ``text`` decoded, and every (object, key) where an object repeats a key."""
+    repeats: list[tuple[dict, str]] = []
+
+    def pairs(items: list[tuple[str, Any]]) -> dict:
+        obj = dict(items)
+        if len(obj) < len(items):  # plain json.loads would keep the last value silently
+            counts = Counter(k for k, _ in items)
+            repeats.append((obj, next(k for k, _ in items if counts[k] > 1)))
+        return obj
+
+    return json.loads(text, object_pairs_hook=pairs, parse_int=_json_int), repeats
+
+
+def _field_of(doc: Any, target: dict) -> str:
+    """Dotted field path (``drones[0].pieces[2]``) of the object ``target`` inside ``doc``."""
+    stack: list[tuple[Any, str]] = [(doc, "")]
+    while stack:  # iterative: the document may be nested deeper than Python recurses
+        node, where = stack.pop()
+        if node is target:
+            return where
+        if isinstance(node, dict):
+            stack.extend((v, f"{where}.{k}" if where else k) for k, v in node.items())
+        elif isinstance(node, list):
+            stack.extend((v, f"{where}[{i}]") for i, v in enumerate(node))
+    return ""
 
 
 def load_plan(path: str | Path) -> Plan:
     """Read a ``swarmsync.plan/1`` file. Raises :class:`PlanFileError` on any problem."""
     source = str(path)
     try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+        doc, repeats = _decode(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise PlanFileError("file not found; check the path", source=source) from None
-    except (UnicodeDecodeError, json.JSONDecodeError, OSError) as e:
+    except RecursionError:
+        # the decoder recurses per nesting level; a hostile file must not escape as a crash
+        raise PlanFileError("is nested too deeply to be a plan; flatten it", source=source
+                            ) from None
+    except _HugeInteger as e:
+        raise PlanFileError(f"holds an integer of {len(str(e).lstrip('-'))} digits, too large "
+                            "for any field; write a number in the float range", source=source
+                            ) from None
+    except (ValueError, OSError) as e:  # ValueError covers JSON and UTF-8 decoding errors
         raise PlanFileError(f"is not a readable JSON plan ({e})", source=source) from None
+    if repeats:
+        obj, key = repeats[0]
+        where = _field_of(doc, obj)
+        raise PlanFileError("is given twice in one object (a duplicate key); keep one",
+                            source=source, field=f"{where}.{key}" if where else key)
     return plan_from_dict(doc, source=source)

@@ -11,6 +11,7 @@ Units are metres and seconds, positions are in the local ENU world frame.
 from __future__ import annotations
 
 import json
+from collections import Counter
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -47,17 +48,29 @@ MAX_DRONES = 2000
 MAX_GOALS = 1000
 MAX_ZONES = 5000
 MAX_EXTENT = 1.0e6  # [m]; beyond this the local flat-earth frame stops making sense
+#: Longest common arrival time [s]: three hours, beyond any multirotor's battery.  The
+#: verifier samples every drone each 0.05 s, so a flight of days (limits of 1e-9 m/s^2, say)
+#: would take minutes and gigabytes to check.  The planner refuses limits that would need
+#: more, and plan files may not hold more.
+MAX_ARRIVAL_TIME = 10_800.0
 
 
 def _not_bool(value: Any) -> Any:
-    # pydantic's lax mode reads true as 1.0: a YAML ``radius: yes`` must not become 1 m.
+    # pydantic's lax mode reads true as 1.0: a YAML ``radius: yes`` must not become 1 m, nor
+    # ``radius: !!binary MS41`` (the bytes b"1.5") 1.5 m.
     # (Strings stay allowed: PyYAML reads ``1e3``, without a dot, as the string "1e3".)
-    if isinstance(value, bool):
-        raise ValueError(f"{str(value).lower()} is not a number; use a number")
+    # a tuple, not bool | bytes | ...: isinstance is twice as fast so, and this runs per number
+    if isinstance(value, (bool, bytes, bytearray)):
+        if isinstance(value, bool):
+            raise ValueError(f"{str(value).lower()} is not a number; use a number")
+        raise ValueError("is binary data (a !!binary value), not a number; use a number")
     return value
 
 
 Number = Annotated[float, BeforeValidator(_not_bool)]
+# strict: pydantic's lax mode decodes bytes, and a YAML ``id: !!binary aGVsbG8=`` must not
+# quietly become the id "hello" (for str, strict differs from lax only in refusing bytes)
+Text = Annotated[str, Field(strict=True)]
 Finite = Annotated[Number, Field(allow_inf_nan=False)]
 Positive = Annotated[Number, Field(gt=0.0, allow_inf_nan=False)]
 Point = tuple[Finite, Finite]
@@ -77,7 +90,7 @@ class Zone(_Model):
 class Drone(_Model):
     """A drone: its id, start position (at rest at t = 0) and safety radius r_i."""
 
-    id: Annotated[str, Field(min_length=1, max_length=64)]
+    id: Annotated[Text, Field(min_length=1, max_length=64)]
     start: Point = Field(description="Start position [x, y] [m].")
     radius: Positive = Field(3.0, description="Safety radius r_i [m].")
 
@@ -85,7 +98,7 @@ class Drone(_Model):
 class Goal(_Model):
     """A goal site; drones sharing it arrive within ``arrival_radius`` of it."""
 
-    id: Annotated[str, Field(min_length=1, max_length=64)]
+    id: Annotated[Text, Field(min_length=1, max_length=64)]
     position: Point = Field(description="Goal position [x, y] [m].")
     arrival_radius: Positive = Field(
         10.0, description="Radius [m] of the ring on which drones sharing this goal arrive."
@@ -121,7 +134,7 @@ class Origin(_Model):
 class Scenario(_Model):
     """A planning problem: world bounds, keep-out zones, drones, goals and limits."""
 
-    name: Annotated[str, Field(min_length=1, max_length=128)] = "scenario"
+    name: Annotated[Text, Field(min_length=1, max_length=128)] = "scenario"
     bounds: tuple[Finite, Finite, Finite, Finite] = Field(
         description="xmin, ymin, xmax, ymax of the flyable world [m]."
     )
@@ -129,7 +142,9 @@ class Scenario(_Model):
     drones: Annotated[tuple[Drone, ...], Field(min_length=1, max_length=MAX_DRONES)]
     goals: Annotated[tuple[Goal, ...], Field(min_length=1, max_length=MAX_GOALS)]
     limits: Limits = Field(default_factory=Limits)
-    arrival_time: Positive | None = Field(None, description="Force the common arrival time [s].")
+    arrival_time: Positive | None = Field(
+        None, le=MAX_ARRIVAL_TIME,
+        description="Force the common arrival time [s] (at most three hours).")
     altitude: Positive = Field(30.0, description="Flight altitude for 3-D exports [m].")
     origin: Origin | None = None
 
@@ -246,6 +261,8 @@ def _from_validation_error(err: ValidationError, source: str) -> ScenarioError:
         msg = "required field is missing"
     elif first["type"] == "extra_forbidden":
         msg = "unknown field"
+    elif first["type"] == "string_type" and isinstance(first.get("input"), bytes | bytearray):
+        msg, hint = "is binary data (a !!binary value), not text", "write it as plain text"
     more = len(err.errors()) - 1
     text = msg + (f"; {hint}" if hint else "") + (f" ({more} more problem(s))" if more else "")
     return ScenarioError(text, source=source, field=path)
@@ -388,9 +405,11 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError("is a binary file; give a YAML or JSON scenario", source=source)
     try:
         if p.suffix.lower() == ".json":
-            data = json.loads(text, parse_constant=_reject_constant)
+            data = _load_json(text)
         else:
             data = yaml.load(text, Loader=_YAML_LOADER)  # a safe loader
+    except _DuplicateKeyError as e:
+        raise ScenarioError(e.message, source=source, field=e.field) from None
     except json.JSONDecodeError as e:
         raise ScenarioError(
             f"malformed JSON at line {e.lineno}, column {e.colno}: {e.msg}; fix the syntax there",
@@ -417,8 +436,164 @@ def load_scenario(path: str | Path) -> Scenario:
     return parse_scenario(data, source=source, name=p.stem)
 
 
-#: libyaml's safe loader when PyYAML was built with it (about 10 x faster), else PyYAML's own.
-_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+# -- decoders that refuse duplicate keys ------------------------------------------------------
+# PyYAML and json both keep the last of two equal keys without a word: a second ``bounds:``
+# would silently replace the first.  These decoders stop at a repeated key instead.
+
+
+class _DuplicateKeyError(Exception):
+    """A mapping repeats a key; :func:`load_scenario` turns it into a :class:`ScenarioError`.
+
+    Parameters
+    ----------
+    key:
+        The key as written in the file.
+    lines:
+        1-based line of each occurrence (YAML), or ``None`` for each one (JSON: no positions).
+    container:
+        The mapping holding the key (a YAML node or a decoded dict), to locate it by identity.
+    """
+
+    def __init__(self, key: str, lines: list[int | None], container: object) -> None:
+        self.key = key
+        self.lines = lines
+        self.container = container
+        #: where the mapping holding the key is (``("drones", 1)``); ``()`` for the top level
+        self.path: tuple[str | int, ...] = ()
+        super().__init__(key)
+
+    @property
+    def field(self) -> str:
+        return _field_path((*self.path, self.key))
+
+    @property
+    def message(self) -> str:
+        times = "twice" if len(self.lines) == 2 else f"{len(self.lines)} times"
+        known = [n for n in self.lines if n is not None]
+        if not known:
+            at = ""
+        elif len(set(known)) == 1:
+            at = f" ({'both' if len(known) == 2 else 'all'} on line {known[0]})"
+        else:
+            at = f" (lines {', '.join(map(str, known[:-1]))} and {known[-1]})"
+        return f"key {self.key!r} appears {times}{at}; keep one"
+
+
+def _path_to(root: Any, target: object, children: Any) -> tuple[str | int, ...]:
+    """Keys and indices leading from ``root`` to ``target`` (found by identity, in file order).
+
+    Iterative with a visited set: the document may nest deeply, and YAML aliases may loop.
+    """
+    stack: list[tuple[Any, tuple[str | int, ...]]] = [(root, ())]
+    seen: set[int] = set()
+    while stack:
+        node, path = stack.pop()
+        if node is target:
+            return path
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        stack.extend((child, (*path, part)) for part, child in reversed(children(node)))
+    return ()
+
+
+def _json_children(value: Any) -> list[tuple[str | int, Any]]:
+    if isinstance(value, dict):
+        return list(value.items())
+    if isinstance(value, list):
+        return list(enumerate(value))
+    return []
+
+
+def _load_json(text: str) -> Any:
+    """``json.loads`` refusing NaN/Infinity (ValueError) and repeated keys (_DuplicateKeyError)."""
+    repeated: list[_DuplicateKeyError] = []
+
+    def unique_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        obj = dict(pairs)
+        if len(obj) != len(pairs) and not repeated:
+            counts = Counter(k for k, _ in pairs)
+            key = next(k for k, _ in pairs if counts[k] > 1)
+            repeated.append(_DuplicateKeyError(key, [None] * counts[key], obj))
+        return obj
+
+    data = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=unique_pairs)
+    if repeated:
+        # the hook sees each object before its parents exist: locate it in the whole document
+        err = repeated[0]
+        err.path = _path_to(data, err.container, _json_children)
+        raise err
+    return data
+
+
+def _yaml_key_text(key_node: yaml.Node) -> str:
+    # a list or mapping key is unhashable: SafeConstructor refuses it before any path is shown
+    return str(key_node.value) if isinstance(key_node, yaml.ScalarNode) else "?"
+
+
+def _yaml_children(node: yaml.Node) -> list[tuple[str | int, Any]]:
+    if isinstance(node, yaml.MappingNode):
+        return [(_yaml_key_text(k), v) for k, v in node.value]
+    if isinstance(node, yaml.SequenceNode):
+        return list(enumerate(node.value))
+    return []
+
+
+_STR_TAG = "tag:yaml.org,2002:str"
+
+# libyaml's safe loader when PyYAML was built with it (about 10 x faster), else PyYAML's own
+_SafeLoader: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _UniqueKeyLoader(_SafeLoader):
+    """The safe loader, refusing a key repeated in a mapping (raises _DuplicateKeyError).
+
+    Only the mapping construction is changed; parsing (libyaml's, when available), tags and
+    resolution are the safe loader's.
+    """
+
+    def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict[Any, Any]:
+        if isinstance(node, yaml.MappingNode):
+            # fast path, every mapping of a scenario: plain text keys, all written differently
+            texts = {k.value for k, _ in node.value if k.tag == _STR_TAG and k.id == "scalar"}
+            if len(texts) < len(node.value):
+                self._refuse_repeated_keys(node)
+        return super().construct_mapping(node, deep=deep)
+
+    def _refuse_repeated_keys(self, node: yaml.MappingNode) -> None:
+        # compares the keys as constructed: "a" and 'a', or 1 and 1.0, are one key in a dict.
+        # Explicit keys only: overriding a key merged in by ``<<: *anchor`` is meant.
+        lines: dict[Any, list[int | None]] = {}
+        first: dict[Any, yaml.Node] = {}
+        for key_node, _ in node.value:
+            if not isinstance(key_node, yaml.ScalarNode):
+                continue  # unhashable in a safe loader; SafeConstructor reports it
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                key: Any = ("<<",)  # has no constructor of its own
+            else:
+                # the constructor memoises nodes: the key is not built twice
+                key = self.construct_object(key_node)
+                try:
+                    hash(key)
+                except TypeError:
+                    continue  # a tagged scalar such as ``!!set``: SafeConstructor reports it
+            lines.setdefault(key, []).append(key_node.start_mark.line + 1)
+            first.setdefault(key, key_node)
+        for key, at in lines.items():
+            if len(at) > 1:
+                raise _DuplicateKeyError(_yaml_key_text(first[key]), at, node)
+
+    def construct_document(self, node: yaml.Node) -> Any:
+        try:
+            return super().construct_document(node)
+        except _DuplicateKeyError as e:
+            # construct_mapping knows the mapping, not where it sits: locate it from the root
+            e.path = _path_to(node, e.container, _yaml_children)
+            raise
+
+
+#: the loader of :func:`load_scenario`: safe, libyaml's when available, no repeated keys
+_YAML_LOADER = _UniqueKeyLoader
 
 
 def _char_at(text: str, mark: Any) -> str:

@@ -367,7 +367,7 @@ def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) 
         if abs(tr.breaks[0]) > 1e-9 or abs(tr.breaks[-1] - T) > 1e-6:
             out.append(Violation("timing", f"{d.id} flies [{tr.breaks[0]:g}, {tr.breaks[-1]:g}] s, "
                                            f"not [0, {T:g}] s", (d.id,)))
-        if abs(d.radius - drones[d.id].radius) > 1e-12:
+        if not abs(d.radius - drones[d.id].radius) <= 1e-12:  # (NaN too)
             out.append(Violation("radius", f"{d.id} has radius {d.radius}, scenario says "
                                            f"{drones[d.id].radius}", (d.id,)))
     if out:
