@@ -255,6 +255,16 @@ def test_simulate_refuses_a_plan_of_another_scenario(tmp_path: Path, planned: Pa
     assert not (tmp_path / "o" / "tracking.json").exists()
 
 
+def test_simulate_refuses_a_plan_that_starts_elsewhere(tmp_path: Path, planned: Path) -> None:
+    doc = json.loads((planned / "plan.json").read_text())
+    doc["drones"][0]["pieces"][0]["control_points"][0] = [45.0, 65.0]  # 7 m off its start
+    moved = tmp_path / "moved.json"
+    moved.write_text(json.dumps(doc))
+    text = _clean(runner.invoke(app, ["simulate", str(PAPER), str(moved), "-o",
+                                      str(tmp_path / "o"), "--no-figures"]), 2)
+    assert "UAV1 starts at" in text
+
+
 def test_limits_too_low_for_any_flight_exit_2(tmp_path: Path) -> None:
     # 1e-9 m/s^2 would take ten days to cover 100 m: refused before any program
     scenario = _tiny(tmp_path, extra="limits: {max_acceleration: 1.0e-9}\n")

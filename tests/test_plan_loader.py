@@ -263,3 +263,23 @@ def test_a_planned_plan_round_trips(tmp_path: Path, planned: tuple[ss.Scenario, 
         np.testing.assert_array_equal(a.trajectory.breaks, b.trajectory.breaks)
         np.testing.assert_array_equal(a.trajectory.control_points, b.trajectory.control_points)
     assert ss.verify_plan(sc, back).ok
+
+
+def test_coordinates_must_lie_in_a_local_frame(tmp_path: Path, doc: dict[str, Any]) -> None:
+    # 1e300 is finite, but its squared distances overflow in the verifier and the MPC
+    doc["drones"][1]["pieces"][2]["control_points"][1] = [1e300, 0.0]
+    err = _error(tmp_path, doc)
+    assert err.field == "drones[1].pieces[2].control_points"
+    assert "origin" in err.message
+
+
+def test_an_arrival_time_over_three_hours_is_refused(tmp_path: Path,
+                                                     doc: dict[str, Any]) -> None:
+    scale = 20_000.0 / doc["arrival_time"]  # the same flights, slowed down to 20,000 s
+    doc["arrival_time"] = 20_000.0
+    for drone in doc["drones"]:
+        for piece in drone["pieces"]:
+            piece["t0"] *= scale
+            piece["t1"] *= scale
+    err = _error(tmp_path, doc)
+    assert err.field == "arrival_time" and "three hours" in err.message

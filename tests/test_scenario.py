@@ -574,3 +574,20 @@ def test_binary_id_in_memory_is_refused() -> None:
         parse_scenario(doc, source="mem")
     assert info.value.field == "drones[0].id"
     assert "binary" in info.value.message
+
+
+def test_a_world_far_from_its_origin_is_refused() -> None:
+    # at 1e15 m a double holds positions to an eighth of a metre: not a local frame
+    doc = {"bounds": [1e15, 1e15, 1e15 + 800, 1e15 + 800], "zones": [],
+           "drones": [{"id": "A", "start": [1e15 + 10, 1e15 + 10]}],
+           "goals": [{"id": "G", "position": [1e15 + 700, 1e15 + 700]}]}
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(doc)
+    assert info.value.field == "bounds" and "origin" in info.value.message
+
+
+def test_a_forced_arrival_time_over_three_hours_is_refused() -> None:
+    doc = {**scenario_to_dict(packaged_scenario("paper")), "arrival_time": 20_000.0}
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(doc)
+    assert info.value.field == "arrival_time"

@@ -335,8 +335,8 @@ def simulate_cmd(
 
 
 #: Verifier findings that make a plan another scenario's (or no plan at all): tracking it
-#: would measure nothing.
-_MISFITS = ("drones", "goal", "timing", "radius", "continuity")
+#: would measure nothing (a flight that leaves the world, or starts elsewhere, included).
+_MISFITS = ("drones", "goal", "timing", "radius", "continuity", "start", "bounds")
 
 
 def _check_fits(sc: Any, pl: Any, plan: Path, scenario: Path) -> None:

@@ -22,7 +22,7 @@ import numpy as np
 
 from swarmsync.bezier import BezierTrajectory
 from swarmsync.errors import PlanFileError
-from swarmsync.scenario import MAX_ARRIVAL_TIME
+from swarmsync.scenario import MAX_ARRIVAL_TIME, MAX_COORDINATE
 
 __all__ = ["PLAN_FORMAT", "DronePlan", "Plan", "load_plan", "plan_from_dict", "save_plan"]
 
@@ -199,6 +199,9 @@ def _points(val: list, source: str, fld: str, what: str = "a list of [x, y] poin
     if not np.all(np.isfinite(arr)):
         raise PlanFileError("coordinates must be finite numbers (no NaN or Infinity)",
                             source=source, field=fld)
+    if len(arr) and np.abs(arr).max() > MAX_COORDINATE:
+        raise PlanFileError(f"coordinates must lie within {MAX_COORDINATE:g} m of the origin "
+                            "(a local frame in metres)", source=source, field=fld)
     return arr
 
 

@@ -48,6 +48,9 @@ MAX_DRONES = 2000
 MAX_GOALS = 1000
 MAX_ZONES = 5000
 MAX_EXTENT = 1.0e6  # [m]; beyond this the local flat-earth frame stops making sense
+#: Largest coordinate [m] of a local frame: a world further from its origin holds positions
+#: to a micrometre at best, and squared distances of plan files beyond it overflow.
+MAX_COORDINATE = 1.0e9
 #: Longest common arrival time [s]: three hours, beyond any multirotor's battery.  The
 #: verifier samples every drone each 0.05 s, so a flight of days (limits of 1e-9 m/s^2, say)
 #: would take minutes and gigabytes to check.  The planner refuses limits that would need
@@ -167,6 +170,9 @@ class Scenario(_Model):
             )
         if max(b[2] - b[0], b[3] - b[1]) > MAX_EXTENT:
             raise ValueError(f"the world may span at most {MAX_EXTENT:g} m; shrink the bounds")
+        if max(abs(v) for v in b) > MAX_COORDINATE:
+            raise ValueError(f"the world must lie within {MAX_COORDINATE:g} m of the origin of "
+                             "its local frame; move the origin")
         return b
 
     def __eq__(self, other: object) -> bool:
