@@ -283,3 +283,14 @@ def test_an_arrival_time_over_three_hours_is_refused(tmp_path: Path,
             piece["t1"] *= scale
     err = _error(tmp_path, doc)
     assert err.field == "arrival_time" and "three hours" in err.message
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "mkfifo"), reason="no named pipes")
+def test_a_pipe_is_refused_without_blocking(tmp_path: Path) -> None:
+    import os
+
+    pipe = tmp_path / "plan.json"
+    os.mkfifo(pipe)  # reading it would wait for a writer forever
+    with pytest.raises(PlanFileError) as info:
+        ss.load_plan(pipe)
+    assert "regular file" in str(info.value)

@@ -591,3 +591,27 @@ def test_a_forced_arrival_time_over_three_hours_is_refused() -> None:
     with pytest.raises(ScenarioError) as info:
         parse_scenario(doc)
     assert info.value.field == "arrival_time"
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "mkfifo"), reason="no named pipes")
+def test_a_pipe_is_refused_without_blocking(tmp_path: Path) -> None:
+    import os
+
+    pipe = tmp_path / "scenario.yaml"
+    os.mkfifo(pipe)  # reading it would wait for a writer forever
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(pipe)
+    assert "regular file" in info.value.message
+
+
+@pytest.mark.parametrize(("where", "value"), [("drone", "A\nB"), ("goal", "G\t1"),
+                                             ("name", "paper\r")])
+def test_ids_and_names_hold_no_control_characters(where: str, value: str) -> None:
+    doc = scenario_to_dict(packaged_scenario("paper"))
+    if where == "name":
+        doc["name"], field = value, "name"
+    else:
+        doc[f"{where}s"][1]["id"], field = value, f"{where}s[1].id"
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(doc)
+    assert info.value.field == field and "control character" in info.value.message

@@ -369,6 +369,8 @@ def _field_of(doc: Any, target: dict) -> str:
 def load_plan(path: str | Path) -> Plan:
     """Read a ``swarmsync.plan/1`` file. Raises :class:`PlanFileError` on any problem."""
     source = str(path)
+    if Path(path).exists() and not Path(path).is_file():  # a folder, a pipe: would fail or block
+        raise PlanFileError("is not a regular file; give a plan.json", source=source)
     try:
         doc, repeats = _decode(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:

@@ -20,6 +20,7 @@ from typing import Annotated, Any
 import numpy as np
 import yaml
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -73,7 +74,14 @@ def _not_bool(value: Any) -> Any:
 Number = Annotated[float, BeforeValidator(_not_bool)]
 # strict: pydantic's lax mode decodes bytes, and a YAML ``id: !!binary aGVsbG8=`` must not
 # quietly become the id "hello" (for str, strict differs from lax only in refusing bytes)
-Text = Annotated[str, Field(strict=True)]
+def _one_line(value: str) -> str:
+    # an id or name is printed in tables, logs and file names: a newline or tab breaks them
+    if any(ord(c) < 32 or ord(c) == 127 for c in value):
+        raise ValueError("holds a control character (a newline or a tab); write it on one line")
+    return value
+
+
+Text = Annotated[str, Field(strict=True), AfterValidator(_one_line)]
 Finite = Annotated[Number, Field(allow_inf_nan=False)]
 Positive = Annotated[Number, Field(gt=0.0, allow_inf_nan=False)]
 Point = tuple[Finite, Finite]
@@ -391,6 +399,9 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     p = Path(path)
     source = str(path)
+    if p.exists() and not p.is_file() and not p.is_dir():  # a pipe or a device: would block
+        raise ScenarioError("is not a regular file (a pipe or a device); give a YAML or JSON "
+                            "file", source=source)
     try:
         raw = p.read_bytes()
     except FileNotFoundError:
