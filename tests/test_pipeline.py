@@ -867,3 +867,18 @@ def test_a_plan_that_grows_its_windows_reuses_the_programs_it_builds_again() -> 
     res = ss.plan_detailed(sc, ss.PlannerOptions(threads=1))
     assert res.plan.stats["solver"]["reused"] > 0
     assert ss.verify_plan(sc, res.plan).ok
+
+
+@pytest.mark.parametrize("arrival", [5000.0, 10_000.0])
+def test_a_slow_forced_arrival_plans(arrival: float) -> None:
+    # 130 m in 5,000-10,000 s: pieces of a minute or more.  The common braking piece once
+    # took 0.9 of the shortest last leg; continuity then put the piece before it behind
+    # the leg's first waypoint, outside its corridor, and every attempt was infeasible.
+    sc = open_field([(10, 10), (10, 90)], [(90, 90), (90, 10)], [(50, 50, 10)],
+                    bounds=(0, 0, 100, 100), arrival_time=arrival)
+    result = ss.plan_detailed(sc)
+    _check(sc, result.plan)
+    assert result.plan.arrival_time == pytest.approx(arrival)
+    manoeuvre = result.plan.stats["arrival_manoeuvre"]
+    legs = [float(np.linalg.norm(p[-1] - p[-2])) for p in result.paths]
+    assert manoeuvre is not None and manoeuvre["distance"] * 1.9 <= min(legs)

@@ -408,21 +408,27 @@ def _arrival_manoeuvre(
     ``3 D / h`` and comes to rest with zero acceleration.  Since the profile is the same for
     all, every drone crosses any arrival tolerance (``D (1 - tau)^3 = tol``) at the same
     instant: the planned arrival spread is zero by construction.  ``D`` is the largest
-    distance that fits every last leg, ``opt.approach_speed`` and the limits; without room for
-    at least 1 m (``None``), only the arrival state is pinned.
+    distance that fits every last leg (with the control points that continuity gives the
+    piece before: 1.9 D behind the arrival at degree 5), ``opt.approach_speed`` and the
+    limits; without room for at least 1 m (``None``), only the arrival state is pinned.
     """
     if not opt.synchronise_arrival:
-        return None, None
-    h = grid.piece_duration
-    legs = np.array([np.linalg.norm(p[-1] - p[-2]) for p in paths])
-    dist = min(opt.approach_speed * h / 3.0, 0.9 * float(legs.min()),
-               0.5 * opt.limit_factor * max_acceleration * h * h / 6.0,
-               0.5 * max_speed * h / 3.0)
-    if dist < 1.0:
         return None, None
     from swarmsync.bezier import elevation_matrix
 
     cubic = elevation_matrix(3, opt.degree) @ np.array([1.0, 0.0, 0.0, 0.0])  # (1 - tau)^3
+    # C1 and C2 continuity put the piece before it at distances ``dist * (2 - b1)`` and
+    # ``dist * (4 - 4 b1 + b2)`` from the arrival (control points b of the profile): those
+    # must lie on the leg too (with pieces of hundreds of seconds, 0.9 of the leg put them
+    # behind its first waypoint, outside the corridor before the turn)
+    reach = 4.0 - 4.0 * cubic[1] + cubic[2]
+    h = grid.piece_duration
+    legs = np.array([np.linalg.norm(p[-1] - p[-2]) for p in paths])
+    dist = min(opt.approach_speed * h / 3.0, 0.9 * float(legs.min()) / reach,
+               0.5 * opt.limit_factor * max_acceleration * h * h / 6.0,
+               0.5 * max_speed * h / 3.0)
+    if dist < 1.0:
+        return None, None
     u = np.stack([(p[-1] - p[-2]) / np.linalg.norm(p[-1] - p[-2]) for p in paths])
     final = arrivals[:, None, :] - dist * cubic[None, :, None] * u[:, None, :]
     return final, {"distance": dist, "duration": h, "entry_speed": 3.0 * dist / h}
