@@ -882,3 +882,15 @@ def test_a_slow_forced_arrival_plans(arrival: float) -> None:
     manoeuvre = result.plan.stats["arrival_manoeuvre"]
     legs = [float(np.linalg.norm(p[-1] - p[-2])) for p in result.paths]
     assert manoeuvre is not None and manoeuvre["distance"] * 1.9 <= min(legs)
+
+
+def test_a_goal_whose_approaches_leave_the_world_names_its_arrival_radius() -> None:
+    # approach points 80 m and more from a goal 10 m from two edges of a 100 m world: none is
+    # in it, and the message once blamed the only zone ("enclosed by zones Z1")
+    sc = open_field([(10, 10), (10, 90), (10, 50)], [(90, 90)], [(50, 50, 10)],
+                    bounds=(0, 0, 100, 100))
+    doc = sc.model_dump()
+    doc["goals"][0]["arrival_radius"] = 40.0
+    with pytest.raises(NoPathError) as info:
+        ss.plan(ss.parse_scenario(doc))
+    assert "arrival_radius" in str(info.value) and "Z1" not in str(info.value)

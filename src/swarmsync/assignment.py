@@ -752,6 +752,17 @@ def _raise_enclosure(sc: Scenario, rm: Roadmap, reach: np.ndarray) -> None:
         return [sc.zone_id(int(i)) for i in sorted(idx)]
 
     for g in range(len(sc.goals)):
+        if len(rm.approach[g]) == 0 and not reach[:, g].any():
+            # no wall: the approach ring is outside the world, and every node in sight of
+            # the goal is within twice its arrival radius (too close to give a direction)
+            radius = sc.goals[g].arrival_radius
+            raise NoPathError(
+                f"goal {sc.goals[g].id} has no approach direction: its approach points, at "
+                f"least {2 * radius:g} m from it (twice its arrival_radius), all lie outside "
+                f"the world or out of its sight; lower goals[{g}].arrival_radius or move the "
+                "goal away from the world's edge",
+                goal=sc.goals[g].id,
+            )
         if label[rm.goal_nodes[g]] != main and not reach[:, g].any():
             zones = wall(sc.goal_positions[g])
             raise NoPathError(
