@@ -751,8 +751,16 @@ def _raise_enclosure(sc: Scenario, rm: Roadmap, reach: np.ndarray) -> None:
         idx = idx[np.argsort(edge[idx])][:10] if len(idx) else rm.zones.nearest_zones(p, 3)[0]
         return [sc.zone_id(int(i)) for i in sorted(idx)]
 
+    def in_sight(p: np.ndarray) -> bool:  # of a node of the open world
+        outside = rm.nodes[label == main]
+        if len(rm.zones) == 0 or len(outside) == 0:
+            return len(outside) > 0
+        return bool((rm.zones.segment_clearance(np.repeat(p[None], len(outside), 0), outside)
+                     >= 0).any())
+
     for g in range(len(sc.goals)):
-        if len(rm.approach[g]) == 0 and not reach[:, g].any():
+        if (len(rm.approach[g]) == 0 and not reach[:, g].any()
+                and in_sight(sc.goal_positions[g])):
             # no wall: the approach ring is outside the world, and every node in sight of
             # the goal is within twice its arrival radius (too close to give a direction)
             radius = sc.goals[g].arrival_radius
