@@ -1,8 +1,9 @@
 """Plan one generated fleet size over many seeds and report each seed's outcome.
 
-Run: ``.venv/bin/python benchmarks/fleet_sample.py DRONES GOALS ZONES SEEDS [FAMILY] [OUT]``,
-with ``SEEDS`` a range ``0-39`` or a list ``0,3,4``; each seed is planned with
-``PlannerOptions(threads=1)``, two seeds at once (one per core).  One JSON line per seed:
+Run: ``.venv/bin/python benchmarks/fleet_sample.py DRONES GOALS ZONES SEEDS [FAMILY] [OUT]
+[--options JSON]``, with ``SEEDS`` a range ``0-39`` or a list ``0,3,4``; each seed is planned
+with ``PlannerOptions(threads=1)`` (and the top-level planner options of ``JSON``, e.g.
+``--options '{"recovery_sweeps": 1}'``), two seeds at once (one per core).  One JSON line per seed:
 success, attempts, arrival time T, plan time and the recovery log; the summary gives the
 successes, first attempts and mean T.  The 64-drone figures in BENCHMARKS.md used
 ``64 16 50 0-39``, the 128-drone ones ``128 28 77 0-11``.
@@ -16,16 +17,16 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 
-def plan_seed(args: tuple[int, int, int, int, str]) -> dict[str, object]:
+def plan_seed(args: tuple[int, int, int, int, str, dict[str, object]]) -> dict[str, object]:
     """Plan one seed; its outcome as a JSON-ready dict."""
     import swarmsync as ss
     from swarmsync.generate import generate_scenario
 
-    drones, goals, zones, seed, family = args
+    drones, goals, zones, seed, family, options = args
     sc = generate_scenario(family, drones=drones, goals=goals, zones=zones, seed=seed)
     t0 = time.perf_counter()
     try:
-        plan = ss.plan(sc, ss.PlannerOptions(threads=1))
+        plan = ss.plan(sc, ss.PlannerOptions(threads=1, **options))  # type: ignore[arg-type]
     except ss.SwarmsyncError as e:
         return {"seed": seed, "ok": False, "t": round(time.perf_counter() - t0, 2),
                 "error": str(e)}
@@ -43,13 +44,19 @@ def seeds_of(text: str) -> list[int]:
 
 
 def main(argv: list[str]) -> None:
+    options: dict[str, object] = {}
+    if "--options" in argv:
+        at = argv.index("--options")
+        options = json.loads(argv[at + 1])
+        argv = argv[:at] + argv[at + 2 :]
     drones, goals, zones = (int(a) for a in argv[:3])
     seeds = seeds_of(argv[3])
     family = argv[4] if len(argv) > 4 else "open"
     out = open(argv[5], "w") if len(argv) > 5 else None
     rows = []
     with ProcessPoolExecutor(2) as pool:
-        for row in pool.map(plan_seed, [(drones, goals, zones, s, family) for s in seeds]):
+        for row in pool.map(plan_seed, [(drones, goals, zones, s, family, options)
+                                         for s in seeds]):
             line = json.dumps(row)
             print(line, flush=True)
             if out is not None:
