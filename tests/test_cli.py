@@ -270,3 +270,10 @@ def test_limits_too_low_for_any_flight_exit_2(tmp_path: Path) -> None:
     scenario = _tiny(tmp_path, extra="limits: {max_acceleration: 1.0e-9}\n")
     text = _clean(runner.invoke(app, ["plan", str(scenario), "-o", str(tmp_path / "o")]), 2)
     assert "limits" in text and "three hours" in text
+
+
+def test_a_failed_plan_leaves_no_output_folder_behind(tmp_path: Path) -> None:
+    # the -o folder is checked by making it (and writing a file) up front, then removed
+    out = tmp_path / "new" / "deep"
+    _clean(runner.invoke(app, ["plan", str(tmp_path / "missing.yaml"), "-o", str(out)]), 2)
+    assert not (tmp_path / "new").exists()

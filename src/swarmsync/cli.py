@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -68,30 +68,45 @@ def _os_why(e: OSError) -> str:
     return where + (e.strerror or type(e).__name__)
 
 
-def _out_dir(path: Path) -> Path:
-    """``path`` (the ``-o`` option) as an output folder, made before any work is done, so
-    that a folder that cannot be written loses nothing."""
+def _writable(path: Path, what: str) -> None:
+    """Check, before any work is done, that folder ``path`` (the ``-o`` option, or the
+    folder of its file) can be made and written into, so that a bad one loses nothing: the
+    missing folders are made and a file is written there, then all of it is removed again
+    (a bad scenario leaves no empty folder behind)."""
+    missing = []
+    at = path
+    while not at.exists() and at != at.parent:
+        missing.append(at)  # deepest first
+        at = at.parent
+    if not at.is_dir():
+        raise _input_error(f"-o {what}: {at} is a file, not a folder; choose another place")
     try:
-        path.mkdir(parents=True, exist_ok=True)
+        for folder in reversed(missing):
+            folder.mkdir()
+        with tempfile.TemporaryFile(dir=path):
+            pass
     except OSError as e:
-        raise _input_error(f"-o {path}: cannot make the output folder ({_os_why(e)}); choose "
-                           "another folder") from None
-    if not os.access(path, os.W_OK):
-        raise _input_error(f"-o {path}: the folder is not writable; choose another folder")
+        raise _input_error(f"-o {what}: cannot write there ({_os_why(e)}); choose another "
+                           "place") from None
+    finally:
+        for folder in missing:
+            try:
+                folder.rmdir()
+            except OSError:
+                pass  # not made, or no longer empty
+
+
+def _out_dir(path: Path) -> Path:
+    """``path`` (the ``-o`` option) as an output folder (:func:`_writable`)."""
+    _writable(path, str(path))
     return path
 
 
 def _out_file(path: Path) -> Path:
-    """``path`` (the ``-o`` option) as an output file, its folder made before any work."""
+    """``path`` (the ``-o`` option) as an output file (:func:`_writable` for its folder)."""
     if path.is_dir():
         raise _input_error(f"-o {path}: is a folder; give a file name")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise _input_error(f"-o {path}: cannot make its folder ({_os_why(e)}); choose another "
-                           "place") from None
-    if not os.access(path.parent, os.W_OK):
-        raise _input_error(f"-o {path}: its folder is not writable; choose another place")
+    _writable(path.parent, str(path))
     return path
 
 
