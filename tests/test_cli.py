@@ -277,3 +277,45 @@ def test_a_failed_plan_leaves_no_output_folder_behind(tmp_path: Path) -> None:
     out = tmp_path / "new" / "deep"
     _clean(runner.invoke(app, ["plan", str(tmp_path / "missing.yaml"), "-o", str(out)]), 2)
     assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.parametrize("command", [
+    ["export", "PLAN", "-f", "qgc", "--scenario", "OTHER"],
+    ["animate", "OTHER", "PLAN"],
+])
+def test_export_and_animate_refuse_a_plan_of_another_scenario(tmp_path: Path, planned: Path,
+                                                              command: list[str]) -> None:
+    other = _tiny(tmp_path, extra="origin: {lat: 10.0, lon: 10.0, alt: 0.0}\n")
+    given = {"PLAN": str(planned / "plan.json"), "OTHER": str(other)}
+    args = [given.get(a, a) for a in command] + ["-o", str(tmp_path / "x.gif")]
+    text = _clean(runner.invoke(app, args), 2)
+    assert "is not a plan of" in text
+
+
+def test_animate_refuses_the_tracking_of_other_drones(tmp_path: Path, planned: Path) -> None:
+    tracking = tmp_path / "tracking.csv"
+    tracking.write_text("t,drone,x,y\n0,Q,40,60\n1,Q,41,61\n")
+    text = _clean(runner.invoke(app, ["animate", str(PAPER), str(planned / "plan.json"),
+                                      "--tracking", str(tracking), "-o",
+                                      str(tmp_path / "a.gif")]), 2)
+    assert "tracks other drones" in text and "'Q'" in text
+
+
+def test_animate_bounds_the_frame_rate(tmp_path: Path, planned: Path) -> None:
+    text = _clean(runner.invoke(app, ["animate", str(PAPER), str(planned / "plan.json"),
+                                      "--fps", "1000", "-o", str(tmp_path / "a.gif")]), 2)
+    assert "--fps" in text
+
+
+def test_batch_will_not_write_over_a_scenario(tmp_path: Path) -> None:
+    scenario = _tiny(tmp_path)
+    before = scenario.read_text()
+    text = _clean(runner.invoke(app, ["batch", str(scenario), "-o", str(scenario)]), 2)
+    assert "scenario files" in text and scenario.read_text() == before
+
+
+def test_plan_says_when_a_forced_arrival_time_is_lengthened(tmp_path: Path) -> None:
+    scenario = _tiny(tmp_path, extra="arrival_time: 9.5\n")  # 98 m at 15 m/s at most
+    text = _clean(runner.invoke(app, ["plan", str(scenario), "-o", str(tmp_path / "o"),
+                                      "--no-figures"]), 0)
+    assert "note: arrival_time 9.5 s is too short" in text

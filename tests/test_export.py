@@ -454,3 +454,12 @@ def test_qgc_waypoint_times_follow_the_documented_rule(t_end: float) -> None:
 
     np.testing.assert_allclose(qgc_waypoint_times(t_end, 2.0),
                                _expected_waypoint_times(t_end, 2.0))
+
+
+def test_geojson_at_a_rate_below_once_a_flight_keeps_its_ends(plan: Plan, paper: Scenario,
+                                                              tmp_path: Path) -> None:
+    pytest.importorskip("pymap3d")
+    (path,) = write_geojson(plan, tmp_path, paper, interval=1e9)  # one vertex per 31 years
+    lines = [f for f in json.loads(path.read_text())["features"]
+             if f["properties"]["kind"] == "trajectory"]
+    assert {len(f["geometry"]["coordinates"]) for f in lines} == {2}  # take-off and arrival

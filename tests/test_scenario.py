@@ -615,3 +615,17 @@ def test_ids_and_names_hold_no_control_characters(where: str, value: str) -> Non
     with pytest.raises(ScenarioError) as info:
         parse_scenario(doc)
     assert info.value.field == field and "control character" in info.value.message
+
+
+@pytest.mark.parametrize(("field", "value"), [("altitude", 1e300), ("origin", 1e300),
+                                              ("origin", -1e7)])
+def test_altitudes_stay_in_the_atmosphere(field: str, value: float) -> None:
+    doc = scenario_to_dict(packaged_scenario("paper"))
+    if field == "origin":
+        doc["origin"] = {**doc["origin"], "alt": value}
+        field = "origin.alt"
+    else:
+        doc[field] = value
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(doc)
+    assert info.value.field == field

@@ -118,10 +118,13 @@ def load_tracked_paths(path: str | Path) -> TrackedPaths:
     """
     p = Path(path)
     if p.suffix.lower() == ".json":
+        if p.name.lower() != "tracking.json":
+            raise TrackingFileError("is not a tracking file; give the tracking.csv (or "
+                                    "tracking.json) of swarmsync simulate", source=str(p))
         p = p.with_name("tracking.csv")
     source = str(p)
     try:
-        with p.open(encoding="utf-8", newline="") as fh:
+        with p.open(encoding="utf-8-sig", newline="") as fh:  # (-sig: a byte-order mark too)
             rows = list(csv.DictReader(fh))
             fields = set(rows[0]) if rows else set()
     except FileNotFoundError:

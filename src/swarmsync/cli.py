@@ -243,6 +243,11 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
     ratio_text = f"{ratio:.3f} (>= 1 is safe)" if math.isfinite(ratio) else "- (one drone)"
     out.print(f"min separation ratio {ratio_text}; plan verified; wrote "
               f"{out_dir / 'plan.json'}", highlight=False, markup=False)
+    extended = result.plan.stats.get("arrival_time_extended")
+    if extended and sc.arrival_time is not None:
+        out.print(f"note: arrival_time {extended['from']:g} s is too short for the limits; "
+                  f"planned for {extended['to']:.2f} s (stats.arrival_time_extended)",
+                  highlight=False, markup=False)
     if figures:
         from swarmsync import plotting
 
@@ -354,9 +359,10 @@ def simulate_cmd(
 _MISFITS = ("drones", "goal", "timing", "radius", "continuity", "start", "bounds")
 
 
-def _check_fits(sc: Any, pl: Any, plan: Path, scenario: Path) -> None:
+def _check_fits(sc: Any, pl: Any, plan: Path, scenario: Path, warn: bool = True) -> None:
     """Refuse a plan that does not belong to the scenario (other drones, goals, radii, times,
-    or broken flights: invalid input); say when it belongs but fails verification."""
+    or broken flights: invalid input); with ``warn``, say when it belongs but fails
+    verification."""
     from swarmsync.verify import verify_plan
 
     report = verify_plan(sc, pl)
@@ -365,7 +371,7 @@ def _check_fits(sc: Any, pl: Any, plan: Path, scenario: Path) -> None:
         more = f" (and {len(misfits) - 1} more)" if len(misfits) > 1 else ""
         raise _input_error(f"{plan}: is not a plan of {scenario}: {misfits[0].message}{more}; "
                            f"plan it with swarmsync plan {scenario}")
-    if report.violations:
+    if report.violations and warn:
         first = report.violations[0]
         err.print(f"warning: {plan} fails verification ({len(report.violations)} violation(s); "
                   f"{first.kind}: {first.message}); tracking it as it is", highlight=False,
@@ -425,8 +431,13 @@ def _input_error(message: str) -> typer.Exit:
 #: Most samples per second ``export --rate`` takes (a setpoint stream needs far fewer).
 _MOST_RATE = 1000.0
 
-#: Most frames ``animate`` draws (an hour at 30 frames per second).
+#: Most samples a drone ``export --rate`` writes (a day at 10 Hz).
+_MOST_SAMPLES = 1_000_000
+
+#: Most frames ``animate`` draws (an hour at 30 frames per second), and most per second
+#: (GIF delays are in hundredths of a second).
 _MOST_FRAMES = 108_000
+_MOST_FPS = 100
 
 
 @app.command("export")
@@ -437,7 +448,7 @@ def export_cmd(
     scenario: Annotated[Path | None, typer.Option(
         help="Scenario file: origin, altitude and zones (qgc and geojson need it).")] = None,
     rate: Annotated[float | None, typer.Option(
-        help="Samples per second [Hz]: csv rows (10), geojson vertices (1), qgc waypoints "
+        help="Samples per second \\[Hz]: csv rows (10), geojson vertices (1), qgc waypoints "
              "(0.5).")] = None,
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path("out"),
 ) -> None:
@@ -459,6 +470,11 @@ def export_cmd(
     def go() -> list[Path]:
         pl = load_plan(plan)
         sc = load_scenario(scenario) if scenario is not None else None
+        if sc is not None:
+            _check_fits(sc, pl, plan, scenario, warn=False)
+        if rate is not None and rate * pl.arrival_time > _MOST_SAMPLES:
+            raise _input_error(f"--rate {rate:g} over the {pl.arrival_time:g} s of {plan} is "
+                               f"more than {_MOST_SAMPLES:,} samples a drone; lower --rate")
         if fmt in GEODETIC_FORMATS and sc is not None and sc.origin is None:
             raise ScenarioError(f"--format {fmt} needs the geodetic origin of the local frame; "
                                 "add 'origin: {lat: ..., lon: ..., alt: ...}'",
@@ -478,6 +494,25 @@ def export_cmd(
               highlight=False, markup=False)
 
 
+def _check_tracked(tracked: Any, pl: Any, tracking: Path | None) -> None:
+    """Refuse tracked positions of other drones, or of another flight, than the plan's."""
+    import numpy as np
+
+    from swarmsync.scenario import MAX_COORDINATE
+
+    ids, planned = set(tracked.drone_ids), {d.id for d in pl.drones}
+    if ids != planned:
+        missing, extra = sorted(planned - ids), sorted(ids - planned)
+        raise _input_error(f"{tracking}: tracks other drones than the plan (missing {missing}, "
+                           f"unknown {extra}); give the tracking.csv of this plan")
+    t = tracked.times
+    if len(t) and (t[0] < -1.0 or t[-1] > 2.0 * pl.arrival_time + 60.0
+                   or np.abs(tracked.positions).max() > MAX_COORDINATE):
+        raise _input_error(f"{tracking}: its times ({t[0]:g} to {t[-1]:g} s) or positions do not "
+                           f"fit the plan's flight of {pl.arrival_time:g} s; give the "
+                           "tracking.csv of this plan")
+
+
 @app.command("animate")
 def animate_cmd(
     scenario: Annotated[Path, typer.Argument(help="Scenario file.")],
@@ -489,7 +524,7 @@ def animate_cmd(
              "the tracked positions.")] = None,
     fps: Annotated[int, typer.Option(help="Frames per second.")] = 10,
     duration: Annotated[float | None, typer.Option(
-        help="Video length [s]; default 150 frames.")] = None,
+        help="Video length \\[s]; default 150 frames.")] = None,
 ) -> None:
     """Animate a plan (and its tracked flight) over the map as a GIF or MP4."""
     from swarmsync.animation import TrackingFileError, animate, load_tracked_paths
@@ -500,15 +535,21 @@ def animate_cmd(
         raise _input_error(f"-o: {output} is neither .gif nor .mp4; name the file so")
     if fps <= 0 or (duration is not None and not duration > 0):
         raise _input_error("--fps and --duration must be positive")
+    if fps > _MOST_FPS:
+        raise _input_error(f"--fps {fps}: at most {_MOST_FPS} frames per second (a GIF's delays "
+                           "are hundredths of a second); give a lower rate")
     if duration is not None and not duration * fps <= _MOST_FRAMES:
         raise _input_error(f"--duration {duration:g} at --fps {fps} is more than "
                            f"{_MOST_FRAMES} frames; give a shorter video")
     _out_file(output)
     sc, pl = _run(lambda: (load_scenario(scenario), load_plan(plan)))
+    _check_fits(sc, pl, plan, scenario, warn=False)
     try:
         tracked = load_tracked_paths(tracking) if tracking is not None else None
     except TrackingFileError as e:
         raise _input_error(str(e)) from None
+    if tracked is not None:
+        _check_tracked(tracked, pl, tracking)
     path = _run(lambda: animate(sc, pl, output, tracking=tracked, fps=fps, duration=duration))
     out.print(f"wrote {path}", highlight=False, markup=False)
 
@@ -518,7 +559,7 @@ def batch_cmd(
     scenarios: Annotated[list[Path] | None, typer.Argument(
         help="Scenario files (YAML or JSON).", show_default=False)] = None,
     generate: Annotated[list[str] | None, typer.Option(
-        "--generate", help="Generated scenarios family:N[:drones:goals:zones], seeds 0 to N-1 "
+        "--generate", help="Generated scenarios family:N\\[:drones:goals:zones], seeds 0 to N-1 "
         "(repeatable; counts default to 5:3:14).", show_default=False)] = None,
     executor: Annotated[str, typer.Option(
         help="local, dask, dask://HOST:PORT, ray or ray://ADDR.")] = "local",
@@ -566,6 +607,8 @@ def batch_cmd(
         return tasks, bt.parse_executor_spec(executor)
 
     tasks, spec = _run(prepare)
+    if any(output.resolve() == p.resolve() for p in scenarios or []):
+        raise _input_error(f"-o {output}: is one of the scenario files; choose another name")
     _out_file(output)
 
     def go() -> list[bt.BatchResult]:

@@ -139,7 +139,8 @@ class Origin(_Model):
 
     lat: Annotated[Number, Field(ge=-90.0, le=90.0, allow_inf_nan=False)]
     lon: Annotated[Number, Field(ge=-180.0, le=180.0, allow_inf_nan=False)]
-    alt: Finite = 0.0
+    # [m] above the WGS84 ellipsoid: from the Dead Sea shore to above the highest peaks
+    alt: Annotated[Finite, Field(ge=-500.0, le=10_000.0)] = 0.0
 
 
 class Scenario(_Model):
@@ -156,7 +157,8 @@ class Scenario(_Model):
     arrival_time: Positive | None = Field(
         None, le=MAX_ARRIVAL_TIME,
         description="Force the common arrival time [s] (at most three hours).")
-    altitude: Positive = Field(30.0, description="Flight altitude for 3-D exports [m].")
+    altitude: Annotated[Positive, Field(le=10_000.0)] = Field(
+        30.0, description="Flight altitude for 3-D exports [m] (at most 10 km).")
     origin: Origin | None = None
 
     @field_validator("zones")

@@ -104,7 +104,9 @@ def geojson_document(
     features: list[dict[str, Any]] = []
     for d in plan.drones:
         t_end = float(d.trajectory.breaks[-1])
-        p = d.trajectory.evaluate(sample_times(t_end, interval, min_gap=1e-3 * interval))
+        # (an interval longer than the flight: its ends alone)
+        gap = 1e-3 * min(interval, t_end)
+        p = d.trajectory.evaluate(sample_times(t_end, interval, min_gap=gap))
         lat, lon, h = enu_to_geodetic(origin, p[:, 0], p[:, 1], alt, feature=_FEATURE)
         features.append(_feature(
             {"type": "LineString", "coordinates": _positions(lat, lon, h)},
