@@ -629,3 +629,21 @@ def test_altitudes_stay_in_the_atmosphere(field: str, value: float) -> None:
     with pytest.raises(ScenarioError) as info:
         parse_scenario(doc)
     assert info.value.field == field
+
+
+def test_the_json_schema_holds_the_bounds_the_loader_holds() -> None:
+    # pydantic left bounds of annotated numbers as "gt"/"le", which validators ignore: a
+    # radius of -5 passed the printed schema
+    jsonschema = pytest.importorskip("jsonschema")
+    from swarmsync.scenario import scenario_json_schema
+
+    schema = scenario_json_schema()
+    doc = scenario_to_dict(packaged_scenario("paper"))
+    jsonschema.validate({**doc, "format": "swarmsync.scenario/1"}, schema)
+    bad = copy.deepcopy(doc)
+    bad["drones"][0]["radius"] = -5.0
+    for wrong in (bad, {**doc, "arrival_time": 1e9}, {**doc, "altitude": -1.0}):
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(wrong, schema)
+        with pytest.raises(ScenarioError):
+            parse_scenario(wrong)

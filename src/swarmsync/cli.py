@@ -661,9 +661,9 @@ def batch_cmd(
 @app.command("schema")
 def schema_cmd() -> None:
     """Print the JSON Schema of the scenario format."""
-    from swarmsync.scenario import Scenario
+    from swarmsync.scenario import scenario_json_schema
 
-    typer.echo(json.dumps(Scenario.model_json_schema(), indent=2))
+    typer.echo(json.dumps(scenario_json_schema(), indent=2))
 
 
 def main() -> None:  # pragma: no cover - console entry point

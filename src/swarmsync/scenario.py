@@ -43,6 +43,7 @@ __all__ = [
     "packaged_scenario",
     "packaged_scenarios",
     "parse_scenario",
+    "scenario_json_schema",
 ]
 
 MAX_DRONES = 2000
@@ -351,6 +352,33 @@ def _check_geometry(sc: Scenario, source: str) -> None:
                     source=source,
                     field=f"goals[{i}].position",
                 )
+
+
+#: pydantic's names of bounds inside annotated types, and JSON Schema's
+_SCHEMA_BOUNDS = {"gt": "exclusiveMinimum", "ge": "minimum", "lt": "exclusiveMaximum",
+                  "le": "maximum"}
+
+
+def scenario_json_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of ``swarmsync.scenario/1`` files (``swarmsync
+    schema``): the models' own, with the optional ``format`` key, and with bounds that
+    pydantic leaves under its own names (``gt``, ``le``, ...) inside annotated number types
+    written as JSON Schema's (``exclusiveMinimum``, ``maximum``, ...), which validators read.
+    """
+    def fix(node: Any) -> Any:
+        if isinstance(node, dict):
+            return {_SCHEMA_BOUNDS.get(k, k) if not isinstance(v, dict | list) else k: fix(v)
+                    for k, v in node.items()}
+        if isinstance(node, list):
+            return [fix(v) for v in node]
+        return node
+
+    schema: dict[str, Any] = fix(Scenario.model_json_schema())
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["properties"] = {"format": {"const": "swarmsync.scenario/1",
+                                       "description": "Optional: the format's name."},
+                            **schema["properties"]}
+    return schema
 
 
 def parse_scenario(data: Any, *, source: str = "<scenario>", name: str | None = None) -> Scenario:
