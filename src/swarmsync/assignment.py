@@ -46,9 +46,10 @@ from scipy.sparse import coo_matrix, csc_matrix, csr_matrix, vstack
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from swarmsync._checks import check, real
 from swarmsync.errors import InfeasiblePlanError, NoPathError
 from swarmsync.geometry import segment_distance
-from swarmsync.roadmap import Roadmap
+from swarmsync.roadmap import MAX_MARGIN, Roadmap
 from swarmsync.scenario import Scenario
 from swarmsync.search import PathTable
 from swarmsync.solvers import LinearRelaxation, MilpSolution, solve_milp
@@ -73,21 +74,23 @@ class AssignmentOptions:
     Attributes
     ----------
     force_weight:
-        Value of a second drone at a goal, as a fraction of the median path cost; the m-th
-        drone is worth ``force_weight * median / (m - 1)`` (diminishing).
+        Value of a second drone at a goal, as a fraction of the median path cost, from 0 to
+        10; the m-th drone is worth ``force_weight * median / (m - 1)`` (diminishing).
     min_approach_angle:
-        Least angle [deg] between the approach bearings of drones sharing a goal.
+        Least angle [deg] between the approach bearings of drones sharing a goal, from 0 to
+        180 (the planner's must be at least the verifier's).
     separation_margin:
-        Extra distance [m] between arrival points beyond ``r_i + r_j``.
+        Extra distance [m] between arrival points beyond ``r_i + r_j``, from 0 to
+        :data:`~swarmsync.roadmap.MAX_MARGIN`.
     leg_tail:
         Length [m] of the last stretch of an approach leg, outside the arrival ring, that
         may not come within ``2 max r + separation_margin`` of another goal's used leg (all
-        drones fly that stretch in the same last seconds).
+        drones fly that stretch in the same last seconds); finite, >= 0.
     tie_share:
         Orders of equal path cost (drones whose paths join at one node) are told apart by
         the squared distances from starts to approach nodes, weighted so that they add at
         most this share of the median path cost to the objective; 0 leaves such ties to the
-        solver.
+        solver.  At most 0.01: a tie-break must not outweigh differences of path cost.
     """
 
     force_weight: float = 0.3
@@ -95,6 +98,11 @@ class AssignmentOptions:
     separation_margin: float = 1.0
     tie_share: float = 1e-6
     leg_tail: float = 30.0
+
+    def __post_init__(self) -> None:
+        check(self, force_weight=real(0.0, 10.0), min_approach_angle=real(0.0, 180.0),
+              separation_margin=real(0.0, MAX_MARGIN), tie_share=real(0.0, 0.01),
+              leg_tail=real(0.0))
 
 
 @dataclass(frozen=True)

@@ -469,8 +469,9 @@ def export_cmd(
 
     def go() -> list[Path]:
         pl = load_plan(plan)
-        sc = load_scenario(scenario) if scenario is not None else None
-        if sc is not None:
+        sc = None
+        if scenario is not None:
+            sc = load_scenario(scenario)
             _check_fits(sc, pl, plan, scenario, warn=False)
         if rate is not None and rate * pl.arrival_time > _MOST_SAMPLES:
             raise _input_error(f"--rate {rate:g} over the {pl.arrival_time:g} s of {plan} is "

@@ -26,6 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from swarmsync._checks import argument, check, flag, instance, positive, real, refuse, whole
 from swarmsync.assignment import Assignment, AssignmentOptions, assign_goals
 from swarmsync.bezier import BezierTrajectory
 from swarmsync.decomposition import (
@@ -50,6 +51,9 @@ from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
 from swarmsync.scenario import MAX_ARRIVAL_TIME, Limits, Scenario
 from swarmsync.search import SearchOptions, extract_path, search_paths, shorten_path
 from swarmsync.solvers import (
+    MAX_CONE_ROUNDS,
+    MAX_ITERATIONS,
+    MIN_ITERATIONS,
     ClarabelSolve,
     SolverOptions,
     Solves,
@@ -58,6 +62,8 @@ from swarmsync.solvers import (
     worker_threads,
 )
 from swarmsync.timing import (
+    MAX_PIECES,
+    MAX_REPAIR_SWEEPS,
     CloseRuns,
     TimeGrid,
     TimingOptions,
@@ -87,15 +93,23 @@ __all__ = ["STAGES", "PlanResult", "PlannerOptions", "plan", "plan_detailed"]
 class PlannerOptions:
     """All planner settings; each stage's options are documented with the stage.
 
+    Every value is checked when the options are made (a :class:`ValueError` names the field
+    and its range): each stage's options by their own class, and here their classes, the
+    ranges below, and that ``assignment.min_approach_angle`` is at least
+    ``verify.min_approach_angle`` (else the verifier refuses what the assignment allows).
+
     Attributes
     ----------
     degree:
-        Bezier degree of every piece (5: the least for C2 min-jerk, and the best conditioned;
-        7 gives more room at corridor switches at about four times the solve time).
+        Bezier degree of every piece, from 3 (the braking piece is a cubic, and plan files
+        need it) to 15 (5: the least for C2 min-jerk, and the best conditioned; 7 gives more
+        room at corridor switches at about four times the solve time).
     relinearise:
-        Extra joint solves with normals rebuilt from the last solution (cost never rises).
+        Extra joint solves with normals rebuilt from the last solution (cost never rises),
+        from 0 to 10.
     limit_factor:
-        Fraction of the speed and acceleration limits the optimiser may use (numerical room).
+        Fraction of the speed and acceleration limits the optimiser may use (numerical room),
+        in (0, 1].
     deconflict:
         Reschedule drones whose paths pass close to each other (shared nodes, crossings,
         shared lanes) so that they pass at different times, before any trajectory program
@@ -104,11 +118,13 @@ class PlannerOptions:
         Give every drone the same last piece (a braking manoeuvre along its last leg) so that
         all cross any arrival tolerance at the same instant, not only rest at the same time.
     approach_speed:
-        Speed [m/s] at which drones enter that last piece (reduced where legs are short).
+        Speed [m/s] at which drones enter that last piece (reduced where legs are short), > 0.
     time_stretch:
         Factor applied to the arrival time at each later rung of the recovery ladder; after
         a crowded lane, at most this factor and at least half of it: the least such time at
         which no narrow lane is crowded (found by the lane check alone, in milliseconds).
+        In (1, 4].  A rung that would need an arrival time above
+        :data:`~swarmsync.scenario.MAX_ARRIVAL_TIME` is not attempted: the ladder ends there.
     recovery_rungs:
         Attempts at most, along the ladder: as planned; the same arrival time with the
         deconfliction's repair rounds, or without them when the first attempt had them
@@ -116,19 +132,20 @@ class PlannerOptions:
         longer arrival time with them (after a crowded lane, first without them: its
         entries are kept instead); then a twice finer grid as well
         (:func:`_next_rung`).  A step that is skipped is not an attempt; the ladder ends
-        after the finer grid.
+        after the finer grid.  From 1 to 10.
     recovery_sweeps:
         Repair rounds of the deconfliction on the second and third attempts, and on the
         first from ``repair_from_drones``
         (:attr:`~swarmsync.timing.TimingOptions.repair_sweeps`): drones that share a lane
-        with a dozen others can be left no slot by the prioritised pass alone.
+        with a dozen others can be left no slot by the prioritised pass alone.  From 0 to
+        :data:`~swarmsync.timing.MAX_REPAIR_SWEEPS`.
     repair_from_drones:
-        Fleets of this many drones or more run the repair rounds from the first attempt,
-        and the second attempt (after drones that could not be separated) keeps the
-        arrival time without them (its deconfliction is the first one's prioritised pass,
-        not run again).  A failed attempt costs more than the rounds there.  Samples
-        (``benchmarks/fleet_sample.py``, one thread per seed, this default against the
-        rule switched off; the same arrival time on every seed either way):
+        Fleets of this many drones or more (an integer >= 0) run the repair rounds from the
+        first attempt, and the second attempt (after drones that could not be separated)
+        keeps the arrival time without them (its deconfliction is the first one's
+        prioritised pass, not run again).  A failed attempt costs more than the rounds
+        there.  Samples (``benchmarks/fleet_sample.py``, one thread per seed, this default
+        against the rule switched off; the same arrival time on every seed either way):
 
         - 64 drones, seeds 0-39: 36 first attempts instead of 31; plan time median
           1.79 s against 1.80 s, 90th percentile 2.8 s instead of 6.3 s;
@@ -161,7 +178,8 @@ class PlannerOptions:
         (0.54 -> 0.42 s).  The joint program imposes every cone: there one drone breaking a
         cone makes the whole program solve again (at 64 drones the joint program takes 67
         iterations instead of 33); window programs start from the cones their reference
-        nearly reaches (``window_cone_rounds``).
+        nearly reaches (``window_cone_rounds``).  From 0 to
+        :data:`~swarmsync.solvers.MAX_CONE_ROUNDS`.
     initial_piece_time:
         Longest duration [s] of a piece of a per-drone program (stage 6): each drone's runs
         of pieces in one segment are merged into pieces of as many of the grid's as fit in
@@ -176,11 +194,12 @@ class PlannerOptions:
         drone, whose flight moved 96 m from the grid's optimum), and the plans that follow
         from the references are then another draw (256 drones seed 2, which planned, did
         not).  A drone whose merged program fails is solved on the grid.  0 solves every
-        drone on the grid.
+        drone on the grid; finite, >= 0.
     diagnosis_time_limit:
-        Time [s] the elastic solve that names the pair to blame may take.
+        Time [s] the elastic solve that names the pair to blame may take, in (0, 3600].
     lazy_rounds:
-        Solves in which far relative constraints may be added back before all are imposed.
+        Solves in which far relative constraints may be added back before all are imposed,
+        from 0 to 100.
     decompose:
         Solve the trajectory program in independent groups of drones
         (:mod:`swarmsync.decomposition`), falling back to the joint program when a group's
@@ -194,14 +213,16 @@ class PlannerOptions:
         entries (:attr:`~swarmsync.timing.TimingOptions.keep_lane_entries`).
     group_iterations:
         Interior-point iterations a group's program may take before the joint program is
-        tried instead (feasible group programs take 20-40).
+        tried instead (feasible group programs take 20-40); as
+        :attr:`~swarmsync.solvers.SolverOptions.max_iter`, from 10 to 10,000.
     group_time_limit:
         Time [s] a group's or window's program may take (Clarabel's ``time_limit``); by
         default none, so that the plan does not depend on the machine's speed or load: the
         iterations bound these programs.  (At 256 drones the largest window program, 72,048
         variables, takes 31 iterations of about a second; under the solver's 30 s limit it
         ended "almost solved" after 30 on a quiet machine, and on a loaded one earlier and
-        worse.)  The per-drone and joint programs keep ``solver.time_limit``.
+        worse.)  The per-drone and joint programs keep ``solver.time_limit``.  > 0, or
+        ``math.inf``.
     loose_split, loose_drones:
         Inside a group or window program of at least ``loose_drones`` drones, the relative
         constraints its reference meets by ``loose_split`` [m] or more are split into a
@@ -210,11 +231,13 @@ class PlannerOptions:
         drones the largest window (76 drones) takes 5.4 s instead of 39.7 s.  Split from
         2 m that window is infeasible; a program that fails with its loose pairs split is
         solved again with them joint.  ``math.inf`` never splits.  No program up to 128
-        drones (at most 41 drones) is affected.
+        drones (at most 41 drones) is affected.  ``loose_split`` is >= 0 (or ``math.inf``),
+        ``loose_drones`` an integer >= 0.
     window_pad:
         Groups are first re-planned only in time windows around the constraints their
         reference trajectories break, this many pieces either side (the rest of each flight
-        keeps its reference); ``None`` re-plans groups over the whole flight at once.
+        keeps its reference), an integer >= 0; ``None`` re-plans groups over the whole
+        flight at once.
     window_holds:
         A window re-plans each of its drones only within ``window_pad`` pieces of the
         window's constraints that its reference has closer than twice their separation, and
@@ -231,18 +254,19 @@ class PlannerOptions:
         the largest window has 2,605 of its 20,925 cones at first, and its solution meets
         the others by a quarter of their limit or more (one solve, 1.5 s instead of 2.5 s).
         Programs over whole flights, which come after failed windows and fail more often
-        (a failure would take a solve a round), impose every cone; so does 0.
+        (a failure would take a solve a round), impose every cone; so does 0.  At most
+        :data:`~swarmsync.solvers.MAX_CONE_ROUNDS`.
     joint_drones:
-        The most drones whose joint program is tried when a group's program fails without
-        a proof that the joint one is infeasible too; a larger fleet goes on to its next
-        attempt instead.  At 256 drones one interior-point iteration of the joint program
-        takes about 14 s, so it ended at its time limit (30 s) every time, after minutes of
-        lazy rounds and retries (seed 1: two attempts ended so, 461 s of solves in all); at
-        128 drones it takes 0.5 s.  Above 48 drones it has planned nothing the next attempt
-        did not: with 160 instead, the samples of 56 (seeds 0-19), 64 (0-39; ``dense``
-        0-9), 96 and 128 drones (0-11) have the same outcomes seed by seed, in more time
-        (64 drones seed 20: 52 s instead of 35 s; 96 drones 86 s in all instead of 73 s,
-        128 drones 141 s instead of 116 s).
+        The most drones (an integer >= 0) whose joint program is tried when a group's
+        program fails without a proof that the joint one is infeasible too; a larger fleet
+        goes on to its next attempt instead.  At 256 drones one interior-point iteration of
+        the joint program takes about 14 s, so it ended at its time limit (30 s) every time,
+        after minutes of lazy rounds and retries (seed 1: two attempts ended so, 461 s of
+        solves in all); at 128 drones it takes 0.5 s.  Above 48 drones it has planned
+        nothing the next attempt did not: with 160 instead, the samples of 56 (seeds 0-19),
+        64 (0-39; ``dense`` 0-9), 96 and 128 drones (0-11) have the same outcomes seed by
+        seed, in more time (64 drones seed 20: 52 s instead of 35 s; 96 drones 86 s in all
+        instead of 73 s, 128 drones 141 s instead of 116 s).
     solver:
         Clarabel settings of every program; the planner's default turns iterative
         refinement off (half the time per iteration) and retries a program that stalls or
@@ -250,7 +274,7 @@ class PlannerOptions:
         equilibration toggled (:func:`_retries`).
     threads:
         Threads that solve independent programs (per drone, per group, and the
-        deconfliction's reschedules) at once; ``None``:
+        deconfliction's reschedules) at once, an integer >= 1; ``None``:
         one per CPU (at most 8).  The plan does not depend on it.  The per-drone programs
         are built on the calling thread, which hands their solves to the others (and
         solves too when they fall behind); fleets of fewer than 384 drones' reschedules
@@ -291,6 +315,31 @@ class PlannerOptions:
     window_cone_rounds: int = 2
     joint_drones: int = 48
     threads: int | None = None
+
+    def __post_init__(self) -> None:
+        check(self, roadmap=instance(RoadmapOptions), search=instance(SearchOptions),
+              assignment=instance(AssignmentOptions), corridors=instance(CorridorOptions),
+              timing=instance(TimingOptions), rsfc=instance(RsfcOptions),
+              solver=instance(SolverOptions), verify=instance(VerifyOptions),
+              degree=whole(3, 15), relinearise=whole(0, 10),
+              limit_factor=positive(1.0, why="the share of the limits the optimiser may use"),
+              synchronise_arrival=flag(), deconflict=flag(), approach_speed=positive(),
+              time_stretch=real(1.0, 4.0, above=True), recovery_rungs=whole(1, 10),
+              recovery_sweeps=whole(0, MAX_REPAIR_SWEEPS), repair_from_drones=whole(0),
+              retime_flights=flag(), initial_cone_rounds=whole(0, MAX_CONE_ROUNDS),
+              initial_piece_time=real(0.0, MAX_ARRIVAL_TIME),
+              diagnosis_time_limit=positive(3600.0), lazy_rounds=whole(0, 100),
+              decompose=flag(), lane_capacity_check=flag(),
+              group_iterations=whole(MIN_ITERATIONS, MAX_ITERATIONS),
+              group_time_limit=positive(infinite=True), loose_split=real(0.0, infinite=True),
+              loose_drones=whole(0), window_pad=whole(0, optional=True), window_holds=flag(),
+              window_cone_rounds=whole(0, MAX_CONE_ROUNDS), joint_drones=whole(0),
+              threads=whole(1, optional=True, why="None: one per CPU"))
+        if self.assignment.min_approach_angle < self.verify.min_approach_angle:
+            raise refuse("PlannerOptions.assignment.min_approach_angle",
+                         f"at least verify.min_approach_angle, {self.verify.min_approach_angle:g}",
+                         self.assignment.min_approach_angle,
+                         "the verifier would refuse the approaches the assignment allows")
 
 
 @dataclass(frozen=True)
@@ -907,10 +956,21 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     ScenarioError
         When the common arrival time (forced, or what the limits give) would be more than
         :data:`~swarmsync.scenario.MAX_ARRIVAL_TIME`.
+    TypeError
+        ``sc`` is not a :class:`~swarmsync.scenario.Scenario` or ``options`` not a
+        :class:`PlannerOptions` (or ``None``).
     """
+    _check_arguments("plan_detailed", sc, options)
     planner = _Planner(sc, options or PlannerOptions())
     route = planner.route()
     return planner.verified(route, planner.fly(route))
+
+
+def _check_arguments(func: str, sc: Any, options: Any) -> None:
+    """Refuse a scenario or options of another type (a path, a dict of settings)."""
+    argument(func, "sc", sc, Scenario, "a Scenario (from load_scenario or parse_scenario)")
+    if options is not None:
+        argument(func, "options", options, PlannerOptions, "a PlannerOptions or None")
 
 
 @dataclass(frozen=True)
@@ -1418,9 +1478,10 @@ def _next_rung(rung: int, timing: TimingOptions, grid: TimeGrid, opt: PlannerOpt
     if rung <= 1:
         rounds = base if crowded else sweeps
         return 2, replace(timing, repair_sweeps=rounds), grid.arrival_time * opt.time_stretch
-    return rung + 1, replace(
-        timing, piece_duration=timing.piece_duration / 2, max_pieces=timing.max_pieces * 2,
-        repair_sweeps=base), max(grid.arrival_time, whole or 0.0)
+    # (a grid of MAX_PIECES already gets finer by its piece duration alone)
+    finer = replace(timing, piece_duration=timing.piece_duration / 2,
+                    max_pieces=min(2 * timing.max_pieces, MAX_PIECES), repair_sweeps=base)
+    return rung + 1, finer, max(grid.arrival_time, whole or 0.0)
 
 
 @dataclass
@@ -1454,12 +1515,21 @@ class _Ladder:
     def next_attempt(self) -> bool:
         """Whether another attempt is to be made.  After a failed attempt from flights the
         ladder goes on as if it had not run: its failure would otherwise pick other suspects,
-        and so other lanes, for the next."""
+        and so other lanes, for the next.  A rung whose arrival time would be above
+        :data:`~swarmsync.scenario.MAX_ARRIVAL_TIME` ends the ladder, and says so in
+        ``attempts``: its grid's pieces would be minutes long, and the plan hours to verify
+        (a stretch of a forced 9.5 s by a million took 24 GB before it was killed)."""
         if self.resume is not None and self.retime is None:
             for name, value in self.resume.items():
                 setattr(self, name, value)
             self.resume = None
-        return self.made - self.retimed < self.opt.recovery_rungs and self.rung <= _FINER
+        if not (self.made - self.retimed < self.opt.recovery_rungs and self.rung <= _FINER):
+            return False
+        if (self.arrival_time or 0.0) > MAX_ARRIVAL_TIME:
+            self.attempts.append(f"not attempted: T = {self.arrival_time:.1f} s, more than "
+                                 f"MAX_ARRIVAL_TIME ({MAX_ARRIVAL_TIME:.0f} s)")
+            return False
+        return True
 
     def begin(self) -> tuple[TimeGrid, np.ndarray, int] | None:
         """Count the attempt; the grid, flights and repair rounds it reschedules from, if it
@@ -1572,5 +1642,9 @@ def plan(sc: Scenario, options: PlannerOptions | None = None) -> Plan:
     ------
     NoPathError, InfeasiblePlanError
         When no verified plan exists; the error names the cause.
+    TypeError
+        ``sc`` is not a :class:`~swarmsync.scenario.Scenario` or ``options`` not a
+        :class:`PlannerOptions` (or ``None``).
     """
+    _check_arguments("plan", sc, options)
     return plan_detailed(sc, options).plan

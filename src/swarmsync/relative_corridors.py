@@ -75,6 +75,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmsync._checks import check, one_of, real, whole
+from swarmsync.roadmap import MAX_MARGIN
+
 __all__ = [
     "RelativeConstraints",
     "RsfcOptions",
@@ -95,17 +98,19 @@ class RsfcOptions:
     ----------
     margin:
         Separation margin [m] beyond ``r_i + r_j`` (reduced where the starts or arrival points
-        are closer than that).
+        are closer than that), from 0 to :data:`~swarmsync.roadmap.MAX_MARGIN`.
     directions:
-        Size of the angular grid for the max-margin normal.
+        Size of the angular grid for the max-margin normal, from 4 to 720.
     max_turn:
-        Largest turn [deg] of a pair's normal from one piece to the next.
+        Largest turn [deg] of a pair's normal from one piece to the next, from one step of
+        the grid (``360 / directions``) to 180.
     room:
         Least room [m] the two corridors must leave beyond the offset along a normal for
-        that normal to be chosen.
+        that normal to be chosen; finite, >= 0.
     reach:
         Pieces where the reference keeps a pair at least this much [m] beyond the offset are
-        left out of the program at first (lazily added back if the solution closes in).
+        left out of the program at first (lazily added back if the solution closes in);
+        >= 0, ``math.inf`` imposes every piece from the start.
     strategy:
         How normals are chosen (see :func:`build_relative_constraints`).
     """
@@ -116,6 +121,13 @@ class RsfcOptions:
     room: float = 0.5
     reach: float = 15.0
     strategy: str = "stepped"
+
+    def __post_init__(self) -> None:
+        check(self, margin=real(0.0, MAX_MARGIN), directions=whole(4, 720))
+        check(self, max_turn=real(360.0 / self.directions, 180.0,
+                                  why="one step of the directions' grid at least"),
+              room=real(0.0), reach=real(0.0, infinite=True),
+              strategy=one_of("stepped", "max-margin", "relative-position"))
 
 
 @dataclass(frozen=True)

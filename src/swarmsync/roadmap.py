@@ -21,10 +21,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
+from swarmsync._checks import check, real, whole
 from swarmsync.geometry import ZoneSet, segment_clearance
 from swarmsync.scenario import Scenario
 
-__all__ = ["NodeKind", "Roadmap", "RoadmapOptions", "build_roadmap"]
+__all__ = ["MAX_MARGIN", "NodeKind", "Roadmap", "RoadmapOptions", "build_roadmap"]
 
 
 class NodeKind:
@@ -37,6 +38,11 @@ class NodeKind:
     GOAL = 4
 
 
+#: Largest planning margin [m] (:attr:`RoadmapOptions.margin`, and the assignment's and the
+#: relative corridors'): a margin is room for numerical error and tracking, and metres more
+#: would close gaps the scenario leaves open (reported as zones enclosing a goal or drone).
+MAX_MARGIN = 10.0
+
 #: Most segment-zone pairs the roadmap's batched visibility tests take at once.
 _CLEARANCE_BATCH = 200_000
 
@@ -48,16 +54,19 @@ class RoadmapOptions:
     Attributes
     ----------
     margin:
-        Planning margin [m] added to every zone's inflation (zone radius + drone radius).
+        Planning margin [m] added to every zone's inflation (zone radius + drone radius),
+        from 0 to :data:`MAX_MARGIN`.
     goal_neighbours:
-        Nearest visible roadmap nodes each goal connects to (paper: 3).
+        Nearest visible roadmap nodes each goal connects to (paper: 3), from 1 to 20 (of the
+        24 nearest nodes, those visible).
     start_neighbours:
-        Nearest visible nodes each start connects to, besides its triangle's nodes.
+        Nearest visible nodes each start connects to, besides its triangle's nodes, from 1 to
+        16 (of the 16 nearest).
     approach_bearings:
-        Number of evenly spaced approach directions tried around every goal.
+        Number of evenly spaced approach directions tried around every goal, from 1 to 360.
     approach_distance:
         Distance [m] of the ring approach nodes from the goal, as a multiple of its
-        ``arrival_radius`` (at least 20 m).
+        ``arrival_radius`` (at least 20 m), from 1 to 100.
     """
 
     margin: float = 0.25
@@ -65,6 +74,11 @@ class RoadmapOptions:
     start_neighbours: int = 4
     approach_bearings: int = 12
     approach_distance: float = 4.0
+
+    def __post_init__(self) -> None:
+        check(self, margin=real(0.0, MAX_MARGIN), goal_neighbours=whole(1, 20),
+              start_neighbours=whole(1, 16), approach_bearings=whole(1, 360),
+              approach_distance=real(1.0, 100.0))
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CorridorOptions", "Corridors", "build_corridors", "rectangle_clearance"]
+from swarmsync._checks import check, positive, real
+from swarmsync.scenario import MAX_EXTENT
+
+__all__ = ["MAX_GROWTH_ROUNDS", "CorridorOptions", "Corridors", "build_corridors",
+           "rectangle_clearance"]
+
+#: Most growth rounds of the corridors (``max(max_half_width, max_extension) / step``): each
+#: round tests every segment against its nearby zones.
+MAX_GROWTH_ROUNDS = 1000
 
 
 @dataclass(frozen=True)
@@ -28,16 +36,25 @@ class CorridorOptions:
     Attributes
     ----------
     max_half_width:
-        Largest growth [m] of a rectangle to either side of its segment.
+        Largest growth [m] of a rectangle to either side of its segment, > 0 (at most the
+        largest world, :data:`~swarmsync.scenario.MAX_EXTENT`).
     max_extension:
-        Largest growth [m] of a rectangle past either end of its segment.
+        Largest growth [m] of a rectangle past either end of its segment, >= 0 (as well).
     step:
-        Growth [m] of every side per round; small steps share free space evenly.
+        Growth [m] of every side per round; small steps share free space evenly.  The
+        rectangles grow in at most :data:`MAX_GROWTH_ROUNDS` rounds: ``step`` is at least
+        the larger of the two growths over that.
     """
 
     max_half_width: float = 40.0
     max_extension: float = 20.0
     step: float = 5.0
+
+    def __post_init__(self) -> None:
+        check(self, max_half_width=positive(MAX_EXTENT), max_extension=real(0.0, MAX_EXTENT))
+        least = max(self.max_half_width, self.max_extension) / MAX_GROWTH_ROUNDS
+        check(self, step=real(least, why=f"the larger growth over {MAX_GROWTH_ROUNDS}, the "
+                                         "most rounds the corridors grow in"))
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from swarmsync._checks import check, positive, real
 from swarmsync.roadmap import NodeKind, Roadmap
 
 __all__ = [
@@ -44,13 +45,17 @@ class SearchOptions:
     Attributes
     ----------
     clearance_weight:
-        Weight of the clearance penalty (0 gives pure shortest paths).
+        Weight of the clearance penalty, from 0 (pure shortest paths) to 100 (an edge that
+        grazes a zone costs 101 times its length).
     clearance_reference:
-        Clearance [m] beyond which an edge has no penalty.
+        Clearance [m] beyond which an edge has no penalty, > 0.
     """
 
     clearance_weight: float = 0.5
     clearance_reference: float = 20.0
+
+    def __post_init__(self) -> None:
+        check(self, clearance_weight=real(0.0, 100.0), clearance_reference=positive())
 
 
 def edge_costs(rm: Roadmap, options: SearchOptions | None = None) -> np.ndarray:

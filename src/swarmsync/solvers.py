@@ -16,10 +16,13 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["ClarabelSolve", "ConeProblem", "ConeSolution", "LinearRelaxation", "LinearSolution",
-           "MilpSolution", "SolverOptions", "Solves", "cone_problem_solves", "cone_room",
-           "linear_part_infeasible", "rows_of", "run_solves", "solve_cone_problem",
-           "solve_linear_part", "solve_lp", "solve_milp", "worker_threads"]
+from swarmsync._checks import check, flag, positive, real, whole
+
+__all__ = ["MAX_CONE_ROUNDS", "MAX_ITERATIONS", "MIN_ITERATIONS", "ClarabelSolve", "ConeProblem",
+           "ConeSolution", "LinearRelaxation", "LinearSolution", "MilpSolution", "SolverOptions",
+           "Solves", "cone_problem_solves", "cone_room", "linear_part_infeasible", "rows_of",
+           "run_solves", "solve_cone_problem", "solve_linear_part", "solve_lp", "solve_milp",
+           "worker_threads"]
 
 
 def worker_threads(threads: int | None) -> int:
@@ -28,9 +31,25 @@ def worker_threads(threads: int | None) -> int:
     return max(1, threads if threads is not None else min(os.cpu_count() or 1, 8))
 
 
+#: Fewest and most interior-point iterations a program may take (:attr:`SolverOptions.max_iter`):
+#: feasible programs take 20-40, and with 8 the paper's per-drone programs end "out of
+#: iterations", which the planner reports as numerical trouble (with 10 it plans).
+MIN_ITERATIONS, MAX_ITERATIONS = 10, 10_000
+
+#: Most lazy rounds of the second-order cones (:attr:`SolverOptions.cone_rounds`): each is a
+#: solve, and a round that adds no cone ends them anyway.
+MAX_CONE_ROUNDS = 100
+
+
 @dataclass(frozen=True)
 class SolverOptions:
-    """Clarabel settings used by swarmsync (the defaults favour accuracy, then speed)."""
+    """Clarabel settings used by swarmsync (the defaults favour accuracy, then speed).
+
+    The tolerances are in ``[1e-12, 1e-3]`` (looser ones let the solution break the corridors
+    and limits by more than the verifier allows); ``max_iter`` is from
+    :data:`MIN_ITERATIONS` to :data:`MAX_ITERATIONS`; ``time_limit`` [s] is > 0, or
+    ``math.inf`` for none; ``cone_rounds`` is from 0 to :data:`MAX_CONE_ROUNDS`.
+    """
 
     tol_gap_abs: float = 1e-7
     tol_gap_rel: float = 1e-7
@@ -50,6 +69,13 @@ class SolverOptions:
     # Solves with a subset of the second-order cones before one with all (see
     # solve_cone_problem); 0 imposes all from the start.
     cone_rounds: int = 0
+
+    def __post_init__(self) -> None:
+        tolerance = real(1e-12, 1e-3)
+        check(self, tol_gap_abs=tolerance, tol_gap_rel=tolerance, tol_feas=tolerance,
+              max_iter=whole(MIN_ITERATIONS, MAX_ITERATIONS), equilibrate=flag(), refine=flag(),
+              time_limit=positive(infinite=True), verbose=flag(),
+              cone_rounds=whole(0, MAX_CONE_ROUNDS))
 
 
 @dataclass(frozen=True)

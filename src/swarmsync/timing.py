@@ -31,11 +31,14 @@ from scipy.linalg.lapack import dpbsv
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from swarmsync._checks import check, flag, positive, real, whole
 from swarmsync.bezier import bernstein
 from swarmsync.errors import InfeasiblePlanError
 from swarmsync.solvers import worker_threads
 
 __all__ = [
+    "MAX_PIECES",
+    "MAX_REPAIR_SWEEPS",
     "CloseRuns",
     "TimeGrid",
     "TimingOptions",
@@ -49,6 +52,19 @@ __all__ = [
 ]
 
 
+#: Most pieces a time grid may have (:attr:`TimingOptions.max_pieces`, and the recovery
+#: ladder's finer grid).  The deconfliction's least-jerk model of a flight
+#: (:func:`_smooth_passage_times`) is a banded system whose condition grows with the sixth
+#: power of its samples (four a piece): on the paper's scenario its Cholesky factorisation
+#: fails from about 850 pieces.  And the programs grow with the pieces, by ``2 (degree + 1)``
+#: variables a drone and piece: at 256 drones one iteration of the joint program on the
+#: default grid already takes about 14 s.
+MAX_PIECES = 500
+
+#: Most repair rounds of the deconfliction (:attr:`TimingOptions.repair_sweeps`).
+MAX_REPAIR_SWEEPS = 50
+
+
 @dataclass(frozen=True)
 class TimingOptions:
     """Settings of the time grid.
@@ -56,20 +72,22 @@ class TimingOptions:
     Attributes
     ----------
     piece_duration:
-        Target duration [s] of a piece; the grid has ``ceil(T / piece_duration)`` pieces or
-        more (never fewer than the longest path's segment count plus two).
+        Target duration [s] of a piece, > 0; the grid has ``ceil(T / piece_duration)`` pieces
+        or more (never fewer than the longest path's segment count plus two).
     min_pieces:
-        Least number of pieces.
+        Least number of pieces, from 1 to ``max_pieces``.
     max_pieces:
         Long flights get longer pieces rather than more than this many (unless the longest
-        path has more segments).
+        path has more segments); at most :data:`MAX_PIECES`.
     ramp:
         How many times longer than a trapezoid's each speed-up and slow-down of a smooth flight
-        is taken to be, when acceleration rather than cruise speed sets the arrival time.
+        is taken to be, when acceleration rather than cruise speed sets the arrival time: from
+        1 (the trapezoid, which no smooth flight achieves) to 5.
     repair_sweeps:
         Rounds after the prioritised deconfliction in which every drone is rescheduled again
         against every drone it comes close to, earlier or later (see
-        :func:`deconflict_waypoints`); the planner's recovery ladder turns them on.
+        :func:`deconflict_waypoints`); the planner's recovery ladder turns them on.  At most
+        :data:`MAX_REPAIR_SWEEPS` (the rounds stop once they move no drone).
     keep_lane_entries:
         Keep the entry pieces shared out to the drones of each narrow lane through the
         rest of the deconfliction, instead of taking them as its starting schedule only
@@ -88,6 +106,12 @@ class TimingOptions:
     repair_sweeps: int = 0
     keep_lane_entries: bool = False
     parting_lanes: bool = False
+
+    def __post_init__(self) -> None:
+        check(self, piece_duration=positive(), max_pieces=whole(1, MAX_PIECES),
+              min_pieces=whole(1, self.max_pieces, why="at most max_pieces"),
+              ramp=real(1.0, 5.0), repair_sweeps=whole(0, MAX_REPAIR_SWEEPS),
+              keep_lane_entries=flag(), parting_lanes=flag())
 
 
 @dataclass(frozen=True)

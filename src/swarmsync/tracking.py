@@ -89,6 +89,17 @@ import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
+from swarmsync._checks import (
+    argument,
+    check,
+    flag,
+    instance,
+    one_of,
+    positive,
+    real,
+    refuse,
+    whole,
+)
 from swarmsync.bezier import BezierTrajectory
 from swarmsync.errors import SwarmsyncError
 from swarmsync.plan import Plan, _atomic_write
@@ -161,10 +172,39 @@ def _require_positive(owner: str, **values: float) -> None:
             raise ValueError(f"{owner}.{name} must be a positive finite number, got {val!r}")
 
 
-def _require_nonnegative(owner: str, **values: float) -> None:
-    for name, val in values.items():
-        if not (math.isfinite(val) and val >= 0.0):
-            raise ValueError(f"{owner}.{name} must be a finite number >= 0, got {val!r}")
+#: The OSQP settings that :class:`MpcOptions` has fields for, by the field.
+_OWN_OSQP_SETTINGS = {"eps_abs": "eps_abs", "eps_rel": "eps_rel", "max_iter": "max_iter",
+                      "check_termination": "check_termination", "polishing": "polish",
+                      "polish": "polish"}
+
+
+def _check_osqp_settings(pairs: Any) -> None:
+    """Refuse :attr:`MpcOptions.osqp_settings` that OSQP would refuse (or take silently
+    wrong: it accepts ``alpha = nan``), by setting up a one-variable program with them."""
+    name = "MpcOptions.osqp_settings"
+    if not isinstance(pairs, tuple) or not all(
+            isinstance(p, tuple) and len(p) == 2 and isinstance(p[0], str) for p in pairs):
+        raise refuse(name, "a tuple of (name, value) pairs", pairs)
+    for key, value in pairs:
+        if key in _OWN_OSQP_SETTINGS:
+            raise refuse(name, f"free of {key!r}", pairs,
+                         f"set MpcOptions.{_OWN_OSQP_SETTINGS[key]} instead")
+        if key == "verbose":
+            raise refuse(name, "free of 'verbose'", pairs, "the library never prints")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise refuse(name, f"finite numbers ({key!r})", pairs)
+    if not pairs:
+        return
+    one = sp.csc_matrix(np.ones((1, 1)))
+    try:
+        osqp.OSQP().setup(one, np.zeros(1), one, -np.ones(1), np.ones(1), verbose=False,
+                          **dict(pairs))
+    except Exception as e:  # ValueError, TypeError, AssertionError or OSQPException
+        # (an OSQPException carries only a code: OSQP prints the reason on standard output;
+        # pybind11's TypeErrors run on for lines)
+        reason = str(e).splitlines()[0] if str(e) else ""
+        raise refuse(name, "settings OSQP accepts", pairs,
+                     f"OSQP's setup refused them: {type(e).__name__} {reason}".strip()) from e
 
 
 @dataclass(frozen=True)
@@ -189,6 +229,8 @@ class Disturbances:
         plant; RotorPy turns it into aerodynamic forces).  Ornstein–Uhlenbeck as the gust.
     wind_tau:
         Correlation time [s] of the wind.
+
+    The standard deviations are finite and >= 0, the correlation times finite and > 0.
     """
 
     gust_std: float = 0.05
@@ -201,16 +243,10 @@ class Disturbances:
     wind_tau: float = 2.0
 
     def __post_init__(self) -> None:
-        _require_positive("Disturbances", gust_tau=self.gust_tau, wind_tau=self.wind_tau)
-        _require_nonnegative(
-            "Disturbances",
-            gust_std=self.gust_std,
-            jerk_noise_std=self.jerk_noise_std,
-            position_noise_std=self.position_noise_std,
-            velocity_noise_std=self.velocity_noise_std,
-            acceleration_noise_std=self.acceleration_noise_std,
-            wind_std=self.wind_std,
-        )
+        std = real(0.0)
+        check(self, gust_std=std, gust_tau=positive(), jerk_noise_std=std,
+              position_noise_std=std, velocity_noise_std=std, acceleration_noise_std=std,
+              wind_std=std, wind_tau=positive())
 
 
 @dataclass(frozen=True)
@@ -223,8 +259,8 @@ class RotorpyOptions:
         RotorPy parameter set: ``"hummingbird"`` (AscTec Hummingbird, 0.5 kg, the default: it
         can fly the scenario speeds) or ``"crazyflie"`` (30 g; only for slow plans).
     physics_rate:
-        Rate [Hz] of the SE3 controller and of the vehicle integration; rounded so that each
-        control period holds a whole number of physics steps.
+        Rate [Hz] of the SE3 controller and of the vehicle integration, from 50 to 1000 Hz;
+        rounded so that each control period holds a whole number of physics steps.
     aero:
         Whether RotorPy computes aerodynamic forces (parasitic and rotor drag, translational lift).
     feedforward:
@@ -246,11 +282,8 @@ class RotorpyOptions:
     feedforward: bool = True
 
     def __post_init__(self) -> None:
-        if self.vehicle not in ("hummingbird", "crazyflie"):
-            raise ValueError(
-                f"RotorpyOptions.vehicle must be 'hummingbird' or 'crazyflie', got {self.vehicle!r}"
-            )
-        _require_positive("RotorpyOptions", physics_rate=self.physics_rate)
+        check(self, vehicle=one_of("hummingbird", "crazyflie"),
+              physics_rate=real(50.0, 1000.0), aero=flag(), feedforward=flag())
 
 
 @dataclass(frozen=True)
@@ -260,12 +293,16 @@ class MpcOptions:
     Attributes
     ----------
     rate:
-        Control rate [Hz]; the model is discretised at ``dt = 1 / rate`` (default 20 Hz).
+        Control rate [Hz]; the model is discretised at ``dt = 1 / rate`` (default 20 Hz),
+        from 1 to 50 Hz: every drone solves one program a period.
     horizon:
-        Prediction and control horizon ``P = M`` [steps] (default 20, i.e. 1 s at 20 Hz).
+        Prediction and control horizon ``P = M`` [steps] (default 20, i.e. 1 s at 20 Hz),
+        from 1 to 50.  The cost grows faster than the two: at 50 Hz and 50 steps the paper's
+        plan is tracked in 63 s instead of 2 s, at 100 Hz and 100 steps in 19 minutes.
     position_weight, velocity_weight, input_weight:
         Cost weights w1 (position error, [1/m^2]), w2 (velocity error) and w3 (jerk); the
-        paper's 5, 0.1 and 0.01.
+        paper's 5, 0.1 and 0.01.  Each from 1e-6 to 1e6 (``velocity_weight`` from 0): at 1e300
+        the LQR terminal cost has no finite solution.
     jerk_feedforward:
         Penalise the jerk's deviation from the reference jerk (default) instead of the jerk
         itself (the paper's form, which biases tracking wherever the plan has jerk).
@@ -280,23 +317,29 @@ class MpcOptions:
         is clipped to ``max_disturbance`` per axis.  With it the acceleration bound applies to
         the net acceleration ``a + d`` (what the plan bounds), not to the commanded part ``a``.
     max_disturbance:
-        Clip [m/s^2] of the disturbance estimate per axis.
+        Clip [m/s^2] of the disturbance estimate per axis, > 0.
     bound_scale:
         Factor on the scenario's ``max_speed`` and ``max_acceleration`` to get the MPC bounds
-        (see the module notes on the octagon; 1.0 keeps every feasible plan feasible).
+        (see the module notes on the octagon; 1.0 keeps every feasible plan feasible), > 0.
     max_jerk:
-        Jerk bound [m/s^3] per axis (the scenario has no jerk limit).
+        Jerk bound [m/s^3] per axis (the scenario has no jerk limit), > 0.
     eps_abs, eps_rel, max_iter, check_termination, polish:
         OSQP's absolute and relative tolerances, iteration cap, termination-check interval
         [iterations] and solution polishing.  The QP is in deviation coordinates, so the
-        tolerances are in metres and m/s of tracking error.
+        tolerances are in metres and m/s of tracking error: at most 0.1 (``eps_abs`` > 0).
+        ``max_iter`` is from 25 to 100,000 (the accepted "out of iterations" solutions of a
+        handful of ADMM iterations drive the loop unstable: with 5 on the paper's plan the
+        drones end tens of metres inside zones), ``check_termination`` from 1 to
+        ``max_iter``.
     osqp_settings:
-        Further OSQP settings as ``(name, value)`` pairs (e.g. ``(("rho", 0.1),)``); they
-        override the ones above.
+        Further OSQP settings as ``(name, value)`` pairs (e.g. ``(("rho", 0.1),)``), names
+        and values as :meth:`osqp.OSQP.setup` takes them (checked when the options are made),
+        values finite; not the settings above, nor ``verbose``.
     arrival_tolerance:
-        A drone has arrived once within this distance [m] of its arrival point (default 0.5).
+        A drone has arrived once within this distance [m] of its arrival point (default 0.5),
+        > 0.
     settle_time:
-        Simulated time [s] after the plan's arrival time (default 2).
+        Simulated time [s] after the plan's arrival time (default 2), from 0 to 60.
     disturbances:
         The disturbance model used when ``simulate(disturbance=True)``.
     rotorpy:
@@ -326,37 +369,17 @@ class MpcOptions:
     rotorpy: RotorpyOptions = field(default_factory=RotorpyOptions)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.horizon, int) or isinstance(self.horizon, bool) or self.horizon < 1:
-            raise ValueError(f"MpcOptions.horizon must be a positive integer, got {self.horizon!r}")
-        for name in ("max_iter", "check_termination"):
-            val = getattr(self, name)
-            if not isinstance(val, int) or isinstance(val, bool) or val < 1:
-                raise ValueError(f"MpcOptions.{name} must be a positive integer, got {val!r}")
-        if self.terminal_cost not in ("lqr", "none"):
-            raise ValueError(
-                f"MpcOptions.terminal_cost must be 'lqr' or 'none', got {self.terminal_cost!r}"
-            )
-        _require_positive(
-            "MpcOptions",
-            rate=self.rate,
-            position_weight=self.position_weight,
-            input_weight=self.input_weight,
-            bound_scale=self.bound_scale,
-            max_jerk=self.max_jerk,
-            max_disturbance=self.max_disturbance,
-            eps_abs=self.eps_abs,
-            arrival_tolerance=self.arrival_tolerance,
-        )
-        if not 0.0 <= self.observer_gain <= 1.0:
-            raise ValueError(
-                f"MpcOptions.observer_gain must be in [0, 1], got {self.observer_gain!r}"
-            )
-        _require_nonnegative(
-            "MpcOptions",
-            velocity_weight=self.velocity_weight,
-            eps_rel=self.eps_rel,
-            settle_time=self.settle_time,
-        )
+        check(self, rate=real(1.0, 50.0), horizon=whole(1, 50),
+              position_weight=real(1e-6, 1e6), velocity_weight=real(0.0, 1e6),
+              input_weight=real(1e-6, 1e6),
+              jerk_feedforward=flag(), terminal_cost=one_of("lqr", "none"),
+              observer_gain=real(0.0, 1.0), max_disturbance=positive(), bound_scale=positive(),
+              max_jerk=positive(), eps_abs=positive(0.1), eps_rel=real(0.0, 0.1),
+              max_iter=whole(25, 100_000),
+              check_termination=whole(1, self.max_iter, why="at most max_iter"), polish=flag(),
+              arrival_tolerance=positive(), settle_time=real(0.0, 60.0),
+              disturbances=instance(Disturbances), rotorpy=instance(RotorpyOptions))
+        _check_osqp_settings(self.osqp_settings)
 
     @property
     def dt(self) -> float:
@@ -1251,7 +1274,7 @@ def simulate(
     disturbance:
         Switch the disturbance model (``options.disturbances``) on or off.
     seed:
-        Seed of the disturbance model's random generator.
+        Seed of the disturbance model's random generator, an integer >= 0.
 
     Returns
     -------
@@ -1262,9 +1285,18 @@ def simulate(
     ------
     OptionalDependencyError
         ``plant="rotorpy"`` and RotorPy is not installed.
+    TypeError
+        ``scenario``, ``plan`` or ``options`` of another type.
     ValueError
-        Unknown plant or a plan without drones.
+        Unknown plant, a plan without drones, or a seed that is not an integer >= 0.
     """
+    argument("simulate", "scenario", scenario, Scenario,
+             "a Scenario (from load_scenario or parse_scenario)")
+    argument("simulate", "plan", plan, Plan, "a Plan (from plan or load_plan)")
+    if options is not None:
+        argument("simulate", "options", options, MpcOptions, "an MpcOptions or None")
+    whole(0, why="numpy's generator takes no negative seed")("seed", seed)
+    flag()("disturbance", disturbance)
     opts = options if options is not None else MpcOptions()
     if plant not in ("integrator", "rotorpy"):
         raise ValueError(f"plant must be 'integrator' or 'rotorpy', got {plant!r}")

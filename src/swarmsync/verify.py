@@ -25,17 +25,28 @@ hold a drone's peak only (the others' hulls prove them below it).
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from swarmsync._checks import argument, check, real, whole
 from swarmsync.bezier import BezierTrajectory, bernstein, evaluate_many
 from swarmsync.errors import Violation
 from swarmsync.plan import Plan
 from swarmsync.scenario import Scenario
 
-__all__ = ["VerifyOptions", "VerifyReport", "verify_plan"]
+__all__ = ["MAX_FINE_STEP", "MAX_TOLERANCE", "MIN_TOLERANCE", "VerifyOptions", "VerifyReport",
+           "verify_plan"]
+
+
+#: Least and largest :attr:`VerifyOptions.tolerance` [m, and relative on the limits].
+MIN_TOLERANCE, MAX_TOLERANCE = 1e-6, 1e-2
+
+#: Longest step [s] of the fine grid around near-contacts (``dt / refine``): at 15 m/s it
+#: leaves up to 1.5 cm between fine samples unresolved (the default's 0.78 ms, 5.9 mm).
+MAX_FINE_STEP = 2e-3
 
 
 @dataclass(frozen=True)
@@ -45,17 +56,25 @@ class VerifyOptions:
     Attributes
     ----------
     dt:
-        Coarse sampling step [s].
+        Coarse sampling step [s], from 0.01 (a three-hour flight is then a million samples a
+        drone) to 0.25.
     refine:
-        Refinement factor of the fine grid around near-contacts.
+        Refinement factor of the fine grid around near-contacts, from 1 to 1024, and at least
+        ``dt /`` :data:`MAX_FINE_STEP`: what the fine grid leaves unresolved (speed times half
+        its step) is what ``tolerance`` absorbs.
     tolerance:
-        Absolute tolerance [m] on distances, and relative tolerance on limits.
+        Absolute tolerance [m] on distances, and relative tolerance on limits, from
+        :data:`MIN_TOLERANCE` (above round-off: with 0 the paper's plan fails on velocity
+        jumps of 6e-14 m/s at its junctions) to
+        :data:`MAX_TOLERANCE` (beyond it "verified" would pass a centimetre inside a zone or
+        a limit broken by 1 %).
     min_approach_angle:
-        Least angle [deg] between approach bearings of drones sharing a goal.
+        Least angle [deg] between approach bearings of drones sharing a goal, from 0 to 180.
     threads:
         Deprecated and ignored (a value other than ``None`` warns).  It put the speed and
         acceleration samples on a second thread; they are now taken on the few pieces whose
         control points could hold a drone's peak (:func:`_peaks`), in a few milliseconds.
+        ``None`` or a positive integer.
     """
 
     dt: float = 0.05
@@ -63,6 +82,13 @@ class VerifyOptions:
     tolerance: float = 1e-3
     min_approach_angle: float = 15.0
     threads: int | None = None
+
+    def __post_init__(self) -> None:
+        check(self, dt=real(0.01, 0.25))
+        check(self, refine=whole(max(1, math.ceil(self.dt / MAX_FINE_STEP - 1e-9)), 1024,
+                                 why=f"the fine step dt / refine at most {MAX_FINE_STEP:g} s"),
+              tolerance=real(MIN_TOLERANCE, MAX_TOLERANCE), min_approach_angle=real(0.0, 180.0),
+              threads=whole(1, optional=True))
 
 
 @dataclass(frozen=True)
@@ -342,7 +368,17 @@ def _pair_gaps(curves: list[BezierTrajectory], ia: np.ndarray, ib: np.ndarray,
 
 
 def verify_plan(sc: Scenario, plan: Plan, options: VerifyOptions | None = None) -> VerifyReport:
-    """Check ``plan`` against scenario ``sc``; returns a report (never raises on violations)."""
+    """Check ``plan`` against scenario ``sc``; returns a report (never raises on violations).
+
+    Raises
+    ------
+    TypeError
+        ``sc``, ``plan`` or ``options`` of another type (a path, a dict of settings).
+    """
+    argument("verify_plan", "sc", sc, Scenario, "a Scenario (from load_scenario or parse_scenario)")
+    argument("verify_plan", "plan", plan, Plan, "a Plan (from plan or load_plan)")
+    if options is not None:
+        argument("verify_plan", "options", options, VerifyOptions, "a VerifyOptions or None")
     opt = options or VerifyOptions()
     if opt.threads is not None:
         warnings.warn("VerifyOptions.threads is ignored: the verifier runs on the caller's "
