@@ -140,6 +140,18 @@ def test_bad_tracking_files_are_named_errors(tmp_path: Path) -> None:
     bad.write_text("t,drone,x,y\n0,D1,1,2\n1,D1,1,2\n0,D2,1,2\n")
     with pytest.raises(TrackingFileError, match="sample times"):
         load_tracked_paths(bad)
+    # any other JSON file (a plan, say) was once read as the tracking.csv beside it
+    (tmp_path / "tracking.csv").write_text("t,drone,x,y\n0,D1,1,2\n")
+    with pytest.raises(TrackingFileError, match="not a tracking file"):
+        load_tracked_paths(tmp_path / "plan.json")
+    assert load_tracked_paths(tmp_path / "tracking.json").drone_ids == ("D1",)
+
+
+def test_a_tracking_csv_with_a_byte_order_mark_reads(tmp_path: Path) -> None:
+    path = tmp_path / "tracking.csv"
+    path.write_bytes("\ufefft,drone,x,y\n0,D1,1,2\n1,D1,3,4\n".encode())  # spreadsheets do
+    tracked = load_tracked_paths(path)
+    assert tracked.drone_ids == ("D1",) and tracked.positions[0, 1].tolist() == [3.0, 4.0]
 
 
 def test_importing_animation_does_not_import_matplotlib() -> None:
