@@ -37,7 +37,7 @@ from swarmsync.decomposition import (
     subproblem,
 )
 from swarmsync.errors import InfeasiblePlanError, ScenarioError
-from swarmsync.plan import DronePlan, Plan
+from swarmsync.plan import DronePlan, Plan, finite_or_none
 from swarmsync.relative_corridors import (
     RelativeConstraints,
     RsfcOptions,
@@ -1270,8 +1270,8 @@ class _Planner:
             "pieces": grid.n_pieces,
             "jerk_cost": jerk_cost(cps, grid.piece_duration),
             # (None without a pair of drones, or without a zone: JSON has no infinity)
-            "min_separation_ratio": _finite_or_none(report.min_separation_ratio),
-            "min_clearance": _finite_or_none(float(np.min(report.min_clearance, initial=math.inf))),
+            "min_separation_ratio": finite_or_none(report.min_separation_ratio),
+            "min_clearance": finite_or_none(float(np.min(report.min_clearance, initial=math.inf))),
         })
         return PlanResult(plan=plan_obj, roadmap=route.roadmap, assignment=route.assignment,
                           paths=route.paths, corridors=route.corridors, grid=grid,
@@ -1288,11 +1288,6 @@ def _check_arrival_time(sc: Scenario, arrival_time: float) -> None:
             f"the common arrival time would be {arrival_time:.0f} s, more than "
             f"{MAX_ARRIVAL_TIME:.0f} s (three hours); raise limits.cruise_speed or "
             "limits.max_acceleration, or shorten the flights", source=sc.name, field="limits")
-
-
-def _finite_or_none(value: float) -> float | None:
-    """``value``, or ``None`` where it is infinite (no pair of drones, no zone)."""
-    return float(value) if math.isfinite(value) else None
 
 
 class _Deconfliction:

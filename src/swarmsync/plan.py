@@ -12,7 +12,6 @@ import json
 import math
 import os
 import tempfile
-from collections import Counter
 from dataclasses import dataclass, field
 from itertools import chain
 from pathlib import Path
@@ -22,7 +21,7 @@ import numpy as np
 
 from swarmsync.bezier import BezierTrajectory
 from swarmsync.errors import PlanFileError
-from swarmsync.scenario import MAX_ARRIVAL_TIME, MAX_COORDINATE
+from swarmsync.scenario import MAX_ARRIVAL_TIME, MAX_COORDINATE, _DuplicateKeyError, _load_json
 
 __all__ = ["PLAN_FORMAT", "DronePlan", "Plan", "load_plan", "plan_from_dict", "save_plan"]
 
@@ -112,6 +111,12 @@ def _atomic_write(path: Path, text: str) -> None:
 
 TIMING_KEYS = ("stage_seconds",)
 """Statistics that measure the machine rather than the plan (left out of reproducible files)."""
+
+
+def finite_or_none(value: float | None) -> float | None:
+    """``value``, or ``None`` where it is missing or infinite (a figure with no pair of drones
+    or no zone behind it): JSON has no infinity."""
+    return None if value is None or not math.isfinite(value) else float(value)
 
 
 def save_plan(plan: Plan, path: str | Path, *, reproducible: bool = False) -> Path:
@@ -338,56 +343,28 @@ def _json_int(text: str) -> int:
         raise _HugeInteger(text) from None
 
 
-def _decode(text: str) -> tuple[Any, list[tuple[dict, str]]]:
-    """JSON ``text`` decoded, and every (object, key) where an object repeats a key."""
-    repeats: list[tuple[dict, str]] = []
-
-    def pairs(items: list[tuple[str, Any]]) -> dict:
-        obj = dict(items)
-        if len(obj) < len(items):  # plain json.loads would keep the last value silently
-            counts = Counter(k for k, _ in items)
-            repeats.append((obj, next(k for k, _ in items if counts[k] > 1)))
-        return obj
-
-    return json.loads(text, object_pairs_hook=pairs, parse_int=_json_int), repeats
-
-
-def _field_of(doc: Any, target: dict) -> str:
-    """Dotted field path (``drones[0].pieces[2]``) of the object ``target`` inside ``doc``."""
-    stack: list[tuple[Any, str]] = [(doc, "")]
-    while stack:  # iterative: the document may be nested deeper than Python recurses
-        node, where = stack.pop()
-        if node is target:
-            return where
-        if isinstance(node, dict):
-            stack.extend((v, f"{where}.{k}" if where else k) for k, v in node.items())
-        elif isinstance(node, list):
-            stack.extend((v, f"{where}[{i}]") for i, v in enumerate(node))
-    return ""
-
-
 def load_plan(path: str | Path) -> Plan:
     """Read a ``swarmsync.plan/1`` file. Raises :class:`PlanFileError` on any problem."""
     source = str(path)
     if Path(path).exists() and not Path(path).is_file():  # a folder, a pipe: would fail or block
         raise PlanFileError("is not a regular file; give a plan.json", source=source)
     try:
-        doc, repeats = _decode(Path(path).read_text(encoding="utf-8"))
+        # NaN and Infinity are read (and refused field by field, with the field's name)
+        doc = _load_json(Path(path).read_text(encoding="utf-8"), parse_constant=float,
+                         parse_int=_json_int)
     except FileNotFoundError:
         raise PlanFileError("file not found; check the path", source=source) from None
     except RecursionError:
         # the decoder recurses per nesting level; a hostile file must not escape as a crash
         raise PlanFileError("is nested too deeply to be a plan; flatten it", source=source
                             ) from None
+    except _DuplicateKeyError as e:
+        raise PlanFileError("is given twice in one object (a duplicate key); keep one",
+                            source=source, field=e.field) from None
     except _HugeInteger as e:
         raise PlanFileError(f"holds an integer of {len(str(e).lstrip('-'))} digits, too large "
                             "for any field; write a number in the float range", source=source
                             ) from None
     except (ValueError, OSError) as e:  # ValueError covers JSON and UTF-8 decoding errors
         raise PlanFileError(f"is not a readable JSON plan ({e})", source=source) from None
-    if repeats:
-        obj, key = repeats[0]
-        where = _field_of(doc, obj)
-        raise PlanFileError("is given twice in one object (a duplicate key); keep one",
-                            source=source, field=f"{where}.{key}" if where else key)
     return plan_from_dict(doc, source=source)

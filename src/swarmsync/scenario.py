@@ -552,8 +552,10 @@ def _json_children(value: Any) -> list[tuple[str | int, Any]]:
     return []
 
 
-def _load_json(text: str) -> Any:
-    """``json.loads`` refusing NaN/Infinity (ValueError) and repeated keys (_DuplicateKeyError)."""
+def _load_json(text: str, parse_constant: Any = None, **loads: Any) -> Any:
+    """``json.loads`` refusing repeated keys (_DuplicateKeyError) and, unless another
+    ``parse_constant`` is given, NaN/Infinity (ValueError); ``loads`` go to ``json.loads``
+    (the plan loader's reading of integers).  Shared by the scenario and plan loaders."""
     repeated: list[_DuplicateKeyError] = []
 
     def unique_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
@@ -564,7 +566,8 @@ def _load_json(text: str) -> Any:
             repeated.append(_DuplicateKeyError(key, [None] * counts[key], obj))
         return obj
 
-    data = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=unique_pairs)
+    data = json.loads(text, parse_constant=parse_constant or _reject_constant,
+                      object_pairs_hook=unique_pairs, **loads)
     if repeated:
         # the hook sees each object before its parents exist: locate it in the whole document
         err = repeated[0]

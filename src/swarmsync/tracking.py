@@ -102,7 +102,7 @@ from swarmsync._checks import (
 )
 from swarmsync.bezier import BezierTrajectory
 from swarmsync.errors import SwarmsyncError
-from swarmsync.plan import Plan, _atomic_write
+from swarmsync.plan import Plan, _atomic_write, finite_or_none
 from swarmsync.scenario import Scenario
 
 __all__ = [
@@ -1414,10 +1414,6 @@ def simulate(
 # -- files -----------------------------------------------------------------------------------
 
 
-def _finite_or_none(value: float | None) -> float | None:
-    return None if value is None or not math.isfinite(value) else float(value)
-
-
 def _tracking_document(result: TrackResult) -> dict[str, Any]:
     return {
         "format": TRACKING_FORMAT,
@@ -1425,9 +1421,9 @@ def _tracking_document(result: TrackResult) -> dict[str, Any]:
         "drones": [
             {
                 "id": d.id,
-                "planned_arrival": _finite_or_none(d.planned_arrival),
-                "tracked_arrival": _finite_or_none(d.tracked_arrival),
-                "lag": _finite_or_none(d.lag),
+                "planned_arrival": finite_or_none(d.planned_arrival),
+                "tracked_arrival": finite_or_none(d.tracked_arrival),
+                "lag": finite_or_none(d.lag),
                 "max_position_error": d.max_position_error,
                 "rms_position_error": d.rms_position_error,
                 "max_velocity_error": d.max_velocity_error,
@@ -1436,10 +1432,10 @@ def _tracking_document(result: TrackResult) -> dict[str, Any]:
         ],
         "fleet": {
             "plant": result.plant,
-            "arrival_spread": _finite_or_none(result.arrival_spread),
-            "planned_arrival_spread": _finite_or_none(result.planned_arrival_spread),
-            "min_separation_ratio": _finite_or_none(result.min_separation_ratio),
-            "min_clearance": _finite_or_none(result.min_clearance),
+            "arrival_spread": finite_or_none(result.arrival_spread),
+            "planned_arrival_spread": finite_or_none(result.planned_arrival_spread),
+            "min_separation_ratio": finite_or_none(result.min_separation_ratio),
+            "min_clearance": finite_or_none(result.min_clearance),
             "mpc_solve_time_median": result.solve_time_median,
             "mpc_solve_time_p99": result.solve_time_p99,
             "mpc_relaxed_steps": result.n_relaxed,
