@@ -65,6 +65,19 @@ def test_run_task_reports_an_infeasible_scenario_as_a_failed_row(path: Path) -> 
     assert r.plan_seconds is not None and r.arrival_time is None
 
 
+def test_rows_of_two_files_of_one_name_are_told_apart_by_their_source(tmp_path: Path) -> None:
+    text = PAPER.read_text()
+    paths = []
+    for where in ("b", "a"):
+        (tmp_path / where).mkdir()
+        paths.append(tmp_path / where / "s.yaml")
+        paths[-1].write_text(text)
+    rows = _table([bt.run_task(t) for t in bt.file_tasks(paths)])
+    assert rows[0]["scenario"] == rows[1]["scenario"]
+    assert [r["source"] for r in rows] == [str(paths[1]), str(paths[0])]  # a/ before b/
+    assert bt.run_task(bt.BatchTask(SIX[0])).source is None  # generated: family and seed
+
+
 @pytest.mark.parametrize("name", ["empty.yaml", "binary_nul.yaml", "bounds_inverted.yaml",
                                   "missing.yaml"])
 def test_run_task_reports_a_bad_file_at_stage_input(name: str) -> None:

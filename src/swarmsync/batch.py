@@ -86,8 +86,8 @@ __all__ = [
 """The pipeline stages whose wall time :func:`~swarmsync.pipeline.plan_detailed` records."""
 
 RESULT_COLUMNS = (
-    "scenario", "family", "seed", "drones", "goals", "zones", "success", "stage", "reason",
-    "arrival_time", "min_separation_ratio", "min_clearance", "plan_seconds",
+    "scenario", "source", "family", "seed", "drones", "goals", "zones", "success", "stage",
+    "reason", "arrival_time", "min_separation_ratio", "min_clearance", "plan_seconds",
     *(f"{s}_seconds" for s in STAGES),
 )
 """Columns of every results table, in order."""
@@ -185,6 +185,10 @@ class BatchResult:
     ----------
     scenario:
         Scenario name (``name`` in the file, else the file stem; the generated name).
+    source:
+        The scenario file as the task gave it; ``None`` for a generated scenario.  Two files
+        may hold scenarios of one name (``a/s.yaml`` and ``b/s.yaml``): this tells their
+        rows apart.
     family, seed:
         Generator family and seed; ``None`` for a scenario file.
     drones, goals, zones:
@@ -221,6 +225,7 @@ class BatchResult:
     """
 
     scenario: str
+    source: str | None = None
     family: str | None = None
     seed: int | None = None
     drones: int | None = None
@@ -243,8 +248,8 @@ class BatchResult:
         """The result as one table row: :data:`RESULT_COLUMNS` (and, if simulated,
         :data:`SIMULATION_COLUMNS`) mapped to values, ``None`` where unknown."""
         out: dict[str, Any] = {
-            "scenario": self.scenario, "family": self.family, "seed": self.seed,
-            "drones": self.drones, "goals": self.goals, "zones": self.zones,
+            "scenario": self.scenario, "source": self.source, "family": self.family,
+            "seed": self.seed, "drones": self.drones, "goals": self.goals, "zones": self.zones,
             "success": self.success, "stage": self.stage, "reason": self.reason,
             "arrival_time": self.arrival_time,
             "min_separation_ratio": self.min_separation_ratio,
@@ -347,6 +352,8 @@ def _known_fields(task: BatchTask) -> dict[str, Any]:
         s = task.source
         known.update(family=s.family, seed=s.seed, drones=s.drones, goals=s.goals,
                      zones=s.zones)
+    else:
+        known["source"] = os.fspath(task.source)
     return known
 
 
@@ -726,9 +733,11 @@ def _natural(text: str) -> tuple[tuple[int, int, str], ...]:
 
 
 def sort_results(results: Iterable[BatchResult]) -> list[BatchResult]:
-    """Results sorted by (scenario, seed), numbers in names by value: the order of the tables."""
+    """Results sorted by (scenario, seed, source), numbers in names by value: the order of the
+    tables."""
     return sorted(results, key=lambda r: (_natural(r.scenario),
-                                          -1 if r.seed is None else r.seed))
+                                          -1 if r.seed is None else r.seed,
+                                          _natural(r.source or "")))
 
 
 def _cell(value: Any) -> str:
