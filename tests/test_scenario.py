@@ -151,6 +151,27 @@ def test_error_messages_carry_a_fix(doc: dict[str, Any], field: str, hint: str) 
     assert hint in info.value.message
 
 
+@pytest.mark.parametrize(
+    ("doc", "field"),
+    [
+        ({**_minimal(), "origin": {"lat": math.nan, "lon": 3.0}}, "origin.lat"),
+        ({**_minimal(), "origin": {"lat": 1.0, "lon": -math.inf}}, "origin.lon"),
+        ({**_minimal(), "drones": [{"id": "A", "start": [10, 10], "radius": "nan"}]},
+         "drones[0].radius"),
+        ({**_minimal(), "limits": {"max_speed": math.inf}}, "limits.max_speed"),
+    ],
+)
+def test_a_number_that_is_not_finite_is_named_so_not_out_of_range(doc: dict[str, Any],
+                                                                  field: str) -> None:
+    # pydantic checks the bound first, and NaN is neither above nor below it: the message
+    # must not say "use a larger number" for a value no number fixes by being larger
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(doc)
+    assert info.value.field == field
+    assert "finite number; use a finite number" in info.value.message
+    assert "larger" not in info.value.message and "smaller" not in info.value.message
+
+
 @pytest.mark.parametrize("data", [None, [], "bounds", 3, 2.5, True, b"x"])
 def test_non_mapping_documents_are_rejected(data: Any) -> None:
     with pytest.raises(ScenarioError) as info:

@@ -11,6 +11,7 @@ Units are metres and seconds, positions are in the local ENU world frame.
 from __future__ import annotations
 
 import json
+import math
 from collections import Counter
 from functools import cached_property
 from importlib import resources
@@ -255,6 +256,18 @@ _FIX_HINTS = {
 }
 
 
+#: pydantic's error types of a bound (``gt``, ``ge``, ``lt``, ``le``) that a number broke.
+_BOUND_TYPES = frozenset({"greater_than", "greater_than_equal", "less_than", "less_than_equal"})
+
+
+def _finite(value: Any) -> bool:
+    """Whether ``value`` (a bound check's input: a number, or text read as one) is finite."""
+    try:
+        return math.isfinite(float(value))
+    except (TypeError, ValueError, OverflowError):
+        return True  # not a number at all: the bound's own message stands
+
+
 def _field_path(loc: tuple[Any, ...]) -> str:
     out = ""
     for part in loc:
@@ -280,6 +293,9 @@ def _from_validation_error(err: ValidationError, source: str) -> ScenarioError:
         msg = "unknown field"
     elif first["type"] == "string_type" and isinstance(first.get("input"), bytes | bytearray):
         msg, hint = "is binary data (a !!binary value), not text", "write it as plain text"
+    elif first["type"] in _BOUND_TYPES and not _finite(first.get("input")):
+        # pydantic compares before it checks finiteness: NaN fails "greater than 0" first
+        msg, hint = f"{first['input']} is not a finite number", _FIX_HINTS["finite_number"]
     more = len(err.errors()) - 1
     text = msg + (f"; {hint}" if hint else "") + (f" ({more} more problem(s))" if more else "")
     return ScenarioError(text, source=source, field=path)
