@@ -188,6 +188,15 @@ def test_an_error_names_the_range_and_the_value() -> None:
     assert str(info.value) == "TimingOptions.ramp must be a number in [1, 5], got 0.0"
 
 
+def test_osqp_settings_osqp_refuses_are_named_with_its_reason_and_print_nothing(
+        capfd: pytest.CaptureFixture[str]) -> None:
+    # OSQP prints its reason ("ERROR in validate_settings: ...") on standard output and
+    # raises an exception holding a number: the reason belongs in the error, not the output
+    with pytest.raises(ValueError, match="OSQP's setup refused them: rho must be positive"):
+        MpcOptions(osqp_settings=(("rho", 0.0),))
+    assert capfd.readouterr() == ("", "")
+
+
 # -- the recovery ladder stays below MAX_ARRIVAL_TIME -------------------------------------------
 
 

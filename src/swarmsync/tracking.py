@@ -80,6 +80,8 @@ import io
 import json
 import math
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager, redirect_stdout
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Protocol
@@ -196,15 +198,40 @@ def _check_osqp_settings(pairs: Any) -> None:
     if not pairs:
         return
     one = sp.csc_matrix(np.ones((1, 1)))
-    try:
-        osqp.OSQP().setup(one, np.zeros(1), one, -np.ones(1), np.ones(1), verbose=False,
-                          **dict(pairs))
-    except Exception as e:  # ValueError, TypeError, AssertionError or OSQPException
-        # (an OSQPException carries only a code: OSQP prints the reason on standard output;
-        # pybind11's TypeErrors run on for lines)
-        reason = str(e).splitlines()[0] if str(e) else ""
+    with _osqp_output() as printed:
+        try:
+            osqp.OSQP().setup(one, np.zeros(1), one, -np.ones(1), np.ones(1), verbose=False,
+                              **dict(pairs))
+            error = None
+        except Exception as e:  # ValueError, TypeError, AssertionError or OSQPException
+            error = e
+    if error is not None:
+        # an OSQPException carries only a code, and OSQP prints the reason on standard
+        # output ("ERROR in validate_settings: rho must be positive"): that line is the
+        # reason; pybind11's TypeErrors run on for lines (the first is the reason)
+        said = [line.split(":", 1)[1].strip() for line in printed
+                if line.startswith("ERROR in validate_settings:")]
+        reason = said[0] if said else str(error).splitlines()[0] if str(error) else ""
         raise refuse(name, "settings OSQP accepts", pairs,
-                     f"OSQP's setup refused them: {type(e).__name__} {reason}".strip()) from e
+                     f"OSQP's setup refused them: {reason or type(error).__name__}") from error
+
+
+@contextmanager
+def _osqp_output() -> Iterator[list[str]]:
+    """Capture what OSQP prints inside the block (it writes through Python's
+    ``sys.stdout``): the lines its setup writes when it refuses a setting.  Lines that are
+    not OSQP's ``ERROR in`` reports are printed after the block (another thread may have
+    printed meanwhile): nothing printed is lost."""
+    lines: list[str] = []
+    sink = io.StringIO()
+    try:
+        with redirect_stdout(sink):
+            yield lines
+    finally:
+        lines.extend(sink.getvalue().splitlines())
+        others = [line for line in lines if not line.startswith("ERROR in ")]
+        if others:
+            print("\n".join(others))
 
 
 @dataclass(frozen=True)
