@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -93,6 +94,29 @@ def test_an_overfull_goal_exits_3_naming_its_capacity(tmp_path: Path) -> None:
     assert res.exit_code == 3, res.output
     assert "G1 at most 4" in res.output
     assert not (tmp_path / "plan.json").exists()
+
+
+@pytest.mark.parametrize("budget", ["0", "-1", "nan"])
+def test_a_time_budget_that_is_not_positive_exits_2(budget: str, tmp_path: Path) -> None:
+    for command in (["plan", str(PAPER), "-o", str(tmp_path / "out")],
+                    ["batch", str(PAPER), "-o", str(tmp_path / "r.csv")]):
+        res = runner.invoke(app, [*command, "--time-budget", budget])
+        assert res.exit_code == 2, res.output
+        assert "--time-budget: must be a positive number of seconds" in res.output
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_spent_time_budget_exits_3_naming_it_and_writes_no_plan(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["plan", str(PAPER), "-o", str(out), "--time-budget", "1e-6"])
+    assert res.exit_code == 3, res.output
+    assert "no plan within the time budget of 1e-06 s" in res.output
+    assert not (out / "plan.json").exists()
+    res = runner.invoke(app, ["batch", str(PAPER), "-o", str(tmp_path / "r.csv"),
+                              "--time-budget", "1e-6", "--workers", "1"])
+    assert res.exit_code == 0, res.output  # a row that failed, not a failed batch
+    (row,) = csv.DictReader((tmp_path / "r.csv").open())
+    assert row["success"] == "False" and "time budget" in row["reason"]
 
 
 def test_verbose_plan_reports_stages_and_attempts_on_stderr(tmp_path: Path) -> None:

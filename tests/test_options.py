@@ -63,6 +63,8 @@ BAD: list[tuple[type, str, Any]] = [
     # finding 5: values quietly replaced or ignored
     (TimingOptions, "piece_duration", 0.0), (TimingOptions, "piece_duration", -2.0),
     (PlannerOptions, "threads", 0), (PlannerOptions, "threads", -1),
+    (PlannerOptions, "time_budget", 0.0), (PlannerOptions, "time_budget", NAN),
+    (PlannerOptions, "time_budget", -1.0),
     (TimingOptions, "max_pieces", -5), (TimingOptions, "min_pieces", -3),
     (PlannerOptions, "approach_speed", -1.0), (PlannerOptions, "approach_speed", 0.0),
     (AssignmentOptions, "separation_margin", -100.0),
@@ -135,6 +137,7 @@ GOOD: list[tuple[type, dict[str, Any]]] = [
     (PlannerOptions, {"window_pad": None, "group_time_limit": INF, "loose_split": INF,
                       "threads": 1, "repair_from_drones": 0, "joint_drones": 0}),
     (PlannerOptions, {"threads": None, "window_pad": 0, "window_cone_rounds": 0}),
+    (PlannerOptions, {"time_budget": INF}), (PlannerOptions, {"time_budget": 1e-3}),
     (TimingOptions, {"ramp": 1.0, "min_pieces": MAX_PIECES, "max_pieces": MAX_PIECES}),
     (TimingOptions, {"piece_duration": 1e-3, "repair_sweeps": 5}),
     (RoadmapOptions, {"margin": 0.0}), (RsfcOptions, {"margin": 0.0, "reach": INF}),

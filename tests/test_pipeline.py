@@ -894,3 +894,57 @@ def test_a_goal_whose_approaches_leave_the_world_names_its_arrival_radius() -> N
     with pytest.raises(NoPathError) as info:
         ss.plan(ss.parse_scenario(doc))
     assert "arrival_radius" in str(info.value) and "Z1" not in str(info.value)
+
+
+# -- the time budget -----------------------------------------------------------------------------
+
+
+def test_a_plan_found_within_its_time_budget_is_the_plan_found_without_one() -> None:
+    sc = ss.packaged_scenario("paper")
+    free = ss.plan(sc).to_dict()
+    timed = ss.plan(sc, ss.PlannerOptions(time_budget=600.0)).to_dict()
+    for d in (free, timed):
+        d["stats"].pop("stage_seconds")
+    assert timed == free
+
+
+def test_a_spent_time_budget_ends_the_plan_with_a_message_naming_it() -> None:
+    # the budget is checked before the first attempt: the route alone takes longer than 1 µs
+    with pytest.raises(InfeasiblePlanError) as info:
+        ss.plan(ss.packaged_scenario("paper"), ss.PlannerOptions(time_budget=1e-6))
+    assert info.value.constraint == "time_budget"
+    assert "no plan within the time budget of 1e-06 s (PlannerOptions.time_budget)" in str(
+        info.value)
+    assert "before attempt 1" in str(info.value) and "raise time_budget" in str(info.value)
+
+
+def test_a_budget_spent_in_an_attempt_names_the_attempts_that_failed(monkeypatch,
+                                                                   paper) -> None:
+    # the first attempt fails (drone 0 cannot follow its corridors, as if), then the clock
+    # jumps past the budget: the error names that attempt's reason, and no second is made
+    import swarmsync.pipeline as pipeline
+
+    real_each = pipeline._solve_each
+    solved: list[int] = []
+
+    def failing_once(prob, opt, log=None):
+        solved.append(1)
+        if len(solved) == 1:
+            return None, [0], False
+        return real_each(prob, opt, log)
+
+    real_check = pipeline._Planner._within_budget
+
+    def late(self, stage, where=None):
+        if self.ladder.attempts:
+            self.clock.start -= 1e6
+        real_check(self, stage, where)
+
+    monkeypatch.setattr(pipeline, "_solve_each", failing_once)
+    monkeypatch.setattr(pipeline._Planner, "_within_budget", late)
+    with pytest.raises(InfeasiblePlanError) as info:
+        pipeline.plan_detailed(paper, pipeline.PlannerOptions(time_budget=3600.0))
+    assert info.value.constraint == "time_budget" and len(solved) == 1
+    text = str(info.value)
+    assert "before attempt 2" in text
+    assert "attempts that did not plan: UAV1 cannot follow the corridors on" in text

@@ -222,8 +222,8 @@ def _progress(verbose: bool) -> Iterator[None]:
 
 def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
              packaged: str | None = None, reproducible: bool = False,
-             verbose: bool = False) -> tuple[Any, Any, Any]:
-    from swarmsync.pipeline import plan_detailed
+             verbose: bool = False, time_budget: float | None = None) -> tuple[Any, Any, Any]:
+    from swarmsync.pipeline import PlannerOptions, plan_detailed
     from swarmsync.plan import save_plan
     from swarmsync.scenario import load_scenario, packaged_scenario
 
@@ -231,8 +231,9 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
 
     def go() -> tuple[Any, Any, Any]:
         sc = packaged_scenario(packaged) if packaged else load_scenario(scenario_path or "")
+        options = None if time_budget is None else PlannerOptions(time_budget=time_budget)
         with _progress(verbose):
-            result = plan_detailed(sc)
+            result = plan_detailed(sc, options)
         save_plan(result.plan, out_dir / "plan.json", reproducible=reproducible)
         return sc, result, result.report
 
@@ -262,6 +263,13 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
     return sc, result, report
 
 
+def _check_budget(seconds: float | None) -> None:
+    """Refuse a ``--time-budget`` that is not a positive number of seconds (exit 2)."""
+    if seconds is not None and not seconds > 0:  # (NaN too)
+        raise _input_error(f"--time-budget: must be a positive number of seconds, got "
+                           f"{seconds:g}; leave it out for no limit")
+
+
 @app.command("plan")
 def plan_cmd(
     scenario: Annotated[Path, typer.Argument(help="Scenario file (YAML or JSON).")],
@@ -272,13 +280,19 @@ def plan_cmd(
     verbose: Annotated[bool, typer.Option(
         "-v", "--verbose",
         help="Print each stage and each recovery attempt to stderr as it happens.")] = False,
+    time_budget: Annotated[float | None, typer.Option(
+        "--time-budget", metavar="SECONDS",
+        help="Give up (exit 3) when no plan is found within this many seconds [s]; "
+        "default: no limit.", show_default=False)] = None,
 ) -> None:
     """Plan a scenario: write OUT/plan.json (verified) and figures, print a summary.
 
-    On a terminal a status line shows the attempt and the stage while it plans (large
-    fleets take seconds to minutes); ``--verbose`` prints them line by line instead.
+    On a terminal a status line shows the attempt and the stage while it plans (large fleets
+    take seconds to minutes); --verbose prints them line by line instead.
     """
-    _plan_to(scenario, output, figures, reproducible=reproducible, verbose=verbose)
+    _check_budget(time_budget)
+    _plan_to(scenario, output, figures, reproducible=reproducible, verbose=verbose,
+             time_budget=time_budget)
 
 
 @app.command("verify")
@@ -572,6 +586,10 @@ def batch_cmd(
                         ] = False,
     output: Annotated[Path, typer.Option("-o", "--output", help="Results CSV to write.")] = Path(
         "results.csv"),
+    time_budget: Annotated[float | None, typer.Option(
+        "--time-budget", metavar="SECONDS",
+        help="Seconds [s] each scenario may take to find a plan before its row fails at "
+        "the budget; default: no limit.", show_default=False)] = None,
 ) -> None:
     """Plan and verify many scenarios in parallel; write one CSV row per scenario.
 
@@ -592,6 +610,8 @@ def batch_cmd(
 
     from swarmsync import batch as bt
 
+    _check_budget(time_budget)
+
     def prepare() -> tuple[list[bt.BatchTask], bt.ExecutorSpec]:
         for p in scenarios or []:
             if p.is_dir():
@@ -599,9 +619,12 @@ def batch_cmd(
                                     source=str(p))
             if not p.is_file():
                 raise ScenarioError("file not found; check the path", source=str(p))
-        tasks = bt.file_tasks(scenarios or [], simulate=simulate)
+        from swarmsync.pipeline import PlannerOptions
+
+        planner = None if time_budget is None else PlannerOptions(time_budget=time_budget)
+        tasks = bt.file_tasks(scenarios or [], simulate=simulate, planner=planner)
         for spec in generate or []:
-            tasks += bt.generator_tasks(spec, simulate=simulate)
+            tasks += bt.generator_tasks(spec, simulate=simulate, planner=planner)
         if not tasks:
             raise bt.BatchSpecError("nothing to run; give scenario files or --generate "
                                     "family:N", source="batch")

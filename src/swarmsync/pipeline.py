@@ -279,6 +279,15 @@ class PlannerOptions:
         are built on the calling thread, which hands their solves to the others (and
         solves too when they fall behind); fleets of fewer than 384 drones' reschedules
         use one thread: more only slow them down.
+    time_budget:
+        Wall-clock seconds [s] the planner may spend looking for a plan, > 0 (``inf``: no
+        limit).  It is checked between the stages of an attempt, between the decomposed
+        solve's calls to the solver, and before each attempt, never inside a solve: a plan
+        found within the budget is the plan found without it, but one that would have come
+        later is not found (an :class:`~swarmsync.errors.InfeasiblePlanError` with
+        ``constraint="time_budget"`` names the attempts made).  A call can run past it by
+        as much as its longest stage (one solver call: seconds at 256 drones).  A plan
+        found is verified whatever the budget.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
@@ -315,6 +324,7 @@ class PlannerOptions:
     window_cone_rounds: int = 2
     joint_drones: int = 48
     threads: int | None = None
+    time_budget: float = math.inf
 
     def __post_init__(self) -> None:
         check(self, roadmap=instance(RoadmapOptions), search=instance(SearchOptions),
@@ -334,7 +344,8 @@ class PlannerOptions:
               group_time_limit=positive(infinite=True), loose_split=real(0.0, infinite=True),
               loose_drones=whole(0), window_pad=whole(0, optional=True), window_holds=flag(),
               window_cone_rounds=whole(0, MAX_CONE_ROUNDS), joint_drones=whole(0),
-              threads=whole(1, optional=True, why="None: one per CPU"))
+              threads=whole(1, optional=True, why="None: one per CPU"),
+              time_budget=positive(infinite=True))
         if self.assignment.min_approach_angle < self.verify.min_approach_angle:
             raise refuse("PlannerOptions.assignment.min_approach_angle",
                          f"at least verify.min_approach_angle, {self.verify.min_approach_angle:g}",
@@ -400,8 +411,12 @@ class _Clock:
 
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
-        self._t = time.perf_counter()
+        self._t = self.start = time.perf_counter()
         self._lock = threading.Lock()  # (laps come from worker threads too)
+
+    def elapsed(self) -> float:
+        """Seconds since the clock started."""
+        return time.perf_counter() - self.start
 
     def lap(self, name: str) -> None:
         with self._lock:
@@ -1064,7 +1079,36 @@ class _Planner:
             self.solved[keys[at]] = cps
         self.log.reused += len(qps) - len(todo)
         self.clock.lap("qp_solve")
+        self._within_budget("qp_solve")
         return [self.solved[key] for key in keys]
+
+    def _proved(self) -> None:
+        """After a proof of the decomposed solve: its time is solving."""
+        self.clock.lap("qp_solve")
+        self._within_budget("qp_solve")
+
+    def _within_budget(self, stage: str, where: str | None = None) -> None:
+        """Raise once ``opt.time_budget`` is spent (called between stages and solver calls
+        on the planning thread, never inside a solve).
+
+        Raises
+        ------
+        InfeasiblePlanError
+            ``constraint="time_budget"``, at ``stage``; the message says ``where`` (default:
+            in the attempt being made) and the reasons of the attempts made.
+        """
+        budget = self.opt.time_budget
+        spent = self.clock.elapsed()
+        if spent <= budget:
+            return
+        where = where or f"in attempt {self.ladder.made}"
+        tried = "; ".join(self.ladder.attempts)
+        raise InfeasiblePlanError(
+            f"no plan within the time budget of {budget:g} s (PlannerOptions.time_budget): "
+            f"stopped at {spent:.1f} s, {where} ({stage})"
+            + (f"; attempts that did not plan: {tried}" if tried else "")
+            + "; raise time_budget (swarmsync plan --time-budget) to let the planner go on",
+            stage=stage, constraint="time_budget")
 
     def fly(self, route: _Route) -> _Flight:
         """Stages 5-8, attempt after attempt along the recovery ladder, until one plans.
@@ -1080,6 +1124,7 @@ class _Planner:
         deconfliction = _Deconfliction(route.paths, sc.drone_radii, route.widths, lim,
                                        opt.threads)
         while True:
+            self._within_budget("timing", f"before attempt {ladder.made + 1}")
             if not ladder.next_attempt():
                 raise _infeasible(sc, ladder.attempts, ladder.failure, opt)
             timing = ladder.timing
@@ -1110,6 +1155,7 @@ class _Planner:
                 self.stats["rescheduled_drones"] = moved
                 self.stats["repair_rounds"] = sweeps  # asked for (they stop when idle)
                 ladder.lanes_crowded = ladder.lanes_crowded or bool(crowded)
+                self._within_budget("timing")
             if crowded and lane_check:
                 self._crowded(route, grid, timing, crowded)
                 self.clock.lap("timing")
@@ -1177,6 +1223,7 @@ class _Planner:
                                         opt, log, candidates)
         self.stats["lane_order_repaired"] = [ids[d] for d in in_order]
         clock.lap("initial")
+        self._within_budget("initial")
         rel_all = build_relative_constraints(initial, sc.drone_radii, corners, sc.bounds,
                                              opt.rsfc, pinned=pinned_control_points(prob),
                                              candidates=candidates)
@@ -1188,7 +1235,7 @@ class _Planner:
                 prob, initial, rel, deferred, self.solve, self.build, opt.rsfc.margin,
                 opt.lazy_rounds, pad=opt.window_pad, loose=opt.loose_split,
                 loose_drones=opt.loose_drones, proof_iterations=opt.group_iterations,
-                proved=lambda: clock.lap("qp_solve"),
+                proved=self._proved,
                 # a fleet beyond the joint program fails the attempt either way: the proof
                 # with the cones would only word its message (but the last one's, the error)
                 conic_proof=len(ids) <= opt.joint_drones or ladder.last(),
