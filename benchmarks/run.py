@@ -893,8 +893,25 @@ def _md_table(head: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
+#: The heading of ``BENCHMARKS.md`` from which it is written by hand (figures measured by
+#: hand, with their commands): :func:`write_markdown` keeps it and everything after it.
+HAND_SECTION = "## Reliability, normal strategies and tracking (measured by hand, same machine)"
+
+
+def hand_section(path: Path) -> str:
+    """The part of the report at ``path`` written by hand (from :data:`HAND_SECTION` to the
+    end), or ``""`` when there is none."""
+    if not path.exists():
+        return ""
+    text = path.read_text(encoding="utf-8")
+    at = text.find(f"\n{HAND_SECTION}\n")
+    return "" if at < 0 else text[at + 1 :]
+
+
 def write_markdown(doc: dict[str, Any], path: Path, figure: Path) -> None:
-    """``BENCHMARKS.md``: the figures, the command, the machine and the targets."""
+    """``BENCHMARKS.md``: the figures, the command, the machine and the targets; the part
+    written by hand (:func:`hand_section`) is kept after them."""
+    kept = hand_section(path)
     m = doc["machine"]
     cases = doc["cases"]
     pk = m["packages"]
@@ -1028,7 +1045,9 @@ def write_markdown(doc: dict[str, Any], path: Path, figure: Path) -> None:
         lines += ["## Failures", ""]
         lines += [f"- **{c['name']}** ({c.get('status')}): {_short(c, 600)}" for c in bad]
         lines.append("")
-    path.write_text("\n".join(lines))
+    if kept:
+        lines.append(kept.rstrip("\n") + "\n")
+    path.write_text("\n".join(lines), encoding="utf-8")
 
 
 # -- entry point -------------------------------------------------------------------------------
