@@ -966,7 +966,8 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     Raises
     ------
     NoPathError, InfeasiblePlanError
-        When no verified plan can be found; the message names the drones, goals, pairs or
+        When no verified plan can be found (or none within ``options.time_budget``:
+        ``constraint="time_budget"``); the message names the drones, goals, pairs or
         zones and the stage.
     ScenarioError
         When the common arrival time (forced, or what the limits give) would be more than
@@ -1683,7 +1684,8 @@ def plan(sc: Scenario, options: PlannerOptions | None = None) -> Plan:
     Raises
     ------
     NoPathError, InfeasiblePlanError
-        When no verified plan exists; the error names the cause.
+        When no verified plan exists, or none was found within ``options.time_budget``
+        (``constraint="time_budget"``); the error names the cause.
     TypeError
         ``sc`` is not a :class:`~swarmsync.scenario.Scenario` or ``options`` not a
         :class:`PlannerOptions` (or ``None``).
