@@ -773,6 +773,35 @@ def test_a_group_with_no_pair_to_blame_is_named_itself(monkeypatch: pytest.Monke
     assert f"drones {', '.join(names)} cannot all be separated" in str(err)
     assert "tried: attempt one" in str(err)
     assert err.stage == "joint_qp" and list(err.drones) == names
+    assert "around" not in str(err)  # (these references break none of their constraints)
+
+
+def test_a_group_with_no_pair_to_blame_is_told_where_and_when_its_drones_meet(
+        monkeypatch: pytest.MonkeyPatch, paper: ss.Scenario, paper_result: Any) -> None:
+    """The message of a group too large to blame a pair says where and when their
+    references break their relative constraints: a point inside their corridors there, and
+    times inside the pieces where they break."""
+    import swarmsync.pipeline as pl
+
+    monkeypatch.setattr(pl, "_elastic_blame", lambda *args: [])
+    rel = paper_result.relative
+    broken = rel.piece >= 41  # as if the references of those pieces collided
+    rel = replace(rel, reference_margin=np.where(broken, -1.0, 5.0))
+    grid, prob = paper_result.grid, paper_result.problem
+    err = str(pl._infeasible(paper, ["attempt one"],
+                             pl._Failure(prob, rel, grid, [], group=[0, 2, 3, 4]),
+                             pl.PlannerOptions()))
+    where = err.split("where their corridors meet, around (")[1]
+    x, y = (float(v) for v in where.split(")")[0].split(", "))
+    t0, t1 = (float(v) for v in where.split("at t = ")[1].split(" s")[0].split("-"))
+    boxes = [prob.corridors[d].corners[grid.segment[d][k]]
+             for ends in (rel.i[broken], rel.j[broken])
+             for d, k in zip(ends, rel.piece[broken], strict=True)]
+    lo, hi = np.min([b.min(axis=0) for b in boxes], axis=0), np.max(
+        [b.max(axis=0) for b in boxes], axis=0)
+    assert lo[0] - 0.5 <= x <= hi[0] + 0.5 and lo[1] - 0.5 <= y <= hi[1] + 0.5
+    pieces = rel.piece[broken]
+    assert grid.breaks[pieces.min()] - 0.5 <= t0 < t1 <= grid.breaks[pieces.max() + 1] + 0.5
 
 
 def test_after_a_failed_attempt_from_flights_the_ladder_goes_on_as_without_it(

@@ -1645,8 +1645,9 @@ def _infeasible(sc: Scenario, attempts: list[str],
         # the diagnosis (within its time limit) singles out no pair: the group is the answer
         names = [sc.drones[d].id for d in failure.group]
         return InfeasiblePlanError(
-            f"drones {_names(names)} cannot all be separated (no single pair to blame); "
-            f"tried: {tried}", stage="joint_qp", constraint="separation", drones=names)
+            f"drones {_names(names)} cannot all be separated (no single pair to blame)"
+            f"{_where_they_meet(prob, rel, grid)}; tried: {tried}", stage="joint_qp",
+            constraint="separation", drones=names)
     if not blamed:
         return InfeasiblePlanError(f"no feasible joint trajectory (tried: {tried})",
                                    stage="joint_qp", constraint="separation")
@@ -1659,6 +1660,27 @@ def _infeasible(sc: Scenario, attempts: list[str],
         f"drones {sc.drones[i].id} and {sc.drones[j].id} cannot be separated in {piece} "
         f"(t = {t0:.1f}-{t1:.1f} s): their corridors leave no room to pass; tried: {tried}",
         stage="joint_qp", constraint="separation", drones=[sc.drones[i].id, sc.drones[j].id])
+
+
+def _where_they_meet(prob: TrajectoryProblem, rel: RelativeConstraints, grid: TimeGrid) -> str:
+    """Where and when the drones of relative constraints ``rel`` (fleet indices) come too
+    close in their reference flights, for a message: ``" where their corridors meet, around
+    (x, y) m at t = a-b s"`` (the middle of their corridors there, and the middle 80 % of
+    those times), or ``""`` when the reference breaks none of them.  A group too large
+    for a single pair to blame is a crowd, and the map shows it there."""
+    if rel.reference_margin is None:
+        return ""
+    breached = rel.select(rel.reference_margin < 0.0)
+    if not len(breached):
+        return ""
+    centres = [prob.corridors[d].corners[grid.segment[d][k]].mean(axis=0)
+               for ends in (breached.i, breached.j)
+               for d, k in zip(ends.tolist(), breached.piece.tolist(), strict=True)]
+    x, y = np.median(np.array(centres), axis=0)
+    first, last = np.quantile(breached.piece, [0.1, 0.9])
+    t0, t1 = grid.breaks[int(first)], grid.breaks[int(last) + 1]
+    return (f" where their corridors meet, around ({x:.0f}, {y:.0f}) m at "
+            f"t = {t0:.0f}-{t1:.0f} s")
 
 
 def _make_plan(sc: Scenario, asg: Assignment, arrivals: np.ndarray, paths: list[np.ndarray],
