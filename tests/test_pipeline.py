@@ -977,3 +977,65 @@ def test_a_budget_spent_in_an_attempt_names_the_attempts_that_failed(monkeypatch
     text = str(info.value)
     assert "before attempt 2" in text
     assert "attempts that did not plan: UAV1 cannot follow the corridors on" in text
+
+
+# -- a second ladder on paths spread off crowded edges -------------------------------------------
+
+
+def _first_ladder_fails(monkeypatch: pytest.MonkeyPatch, error: Exception | None = None) -> list:
+    """Make the planner's first ladder end without a plan after an attempt (or raise
+    ``error``); the routes each ladder flew."""
+    import swarmsync.pipeline as pl
+
+    real = pl._Planner.fly
+    flown: list = []
+
+    def fly(self, route, last=True):
+        flown.append(route)
+        if len(flown) == 1:
+            self.ladder.attempts.append("attempt one")
+            assert not last  # a second ladder may follow: no diagnosis yet
+            raise error or pl._LadderEnded()
+        return real(self, route, last)
+
+    monkeypatch.setattr(pl._Planner, "fly", fly)
+    return flown
+
+
+def test_a_failed_ladder_is_run_again_on_paths_spread_off_crowded_edges(monkeypatch,
+                                                                        paper) -> None:
+    from swarmsync.search import SearchOptions
+
+    flown = _first_ladder_fails(monkeypatch)
+    opt = ss.PlannerOptions(search=SearchOptions(crowd_limit=1))  # 2 drones on an edge crowd
+    res = ss.plan_detailed(paper, opt)
+    assert ss.verify_plan(paper, res.plan).ok
+    first, second = flown
+    moved = res.plan.stats["paths_spread"]
+    assert moved > 0
+    pairs = zip(first.paths, second.paths, strict=True)
+    assert sum(not np.array_equal(a, b) for a, b in pairs) >= 1
+    assert [p.tolist() for p in res.paths] == [p.tolist() for p in second.paths]
+    assert res.plan.stats["recovery"] == [
+        "attempt one", f"the shortest paths did not plan: {moved} drones re-routed off roadmap "
+        "edges that more than 1 drones shared, and the ladder again"]
+    # the same goals and arrival points
+    assert np.array_equal(second.assignment.goal, first.assignment.goal)
+    np.testing.assert_array_equal(second.arrivals, first.arrivals)
+
+
+@pytest.mark.parametrize("case", ["uncrowded", "budget"])
+def test_no_second_ladder_without_crowded_edges_or_time(monkeypatch, paper, case) -> None:
+    from swarmsync.search import SearchOptions
+
+    error = (None if case == "uncrowded" else
+             InfeasiblePlanError("spent", stage="qp_solve", constraint="time_budget"))
+    flown = _first_ladder_fails(monkeypatch, error)
+    opt = ss.PlannerOptions(search=SearchOptions(crowd_limit=1 if case == "budget" else 50))
+    with pytest.raises(InfeasiblePlanError) as info:
+        ss.plan_detailed(paper, opt)
+    assert len(flown) == 1
+    if error is not None:
+        assert info.value is error
+    else:  # the first ladder's own diagnosis, made once no second ladder follows
+        assert "attempt one" in str(info.value)

@@ -78,3 +78,70 @@ def test_shortened_paths_are_clear_and_no_longer(paper) -> None:
         assert np.linalg.norm(np.diff(short, axis=0), axis=1).sum() <= \
             np.linalg.norm(np.diff(pts, axis=0), axis=1).sum() + 1e-9
         np.testing.assert_array_equal(short[-2:], pts[-2:])
+
+
+# -- spreading crowded paths ---------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def crowded() -> tuple:
+    """64 drones from one edge of the field to 16 goals: 16 of them share the busiest
+    roadmap edges of their shortest paths."""
+    import swarmsync as ss
+    from swarmsync.assignment import assign_goals
+    from swarmsync.generate import generate_scenario
+
+    sc = generate_scenario("open", drones=64, goals=16, zones=50, seed=0)
+    opt = ss.PlannerOptions()
+    rm = build_roadmap(sc, opt.roadmap)
+    table = search_paths(rm, opt.search)
+    asg = assign_goals(sc, rm, table, opt.assignment)
+    return rm, table, asg
+
+
+def _busiest(rm, paths) -> int:
+    use: dict[frozenset, int] = {}
+    for p in paths:
+        for u, v in zip(p[1:-2].tolist(), p[2:-1].tolist(), strict=True):
+            use[frozenset((u, v))] = use.get(frozenset((u, v)), 0) + 1
+    return max(use.values())
+
+
+def _length(rm, p) -> float:
+    return float(np.linalg.norm(np.diff(rm.nodes[p], axis=0), axis=1).sum())
+
+
+def test_spread_paths_take_drones_off_crowded_edges_within_the_longest_path(crowded) -> None:
+    from swarmsync.search import SearchOptions, spread_paths
+
+    rm, table, asg = crowded
+    shortest = [extract_path(rm, table, d, int(asg.goal[d]), int(asg.slot[d]))
+                for d in range(len(asg.goal))]
+    paths, moved = spread_paths(rm, table, asg.goal, asg.slot, SearchOptions(crowd_limit=8))
+    assert moved > 0
+    assert _busiest(rm, paths) < _busiest(rm, shortest)
+    edges = {frozenset(e) for e in rm.edges.tolist()}
+    longest = max(_length(rm, p) for p in shortest)
+    for d, (p, q) in enumerate(zip(paths, shortest, strict=True)):
+        # the same start, approach node and goal: the assignment stands
+        assert p[0] == q[0] and p[-2:].tolist() == q[-2:].tolist()
+        assert p[-2] == rm.approach[int(asg.goal[d])][int(asg.slot[d])]
+        assert all(frozenset(h) in edges for h in zip(p[:-1].tolist(), p[1:].tolist(), strict=True))
+        if not np.array_equal(p, q):  # re-routed: the common arrival time does not grow
+            assert _length(rm, p) <= 0.99 * longest + 1e-9
+    again, moved_again = spread_paths(rm, table, asg.goal, asg.slot, SearchOptions(crowd_limit=8))
+    assert moved_again == moved
+    assert all(np.array_equal(a, b) for a, b in zip(again, paths, strict=True))
+
+
+def test_paths_under_the_crowd_limit_or_with_no_rounds_stay_the_shortest(crowded) -> None:
+    from swarmsync.search import SearchOptions, spread_paths
+
+    rm, table, asg = crowded
+    shortest = [extract_path(rm, table, d, int(asg.goal[d]), int(asg.slot[d]))
+                for d in range(len(asg.goal))]
+    for opt in (SearchOptions(crowd_limit=_busiest(rm, shortest)),
+                SearchOptions(crowd_limit=1, spread_rounds=0)):
+        paths, moved = spread_paths(rm, table, asg.goal, asg.slot, opt)
+        assert moved == 0
+        assert all(np.array_equal(a, b) for a, b in zip(paths, shortest, strict=True))

@@ -49,7 +49,14 @@ from swarmsync.relative_corridors import (
 from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
 from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
 from swarmsync.scenario import MAX_ARRIVAL_TIME, Limits, Scenario
-from swarmsync.search import SearchOptions, extract_path, search_paths, shorten_path
+from swarmsync.search import (
+    PathTable,
+    SearchOptions,
+    extract_path,
+    search_paths,
+    shorten_path,
+    spread_paths,
+)
 from swarmsync.solvers import (
     MAX_CONE_ROUNDS,
     MAX_ITERATIONS,
@@ -378,6 +385,11 @@ class PlanResult:
         return build_trajectory_qp(self.problem, self.relative)
 
 
+class _LadderEnded(Exception):
+    """The recovery ladder ended without a plan, and its diagnosis is the caller's to make
+    (:meth:`_Planner.fly` with ``last=False``)."""
+
+
 @dataclass(frozen=True)
 class _Failure:
     """What a failed rung of the ladder leaves for the diagnosis.
@@ -444,11 +456,13 @@ def _arrival_points(sc: Scenario, rm: Roadmap, asg: Assignment) -> np.ndarray:
 
 
 def _paths(sc: Scenario, rm: Roadmap, table: Any, asg: Assignment,
-           arrivals: np.ndarray) -> list[np.ndarray]:
+           arrivals: np.ndarray, nodes_of: list[np.ndarray] | None = None) -> list[np.ndarray]:
+    """Each drone's path (points, string-pulled) to its arrival point: through the roadmap
+    nodes ``nodes_of[d]``, or by default its shortest path to its approach."""
     paths = []
     for d in range(len(sc.drones)):
         g, a = int(asg.goal[d]), int(asg.slot[d])
-        nodes = extract_path(rm, table, d, g, a)
+        nodes = extract_path(rm, table, d, g, a) if nodes_of is None else nodes_of[d]
         pts = rm.nodes[nodes].copy()
         pts[-1] = arrivals[d]
         shared = len(asg.drones_at(g)) > 1
@@ -979,7 +993,7 @@ def plan_detailed(sc: Scenario, options: PlannerOptions | None = None) -> PlanRe
     _check_arguments("plan_detailed", sc, options)
     planner = _Planner(sc, options or PlannerOptions())
     route = planner.route()
-    return planner.verified(route, planner.fly(route))
+    return planner.verified(*planner.fly_spread(route))
 
 
 def _check_arguments(func: str, sc: Any, options: Any) -> None:
@@ -1000,6 +1014,16 @@ class _Route:
     corridors: list[Corridors]
     lengths: list[np.ndarray]  # per drone, its segments' lengths [m]
     widths: list[np.ndarray]  # per drone, its corridors' widths across the path [m]
+    table: PathTable | None = None  # the search's paths (to spread them, see _Planner.spread)
+
+    @classmethod
+    def of(cls, roadmap: Roadmap, assignment: Assignment, arrivals: np.ndarray,
+           paths: list[np.ndarray], corridors: list[Corridors], table: PathTable) -> _Route:
+        return cls(roadmap=roadmap, assignment=assignment, arrivals=arrivals, paths=paths,
+                   corridors=corridors,
+                   lengths=[np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths],
+                   widths=[np.linalg.norm(c.corners[:, 3] - c.corners[:, 0], axis=1)
+                           for c in corridors], table=table)
 
 
 @dataclass(frozen=True)
@@ -1051,11 +1075,60 @@ class _Planner:
         corridors = build_corridors(paths, sc.drone_radii, sc.zone_centers, sc.zone_radii,
                                     sc.bounds, opt.roadmap.margin, opt.corridors)
         clock.lap("corridors")
-        return _Route(
-            roadmap=rm, assignment=asg, arrivals=arrivals, paths=paths, corridors=corridors,
-            lengths=[np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths],
-            widths=[np.linalg.norm(c.corners[:, 3] - c.corners[:, 0], axis=1)
-                    for c in corridors])
+        return _Route.of(rm, asg, arrivals, paths, corridors, table)
+
+    def spread(self, route: _Route) -> _Route | None:
+        """``route`` with drones re-routed off crowded roadmap edges
+        (:func:`~swarmsync.search.spread_paths`; the same goals, approaches and arrival
+        points), or ``None`` when no edge is crowded or no drone could move."""
+        sc, opt, clock = self.sc, self.opt, self.clock
+        assert route.table is not None
+        asg = route.assignment
+        nodes, moved = spread_paths(route.roadmap, route.table, asg.goal, asg.slot, opt.search)
+        if not moved:
+            return None
+        paths = _paths(sc, route.roadmap, route.table, asg, route.arrivals, nodes)
+        clock.lap("search")
+        corridors = build_corridors(paths, sc.drone_radii, sc.zone_centers, sc.zone_radii,
+                                    sc.bounds, opt.roadmap.margin, opt.corridors)
+        clock.lap("corridors")
+        self.stats["paths_spread"] = moved
+        return _Route.of(route.roadmap, asg, route.arrivals, paths, corridors, route.table)
+
+    def fly_spread(self, route: _Route) -> tuple[_Route, _Flight]:
+        """:meth:`fly` along ``route``; when its ladder ends without a plan, a second ladder
+        along the paths spread off crowded edges (:meth:`spread`).  The route flown and its
+        flight.
+
+        The shortest paths crowd a few gaps (at 256 drones, seeds 8 and 13 failed every
+        attempt on groups of 60-90 drones there; spread, they plan).  Spread from the first
+        attempt they plan worse on other seeds (256 drones seeds 0, 1, 2 and 7 needed 2-4
+        attempts instead of 1-2, seed 4 failed), so the spread paths are the fallback of a
+        failed ladder only: a plan found on the shortest paths is the same.
+
+        Raises
+        ------
+        InfeasiblePlanError
+            When both ladders end without a plan (the diagnosis of the second, naming every
+            attempt), when the first does and no edge is crowded (its diagnosis), or when
+            the time budget is spent (no second ladder).
+        """
+        try:
+            return route, self.fly(route, last=False)
+        except _LadderEnded:
+            spread = self.spread(route)
+            if spread is None:
+                ladder = self.ladder
+                raise _infeasible(self.sc, ladder.attempts, ladder.failure, self.opt) from None
+        moved, limit = self.stats["paths_spread"], self.opt.search.crowd_limit
+        note = (f"the shortest paths did not plan: {moved} drones re-routed off roadmap "
+                f"edges that more than {limit} drones shared, and the ladder again")
+        _log.info("%s", note, extra={"attempt": 0})
+        tried = self.ladder.attempts
+        self.ladder = _Ladder(self.opt, _first_rung(self.opt, len(self.sc.drones)),
+                              self.sc.arrival_time)
+        self.ladder.attempts = [*tried, note]
+        return spread, self.fly(spread)
 
     def build(self, *args: Any, **kwargs: Any) -> TrajectoryQP:
         """A trajectory program (:func:`~swarmsync.trajopt.build_trajectory_qp`), timed."""
@@ -1111,13 +1184,16 @@ class _Planner:
             + "; raise time_budget (swarmsync plan --time-budget) to let the planner go on",
             stage=stage, constraint="time_budget")
 
-    def fly(self, route: _Route) -> _Flight:
+    def fly(self, route: _Route, last: bool = True) -> _Flight:
         """Stages 5-8, attempt after attempt along the recovery ladder, until one plans.
 
         Raises
         ------
         InfeasiblePlanError
-            When the ladder ends without a plan.
+            When the ladder ends without a plan (its diagnosis names the drones to blame).
+        _LadderEnded
+            Instead, when the ladder ends without a plan and it is not the ``last``: the
+            diagnosis (seconds to minutes at 256 drones) is left for the caller to make.
         """
         sc, opt, lim, ids = self.sc, self.opt, self.sc.limits, self.ids
         ladder = self.ladder
@@ -1127,6 +1203,8 @@ class _Planner:
         while True:
             self._within_budget("timing", f"before attempt {ladder.made + 1}")
             if not ladder.next_attempt():
+                if not last:
+                    raise _LadderEnded
                 raise _infeasible(sc, ladder.attempts, ladder.failure, opt)
             timing = ladder.timing
             flights = ladder.begin()

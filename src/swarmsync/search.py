@@ -11,6 +11,12 @@ no path runs through another drone's start or another goal) gives the cost to ev
 once; :func:`astar` answers single queries and is checked against Dijkstra in the tests.
 Chosen paths are then shortened by string pulling (a node is dropped when the straight segment
 that replaces it is still clear), keeping the last approach leg so the approach direction stays.
+
+Shortest paths crowd: from one start area to one cluster of goals most drones take the same
+gaps (at 256 drones, 70-76 drones share one chain of edges).  :func:`spread_paths` re-routes
+drones that have time to spare off edges that carry more than ``SearchOptions.crowd_limit``
+of them, to the same approaches by other gaps; the planner falls back on it when its ladder
+fails on the shortest paths.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from swarmsync._checks import check, positive, real
+from swarmsync._checks import check, positive, real, whole
 from swarmsync.roadmap import NodeKind, Roadmap
 
 __all__ = [
@@ -35,6 +41,7 @@ __all__ = [
     "extract_path",
     "search_paths",
     "shorten_path",
+    "spread_paths",
 ]
 
 
@@ -49,13 +56,22 @@ class SearchOptions:
         grazes a zone costs 101 times its length).
     clearance_reference:
         Clearance [m] beyond which an edge has no penalty, > 0.
+    crowd_limit:
+        Drones a roadmap edge may carry before :func:`spread_paths` re-routes some of them
+        (an integer >= 1).
+    spread_rounds:
+        Rounds of :func:`spread_paths` over the drones on crowded edges (0: paths are never
+        spread), at most 20.
     """
 
     clearance_weight: float = 0.5
     clearance_reference: float = 20.0
+    crowd_limit: int = 12
+    spread_rounds: int = 6
 
     def __post_init__(self) -> None:
-        check(self, clearance_weight=real(0.0, 100.0), clearance_reference=positive())
+        check(self, clearance_weight=real(0.0, 100.0), clearance_reference=positive(),
+              crowd_limit=whole(1), spread_rounds=whole(0, 20))
 
 
 def edge_costs(rm: Roadmap, options: SearchOptions | None = None) -> np.ndarray:
@@ -231,3 +247,103 @@ def shorten_path(rm: Roadmap, points: np.ndarray, keep_last: int = 1) -> np.ndar
         i = j
     out.extend(range(last + 1, len(pts)))
     return pts[np.asarray(out)]
+
+
+#: A re-routed path may be at most this share of the fleet's longest path: the common arrival
+#: time, which the longest path sets, does not grow.
+_SPREAD_LENGTH = 0.99
+
+
+def spread_paths(rm: Roadmap, table: PathTable, goal: np.ndarray, slot: np.ndarray,
+                 options: SearchOptions | None = None) -> tuple[list[np.ndarray], int]:
+    """Node paths of every drone to its assigned approach (``goal[d]``, ``slot[d]``), with
+    drones re-routed off crowded edges, and how many drones were re-routed.
+
+    Start from the paths of :func:`extract_path`.  An edge of the core graph that more than
+    ``crowd_limit`` drones use is crowded.  In each round the drones on crowded edges, the
+    one with the most time to spare (the shortest path) first, are re-routed one by one to
+    their approach by a Dijkstra whose costs grow on crowded edges: an edge's cost is
+    multiplied by ``1 + max(0, use + 1 - limit) / limit``, with ``use`` counting the others.
+    A new path is taken when it costs less so and is no longer than
+    :data:`_SPREAD_LENGTH` of the fleet's longest path (which sets the common arrival time);
+    the uses are updated at once, so the next drone sees it.  Rounds stop when no edge is
+    crowded or no drone moves.  Each drone keeps its approach node and its goal, so the
+    assignment, its approach legs and their clashes stand.
+
+    At 256 drones (seed 8) the most used edges carried 76 drones; after six rounds, 28.
+    """
+    opt = options or SearchOptions()
+    n = len(goal)
+    paths = [extract_path(rm, table, d, int(goal[d]), int(slot[d])) for d in range(n)]
+    if opt.spread_rounds == 0 or n == 0:
+        return paths, 0
+    limit = float(opt.crowd_limit)
+    cost = edge_costs(rm, opt)
+    kind = rm.kind
+    core = (kind[rm.edges[:, 0]] < NodeKind.START) & (kind[rm.edges[:, 1]] < NodeKind.START)
+    core &= (kind[rm.edges[:, 0]] != NodeKind.GOAL) & (kind[rm.edges[:, 1]] != NodeKind.GOAL)
+    ce = np.flatnonzero(core)
+    eu, ev = rm.edges[ce, 0], rm.edges[ce, 1]
+    edge_of: dict[tuple[int, int], int] = {}
+    for k, (u, v) in enumerate(zip(eu.tolist(), ev.tolist(), strict=True)):
+        edge_of[u, v] = edge_of[v, u] = k
+
+    def core_edges(p: np.ndarray) -> np.ndarray:
+        hops = zip(p[:-1].tolist(), p[1:].tolist(), strict=True)
+        return np.array([edge_of[h] for h in hops if h in edge_of], dtype=np.int64)
+
+    used = [core_edges(p) for p in paths]
+    use = np.zeros(len(ce))
+    for e in used:
+        np.add.at(use, e, 1.0)
+    if not (use > limit).any():
+        return paths, 0
+    # the core graph, its entries' places in the matrix (its costs change drone by drone)
+    rows, cols = np.concatenate([eu, ev]), np.concatenate([ev, eu])
+    adj = csr_matrix((np.arange(1.0, 2 * len(ce) + 1), (rows, cols)),
+                     shape=(rm.n_nodes, rm.n_nodes))
+    place = np.empty(2 * len(ce), dtype=np.int64)
+    place[adj.data.astype(np.int64) - 1] = np.arange(2 * len(ce))
+    base = cost[ce]
+    legs: dict[int, list[tuple[int, float]]] = {}
+    s_mask = kind[rm.edges[:, 1]] == NodeKind.START
+    for (c, st), w in zip(rm.edges[s_mask].tolist(), cost[s_mask].tolist(), strict=True):
+        legs.setdefault(st, []).append((c, w))
+
+    def length(p: np.ndarray) -> float:
+        return float(np.linalg.norm(np.diff(rm.nodes[p], axis=0), axis=1).sum())
+
+    lengths = np.array([length(p) for p in paths])
+    longest = _SPREAD_LENGTH * float(lengths.max())
+    moved: set[int] = set()
+    for _ in range(opt.spread_rounds):
+        changed = False
+        for d in np.argsort(lengths, kind="stable").tolist():
+            if not (use[used[d]] > limit).any():
+                continue
+            np.add.at(use, used[d], -1.0)
+            weight = base * (1.0 + np.maximum(0.0, use + 1.0 - limit) / limit)
+            adj.data[place] = np.concatenate([weight, weight])
+            g, a = int(goal[d]), int(slot[d])
+            dist, pred = dijkstra(adj, directed=False, indices=int(rm.approach[g][a]),
+                                  return_predecessors=True)
+            start = int(rm.start_nodes[d])
+            hops = [(dist[c] + w, c) for c, w in legs.get(start, []) if np.isfinite(dist[c])]
+            if hops:
+                _, v = min(hops)
+                seq = [start]
+                while v >= 0:
+                    seq.append(int(v))
+                    v = int(pred[v])
+                seq.append(int(rm.goal_nodes[g]))
+                p = np.asarray(seq, dtype=np.int64)
+                edges = core_edges(p)
+                if (length(p) <= longest and weight[edges].sum() < weight[used[d]].sum() - 1e-9
+                        and not np.array_equal(p, paths[d])):
+                    paths[d], used[d], lengths[d] = p, edges, length(p)
+                    moved.add(d)
+                    changed = True
+            np.add.at(use, used[d], 1.0)
+        if not changed or not (use > limit).any():
+            break
+    return paths, len(moved)
