@@ -139,7 +139,9 @@ class PlannerOptions:
         longer arrival time with them (after a crowded lane, first without them: its
         entries are kept instead); then a twice finer grid as well
         (:func:`_next_rung`).  A step that is skipped is not an attempt; the ladder ends
-        after the finer grid.  From 1 to 10.
+        after the finer grid.  From 1 to 10.  A ladder that ends without a plan is run once
+        more on paths spread off crowded roadmap edges, if any edge carries more than
+        ``search.crowd_limit`` drones (:func:`~swarmsync.search.spread_paths`).
     recovery_sweeps:
         Repair rounds of the deconfliction on the second and third attempts, and on the
         first from ``repair_from_drones``
