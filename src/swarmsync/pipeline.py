@@ -1125,7 +1125,7 @@ class _Planner:
         moved, limit = self.stats["paths_spread"], self.opt.search.crowd_limit
         note = (f"the shortest paths did not plan: {moved} drones re-routed off roadmap "
                 f"edges that more than {limit} drones shared, and the ladder again")
-        _log.info("%s", note, extra={"attempt": 0})
+        _log.info("%s", note)
         tried = self.ladder.attempts
         self.ladder = _Ladder(self.opt, _first_rung(self.opt, len(self.sc.drones)),
                               self.sc.arrival_time)
