@@ -1039,3 +1039,19 @@ def test_no_second_ladder_without_crowded_edges_or_time(monkeypatch, paper, case
         assert info.value is error
     else:  # the first ladder's own diagnosis, made once no second ladder follows
         assert "attempt one" in str(info.value)
+
+
+@pytest.mark.slow
+def test_a_fleet_crowded_through_one_gap_plans_on_spread_paths() -> None:
+    """``dense`` 64 drones (seed 6): every attempt on the shortest paths fails on a group of
+    17-23 drones; on paths spread off the crowded edges the second ladder's first attempt
+    plans, at the first attempt's arrival time."""
+    sc = generate_scenario("dense", drones=64, goals=16, zones=40, seed=6)
+    plan = ss.plan(sc)
+    _check(sc, plan)
+    *shortest, spread = plan.stats["recovery"]
+    assert all("cannot all be separated" in r or "narrow lane" in r for r in shortest)
+    assert spread.startswith("the shortest paths did not plan: ")
+    assert plan.stats["paths_spread"] > 0
+    first = float(shortest[0].split("T = ")[1].split(" s")[0])  # (to 0.1 s)
+    assert plan.arrival_time == pytest.approx(first, abs=0.06)
