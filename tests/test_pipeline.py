@@ -909,8 +909,45 @@ def test_a_slow_forced_arrival_plans(arrival: float) -> None:
     _check(sc, result.plan)
     assert result.plan.arrival_time == pytest.approx(arrival)
     manoeuvre = result.plan.stats["arrival_manoeuvre"]
-    legs = [float(np.linalg.norm(p[-1] - p[-2])) for p in result.paths]
-    assert manoeuvre is not None and manoeuvre["distance"] * 1.9 <= min(legs)
+    assert manoeuvre is not None
+    _assert_braking_fits(result.paths, result.corridors, manoeuvre["distance"])
+
+
+def _assert_braking_fits(paths: list, corridors: list, distance: float) -> None:
+    """The points that C0-C2 continuity fixes behind the common braking piece (``distance``,
+    1.6 and 2.5 times it behind the arrival, at degree 5) lie in every drone's last corridor,
+    and the piece itself on 0.9 of its last leg."""
+    for path, cor in zip(paths, corridors, strict=True):
+        leg = path[-1] - path[-2]
+        assert distance <= 0.9 * float(np.linalg.norm(leg)) + 1e-9
+        u = leg / np.linalg.norm(leg)
+        for s in (1.0, 1.6, 2.5):
+            p = path[-1] - s * distance * u
+            assert (cor.A[-1] @ p <= cor.b[-1] + 1e-9).all(), (s, p)
+
+
+def test_the_braking_piece_uses_the_corridor_behind_a_short_last_leg() -> None:
+    # a 4 m last leg in open space: the corridor reaches far behind it, so the common
+    # braking piece takes 0.9 of the leg (3.6 m), not 0.9 / 2.5 of it (1.44 m); the points
+    # continuity fixes behind it, up to 9 m back, are in the corridor
+    from types import SimpleNamespace
+
+    from swarmsync.pipeline import _arrival_manoeuvre
+    from swarmsync.safe_corridors import build_corridors
+
+    paths = [np.array([[100.0, 100.0], [496.0, 100.0], [500.0, 100.0]])]
+    corridors = build_corridors(paths, np.array([3.0]), np.zeros((0, 2)), np.zeros(0),
+                                (0.0, 0.0, 600.0, 200.0), 1.0)
+    grid = SimpleNamespace(piece_duration=10.0)
+    opt = ss.PlannerOptions()
+    _, manoeuvre = _arrival_manoeuvre(paths, np.array([[500.0, 100.0]]), grid, opt, 2.0, 15.0,
+                                      corridors)
+    assert manoeuvre is not None
+    assert manoeuvre["distance"] == pytest.approx(0.9 * 4.0)
+    _assert_braking_fits(paths, corridors, manoeuvre["distance"])
+    # without the corridors, only the leg: the continuity points must then be on it
+    _, on_leg = _arrival_manoeuvre(paths, np.array([[500.0, 100.0]]), grid, opt, 2.0, 15.0)
+    assert on_leg is not None and on_leg["distance"] == pytest.approx(0.9 * 4.0 / 2.5)
 
 
 def test_a_goal_whose_approaches_leave_the_world_names_its_arrival_radius() -> None:

@@ -480,7 +480,7 @@ def _paths(sc: Scenario, rm: Roadmap, table: Any, asg: Assignment,
 
 def _arrival_manoeuvre(
     paths: list[np.ndarray], arrivals: np.ndarray, grid: TimeGrid, opt: PlannerOptions,
-    max_acceleration: float, max_speed: float,
+    max_acceleration: float, max_speed: float, corridors: list[Corridors] | None = None,
 ) -> tuple[np.ndarray | None, dict[str, Any] | None]:
     """The common last piece: every drone flies the same braking profile along its last leg.
 
@@ -488,9 +488,11 @@ def _arrival_manoeuvre(
     ``3 D / h`` and comes to rest with zero acceleration.  Since the profile is the same for
     all, every drone crosses any arrival tolerance (``D (1 - tau)^3 = tol``) at the same
     instant: the planned arrival spread is zero by construction.  ``D`` is the largest
-    distance that fits every last leg (with the control points that continuity gives the
-    piece before: 1.9 D behind the arrival at degree 5), ``opt.approach_speed`` and the
-    limits; without room for at least 1 m (``None``), only the arrival state is pinned.
+    distance that fits 0.9 of every last leg, ``opt.approach_speed`` and the limits, and
+    keeps the control points that continuity gives the piece before (1.6 D and 2.5 D behind
+    the arrival at degree 5) inside the corridor of the last leg (given ``corridors``; else on
+    0.9 of the leg); without room for at least 1 m (``None``), only the arrival state is
+    pinned.
     """
     if not opt.synchronise_arrival:
         return None, None
@@ -499,19 +501,34 @@ def _arrival_manoeuvre(
     cubic = elevation_matrix(3, opt.degree) @ np.array([1.0, 0.0, 0.0, 0.0])  # (1 - tau)^3
     # C1 and C2 continuity put the piece before it at distances ``dist * (2 - b1)`` and
     # ``dist * (4 - 4 b1 + b2)`` from the arrival (control points b of the profile): those
-    # must lie on the leg too (with pieces of hundreds of seconds, 0.9 of the leg put them
-    # behind its first waypoint, outside the corridor before the turn)
+    # must lie in the last leg's corridor too (with pieces of hundreds of seconds, 0.9 of
+    # the leg put them behind its first waypoint, outside the corridor before the turn)
     reach = 4.0 - 4.0 * cubic[1] + cubic[2]
     h = grid.piece_duration
     legs = np.array([np.linalg.norm(p[-1] - p[-2]) for p in paths])
-    dist = min(opt.approach_speed * h / 3.0, 0.9 * float(legs.min()) / reach,
+    u = np.stack([(p[-1] - p[-2]) / max(float(n), 1e-12)
+                  for p, n in zip(paths, legs, strict=True)])
+    room = legs if corridors is None else np.array([
+        _room_behind(c, a, v) for c, a, v in zip(corridors, arrivals, u, strict=True)])
+    dist = min(opt.approach_speed * h / 3.0, 0.9 * float(legs.min()),
+               0.9 * float(room.min()) / reach,
                0.5 * opt.limit_factor * max_acceleration * h * h / 6.0,
                0.5 * max_speed * h / 3.0)
     if dist < 1.0:
         return None, None
-    u = np.stack([(p[-1] - p[-2]) / np.linalg.norm(p[-1] - p[-2]) for p in paths])
     final = arrivals[:, None, :] - dist * cubic[None, :, None] * u[:, None, :]
     return final, {"distance": dist, "duration": h, "entry_speed": 3.0 * dist / h}
+
+
+def _room_behind(corridor: Corridors, arrival: np.ndarray, u: np.ndarray) -> float:
+    """How far [m] the corridor of the last leg reaches behind ``arrival`` along ``-u``
+    (the leg's direction, unit): the least ``s`` at which ``arrival - s u`` leaves it."""
+    a, b = corridor.A[-1], corridor.b[-1]
+    closing = a @ u < -1e-12  # the rows that the point meets going back along the leg
+    if not closing.any():
+        return math.inf
+    slack = np.maximum(b[closing] - a[closing] @ arrival, 0.0)
+    return float(np.min(slack / -(a[closing] @ u)))
 
 
 def _check_arrivals(sc: Scenario, arrivals: np.ndarray) -> None:
@@ -1242,7 +1259,8 @@ class _Planner:
                 self.clock.lap("timing")
                 continue
             final, manoeuvre = _arrival_manoeuvre(route.paths, route.arrivals, grid, opt,
-                                                  lim.max_acceleration, lim.max_speed)
+                                                  lim.max_acceleration, lim.max_speed,
+                                                  route.corridors)
             prob = TrajectoryProblem(
                 starts=sc.starts, arrivals=route.arrivals, grid=grid,
                 corridors=route.corridors, degree=opt.degree,
