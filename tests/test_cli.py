@@ -343,3 +343,18 @@ def test_plan_says_when_a_forced_arrival_time_is_lengthened(tmp_path: Path) -> N
     text = _clean(runner.invoke(app, ["plan", str(scenario), "-o", str(tmp_path / "o"),
                                       "--no-figures"]), 0)
     assert "note: arrival_time 9.5 s is too short" in text
+
+
+def test_help_texts_keep_their_units_and_paragraphs_read_as_one() -> None:
+    from swarmsync import cli
+
+    for command in cli.app.registered_commands:
+        assert command.help is not None
+        assert all("\n" not in p for p in command.help.split("\n\n")), command.name
+    # (wide enough for the help's boxes not to wrap the words looked for)
+    res = runner.invoke(app, ["plan", "--help"], terminal_width=200)
+    assert res.exit_code == 0
+    assert "(large fleets take seconds to minutes); --verbose prints them" in res.output
+    assert "many seconds [s]" in res.output
+    res = runner.invoke(app, ["batch", "--help"], terminal_width=200)
+    assert "Seconds [s] each scenario" in res.output

@@ -6,6 +6,7 @@ Errors are one line naming the file, the field and the fix; never a traceback.
 
 from __future__ import annotations
 
+import inspect
 import json
 import logging
 import math
@@ -282,7 +283,7 @@ def plan_cmd(
         help="Print each stage and each recovery attempt to stderr as it happens.")] = False,
     time_budget: Annotated[float | None, typer.Option(
         "--time-budget", metavar="SECONDS",
-        help="Give up (exit 3) when no plan is found within this many seconds [s]; "
+        help="Give up (exit 3) when no plan is found within this many seconds \\[s]; "
         "default: no limit.", show_default=False)] = None,
 ) -> None:
     """Plan a scenario: write OUT/plan.json (verified) and figures, print a summary.
@@ -588,7 +589,7 @@ def batch_cmd(
         "results.csv"),
     time_budget: Annotated[float | None, typer.Option(
         "--time-budget", metavar="SECONDS",
-        help="Seconds [s] each scenario may take to find a plan before its row fails at "
+        help="Seconds \\[s] each scenario may take to find a plan before its row fails at "
         "the budget; default: no limit.", show_default=False)] = None,
 ) -> None:
     """Plan and verify many scenarios in parallel; write one CSV row per scenario.
@@ -688,6 +689,19 @@ def schema_cmd() -> None:
     from swarmsync.scenario import scenario_json_schema
 
     typer.echo(json.dumps(scenario_json_schema(), indent=2))
+
+
+def _reflowed(doc: str) -> str:
+    """``doc`` with each paragraph on one line: Typer (0.29) keeps a docstring's line breaks
+    after its first paragraph, and the terminal then shows each source line as a ragged
+    line of its own."""
+    return "\n\n".join(" ".join(line.strip() for line in paragraph.splitlines())
+                        for paragraph in doc.split("\n\n"))
+
+
+for _command in app.registered_commands:
+    if _command.help is None and _command.callback is not None:
+        _command.help = _reflowed(inspect.getdoc(_command.callback) or "")
 
 
 def main() -> None:  # pragma: no cover - console entry point
