@@ -203,6 +203,21 @@ def test_osqp_settings_osqp_refuses_are_named_with_its_reason_and_print_nothing(
     assert capfd.readouterr() == ("", "")
 
 
+def test_what_other_threads_print_while_osqp_output_is_held_goes_through(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import threading
+
+    from swarmsync import tracking
+
+    other = threading.Thread(target=lambda: print("another thread's line"))
+    with tracking._osqp_output() as held:
+        print("ERROR in validate_settings: rho must be positive")
+        other.start()
+        other.join()
+    assert held == ["ERROR in validate_settings: rho must be positive"]
+    assert capsys.readouterr().out == "another thread's line\n"
+
+
 # -- the recovery ladder stays below MAX_ARRIVAL_TIME -------------------------------------------
 
 

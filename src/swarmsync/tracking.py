@@ -79,6 +79,8 @@ from __future__ import annotations
 import io
 import json
 import math
+import sys
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager, redirect_stdout
@@ -218,20 +220,34 @@ def _check_osqp_settings(pairs: Any) -> None:
 
 @contextmanager
 def _osqp_output() -> Iterator[list[str]]:
-    """Capture what OSQP prints inside the block (it writes through Python's
-    ``sys.stdout``): the lines its setup writes when it refuses a setting.  Lines that are
-    not OSQP's ``ERROR in`` reports are printed after the block (another thread may have
-    printed meanwhile): nothing printed is lost."""
+    """The lines OSQP writes inside the block on this thread (it writes through Python's
+    ``sys.stdout``: the reasons its setup refuses a setting); what other threads write
+    meanwhile goes on to the stream as it came, so nothing else is held back or lost."""
     lines: list[str] = []
-    sink = io.StringIO()
+    sink = _ThreadSink(sys.stdout, threading.get_ident())
     try:
         with redirect_stdout(sink):
             yield lines
     finally:
-        lines.extend(sink.getvalue().splitlines())
-        others = [line for line in lines if not line.startswith("ERROR in ")]
-        if others:
-            print("\n".join(others))
+        lines.extend(sink.held.getvalue().splitlines())
+
+
+class _ThreadSink(io.TextIOBase):
+    """A stand-in for ``sys.stdout`` that holds what one thread writes and passes the other
+    threads' writes to ``through``."""
+
+    def __init__(self, through: Any, thread: int) -> None:
+        self.held = io.StringIO()
+        self._through, self._thread = through, thread
+
+    def write(self, text: str) -> int:
+        if threading.get_ident() == self._thread or self._through is None:
+            return self.held.write(text)
+        return int(self._through.write(text) or 0)
+
+    def flush(self) -> None:
+        if self._through is not None:
+            self._through.flush()
 
 
 @dataclass(frozen=True)
