@@ -1033,7 +1033,7 @@ class _Route:
     corridors: list[Corridors]
     lengths: list[np.ndarray]  # per drone, its segments' lengths [m]
     widths: list[np.ndarray]  # per drone, its corridors' widths across the path [m]
-    table: PathTable | None = None  # the search's paths (to spread them, see _Planner.spread)
+    table: PathTable  # the search's paths (to spread them, see _Planner.spread)
 
     @classmethod
     def of(cls, roadmap: Roadmap, assignment: Assignment, arrivals: np.ndarray,
@@ -1091,28 +1091,30 @@ class _Planner:
         clock.lap("assignment")
         paths = _paths(sc, rm, table, asg, arrivals)
         clock.lap("search")
+        return _Route.of(rm, asg, arrivals, paths, self._corridors(paths), table)
+
+    def _corridors(self, paths: list[np.ndarray]) -> list[Corridors]:
+        """Stage 4: the corridors of ``paths``, timed."""
+        sc, opt = self.sc, self.opt
         corridors = build_corridors(paths, sc.drone_radii, sc.zone_centers, sc.zone_radii,
                                     sc.bounds, opt.roadmap.margin, opt.corridors)
-        clock.lap("corridors")
-        return _Route.of(rm, asg, arrivals, paths, corridors, table)
+        self.clock.lap("corridors")
+        return corridors
 
     def spread(self, route: _Route) -> _Route | None:
         """``route`` with drones re-routed off crowded roadmap edges
         (:func:`~swarmsync.search.spread_paths`; the same goals, approaches and arrival
         points), or ``None`` when no edge is crowded or no drone could move."""
-        sc, opt, clock = self.sc, self.opt, self.clock
-        assert route.table is not None
         asg = route.assignment
-        nodes, moved = spread_paths(route.roadmap, route.table, asg.goal, asg.slot, opt.search)
+        nodes, moved = spread_paths(route.roadmap, route.table, asg.goal, asg.slot,
+                                    self.opt.search)
         if not moved:
             return None
-        paths = _paths(sc, route.roadmap, route.table, asg, route.arrivals, nodes)
-        clock.lap("search")
-        corridors = build_corridors(paths, sc.drone_radii, sc.zone_centers, sc.zone_radii,
-                                    sc.bounds, opt.roadmap.margin, opt.corridors)
-        clock.lap("corridors")
+        paths = _paths(self.sc, route.roadmap, route.table, asg, route.arrivals, nodes)
+        self.clock.lap("search")
         self.stats["paths_spread"] = moved
-        return _Route.of(route.roadmap, asg, route.arrivals, paths, corridors, route.table)
+        return _Route.of(route.roadmap, asg, route.arrivals, paths, self._corridors(paths),
+                         route.table)
 
     def fly_spread(self, route: _Route) -> tuple[_Route, _Flight]:
         """:meth:`fly` along ``route``; when its ladder ends without a plan, a second ladder

@@ -167,8 +167,7 @@ def search_paths(rm: Roadmap, options: SearchOptions | None = None) -> PathTable
     """Costs of all (drone, goal, approach) triples by one Dijkstra per approach node."""
     cost = edge_costs(rm, options)
     kind = rm.kind
-    core_edge = (kind[rm.edges[:, 0]] < NodeKind.START) & (kind[rm.edges[:, 1]] < NodeKind.START)
-    core_edge &= (kind[rm.edges[:, 0]] != NodeKind.GOAL) & (kind[rm.edges[:, 1]] != NodeKind.GOAL)
+    core_edge = _core_edges(rm)
     adj = _adjacency(rm.n_nodes, rm.edges[core_edge], cost[core_edge])
     # Start legs: start node -> first core node.
     n = len(rm.start_nodes)
@@ -208,13 +207,26 @@ def search_paths(rm: Roadmap, options: SearchOptions | None = None) -> PathTable
     return PathTable(tuple(out_cost), tuple(out_hop), tuple(out_pred))
 
 
+def _core_edges(rm: Roadmap) -> np.ndarray:
+    """(E,) whether each roadmap edge is in the core graph: no start and no goal at either
+    end (so that no path runs through another drone's start or another goal)."""
+    kind = rm.kind
+    core = (kind[rm.edges[:, 0]] < NodeKind.START) & (kind[rm.edges[:, 1]] < NodeKind.START)
+    return core & (kind[rm.edges[:, 0]] != NodeKind.GOAL) & (kind[rm.edges[:, 1]] != NodeKind.GOAL)
+
+
 def extract_path(rm: Roadmap, table: PathTable, drone: int, goal: int, a: int) -> np.ndarray:
     """Node indices of the path of ``drone`` through approach ``a`` of ``goal``, start to goal."""
-    pred = table.predecessors[goal][a]
     v = int(table.first_hop[goal][drone, a])
     if v < 0:
         return np.zeros(0, np.int64)
-    seq = [int(rm.start_nodes[drone])]
+    return _walk(rm, drone, v, table.predecessors[goal][a], goal)
+
+
+def _walk(rm: Roadmap, drone: int, first: int, pred: np.ndarray, goal: int) -> np.ndarray:
+    """Node indices from ``drone``'s start through core node ``first``, then along the
+    predecessors ``pred`` (of a Dijkstra from an approach node) to it, and on to ``goal``."""
+    seq, v = [int(rm.start_nodes[drone])], first
     while v >= 0:
         seq.append(v)
         v = int(pred[v])
@@ -280,9 +292,7 @@ def spread_paths(rm: Roadmap, table: PathTable, goal: np.ndarray, slot: np.ndarr
     limit = float(opt.crowd_limit)
     cost = edge_costs(rm, opt)
     kind = rm.kind
-    core = (kind[rm.edges[:, 0]] < NodeKind.START) & (kind[rm.edges[:, 1]] < NodeKind.START)
-    core &= (kind[rm.edges[:, 0]] != NodeKind.GOAL) & (kind[rm.edges[:, 1]] != NodeKind.GOAL)
-    ce = np.flatnonzero(core)
+    ce = np.flatnonzero(_core_edges(rm))
     eu, ev = rm.edges[ce, 0], rm.edges[ce, 1]
     edge_of: dict[tuple[int, int], int] = {}
     for k, (u, v) in enumerate(zip(eu.tolist(), ev.tolist(), strict=True)):
@@ -330,13 +340,7 @@ def spread_paths(rm: Roadmap, table: PathTable, goal: np.ndarray, slot: np.ndarr
             start = int(rm.start_nodes[d])
             hops = [(dist[c] + w, c) for c, w in legs.get(start, []) if np.isfinite(dist[c])]
             if hops:
-                _, v = min(hops)
-                seq = [start]
-                while v >= 0:
-                    seq.append(int(v))
-                    v = int(pred[v])
-                seq.append(int(rm.goal_nodes[g]))
-                p = np.asarray(seq, dtype=np.int64)
+                p = _walk(rm, d, min(hops)[1], pred, g)
                 edges = core_edges(p)
                 if (length(p) <= longest and weight[edges].sum() < weight[used[d]].sum() - 1e-9
                         and not np.array_equal(p, paths[d])):
