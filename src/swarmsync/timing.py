@@ -819,6 +819,14 @@ def deconflict_waypoints(
                                 fixed=fixed[d], entry=entry[d] if has_lanes else None)
 
     workers = worker_threads(threads)
+    # a repair round's task reads the drone's own counts and its neighbours' times; when
+    # none of them moved since its task of the round before found nothing to change, it
+    # would find nothing again.  Logical time: a drone's task in round r is at
+    # r * N + its rank, whichever thread runs it (the result is that of the serial order).
+    neighbours = [np.unique(run_who[cut[d] : cut[d + 1]]) for d in range(len(paths))]
+    moved_at = np.full(len(paths), -1, dtype=np.int64)  # logical time of the last change
+    idle_in = np.full(len(paths), -2, dtype=np.int64)  # last repair round it changed nothing
+    rounds = 0
     # drones with rows against earlier-ranked drones, and against any
     rows_of = np.bincount(owner[run_at if earlier is None else run_at[earlier]],
                           minlength=len(paths)) > 0
@@ -835,19 +843,34 @@ def deconflict_waypoints(
         its earlier-ranked neighbours and nothing else, and the later-ranked ones wait for
         it: the result is that of the serial order.
         """
+        nonlocal rounds
         has_rows = rows_both if both else rows_of
         changed = False
+        n = len(paths)
+        now = rounds * n
 
         def settle(d: int, new: np.ndarray | None) -> None:
             nonlocal changed
             if new is not None:
                 counts[d] = new
                 t_all[span[d]] = smooth(d, new)
+                moved_at[d] = now + pos[d]
                 changed = True
+            elif both:
+                idle_in[d] = rounds
 
-        if workers <= 1 or len(paths) < _THREADED_DRONES:  # the serial order itself
+        def needed(d: int) -> bool:
+            if not has_rows[d]:
+                return False
+            if not both or idle_in[d] != rounds - 1:
+                return True
+            since = now - n + pos[d]  # its task of the round before
+            return bool(moved_at[d] >= since or (moved_at[neighbours[d]] >= since).any())
+
+        if workers <= 1 or n < _THREADED_DRONES:  # the serial order itself
             for d in rank.tolist():
-                settle(d, task(d, both) if has_rows[d] else None)
+                settle(d, task(d, both) if needed(d) else None)
+            rounds += 1
             return changed
         pending = [set(w) for w in waits]
         ready = [int(d) for d in rank if not pending[d]]
@@ -855,7 +878,7 @@ def deconflict_waypoints(
         with ThreadPoolExecutor(max_workers=workers) as pool:
             while ready or running:
                 for d in ready:  # all inputs of d are final: read them now
-                    running[pool.submit(task, d, both) if has_rows[d] else _done(None)] = d
+                    running[pool.submit(task, d, both) if needed(d) else _done(None)] = d
                 ready = []
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
                 for fut in sorted(finished, key=lambda f: pos[running[f]]):
@@ -865,6 +888,7 @@ def deconflict_waypoints(
                         pending[e].discard(d)
                         if not pending[e]:
                             ready.append(e)
+        rounds += 1
         return changed
 
     # the prioritised pass; or its result, as given (the same counts, and the times they
@@ -1386,9 +1410,12 @@ def _settle(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.ndarray,
     active = sg * (t_other[rows] - offset[at]) + need[rows]
     # shortfall is averaged over each other drone's rows, so a long shared stretch weighs no
     # more than a single crossing
-    _, who, per = np.unique(other[rows], return_inverse=True, return_counts=True)
-    who = who.ravel()
-    row_cost = weight / per[who]
+    # (the other drones numbered in order, by counts over their indices: a tenth of the
+    # time of np.unique's sort)
+    tally = np.bincount(other[rows])
+    number = np.cumsum(tally > 0) - 1
+    who = number[other[rows]]
+    row_cost = weight / tally[other[rows]]
     slot = np.where(zn, (sg > 0).astype(int), -1)  # -1: the row binds in either order
     new = _least_cost_counts(counts, floor, h, seg[at], frac[at], sg, active, row_cost,
                              who, slot, fixed, entry)
