@@ -791,9 +791,9 @@ def test_a_group_with_no_pair_to_blame_is_told_where_and_when_its_drones_meet(
     err = str(pl._infeasible(paper, ["attempt one"],
                              pl._Failure(prob, rel, grid, [], group=[0, 2, 3, 4]),
                              pl.PlannerOptions()))
-    where = err.split("where their corridors meet, around (")[1]
-    x, y = (float(v) for v in where.split(")")[0].split(", "))
-    t0, t1 = (float(v) for v in where.split("at t = ")[1].split(" s")[0].split("-"))
+    where = err.split("where their corridors meet at t = ")[1]
+    t0, t1 = (float(v) for v in where.split(" s")[0].split("-"))
+    x, y = (float(v) for v in where.split("around (")[1].split(")")[0].split(", "))
     boxes = [prob.corridors[d].corners[grid.segment[d][k]]
              for ends in (rel.i[broken], rel.j[broken])
              for d, k in zip(ends, rel.piece[broken], strict=True)]
@@ -802,6 +802,48 @@ def test_a_group_with_no_pair_to_blame_is_told_where_and_when_its_drones_meet(
     assert lo[0] - 0.5 <= x <= hi[0] + 0.5 and lo[1] - 0.5 <= y <= hi[1] + 0.5
     pieces = rel.piece[broken]
     assert grid.breaks[pieces.min()] - 0.5 <= t0 < t1 <= grid.breaks[pieces.max() + 1] + 0.5
+    # and the two keep-out zones whose edges are nearest that point
+    edge = np.hypot(*(paper.zone_centers - [x, y]).T) - paper.zone_radii
+    first, second = (paper.zone_id(int(k)) for k in np.argsort(edge)[:2])
+    assert f"m, between keep-out zones {first} and {second};" in err
+
+
+def test_a_pair_to_blame_is_told_where_it_cannot_pass(monkeypatch: pytest.MonkeyPatch,
+                                                     paper: ss.Scenario,
+                                                     paper_result: Any) -> None:
+    """The message of the pair the diagnosis blames says when and where: the middle of their
+    corridors in the pieces blamed, and the keep-out zones nearest it (the gap to widen)."""
+    import swarmsync.pipeline as pl
+
+    monkeypatch.setattr(pl, "_elastic_blame", lambda *args: [0])
+    rel, grid, prob = paper_result.relative, paper_result.grid, paper_result.problem
+    err = str(pl._infeasible(paper, ["attempt one"], pl._Failure(prob, rel, grid, []),
+                             pl.PlannerOptions()))
+    i, j, k = int(rel.i[0]), int(rel.j[0]), int(rel.piece[0])
+    assert err.startswith(f"drones {paper.drones[i].id} and {paper.drones[j].id} cannot be "
+                          f"separated in piece {k} (t = {grid.breaks[k]:.1f}-"
+                          f"{grid.breaks[k + 1]:.1f} s) around (")
+    x, y = (float(v) for v in err.split("around (")[1].split(")")[0].split(", "))
+    boxes = [prob.corridors[d].corners[grid.segment[d][k]] for d in (i, j)]
+    lo, hi = np.min([b.min(axis=0) for b in boxes], axis=0), np.max(
+        [b.max(axis=0) for b in boxes], axis=0)
+    assert lo[0] - 0.5 <= x <= hi[0] + 0.5 and lo[1] - 0.5 <= y <= hi[1] + 0.5
+    edge = np.hypot(*(paper.zone_centers - [x, y]).T) - paper.zone_radii
+    first, second = (paper.zone_id(int(k)) for k in np.argsort(edge)[:2])
+    assert (f"m, between keep-out zones {first} and {second}: their corridors leave no room "
+            "to pass; tried: attempt one") in err
+
+
+def test_a_place_near_one_zone_or_none_is_worded_so() -> None:
+    """With one keep-out zone the place is "next to" it; with none, the point alone."""
+    import swarmsync.pipeline as pl
+
+    base = dict(name="t", bounds=[-10, -100, 200, 100], drones=[{"id": "A", "start": [0, 0]}],
+                goals=[{"id": "G", "position": [100, 0]}])
+    one = ss.Scenario.model_validate({**base, "zones": [{"center": [50, 40], "radius": 5}]})
+    assert pl._around(one, np.array([50.2, 0.0])) == " around (50, 0) m, next to keep-out zone Z1"
+    none = ss.Scenario.model_validate(base)
+    assert pl._around(none, np.array([49.6, -0.4])) == " around (50, 0) m"
 
 
 def test_after_a_failed_attempt_from_flights_the_ladder_goes_on_as_without_it(

@@ -1746,7 +1746,7 @@ def _infeasible(sc: Scenario, attempts: list[str],
         names = [sc.drones[d].id for d in failure.group]
         return InfeasiblePlanError(
             f"drones {_names(names)} cannot all be separated (no single pair to blame)"
-            f"{_where_they_meet(prob, rel, grid)}; tried: {tried}", stage="joint_qp",
+            f"{_where_they_meet(sc, prob, rel, grid)}; tried: {tried}", stage="joint_qp",
             constraint="separation", drones=names)
     if not blamed:
         return InfeasiblePlanError(f"no feasible joint trajectory (tried: {tried})",
@@ -1756,17 +1756,37 @@ def _infeasible(sc: Scenario, attempts: list[str],
     pk = sorted(int(rel.piece[b]) for b in blamed if int(rel.i[b]) == i and int(rel.j[b]) == j)
     t0, t1 = grid.breaks[pk[0]], grid.breaks[pk[-1] + 1]
     piece = f"piece {pk[0]}" if len(pk) == 1 else f"pieces {pk[0]}-{pk[-1]}"
+    where = _around(sc, np.median([prob.corridors[d].corners[grid.segment[d][k]].mean(axis=0)
+                                   for d in (i, j) for k in pk], axis=0))
     return InfeasiblePlanError(
         f"drones {sc.drones[i].id} and {sc.drones[j].id} cannot be separated in {piece} "
-        f"(t = {t0:.1f}-{t1:.1f} s): their corridors leave no room to pass; tried: {tried}",
+        f"(t = {t0:.1f}-{t1:.1f} s){where}: their corridors leave no room to pass; "
+        f"tried: {tried}",
         stage="joint_qp", constraint="separation", drones=[sc.drones[i].id, sc.drones[j].id])
 
 
-def _where_they_meet(prob: TrajectoryProblem, rel: RelativeConstraints, grid: TimeGrid) -> str:
+def _around(sc: Scenario, point: np.ndarray) -> str:
+    """Where ``point`` is, for a message: ``" around (x, y) m, between keep-out zones Z3 and
+    Z17"`` (the two zones whose edges are nearest), ``" ..., next to keep-out zone Z3"``
+    with one zone, ``" around (x, y) m"`` without any."""
+    x, y = (round(float(v)) for v in point)  # (whole metres; no "-0")
+    text = f" around ({x}, {y}) m"
+    if not sc.zones:
+        return text
+    edge = np.linalg.norm(sc.zone_centers - point, axis=1) - sc.zone_radii
+    near = [sc.zone_id(int(k)) for k in np.argsort(edge, kind="stable")[:2]]
+    if len(near) == 1:
+        return f"{text}, next to keep-out zone {near[0]}"
+    return f"{text}, between keep-out zones {near[0]} and {near[1]}"
+
+
+def _where_they_meet(sc: Scenario, prob: TrajectoryProblem, rel: RelativeConstraints,
+                     grid: TimeGrid) -> str:
     """Where and when the drones of relative constraints ``rel`` (fleet indices) come too
-    close in their reference flights, for a message: ``" where their corridors meet, around
-    (x, y) m at t = a-b s"`` (the middle of their corridors there, and the middle 80 % of
-    those times), or ``""`` when the reference breaks none of them.  A group too large
+    close in their reference flights, for a message: ``" where their corridors meet at
+    t = a-b s, around (x, y) m, between keep-out zones Z3 and Z17"`` (the middle 80 % of
+    those times, the middle of their corridors there and the zones nearest it,
+    :func:`_around`), or ``""`` when the reference breaks none of them.  A group too large
     for a single pair to blame is a crowd, and the map shows it there."""
     if rel.reference_margin is None:
         return ""
@@ -1776,11 +1796,10 @@ def _where_they_meet(prob: TrajectoryProblem, rel: RelativeConstraints, grid: Ti
     centres = [prob.corridors[d].corners[grid.segment[d][k]].mean(axis=0)
                for ends in (breached.i, breached.j)
                for d, k in zip(ends.tolist(), breached.piece.tolist(), strict=True)]
-    x, y = np.median(np.array(centres), axis=0)
     first, last = np.quantile(breached.piece, [0.1, 0.9])
     t0, t1 = grid.breaks[int(first)], grid.breaks[int(last) + 1]
-    return (f" where their corridors meet, around ({x:.0f}, {y:.0f}) m at "
-            f"t = {t0:.0f}-{t1:.0f} s")
+    return (f" where their corridors meet at t = {t0:.0f}-{t1:.0f} s"
+            f"{_around(sc, np.median(np.array(centres), axis=0))}")
 
 
 def _make_plan(sc: Scenario, asg: Assignment, arrivals: np.ndarray, paths: list[np.ndarray],
