@@ -17,7 +17,7 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Generator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -596,6 +596,13 @@ def _program_key(qp: TrajectoryQP) -> bytes:
 _EQUALITY_SLACK = 1e-5
 
 
+def _and_retries(solver: SolverOptions) -> Iterator[SolverOptions]:
+    """``solver``, then its :func:`_retries`, made only when the caller asks for them: few
+    programs need one, and the three copies of the settings took 60 us a program."""
+    yield solver
+    yield from _retries(solver)
+
+
 def _retries(solver: SolverOptions) -> list[SolverOptions]:
     """Settings to try, in turn, after a numerical stall with ``solver``'s: iterative
     refinement on; then every limit cone from the start; then equilibration toggled.
@@ -636,7 +643,7 @@ def _solve_one_steps(qp: TrajectoryQP, opt: PlannerOptions,
     """:func:`_solve_one` as :data:`~swarmsync.solvers.Solves` (its Clarabel solves are
     run by the caller)."""
     iterations = 0
-    for solver in [opt.solver, *_retries(opt.solver)]:
+    for solver in _and_retries(opt.solver):
         sol = yield from trajectory_qp_solves(qp, solver)
         iterations += sol.iterations
         resid = None if sol.x is None else qp.equality_residual(sol.x)
