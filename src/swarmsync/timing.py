@@ -823,7 +823,8 @@ def deconflict_waypoints(
     # none of them moved since its task of the round before found nothing to change, it
     # would find nothing again.  Logical time: a drone's task in round r is at
     # r * N + its rank, whichever thread runs it (the result is that of the serial order).
-    neighbours = [np.unique(run_who[cut[d] : cut[d + 1]]) for d in range(len(paths))]
+    neighbours = [np.unique(run_who[cut[d] : cut[d + 1]]) if sweeps > 0 else run_who[:0]
+                  for d in range(len(paths))]
     moved_at = np.full(len(paths), -1, dtype=np.int64)  # logical time of the last change
     idle_in = np.full(len(paths), -2, dtype=np.int64)  # last repair round it changed nothing
     rounds = 0
