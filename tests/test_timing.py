@@ -938,3 +938,39 @@ def test_the_close_pairs_are_found_once_for_calls_on_the_same_paths(monkeypatch)
         assert np.array_equal(shared.segment, own.segment) and m1 == m2
     assert len(found) == 1 + 3  # once for the shared calls, once for each of the others
     assert close.samples is not None and close.runs is not None
+
+
+def test_repair_rounds_that_skip_idle_drones_give_the_same_schedules(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A repair round passes over a drone whose own schedule and neighbours' have not moved
+    since its last reschedule changed nothing: the schedules are those of the rounds that
+    reschedule every drone, with fewer reschedules (24 drones, the planner's own call)."""
+    import swarmsync as ss
+    import swarmsync.pipeline as pipeline
+    from swarmsync.generate import generate_scenario
+
+    calls: list[tuple[Any, dict[str, Any]]] = []
+    real = pipeline.deconflict_waypoints
+
+    def capture(*args: Any, **kwargs: Any) -> Any:
+        calls.append((args, {**kwargs, "close": None, "sweeps": 3}))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "deconflict_waypoints", capture)
+    sc = generate_scenario("open", drones=24, goals=6, zones=30, seed=1)
+    ss.plan_detailed(sc, ss.PlannerOptions(repair_from_drones=0))
+    args, kwargs = calls[0]
+    count = [0]
+    reschedule = timing._reschedule_runs
+
+    def counted(*a: Any, **k: Any) -> Any:
+        count[0] += 1
+        return reschedule(*a, **k)
+
+    monkeypatch.setattr(timing, "_reschedule_runs", counted)
+    skipping, moved = deconflict_waypoints(*args, **kwargs)
+    with_skips, count[0] = count[0], 0
+    monkeypatch.setattr(timing, "_SKIP_IDLE", False)
+    every, moved_every = deconflict_waypoints(*args, **kwargs)
+    assert np.array_equal(skipping.segment, every.segment) and moved == moved_every > 0
+    assert with_skips < count[0]

@@ -863,7 +863,7 @@ def deconflict_waypoints(
         def needed(d: int) -> bool:
             if not has_rows[d]:
                 return False
-            if not both or idle_in[d] != rounds - 1:
+            if not both or idle_in[d] != rounds - 1 or not _SKIP_IDLE:
                 return True
             since = now - n + pos[d]  # its task of the round before
             return bool(moved_at[d] >= since or (moved_at[neighbours[d]] >= since).any())
@@ -909,6 +909,11 @@ def deconflict_waypoints(
             break
     moved = sum(not np.array_equal(c, b) for c, b in zip(counts, original, strict=True))
     return _grid_of(grid, counts), moved
+
+
+#: Whether a repair round skips the drones whose inputs did not move since their last task
+#: found nothing to change (the same result; switched off by a test that checks so).
+_SKIP_IDLE = True
 
 
 def _schedules(paths: list[np.ndarray], grid: TimeGrid, max_speed: float) -> tuple[
