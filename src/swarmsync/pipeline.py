@@ -1763,13 +1763,19 @@ def _infeasible(sc: Scenario, attempts: list[str],
     pk = sorted(int(rel.piece[b]) for b in blamed if int(rel.i[b]) == i and int(rel.j[b]) == j)
     t0, t1 = grid.breaks[pk[0]], grid.breaks[pk[-1] + 1]
     piece = f"piece {pk[0]}" if len(pk) == 1 else f"pieces {pk[0]}-{pk[-1]}"
-    where = _around(sc, np.median([prob.corridors[d].corners[grid.segment[d][k]].mean(axis=0)
-                                   for d in (i, j) for k in pk], axis=0))
+    where = _around(sc, _middle(prob, grid, [i] * len(pk) + [j] * len(pk), pk * 2))
     return InfeasiblePlanError(
         f"drones {sc.drones[i].id} and {sc.drones[j].id} cannot be separated in {piece} "
         f"(t = {t0:.1f}-{t1:.1f} s){where}: their corridors leave no room to pass; "
         f"tried: {tried}",
         stage="joint_qp", constraint="separation", drones=[sc.drones[i].id, sc.drones[j].id])
+
+
+def _middle(prob: TrajectoryProblem, grid: TimeGrid, drones: list[int],
+            pieces: list[int]) -> np.ndarray:
+    """The median of the centres of the corridors of ``drones[m]`` in ``pieces[m]``."""
+    return np.median([prob.corridors[d].corners[grid.segment[d][k]].mean(axis=0)
+                      for d, k in zip(drones, pieces, strict=True)], axis=0)
 
 
 def _around(sc: Scenario, point: np.ndarray) -> str:
@@ -1791,7 +1797,7 @@ def _where_they_meet(sc: Scenario, prob: TrajectoryProblem, rel: RelativeConstra
                      grid: TimeGrid) -> str:
     """Where and when the drones of relative constraints ``rel`` (fleet indices) come too
     close in their reference flights, for a message: ``" where their corridors meet at
-    t = a-b s, around (x, y) m, between keep-out zones Z3 and Z17"`` (the middle 80 % of
+    t = a-b s around (x, y) m, between keep-out zones Z3 and Z17"`` (the middle 80 % of
     those times, the middle of their corridors there and the zones nearest it,
     :func:`_around`), or ``""`` when the reference breaks none of them.  A group too large
     for a single pair to blame is a crowd, and the map shows it there."""
@@ -1800,13 +1806,11 @@ def _where_they_meet(sc: Scenario, prob: TrajectoryProblem, rel: RelativeConstra
     breached = rel.select(rel.reference_margin < 0.0)
     if not len(breached):
         return ""
-    centres = [prob.corridors[d].corners[grid.segment[d][k]].mean(axis=0)
-               for ends in (breached.i, breached.j)
-               for d, k in zip(ends.tolist(), breached.piece.tolist(), strict=True)]
+    pieces = breached.piece.tolist()
+    middle = _middle(prob, grid, breached.i.tolist() + breached.j.tolist(), pieces * 2)
     first, last = np.quantile(breached.piece, [0.1, 0.9])
     t0, t1 = grid.breaks[int(first)], grid.breaks[int(last) + 1]
-    return (f" where their corridors meet at t = {t0:.0f}-{t1:.0f} s"
-            f"{_around(sc, np.median(np.array(centres), axis=0))}")
+    return f" where their corridors meet at t = {t0:.0f}-{t1:.0f} s{_around(sc, middle)}"
 
 
 def _make_plan(sc: Scenario, asg: Assignment, arrivals: np.ndarray, paths: list[np.ndarray],

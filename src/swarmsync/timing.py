@@ -607,6 +607,10 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
 #: programs were slower, two threads gained at 128 drones and up.)
 _THREADED_DRONES = 384
 
+#: Whether a repair round skips the drones whose inputs did not move since their last task
+#: found nothing to change (the same result; switched off by a test that checks so).
+_SKIP_IDLE = True
+
 
 def deconflict_waypoints(
     paths: list[np.ndarray],
@@ -909,11 +913,6 @@ def deconflict_waypoints(
             break
     moved = sum(not np.array_equal(c, b) for c, b in zip(counts, original, strict=True))
     return _grid_of(grid, counts), moved
-
-
-#: Whether a repair round skips the drones whose inputs did not move since their last task
-#: found nothing to change (the same result; switched off by a test that checks so).
-_SKIP_IDLE = True
 
 
 def _schedules(paths: list[np.ndarray], grid: TimeGrid, max_speed: float) -> tuple[
@@ -1416,12 +1415,11 @@ def _settle(counts: np.ndarray, floor: np.ndarray, h: float, seg: np.ndarray,
     active = sg * (t_other[rows] - offset[at]) + need[rows]
     # shortfall is averaged over each other drone's rows, so a long shared stretch weighs no
     # more than a single crossing
-    # (the other drones numbered in order, by counts over their indices: a tenth of the
-    # time of np.unique's sort)
-    tally = np.bincount(other[rows])
-    number = np.cumsum(tally > 0) - 1
-    who = number[other[rows]]
-    row_cost = weight / tally[other[rows]]
+    # (the other drones numbered in order by counts over their indices, not np.unique's sort)
+    them = other[rows]
+    tally = np.bincount(them)
+    who = (np.cumsum(tally > 0) - 1)[them]
+    row_cost = weight / tally[them]
     slot = np.where(zn, (sg > 0).astype(int), -1)  # -1: the row binds in either order
     new = _least_cost_counts(counts, floor, h, seg[at], frac[at], sg, active, row_cost,
                              who, slot, fixed, entry)
