@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -117,6 +118,29 @@ def test_a_spent_time_budget_exits_3_naming_it_and_writes_no_plan(tmp_path: Path
     assert res.exit_code == 0, res.output  # a row that failed, not a failed batch
     (row,) = csv.DictReader((tmp_path / "r.csv").open())
     assert row["success"] == "False" and "time budget" in row["reason"]
+
+
+def test_a_scenario_no_attempt_plans_exits_3_with_each_attempt_on_a_line(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """Exit 3: the reason on the first line, then the attempts of the recovery ladder
+    numbered, one a line (a large fleet's ladder names a dozen), and no plan written."""
+    import swarmsync.pipeline as pl
+
+    real = pl.solve_decomposed
+
+    def failing(*args: object, **kwargs: object) -> object:  # every pair 0-1 inseparable
+        _, rel, dec = real(*args, **kwargs)
+        return None, rel, replace(dec, failed=[0, 1], proven_infeasible=True)
+
+    monkeypatch.setattr(pl, "solve_decomposed", failing)
+    res = runner.invoke(app, ["plan", str(PAPER), "-o", str(tmp_path / "out")])
+    assert res.exit_code == 3, res.output
+    first, header, *attempts = res.stderr.splitlines()
+    assert first.startswith("no feasible plan [joint_qp]: ") and "tried" not in first
+    assert header == f"attempts that did not plan ({len(attempts)}):" and len(attempts) >= 2
+    for k, line in enumerate(attempts, 1):
+        assert line.startswith(f"  {k}. drones UAV1, UAV2 cannot all be separated on ")
+    assert not (tmp_path / "out" / "plan.json").exists()
 
 
 def test_verbose_plan_reports_stages_and_attempts_on_stderr(tmp_path: Path) -> None:

@@ -776,6 +776,25 @@ def test_a_group_with_no_pair_to_blame_is_named_itself(monkeypatch: pytest.Monke
     assert "around" not in str(err)  # (these references break none of their constraints)
 
 
+def test_a_group_without_constraints_of_its_own_is_named_itself(paper: ss.Scenario,
+                                                              paper_result: Any) -> None:
+    """A group that failed against the half-planes of the drones around it, with no
+    relative constraint between its own drones, has no pair to blame: the error names the
+    group (the elastic diagnosis once read its variables as constraints and named a pair
+    out of range)."""
+    import swarmsync.pipeline as pl
+
+    rel = paper_result.relative
+    pair = sorted((int(rel.i[0]), int(rel.j[0])))  # a pair with constraints of its own
+    inside = np.isin(rel.i, pair) & np.isin(rel.j, pair)
+    failure = pl._Failure(paper_result.problem, rel.select(~inside), paper_result.grid, [],
+                          group=pair)
+    err = pl._infeasible(paper, ["attempt one"], failure, pl.PlannerOptions())
+    ids = f"{paper.drones[pair[0]].id}, {paper.drones[pair[1]].id}"
+    assert str(err).startswith(f"drones {ids} cannot all be separated (no single pair")
+    assert err.attempts == ("attempt one",) and err.reason + "; tried: attempt one" == str(err)
+
+
 def test_a_group_with_no_pair_to_blame_is_told_where_and_when_its_drones_meet(
         monkeypatch: pytest.MonkeyPatch, paper: ss.Scenario, paper_result: Any) -> None:
     """The message of a group too large to blame a pair says where and when their
@@ -1056,6 +1075,29 @@ def test_a_budget_spent_in_an_attempt_names_the_attempts_that_failed(monkeypatch
     text = str(info.value)
     assert "before attempt 2" in text
     assert "attempts that did not plan: UAV1 cannot follow the corridors on" in text
+    # the attempts also apart, and the message without them (what the command line prints
+    # above them, one a line)
+    (attempt,) = info.value.attempts
+    assert attempt.startswith("UAV1 cannot follow the corridors on")
+    assert attempt not in info.value.reason and "before attempt 2" in info.value.reason
+    assert info.value.reason.endswith("to let the planner go on")
+
+
+def test_a_ladder_that_ends_gives_its_attempts_apart_from_its_reason(
+        monkeypatch: pytest.MonkeyPatch, paper: ss.Scenario) -> None:
+    """When no attempt plans, the error's ``attempts`` are the ladder's, in order, and its
+    message is its ``reason`` followed by them."""
+    import swarmsync.pipeline as pl
+
+    _failing_decompositions(monkeypatch, [[0, 1]] * 50)
+    with pytest.raises(InfeasiblePlanError) as info:
+        pl.plan_detailed(paper, pl.PlannerOptions(recovery_rungs=2))
+    err = info.value
+    assert len(err.attempts) >= 2
+    ids = f"{paper.drones[0].id}, {paper.drones[1].id}"
+    assert all(a.startswith(f"drones {ids} cannot all be separated") for a in err.attempts)
+    assert str(err) == f"{err.reason}; tried: {'; '.join(err.attempts)}"
+    assert err.stage == "joint_qp" and "tried" not in err.reason
 
 
 # -- a second ladder on paths spread off crowded edges -------------------------------------------

@@ -1,7 +1,8 @@
 """The ``swarmsync`` command line: a thin Typer skin over the library.
 
 Exit codes (DESIGN.md): 0 ok, 1 verification failed, 2 invalid input, 3 no feasible plan.
-Errors are one line naming the file, the field and the fix; never a traceback.
+Errors are one line naming the file, the field and the fix; never a traceback.  A scenario
+that no attempt of the recovery ladder planned gets its reason, then one line per attempt.
 """
 
 from __future__ import annotations
@@ -45,7 +46,8 @@ T = TypeVar("T")
 
 
 def _run(fn: Callable[[], T]) -> T:
-    """Call ``fn`` mapping swarmsync errors to one-line messages and exit codes."""
+    """Call ``fn`` mapping swarmsync errors to one-line messages and exit codes (a plan
+    that failed after attempts of the recovery ladder: its reason, then one line each)."""
     try:
         return fn()
     except (ScenarioError, PlanFileError) as e:
@@ -53,8 +55,14 @@ def _run(fn: Callable[[], T]) -> T:
         raise typer.Exit(EXIT_INPUT) from None
     except (NoPathError, InfeasiblePlanError) as e:
         stage = f" [{e.stage}]" if isinstance(e, InfeasiblePlanError) else " [search]"
-        err.print(f"[bold red]no feasible plan{escape(stage)}:[/] {escape(str(e))}",
+        attempts = e.attempts if isinstance(e, InfeasiblePlanError) else ()
+        reason = e.reason if isinstance(e, InfeasiblePlanError) else str(e)
+        err.print(f"[bold red]no feasible plan{escape(stage)}:[/] {escape(reason)}",
                   highlight=False)
+        if attempts:  # (a large fleet's ladder can name a dozen: one line each)
+            err.print(f"attempts that did not plan ({len(attempts)}):", highlight=False)
+            for k, why in enumerate(attempts, 1):
+                err.print(f"  {k}. {escape(why)}", highlight=False)
         raise typer.Exit(EXIT_INFEASIBLE) from None
     except SwarmsyncError as e:
         err.print(f"[bold red]error:[/] {escape(str(e))}", highlight=False)

@@ -95,6 +95,12 @@ class InfeasiblePlanError(SwarmsyncError):
         ``"solver"`` when the solver stalled without proving anything.
     drones:
         Ids of the drones involved.
+    attempts:
+        Why each attempt of the planner's recovery ladder did not plan, in order (empty when
+        the error came before any attempt); the message lists them too.
+    reason:
+        The message without that list (the message itself when there is none): the
+        command line prints it first, then the attempts one per line.
     """
 
     def __init__(
@@ -104,10 +110,14 @@ class InfeasiblePlanError(SwarmsyncError):
         stage: str,
         constraint: str = "",
         drones: Sequence[str] = (),
+        attempts: Sequence[str] = (),
+        reason: str | None = None,
     ) -> None:
         self.stage = stage
         self.constraint = constraint
         self.drones = tuple(drones)
+        self.attempts = tuple(attempts)
+        self.reason = message if reason is None else reason
         super().__init__(message)
 
 

@@ -979,7 +979,11 @@ def _elastic_blame(prob: TrajectoryProblem, rel: RelativeConstraints,
 
     The elastic program is always feasible when the corridors are; its last iterate is used
     even when the solver stops early (the diagnosis only needs to know who is to blame).
+    None without relative constraints (a group that failed against the half-planes of the
+    drones around it has none among its own drones).
     """
+    if len(rel) == 0:
+        return []
     qp = build_trajectory_qp(prob, rel, elastic=True)
     # the linear part first (simplex, fast): it names the pairs when the corridors alone
     # cannot separate them, which is the usual case
@@ -1204,13 +1208,13 @@ class _Planner:
         if spent <= budget:
             return
         where = where or f"in attempt {self.ladder.made}"
-        tried = "; ".join(self.ladder.attempts)
-        raise InfeasiblePlanError(
-            f"no plan within the time budget of {budget:g} s (PlannerOptions.time_budget): "
-            f"stopped at {spent:.1f} s, {where} ({stage})"
-            + (f"; attempts that did not plan: {tried}" if tried else "")
-            + "; raise time_budget (swarmsync plan --time-budget) to let the planner go on",
-            stage=stage, constraint="time_budget")
+        attempts = self.ladder.attempts
+        stopped = (f"no plan within the time budget of {budget:g} s "
+                   f"(PlannerOptions.time_budget): stopped at {spent:.1f} s, {where} ({stage})")
+        fix = "; raise time_budget (swarmsync plan --time-budget) to let the planner go on"
+        tried = f"; attempts that did not plan: {'; '.join(attempts)}" if attempts else ""
+        raise InfeasiblePlanError(stopped + tried + fix, stage=stage, constraint="time_budget",
+                                  attempts=attempts, reason=stopped + fix)
 
     def fly(self, route: _Route, last: bool = True) -> _Flight:
         """Stages 5-8, attempt after attempt along the recovery ladder, until one plans.
@@ -1722,25 +1726,31 @@ class _Ladder:
 
 def _infeasible(sc: Scenario, attempts: list[str],
                 failure: _Failure | None, opt: PlannerOptions) -> InfeasiblePlanError:
-    """The error for a scenario the ladder could not plan, naming the pair or drone to blame."""
+    """The error for a scenario the ladder could not plan, naming the pair or drone to blame
+    (its message ends with the attempts, also given apart: ``attempts`` and ``reason``)."""
     tried = "; ".join(attempts)
+
+    def error(reason: str, stage: str, constraint: str = "",
+              drones: Sequence[str] = ()) -> InfeasiblePlanError:
+        return InfeasiblePlanError(f"{reason}; tried: {tried}", stage=stage,
+                                   constraint=constraint, drones=drones, attempts=attempts,
+                                   reason=reason)
+
     if failure is None:
-        return InfeasiblePlanError(f"no feasible trajectory ({tried})", stage="joint_qp")
+        return error("no feasible trajectory", "joint_qp")
     prob, rel, grid = failure.problem, failure.relative, failure.grid
     if rel is None:
         names = [sc.drones[d].id for d in failure.lonely]
         who = ", ".join(names) if names else "the fleet"
         if failure.stalled:
-            return InfeasiblePlanError(
+            return error(
                 f"the solver could not finish the programs of {who} (numerical trouble, not a "
-                "proof that no trajectory exists; please report the scenario); "
-                f"tried: {tried}",
-                stage="initial", constraint="solver", drones=names)
-        return InfeasiblePlanError(
+                "proof that no trajectory exists; please report the scenario)",
+                "initial", "solver", names)
+        return error(
             f"{who} cannot follow {'its' if len(names) == 1 else 'their'} corridors within "
             "max_speed and max_acceleration by the "
-            f"arrival time (tight turns between keep-out zones); tried: {tried}",
-            stage="initial", constraint="limits", drones=names)
+            "arrival time (tight turns between keep-out zones)", "initial", "limits", names)
     if failure.group is not None:
         rel = group_constraints(rel, failure.group, prob.n_drones)
         blamed = _elastic_blame(subproblem(prob, failure.group), rel, opt)
@@ -1751,24 +1761,20 @@ def _infeasible(sc: Scenario, attempts: list[str],
     if not blamed and failure.group is not None:
         # the diagnosis (within its time limit) singles out no pair: the group is the answer
         names = [sc.drones[d].id for d in failure.group]
-        return InfeasiblePlanError(
-            f"drones {_names(names)} cannot all be separated (no single pair to blame)"
-            f"{_where_they_meet(sc, prob, rel, grid)}; tried: {tried}", stage="joint_qp",
-            constraint="separation", drones=names)
+        return error(f"drones {_names(names)} cannot all be separated (no single pair to "
+                     f"blame){_where_they_meet(sc, prob, rel, grid)}", "joint_qp", "separation",
+                     names)
     if not blamed:
-        return InfeasiblePlanError(f"no feasible joint trajectory (tried: {tried})",
-                                   stage="joint_qp", constraint="separation")
+        return error("no feasible joint trajectory", "joint_qp", "separation")
     m = blamed[0]
     i, j = int(rel.i[m]), int(rel.j[m])
     pk = sorted(int(rel.piece[b]) for b in blamed if int(rel.i[b]) == i and int(rel.j[b]) == j)
     t0, t1 = grid.breaks[pk[0]], grid.breaks[pk[-1] + 1]
     piece = f"piece {pk[0]}" if len(pk) == 1 else f"pieces {pk[0]}-{pk[-1]}"
     where = _around(sc, _middle(prob, grid, [i] * len(pk) + [j] * len(pk), pk * 2))
-    return InfeasiblePlanError(
-        f"drones {sc.drones[i].id} and {sc.drones[j].id} cannot be separated in {piece} "
-        f"(t = {t0:.1f}-{t1:.1f} s){where}: their corridors leave no room to pass; "
-        f"tried: {tried}",
-        stage="joint_qp", constraint="separation", drones=[sc.drones[i].id, sc.drones[j].id])
+    return error(f"drones {sc.drones[i].id} and {sc.drones[j].id} cannot be separated in "
+                 f"{piece} (t = {t0:.1f}-{t1:.1f} s){where}: their corridors leave no room to "
+                 "pass", "joint_qp", "separation", [sc.drones[i].id, sc.drones[j].id])
 
 
 def _middle(prob: TrajectoryProblem, grid: TimeGrid, drones: list[int],
