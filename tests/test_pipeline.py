@@ -1043,6 +1043,9 @@ def test_a_spent_time_budget_ends_the_plan_with_a_message_naming_it() -> None:
     assert "no plan within the time budget of 1e-06 s (PlannerOptions.time_budget)" in str(
         info.value)
     assert "before attempt 1" in str(info.value) and "raise time_budget" in str(info.value)
+    # (the time spent to the millisecond below a second: never "stopped at 0.0 s")
+    spent = float(str(info.value).split("stopped at ")[1].split(" s,")[0])
+    assert 0.0 < spent < 1.0 and f"stopped at {spent:.3f} s," in str(info.value)
 
 
 def test_a_budget_spent_in_an_attempt_names_the_attempts_that_failed(monkeypatch,

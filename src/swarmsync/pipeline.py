@@ -1210,7 +1210,8 @@ class _Planner:
         where = where or f"in attempt {self.ladder.made}"
         attempts = self.ladder.attempts
         stopped = (f"no plan within the time budget of {budget:g} s "
-                   f"(PlannerOptions.time_budget): stopped at {spent:.1f} s, {where} ({stage})")
+                   f"(PlannerOptions.time_budget): stopped at {spent:.{1 if spent >= 1 else 3}f} "
+                   f"s, {where} ({stage})")
         fix = "; raise time_budget (swarmsync plan --time-budget) to let the planner go on"
         tried = f"; attempts that did not plan: {'; '.join(attempts)}" if attempts else ""
         raise InfeasiblePlanError(stopped + tried + fix, stage=stage, constraint="time_budget",
