@@ -327,6 +327,18 @@ def test_a_failed_plan_leaves_no_output_folder_behind(tmp_path: Path) -> None:
     assert not (tmp_path / "new").exists()
 
 
+def test_export_names_many_files_by_their_folder(tmp_path: Path, planned: Path) -> None:
+    """One file a drone: more than four are named by their folder, the first two and the
+    last, on one line; every file is there."""
+    out = tmp_path / "cf"
+    text = _clean(runner.invoke(app, ["export", str(planned / "plan.json"), "-f",
+                                      "crazyswarm", "-o", str(out)]), 0)
+    files = sorted(p.name for p in out.iterdir())
+    assert len(files) == 5
+    assert (f"wrote 5 files in {out}/: {files[0]}, {files[1]}, ..., {files[-1]}"
+            in text)
+
+
 @pytest.mark.parametrize("command", [
     ["export", "PLAN", "-f", "qgc", "--scenario", "OTHER"],
     ["animate", "OTHER", "PLAN"],

@@ -11,6 +11,7 @@ import inspect
 import json
 import logging
 import math
+import os
 import tempfile
 import time
 from collections.abc import Callable, Iterator
@@ -514,8 +515,18 @@ def export_cmd(
     if fmt == "crazyswarm" and rate is not None:
         out.print("note: --rate is ignored by crazyswarm (its polynomials are exact)",
                   highlight=False)
-    out.print(f"wrote {len(files)} file(s): " + ", ".join(str(p) for p in files),
-              highlight=False, markup=False)
+    out.print(_wrote(files), highlight=False, markup=False)
+
+
+def _wrote(files: list[Path]) -> str:
+    """``"wrote 2 file(s): a.csv, b.csv"``; more than four as their folder, the first two and
+    the last (one a drone: 256 names would fill the terminal)."""
+    if len(files) <= 4:
+        return f"wrote {len(files)} file(s): " + ", ".join(str(p) for p in files)
+    folder = Path(os.path.commonpath([str(p) for p in files]))
+    names = [str(p.relative_to(folder)) for p in files]
+    return (f"wrote {len(files)} files in {folder}{os.sep}: {names[0]}, {names[1]}, ..., "
+            f"{names[-1]}")
 
 
 def _check_tracked(tracked: Any, pl: Any, tracking: Path | None) -> None:
