@@ -394,3 +394,33 @@ def test_help_texts_keep_their_units_and_paragraphs_read_as_one() -> None:
     assert "many seconds [s]" in res.output
     res = runner.invoke(app, ["batch", "--help"], terminal_width=200)
     assert "Seconds [s] each scenario" in res.output
+
+
+def test_files_written_get_the_mode_of_an_ordinary_write(tmp_path: Path, planned: Path) -> None:
+    """Scenarios, plans, exports and batch tables: a new file is readable as the umask
+    allows (not private, as a temporary file is made), a rewritten one keeps its mode."""
+    import os
+    import stat
+
+    def mode(p: Path) -> int:
+        return stat.S_IMODE(p.stat().st_mode)
+
+    old = os.umask(0o022)
+    try:
+        scenario = tmp_path / "s.yaml"
+        _clean(runner.invoke(app, ["generate", "-o", str(scenario)]), 0)
+        _clean(runner.invoke(app, ["plan", str(scenario), "-o", str(tmp_path / "p"),
+                                   "--no-figures"]), 0)
+        _clean(runner.invoke(app, ["export", str(tmp_path / "p" / "plan.json"), "-f", "csv",
+                                   "-o", str(tmp_path / "x")]), 0)
+        _clean(runner.invoke(app, ["batch", str(scenario), "-o", str(tmp_path / "r.csv"),
+                                   "--workers", "1"]), 0)
+        written = [scenario, tmp_path / "p" / "plan.json", tmp_path / "x" / "samples.csv",
+                   tmp_path / "r.csv"]
+        assert [mode(p) for p in written] == [0o644] * 4
+        scenario.chmod(0o640)
+        _clean(runner.invoke(app, ["generate", "--seed", "1", "-o", str(scenario)]), 0)
+        assert mode(scenario) == 0o640
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["p", "r.csv", "s.yaml", "x"]
+    finally:
+        os.umask(old)

@@ -34,7 +34,6 @@ import math
 import multiprocessing
 import os
 import re
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -46,6 +45,7 @@ from typing import Any, Literal, ParamSpec, TypeVar
 
 import numpy as np
 
+from swarmsync._files import write_atomically
 from swarmsync.errors import (
     InfeasiblePlanError,
     NoPathError,
@@ -777,17 +777,7 @@ def write_results_csv(results: Iterable[BatchResult], path: str | os.PathLike[st
     for r in rows:
         row = r.row()
         writer.writerow([_cell(row.get(c)) for c in columns])
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(buffer.getvalue())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+    return write_atomically(path, buffer.getvalue())
 
 
 @dataclass(frozen=True)

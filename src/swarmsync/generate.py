@@ -40,8 +40,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,6 +49,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
+from swarmsync._files import write_atomically
 from swarmsync.scenario import MAX_DRONES, MAX_GOALS, MAX_ZONES, Scenario, parse_scenario
 
 __all__ = ["FAMILIES", "generate_scenario", "scenario_to_dict", "world_side", "write_scenario"]
@@ -615,13 +614,4 @@ def write_scenario(sc: Scenario, path: str | Path) -> Path:
         text = _to_json(scenario_to_dict(sc))
     else:
         raise ValueError(f"cannot tell the format of {p.name!r}; use a .yaml, .yml or .json name")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return p
+    return write_atomically(p, text, newline=None)

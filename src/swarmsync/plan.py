@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from itertools import chain
 from pathlib import Path
@@ -19,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from swarmsync._files import write_atomically
 from swarmsync.bezier import BezierTrajectory
 from swarmsync.errors import PlanFileError
 from swarmsync.scenario import MAX_ARRIVAL_TIME, MAX_COORDINATE, _DuplicateKeyError, _load_json
@@ -98,15 +97,8 @@ class Plan:
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``text`` to ``path`` atomically (:func:`swarmsync._files.write_atomically`)."""
+    write_atomically(path, text)
 
 
 TIMING_KEYS = ("stage_seconds",)
