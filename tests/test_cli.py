@@ -424,3 +424,21 @@ def test_files_written_get_the_mode_of_an_ordinary_write(tmp_path: Path, planned
         assert sorted(p.name for p in tmp_path.iterdir()) == ["p", "r.csv", "s.yaml", "x"]
     finally:
         os.umask(old)
+
+
+def test_batch_table_keeps_its_columns_in_80_columns(tmp_path: Path) -> None:
+    """The results table fits an 80-column terminal without cutting a cell ("yes" once
+    came out "y…"); a failed row's stage is a column, its reason is in the summary below;
+    a batch with no failure has no stage column."""
+    enclosed = DATA / "infeasible" / "goal_enclosed.yaml"
+    res = runner.invoke(app, ["batch", str(PAPER), str(enclosed), "-o",
+                              str(tmp_path / "r.csv"), "--workers", "1"], terminal_width=80)
+    text = _clean(res, 0)
+    rows = [line for line in text.splitlines() if line.startswith("│")]
+    assert len(rows) == 2 and "…" not in "".join(rows)
+    assert max(len(line) for line in text.splitlines() if line[:1] in "┏│└") <= 80
+    assert "│ yes │" in rows[0] + rows[1] and "│ no  │ search " in rows[0] + rows[1]
+    assert "failed at search: 1" in text and "goal G1 is enclosed" in text
+    res = runner.invoke(app, ["batch", str(PAPER), "-o", str(tmp_path / "r.csv"),
+                              "--workers", "1"], terminal_width=80)
+    assert "stage" not in _clean(res, 0)

@@ -675,25 +675,32 @@ def batch_cmd(
 
     results = bt.sort_results(_run(go))
     table = Table(title=f"{len(results)} scenario(s) on {executor}")
-    heads = ["scenario", "ok", "stage", "arrival \\[s]", "sep ratio", "clear \\[m]", "plan \\[s]"]
-    heads += ["spread \\[s]", "max err \\[m]"] if simulate else []
     shown = results[:20]
-    table.add_column(heads[0], no_wrap=True)
-    for col in heads[1:]:
-        table.add_column(col, justify="left" if col in ("ok", "stage") else "right",
-                         no_wrap=True)
-    # The only column rich may narrow; each reason stays on one line (in full in the CSV).
-    table.add_column("reason")
+    failures = any(not r.success for r in shown)
 
     def f(x: float | None, fmt: str) -> str:
         return "-" if x is None else format(x, fmt)
 
+    heads = ["scenario", "ok", *(["stage"] if failures else []), "T \\[s]",
+             "sep ratio", "clear \\[m]", "plan \\[s]"]
+    heads += ["spread \\[s]", "max err \\[m]"] if simulate else []
+    rows = []
     for r in shown:
-        cells = [escape(r.scenario), "yes" if r.success else "[red]no[/]", r.stage,
-                 f(r.arrival_time, ".2f"), f(r.min_separation_ratio, ".3f"),
-                 f(r.min_clearance, ".2f"), f(r.plan_seconds, ".2f")]
+        cells = [escape(r.scenario), "yes" if r.success else "[red]no[/]",
+                 *([r.stage] if failures else []), f(r.arrival_time, ".2f"),
+                 f(r.min_separation_ratio, ".3f"), f(r.min_clearance, ".2f"),
+                 f(r.plan_seconds, ".2f")]
         cells += [f(r.arrival_spread, ".3f"), f(r.max_position_error, ".3f")] if simulate else []
-        table.add_row(*cells, Text(r.reason, no_wrap=True, overflow="ellipsis"))
+        rows.append(cells)
+    # Every column keeps its width in a narrow terminal (in 80 columns a column of reasons
+    # squeezed "yes" to "y…" and left itself none): the reasons are in the summary below
+    # (two a stage) and in full in the CSV.
+    for at, col in enumerate(heads):
+        width = max(len(Text.from_markup(c).plain) for c in [col, *(row[at] for row in rows)])
+        table.add_column(col, justify="left" if at < (3 if failures else 2) else "right",
+                         no_wrap=True, min_width=width)
+    for cells in rows:
+        table.add_row(*cells)
     if len(results) > 20:
         table.caption = f"first 20 of {len(results)} rows; all in {escape(str(output))}"
     out.print(table)
