@@ -236,6 +236,23 @@ def test_fleet_separation_and_clearance_are_measured_on_the_flown_tracks() -> No
     assert result.min_clearance == pytest.approx(20.0 - 5.0 - 3.0, abs=1e-4)
 
 
+def test_progress_counts_the_steps_and_changes_nothing() -> None:
+    """``progress`` is told the steps done, rising to all of them, about a hundred times,
+    and the flight is the one simulated without it; anything but a function is refused."""
+    scenario, plan = two_parallel_lines()
+    calls: list[tuple[int, int]] = []
+    told = simulate(scenario, plan, seed=7, progress=lambda done, total: calls.append(
+        (done, total)))
+    quiet = simulate(scenario, plan, seed=7)
+    np.testing.assert_array_equal(told.positions, quiet.positions)
+    steps = len(told.times)
+    done = [d for d, _ in calls]
+    assert {t for _, t in calls} == {steps} and done[-1] == steps
+    assert done == sorted(set(done)) and 80 <= len(calls) <= 120
+    with pytest.raises(TypeError, match="progress must be a function"):
+        simulate(scenario, plan, progress=5)  # type: ignore[arg-type]
+
+
 def test_disturbances_are_seeded_and_small() -> None:
     scenario, plan = two_parallel_lines()
     first = simulate(scenario, plan, seed=7)

@@ -333,7 +333,9 @@ def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
               figures: bool) -> None:
     from swarmsync.tracking import simulate, write_tracking
 
-    res = _run(lambda: simulate(sc, pl, plant=plant, disturbance=disturbance))  # type: ignore[arg-type]
+    with _tracking_bar(len(pl.drones)) as tick:
+        res = _run(lambda: simulate(sc, pl, plant=plant, disturbance=disturbance,  # type: ignore[arg-type]
+                                    progress=tick))
     files = _run(lambda: write_tracking(res, out_dir))
     table = Table(title=f"MPC tracking on the {plant} plant")
     for col in ("drone", "planned arrival \\[s]", "tracked arrival \\[s]", "lag \\[s]",
@@ -355,6 +357,27 @@ def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
 
         files += _run(lambda: plotting.save_tracking_figures(sc, pl, res, out_dir))
     out.print("wrote " + ", ".join(str(p) for p in files), highlight=False, markup=False)
+
+
+@contextmanager
+def _tracking_bar(n_drones: int) -> Iterator[Callable[[int, int], None] | None]:
+    """A progress bar of the simulated steps on standard error while the block runs, when
+    it is a terminal (64 drones take about a minute); the callback for
+    :func:`~swarmsync.tracking.simulate`, or ``None``."""
+    if not err.is_terminal:
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn(f"tracking {n_drones} drone(s)"), BarColumn(),
+                  MofNCompleteColumn(), TextColumn("steps"), TimeElapsedColumn(), console=err,
+                  transient=True) as bar:
+        job = bar.add_task("tracking", total=None)
+
+        def tick(done: int, total: int) -> None:
+            bar.update(job, completed=done, total=total)
+
+        yield tick
 
 
 @app.command("simulate")

@@ -82,7 +82,7 @@ import math
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager, redirect_stdout
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -1290,6 +1290,10 @@ def _min_clearance(
 # -- the closed loop -------------------------------------------------------------------------
 
 
+#: Share of the steps between two calls of :func:`simulate`'s ``progress``.
+_PROGRESS_SHARE = 0.01
+
+
 def simulate(
     scenario: Scenario,
     plan: Plan,
@@ -1298,6 +1302,7 @@ def simulate(
     options: MpcOptions | None = None,
     disturbance: bool = True,
     seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
 ) -> TrackResult:
     """Track ``plan`` with one MPC per drone, all drones flying together in closed loop.
 
@@ -1318,6 +1323,10 @@ def simulate(
         Switch the disturbance model (``options.disturbances``) on or off.
     seed:
         Seed of the disturbance model's random generator, an integer >= 0.
+    progress:
+        Called as ``progress(steps_done, steps)`` after every hundredth of the steps
+        (:data:`_PROGRESS_SHARE`) and after the last (a fleet of 64 drones takes about a
+        minute: the command line shows a bar with it).  It does not change the result.
 
     Returns
     -------
@@ -1340,6 +1349,9 @@ def simulate(
         argument("simulate", "options", options, MpcOptions, "an MpcOptions or None")
     whole(0, why="numpy's generator takes no negative seed")("seed", seed)
     flag()("disturbance", disturbance)
+    if progress is not None and not callable(progress):
+        raise TypeError(f"simulate: progress must be a function (done, total) or None, got "
+                        f"{type(progress).__name__}")
     opts = options if options is not None else MpcOptions()
     if plant not in ("integrator", "rotorpy"):
         raise ValueError(f"plant must be 'integrator' or 'rotorpy', got {plant!r}")
@@ -1380,6 +1392,7 @@ def simulate(
     a_d, b_d, g_d = problems[0].a_d, problems[0].b_d, problems[0].g_d
     predicted: np.ndarray | None = None
     n_relaxed = n_failed = 0
+    report_every = max(1, int(n_steps * _PROGRESS_SHARE))
     for step in range(n_steps):
         truth[:, step] = sim.truth()
         measured = sim.measure()
@@ -1405,6 +1418,8 @@ def simulate(
         initial = measured
         predicted = initial @ a_d.T + inputs[:, step] @ b_d.T + d_hat @ g_d.T
         sim.advance(initial, inputs[:, step], d_hat)
+        if progress is not None and ((step + 1) % report_every == 0 or step + 1 == n_steps):
+            progress(step + 1, n_steps)
 
     positions, velocities = truth[:, :, :2], truth[:, :, 2:4]
     ref_p, ref_v = ref_x[:, :n_steps, :2], ref_x[:, :n_steps, 2:4]
