@@ -23,7 +23,27 @@ __all__ = [
 
 
 class SwarmsyncError(Exception):
-    """Root of every error swarmsync raises on purpose."""
+    """Root of every error swarmsync raises on purpose.
+
+    Errors pickle whole (message, type and every attribute), so that one raised in another
+    process (``multiprocessing``, ``concurrent.futures``, dask, ray) arrives as it was
+    raised: Python's own pickling calls the constructor with the message alone, which the
+    keyword-only arguments refuse (an :class:`InfeasiblePlanError` could not be unpickled)
+    or mistake (a :class:`ScenarioError` came back with its source named twice).
+    """
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return _rebuilt, (type(self), self.args, dict(self.__dict__))
+
+
+def _rebuilt(cls: type[SwarmsyncError], args: tuple[object, ...],
+             state: dict[str, object]) -> SwarmsyncError:
+    """The error ``cls`` with exception arguments ``args`` and attributes ``state``, made
+    without its constructor (see :meth:`SwarmsyncError.__reduce__`)."""
+    error = cls.__new__(cls)
+    super(SwarmsyncError, error).__init__(*args)  # (ImportError keeps its message apart)
+    error.__dict__.update(state)
+    return error
 
 
 class ScenarioError(SwarmsyncError, ValueError):
