@@ -442,3 +442,22 @@ def test_batch_table_keeps_its_columns_in_80_columns(tmp_path: Path) -> None:
     res = runner.invoke(app, ["batch", str(PAPER), "-o", str(tmp_path / "r.csv"),
                               "--workers", "1"], terminal_width=80)
     assert "stage" not in _clean(res, 0)
+
+
+def test_a_scenario_and_a_plan_given_the_wrong_way_round_are_named_so(tmp_path: Path,
+                                                                     planned: Path) -> None:
+    """A plan where a scenario belongs, or a scenario (YAML, or JSON) where a plan does:
+    the message says which it is and what to give instead (exit 2)."""
+    plan = planned / "plan.json"
+    as_json = tmp_path / "paper.json"
+    import yaml
+
+    as_json.write_text(json.dumps(yaml.safe_load(PAPER.read_text())))
+    text = _clean(runner.invoke(app, ["plan", str(plan), "-o", str(tmp_path / "o")]), 2)
+    assert "is a plan (swarmsync.plan/1), not a scenario; give the scenario file" in text
+    for scenario in (PAPER, as_json):
+        for command in (["verify", str(PAPER), str(scenario)],
+                        ["simulate", str(PAPER), str(scenario), "-o", str(tmp_path / "s")]):
+            text = _clean(runner.invoke(app, command), 2)
+            assert "not a JSON plan (a scenario?)" in text or "is a scenario, not a plan" in text
+            assert "the scenario first, then the plan" in text

@@ -280,6 +280,10 @@ def plan_from_dict(doc: Any, *, source: str = "<plan>") -> Plan:
     t = 0 to ``arrival_time``.  Raises
     :class:`PlanFileError` naming the first field that breaks the contract.
     """
+    if isinstance(doc, dict) and doc.get("format") != PLAN_FORMAT and _scenario_like(doc):
+        raise PlanFileError(f"is a scenario, not a plan; give the {PLAN_FORMAT} file that "
+                            "swarmsync plan wrote for it (commands take the scenario first, "
+                            "then the plan)", source=source)
     if not isinstance(doc, dict) or doc.get("format") != PLAN_FORMAT:
         raise PlanFileError(f"not a {PLAN_FORMAT} document (field 'format')", source=source,
                             field="format")
@@ -358,5 +362,15 @@ def load_plan(path: str | Path) -> Plan:
                             "for any field; write a number in the float range", source=source
                             ) from None
     except (ValueError, OSError) as e:  # ValueError covers JSON and UTF-8 decoding errors
+        if Path(path).suffix.lower() in (".yaml", ".yml"):
+            raise PlanFileError(f"is a YAML file, not a JSON plan (a scenario?); give the "
+                                f"{PLAN_FORMAT} file that swarmsync plan wrote (commands take "
+                                "the scenario first, then the plan)", source=source) from None
         raise PlanFileError(f"is not a readable JSON plan ({e})", source=source) from None
     return plan_from_dict(doc, source=source)
+
+
+def _scenario_like(doc: dict[str, Any]) -> bool:
+    """Whether ``doc`` reads as a scenario (its format, or its bounds, drones and goals)."""
+    return (doc.get("format") == "swarmsync.scenario/1"
+            or {"bounds", "drones", "goals"} <= doc.keys())

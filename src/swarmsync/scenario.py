@@ -419,6 +419,10 @@ def parse_scenario(data: Any, *, source: str = "<scenario>", name: str | None = 
     data = dict(data)
     if data.get("format") == "swarmsync.scenario/1":
         del data["format"]
+    if data.get("format") == "swarmsync.plan/1":
+        raise ScenarioError(
+            "is a plan (swarmsync.plan/1), not a scenario; give the scenario file it was "
+            "planned from", source=source)
     if "format" in data:
         raise ScenarioError(
             f"unknown format {data['format']!r}; use 'swarmsync.scenario/1' or leave it out",
