@@ -173,3 +173,24 @@ def test_tracking_component_draws_planned_tracked_and_error(paper: Scenario,
                                track.velocities[0, :, 1] - track.ref_velocities[0, :, 1])
     with pytest.raises(ValueError, match="component"):
         plotting.plot_tracking_component(paper, track, "vz", ax=top)  # type: ignore[arg-type]
+
+
+def test_ids_the_font_lacks_draw_without_a_warning_each(tmp_path: Path) -> None:
+    """Drone and goal ids in a script the default font lacks (here Chinese) are drawn as
+    boxes, without matplotlib's warning for every character of every figure (three drones
+    gave a dozen); other warnings still show."""
+    import warnings
+
+    from swarmsync.animation import animate
+
+    sc = swarmsync.scenario.Scenario.model_validate({
+        "name": "t", "bounds": [0, 0, 300, 300], "zones": [{"center": [150, 150], "radius": 30}],
+        "drones": [{"id": "无人机 1", "start": [20, 20]}, {"id": "D2", "start": [20, 280]}],
+        "goals": [{"id": "目标", "position": [280, 280]}]})
+    result = swarmsync.pipeline.plan_detailed(sc)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        plotting.save_plan_figures(sc, result, tmp_path / "figs")
+        animate(sc, result.plan, tmp_path / "a.gif", fps=2, duration=1.0)
+        warnings.warn("another warning", UserWarning, stacklevel=1)
+    assert [str(w.message) for w in caught] == ["another warning"]

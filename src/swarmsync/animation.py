@@ -306,8 +306,11 @@ class _Scene:
 
     def frames(self) -> Iterator[np.ndarray]:
         """Render every frame: (H, W, 3) uint8 RGB arrays, in order."""
+        from swarmsync.plotting import _glyphs_quiet
+
         canvas = self.fig.canvas
-        canvas.draw()  # the static map, with the layout settled once
+        with _glyphs_quiet():
+            canvas.draw()  # the static map, with the layout settled once
         self.fig.set_layout_engine("none")
         background = canvas.copy_from_bbox(self.fig.bbox)  # type: ignore[attr-defined]
         for f in range(self.n_frames):

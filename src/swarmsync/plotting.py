@@ -14,7 +14,9 @@ tracking results (Fig. 11 (a)-(f)).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -134,8 +136,20 @@ def _agg_figure(figsize: tuple[float, float]) -> Figure:
     return fig
 
 
+@contextmanager
+def _glyphs_quiet() -> Iterator[None]:
+    """Silence matplotlib's warning for each character its font lacks while a figure is
+    drawn: ids are free text, and three drones named in Chinese gave a dozen warnings a
+    figure (the characters are drawn as boxes)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"Glyph \d+ .*missing from font",
+                                category=UserWarning)
+        yield
+
+
 def _save(fig: Figure, path: Path, dpi: int) -> Path:
-    fig.savefig(path, dpi=dpi)
+    with _glyphs_quiet():
+        fig.savefig(path, dpi=dpi)
     fig.clear()  # frees the artists now rather than at garbage collection
     return path
 
