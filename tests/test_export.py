@@ -463,3 +463,14 @@ def test_geojson_at_a_rate_below_once_a_flight_keeps_its_ends(plan: Plan, paper:
     lines = [f for f in json.loads(path.read_text())["features"]
              if f["properties"]["kind"] == "trajectory"]
     assert {len(f["geometry"]["coordinates"]) for f in lines} == {2}  # take-off and arrival
+
+
+def test_file_stems_keep_the_letters_of_any_script_and_stay_in_their_folder() -> None:
+    """A stem keeps letters and digits of any script (an id "无人机 2" once became "2"),
+    replaces separators, spaces and markup, never starts with a dot, and two ids that
+    clean to one stem, or differ in case only, get distinct ones."""
+    from swarmsync.export._common import file_stems
+
+    ids = ["UAV 1/a", "无人机 2", "Drohne Ä/1", "../etc", ".hidden", "a", "A", "", "x\ty"]
+    assert file_stems(ids) == ["UAV_1_a", "无人机_2", "Drohne_Ä_1", "etc", "hidden", "a",
+                               "A-2", "drone", "x_y"]

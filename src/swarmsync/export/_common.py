@@ -31,7 +31,9 @@ __all__ = [
 
 DEFAULT_ALTITUDE = 30.0  # [m], the scenario format's default flight altitude
 
-_UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
+#: Runs of characters a file stem does not keep: anything but letters and digits of any script,
+#: ``_``, ``.`` and ``-`` (an id ``"无人机 2"`` once became ``"2"``).
+_UNSAFE = re.compile(r"[^\w.-]+")
 
 
 class ExportError(SwarmsyncError, ValueError):
@@ -53,7 +55,8 @@ def write_text(path: Path, text: str) -> Path:
 
 
 def file_stems(ids: Sequence[str]) -> list[str]:
-    """One safe, distinct file stem per drone id (``"UAV 1/a"`` -> ``"UAV_1_a"``).
+    """One safe, distinct file stem per drone id (``"UAV 1/a"`` -> ``"UAV_1_a"``,
+    ``"无人机 2"`` -> ``"无人机_2"``).
 
     Ids are free text in the scenario format; a path separator or a leading dot in one must not
     send a file elsewhere, and two ids that clean to the same stem get ``-2``, ``-3`` ...
