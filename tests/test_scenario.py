@@ -668,3 +668,16 @@ def test_the_json_schema_holds_the_bounds_the_loader_holds() -> None:
             jsonschema.validate(wrong, schema)
         with pytest.raises(ScenarioError):
             parse_scenario(wrong)
+
+
+def test_a_schema_pointer_for_editors_is_allowed_and_ignored() -> None:
+    """``"$schema": "scenario.schema.json"`` (what an editor reads to check the file against
+    ``swarmsync schema``'s output) is valid for the schema and for the loader, which
+    ignores it; once it was an unknown field."""
+    jsonschema = pytest.importorskip("jsonschema")
+    from swarmsync.scenario import scenario_json_schema
+
+    doc = scenario_to_dict(packaged_scenario("paper"))
+    pointed = {"$schema": "scenario.schema.json", **doc}
+    jsonschema.validate(pointed, scenario_json_schema())
+    assert parse_scenario(pointed) == parse_scenario(doc)

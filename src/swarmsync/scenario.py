@@ -377,9 +377,10 @@ _SCHEMA_BOUNDS = {"gt": "exclusiveMinimum", "ge": "minimum", "lt": "exclusiveMax
 
 def scenario_json_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of ``swarmsync.scenario/1`` files (``swarmsync
-    schema``): the models' own, with the optional ``format`` key, and with bounds that
-    pydantic leaves under its own names (``gt``, ``le``, ...) inside annotated number types
-    written as JSON Schema's (``exclusiveMinimum``, ``maximum``, ...), which validators read.
+    schema``): the models' own, with the optional ``format`` and ``$schema`` keys, and with
+    bounds that pydantic leaves under its own names (``gt``, ``le``, ...) inside annotated
+    number types written as JSON Schema's (``exclusiveMinimum``, ``maximum``, ...), which
+    validators read.
     """
     def fix(node: Any) -> Any:
         if isinstance(node, dict):
@@ -391,7 +392,10 @@ def scenario_json_schema() -> dict[str, Any]:
 
     schema: dict[str, Any] = fix(Scenario.model_json_schema())
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
-    schema["properties"] = {"format": {"const": "swarmsync.scenario/1",
+    schema["properties"] = {"$schema": {"type": "string", "description": (
+                                "Optional: where an editor finds this schema (ignored by "
+                                "swarmsync).")},
+                            "format": {"const": "swarmsync.scenario/1",
                                        "description": "Optional: the format's name."},
                             **schema["properties"]}
     return schema
@@ -417,6 +421,14 @@ def parse_scenario(data: Any, *, source: str = "<scenario>", name: str | None = 
             source=source,
         )
     data = dict(data)
+    # an editor's pointer to the schema (`swarmsync schema > scenario.schema.json`, then
+    # "$schema": "scenario.schema.json" in the file): no meaning for the planner
+    if "$schema" in data:
+        if not isinstance(data["$schema"], str):
+            raise ScenarioError("is not a string; give the path or URL of the JSON Schema "
+                                "(swarmsync schema writes one), or remove it", source=source,
+                                field="$schema")
+        del data["$schema"]
     if data.get("format") == "swarmsync.scenario/1":
         del data["format"]
     if data.get("format") == "swarmsync.plan/1":

@@ -68,6 +68,7 @@ origin_lat_200.yaml: "origin.lat"  # a latitude of 200 degrees
 origin_lon_inf.yaml: "origin.lon"  # YAML .inf longitude
 origin_missing_lon.yaml: "origin.lon"  # an origin without lon
 overlapping_starts.yaml: "drones[1].start"  # two starts 4 m apart (radii 3 + 3)
+schema_pointer_not_a_string.json: "$schema"  # "$schema": 7, not the path of a schema
 start_inside_zone.yaml: "drones[1].start"  # a start inside a zone
 start_mapping.yaml: "drones[0].start"  # a start as {x, y}
 start_nan.yaml: "drones[0].start[0]"  # YAML .nan in a start
