@@ -474,3 +474,22 @@ def test_file_stems_keep_the_letters_of_any_script_and_stay_in_their_folder() ->
     ids = ["UAV 1/a", "无人机 2", "Drohne Ä/1", "../etc", ".hidden", "a", "A", "", "x\ty"]
     assert file_stems(ids) == ["UAV_1_a", "无人机_2", "Drohne_Ä_1", "etc", "hidden", "a",
                                "A-2", "drone", "x_y"]
+
+
+def test_a_streamed_write_is_whole_or_not_at_all(tmp_path: Path) -> None:
+    """The CSV table is written drone by drone as it is formatted (never whole in memory),
+    and still atomically: a failure midway leaves the old file and no temporary one."""
+    from swarmsync._files import write_atomically
+
+    target = tmp_path / "samples.csv"
+    target.write_text("old\n")
+
+    def failing() -> Any:
+        yield "drone,t\n"
+        raise RuntimeError("the disk is full")
+
+    with pytest.raises(RuntimeError):
+        write_atomically(target, failing())
+    assert target.read_text() == "old\n" and list(tmp_path.iterdir()) == [target]
+    write_atomically(target, (f"{k}\n" for k in range(3)))
+    assert target.read_text() == "0\n1\n2\n"

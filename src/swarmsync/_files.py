@@ -5,11 +5,14 @@ from __future__ import annotations
 import os
 import stat
 import uuid
+from collections.abc import Iterable
 from pathlib import Path
 
 
-def write_atomically(path: str | os.PathLike[str], text: str, newline: str | None = "") -> Path:
-    """Write ``text`` to ``path`` (UTF-8; ``newline`` as :func:`open` takes it) through a
+def write_atomically(path: str | os.PathLike[str], text: str | Iterable[str],
+                     newline: str | None = "") -> Path:
+    """Write ``text`` (a string, or strings one after the other: a large file need not be in
+    memory at once) to ``path`` (UTF-8; ``newline`` as :func:`open` takes it) through a
     temporary file in the same folder renamed over it, so that a reader never sees half a
     file and a failed write leaves the old one.  Parent folders are made.  Returns the path.
 
@@ -24,7 +27,8 @@ def write_atomically(path: str | os.PathLike[str], text: str, newline: str | Non
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline=newline) as fh:
-            fh.write(text)
+            for chunk in [text] if isinstance(text, str) else text:
+                fh.write(chunk)
         try:
             os.chmod(tmp, stat.S_IMODE(target.stat().st_mode))
         except FileNotFoundError:

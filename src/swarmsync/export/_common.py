@@ -1,21 +1,21 @@
 """Helpers shared by the export formats: output folders, file names, sample times, geodesy.
 
 Nothing here knows a file format; each format module builds its document and writes it with
-:func:`write_text` (through :func:`swarmsync.plan._atomic_write`: a temporary file renamed into
-place, so a crash never leaves half a file behind).
+:func:`write_text` (through :func:`swarmsync._files.write_atomically`: a temporary file
+renamed into place, so a crash never leaves half a file behind).
 """
 
 from __future__ import annotations
 
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from swarmsync._files import write_atomically
 from swarmsync.errors import ScenarioError, SwarmsyncError
-from swarmsync.plan import _atomic_write
 from swarmsync.scenario import Origin, Scenario
 
 __all__ = [
@@ -48,10 +48,10 @@ def output_dir(out: str | Path) -> Path:
     return path
 
 
-def write_text(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically and return the path."""
-    _atomic_write(path, text)
-    return path
+def write_text(path: Path, text: str | Iterable[str]) -> Path:
+    """Write ``text`` (or its strings one after the other) to ``path`` atomically and return
+    the path."""
+    return write_atomically(path, text)
 
 
 def file_stems(ids: Sequence[str]) -> list[str]:

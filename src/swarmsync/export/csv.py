@@ -8,8 +8,8 @@ arrival time.  Values are written with 6 decimals (1 µm, 1 µm/s, 1 µm/s^2).
 
 from __future__ import annotations
 
-import io
 import math
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -59,12 +59,16 @@ def write_csv(
     if not (math.isfinite(rate) and rate > 0.0):
         raise ValueError(f"rate must be a positive finite number of samples per second, got {rate}")
     folder = output_dir(out)
-    buf = io.StringIO()
-    buf.write(SAMPLES_HEADER + "\n")
-    for d in plan.drones:
-        times = sample_times(float(d.trajectory.breaks[-1]), 1.0 / rate)
-        cols = np.column_stack([times, *(d.trajectory.evaluate(times, k) for k in range(3))])
-        name = _field(d.id)
-        for row in cols:
-            buf.write(name + "," + ",".join(f"{v:.6f}" for v in row) + "\n")
-    return [write_text(folder / "samples.csv", buf.getvalue())]
+
+    def table() -> Iterator[str]:
+        """The header, then each drone's rows: written as they come, so that a fine rate
+        on a large fleet is never in memory whole (64 drones at 1000 Hz: 0.76 GB of text,
+        once held at 2.4 GB of memory)."""
+        yield SAMPLES_HEADER + "\n"
+        for d in plan.drones:
+            times = sample_times(float(d.trajectory.breaks[-1]), 1.0 / rate)
+            cols = np.column_stack([times, *(d.trajectory.evaluate(times, k) for k in range(3))])
+            name = _field(d.id)
+            yield "".join(name + "," + ",".join(f"{v:.6f}" for v in row) + "\n" for row in cols)
+
+    return [write_text(folder / "samples.csv", table())]
