@@ -148,8 +148,10 @@ def _glyphs_quiet() -> Iterator[None]:
 
 
 def _save(fig: Figure, path: Path, dpi: int) -> Path:
+    # "tight": the image takes in every artist, a legend wider than its slot included (a
+    # map's legend beside 256 drones' goals lost its last letters at the right edge)
     with _glyphs_quiet():
-        fig.savefig(path, dpi=dpi)
+        fig.savefig(path, dpi=dpi, bbox_inches="tight", pad_inches=0.08)
     fig.clear()  # frees the artists now rather than at garbage collection
     return path
 
@@ -301,8 +303,11 @@ def _draw_map(
                             edgecolor="black", zorder=6, gid="arrival-ring"))
         ax.plot(gx, gy, marker="*", ms=13, mfc="gold", mec="black", mew=0.7, ls="none",
                 zorder=8, gid="goal")
-        ax.annotate(g.id, (gx, gy), xytext=(7, 6), textcoords="offset points", fontsize=8.5,
-                    fontweight="bold", zorder=9)
+        # a goal near the right edge is labelled on its left: a label past the frame pushed
+        # the legend off the figure (256 drones, goals at the edge of the world)
+        left = gx > xmax - 0.08 * extent
+        ax.annotate(g.id, (gx, gy), xytext=(-7 if left else 7, 6), textcoords="offset points",
+                    ha="right" if left else "left", fontsize=8.5, fontweight="bold", zorder=9)
     kinds += [Line2D([], [], color="none", marker="o", ms=6, mfc="white", mec="black",
                      label="start"),
               Line2D([], [], color="none", marker="*", ms=11, mfc="gold", mec="black",
