@@ -194,3 +194,20 @@ def test_ids_the_font_lacks_draw_without_a_warning_each(tmp_path: Path) -> None:
         animate(sc, result.plan, tmp_path / "a.gif", fps=2, duration=1.0)
         warnings.warn("another warning", UserWarning, stacklevel=1)
     assert [str(w.message) for w in caught] == ["another warning"]
+
+
+def test_a_wide_legend_stays_in_the_image(tmp_path: Path) -> None:
+    """The map's legend (one entry a drone, up to 40 drones) lies beside the axes: with a
+    long id it stays whole, with a white margin at the image's right edge (it was cut
+    there)."""
+    from PIL import Image
+
+    long_id = "north-squadron-drone-with-a-long-name-07"
+    sc = swarmsync.scenario.Scenario.model_validate({
+        "name": "t", "bounds": [0, 0, 300, 300], "zones": [{"center": [150, 150], "radius": 30}],
+        "drones": [{"id": "D1", "start": [20, 20]}, {"id": long_id, "start": [20, 280]}],
+        "goals": [{"id": "G1", "position": [280, 280]}]})
+    plotting.save_plan_figures(sc, swarmsync.pipeline.plan_detailed(sc), tmp_path)
+    image = np.asarray(Image.open(tmp_path / "map.png").convert("L"))
+    assert (image[:, -5:] > 250).all()  # nothing drawn in the last columns
+    assert (image[:, :-5] < 128).any(axis=0)[-200:].any()  # the legend text comes close to it
