@@ -461,3 +461,19 @@ def test_a_scenario_and_a_plan_given_the_wrong_way_round_are_named_so(tmp_path: 
             text = _clean(runner.invoke(app, command), 2)
             assert "not a JSON plan (a scenario?)" in text or "is a scenario, not a plan" in text
             assert "the scenario first, then the plan" in text
+
+
+def test_version_names_the_solvers_that_decide_plans(tmp_path: Path) -> None:
+    """``--version``: swarmsync's version and those of the packages whose versions decide
+    which of several equal-cost plans comes out (for a bug report), exit 0."""
+    from importlib import metadata
+
+    import swarmsync
+
+    text = _clean(runner.invoke(app, ["--version"]), 0)
+    assert text.startswith(f"swarmsync {swarmsync.__version__} (Python ")
+    for package in ("numpy", "scipy", "highspy", "clarabel"):
+        assert f"{package} {metadata.version(package)}" in text
+    one = _clean(runner.invoke(app, ["generate", "--drones", "1", "--goals", "1", "--zones",
+                                     "0", "-o", str(tmp_path / "s.yaml")]), 0)
+    assert "1 drone, 1 goal, 0 zones" in one

@@ -45,6 +45,37 @@ err = Console(stderr=True, soft_wrap=True)
 EXIT_OK, EXIT_VERIFY, EXIT_INPUT, EXIT_INFEASIBLE = 0, 1, 2, 3
 T = TypeVar("T")
 
+#: The packages whose versions decide plans (which of several equal-cost vertices a solver
+#: returns), printed by ``swarmsync --version`` for a bug report.
+_DECIDING = ("numpy", "scipy", "highspy", "clarabel", "osqp")
+
+
+def _show_version(value: bool) -> None:
+    if not value:
+        return
+    import platform
+    from importlib import metadata
+
+    from swarmsync import __version__
+
+    def version(package: str) -> str:
+        try:
+            return metadata.version(package)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    deciding = ", ".join(f"{p} {version(p)}" for p in _DECIDING)
+    typer.echo(f"swarmsync {__version__} (Python {platform.python_version()}; {deciding})")
+    raise typer.Exit()
+
+
+@app.callback()
+def _root(version: Annotated[bool, typer.Option(
+        "--version", callback=_show_version, is_eager=True,
+        help="Print the version, and those of the solvers that decide plans, and exit.")
+        ] = False) -> None:
+    """Cooperative multi-drone trajectory planning with simultaneous arrival."""
+
 
 def _run(fn: Callable[[], T]) -> T:
     """Call ``fn`` mapping swarmsync errors to one-line messages and exit codes (a plan
@@ -466,8 +497,9 @@ def generate_cmd(
         return sc
 
     sc = _run(go)
-    out.print(f"wrote {output}: {len(sc.drones)} drones, {len(sc.goals)} goals, "
-              f"{len(sc.zones)} zones", highlight=False, markup=False)
+    counts = ", ".join(f"{n} {what if n == 1 else what + 's'}" for n, what in (
+        (len(sc.drones), "drone"), (len(sc.goals), "goal"), (len(sc.zones), "zone")))
+    out.print(f"wrote {output}: {counts}", highlight=False, markup=False)
 
 
 def _input_error(message: str) -> typer.Exit:
