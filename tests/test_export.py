@@ -493,3 +493,8 @@ def test_a_streamed_write_is_whole_or_not_at_all(tmp_path: Path) -> None:
     assert target.read_text() == "old\n" and list(tmp_path.iterdir()) == [target]
     write_atomically(target, (f"{k}\n" for k in range(3)))
     assert target.read_text() == "0\n1\n2\n"
+    # a folder for a file: said so, naming the folder (the rename's error named the
+    # temporary file), and nothing written
+    with pytest.raises(IsADirectoryError, match="is a folder, not a file to write") as info:
+        write_atomically(tmp_path, "x")
+    assert info.value.filename == str(tmp_path) and list(tmp_path.iterdir()) == [target]

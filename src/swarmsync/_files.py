@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import stat
 import uuid
@@ -20,8 +21,16 @@ def write_atomically(path: str | os.PathLike[str], text: str | Iterable[str],
     kernel applies it as the temporary file is made), a rewritten one its old mode.  A
     temporary file from :func:`tempfile.mkstemp` is private (``0o600``), and every plan,
     scenario and export once came out readable by its owner alone.
+
+    Raises
+    ------
+    IsADirectoryError
+        ``path`` is a folder, or names none (``""``).
     """
     target = Path(path)
+    if not target.name or target.is_dir():  # (else the rename's error names the temporary)
+        raise IsADirectoryError(errno.EISDIR, "is a folder, not a file to write; add a file "
+                                "name", os.fspath(path))
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_name(f".{target.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
