@@ -681,3 +681,16 @@ def test_a_schema_pointer_for_editors_is_allowed_and_ignored() -> None:
     pointed = {"$schema": "scenario.schema.json", **doc}
     jsonschema.validate(pointed, scenario_json_schema())
     assert parse_scenario(pointed) == parse_scenario(doc)
+
+
+def test_loaders_refuse_what_is_no_path() -> None:
+    """``load_scenario(123)`` and ``load_plan(None)`` name the function and what it takes
+    (the TypeError came from inside ``pathlib``: "expected str, bytes or os.PathLike")."""
+    from swarmsync.plan import load_plan
+
+    with pytest.raises(TypeError, match=r"load_scenario\(\) takes a path \(str or Path\) as "
+                                        r"path, got int"):
+        load_scenario(123)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"load_plan\(\) takes a path \(str or Path\) as path, "
+                                        r"got NoneType"):
+        load_plan(None)  # type: ignore[arg-type]

@@ -14,6 +14,7 @@ import math
 from collections.abc import Callable
 from numbers import Integral, Real
 from os import PathLike
+from types import UnionType
 from typing import Any
 
 #: A rule: checks the value of the option named by its first argument, raises ValueError.
@@ -115,7 +116,7 @@ def instance(cls: type) -> Rule:
     return rule
 
 
-def argument(func: str, name: str, value: Any, cls: type, what: str) -> None:
+def argument(func: str, name: str, value: Any, cls: type | UnionType, what: str) -> None:
     """Refuse argument ``name`` of ``func`` unless it is a ``cls`` (``what`` says which and
     where one comes from).
 

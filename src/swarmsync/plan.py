@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from itertools import chain
 from pathlib import Path
@@ -17,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from swarmsync._checks import argument
 from swarmsync._files import write_atomically
 from swarmsync.bezier import BezierTrajectory
 from swarmsync.errors import PlanFileError
@@ -340,7 +342,9 @@ def _json_int(text: str) -> int:
 
 
 def load_plan(path: str | Path) -> Plan:
-    """Read a ``swarmsync.plan/1`` file. Raises :class:`PlanFileError` on any problem."""
+    """Read a ``swarmsync.plan/1`` file. Raises :class:`PlanFileError` on any problem (and
+    ``TypeError`` for a ``path`` that is no path)."""
+    argument("load_plan", "path", path, str | os.PathLike, "a path (str or Path)")
     source = str(path)
     if Path(path).exists() and not Path(path).is_file():  # a folder, a pipe: would fail or block
         raise PlanFileError("is not a regular file; give a plan.json", source=source)

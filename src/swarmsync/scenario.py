@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections import Counter
 from functools import cached_property
 from importlib import resources
@@ -31,6 +32,7 @@ from pydantic import (
     model_validator,
 )
 
+from swarmsync._checks import argument
 from swarmsync.errors import ScenarioError
 
 __all__ = [
@@ -459,6 +461,7 @@ def load_scenario(path: str | Path) -> Scenario:
     ScenarioError
         On any problem, naming the file and the field.
     """
+    argument("load_scenario", "path", path, str | os.PathLike, "a path (str or Path)")
     p = Path(path)
     source = str(path)
     if p.exists() and not p.is_file() and not p.is_dir():  # a pipe or a device: would block
