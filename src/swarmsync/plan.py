@@ -22,7 +22,13 @@ from swarmsync._checks import argument
 from swarmsync._files import write_atomically
 from swarmsync.bezier import BezierTrajectory
 from swarmsync.errors import PlanFileError
-from swarmsync.scenario import MAX_ARRIVAL_TIME, MAX_COORDINATE, _DuplicateKeyError, _load_json
+from swarmsync.scenario import (
+    MAX_ARRIVAL_TIME,
+    MAX_COORDINATE,
+    SCENARIO_FORMAT,
+    _DuplicateKeyError,
+    _load_json,
+)
 
 __all__ = ["PLAN_FORMAT", "DronePlan", "Plan", "load_plan", "plan_from_dict", "save_plan"]
 
@@ -98,11 +104,6 @@ class Plan:
         }
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (:func:`swarmsync._files.write_atomically`)."""
-    write_atomically(path, text)
-
-
 TIMING_KEYS = ("stage_seconds",)
 """Statistics that measure the machine rather than the plan (left out of reproducible files)."""
 
@@ -123,7 +124,7 @@ def save_plan(plan: Plan, path: str | Path, *, reproducible: bool = False) -> Pa
     if reproducible:
         doc["stats"] = {k: v for k, v in doc["stats"].items() if k not in TIMING_KEYS}
     p = Path(path)
-    _atomic_write(p, json.dumps(doc, indent=1, sort_keys=False, allow_nan=False) + "\n")
+    write_atomically(p, json.dumps(doc, indent=1, sort_keys=False, allow_nan=False) + "\n")
     return p
 
 
@@ -376,5 +377,5 @@ def load_plan(path: str | Path) -> Plan:
 
 def _scenario_like(doc: dict[str, Any]) -> bool:
     """Whether ``doc`` reads as a scenario (its format, or its bounds, drones and goals)."""
-    return (doc.get("format") == "swarmsync.scenario/1"
+    return (doc.get("format") == SCENARIO_FORMAT
             or {"bounds", "drones", "goals"} <= doc.keys())

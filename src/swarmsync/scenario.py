@@ -49,6 +49,9 @@ __all__ = [
     "scenario_json_schema",
 ]
 
+#: The format's name, a scenario's optional ``format`` key.
+SCENARIO_FORMAT = "swarmsync.scenario/1"
+
 MAX_DRONES = 2000
 MAX_GOALS = 1000
 MAX_ZONES = 5000
@@ -397,7 +400,7 @@ def scenario_json_schema() -> dict[str, Any]:
     schema["properties"] = {"$schema": {"type": "string", "description": (
                                 "Optional: where an editor finds this schema (ignored by "
                                 "swarmsync).")},
-                            "format": {"const": "swarmsync.scenario/1",
+                            "format": {"const": SCENARIO_FORMAT,
                                        "description": "Optional: the format's name."},
                             **schema["properties"]}
     return schema
@@ -431,7 +434,7 @@ def parse_scenario(data: Any, *, source: str = "<scenario>", name: str | None = 
                                 "(swarmsync schema writes one), or remove it", source=source,
                                 field="$schema")
         del data["$schema"]
-    if data.get("format") == "swarmsync.scenario/1":
+    if data.get("format") == SCENARIO_FORMAT:
         del data["format"]
     if data.get("format") == "swarmsync.plan/1":
         raise ScenarioError(
@@ -439,7 +442,7 @@ def parse_scenario(data: Any, *, source: str = "<scenario>", name: str | None = 
             "planned from", source=source)
     if "format" in data:
         raise ScenarioError(
-            f"unknown format {data['format']!r}; use 'swarmsync.scenario/1' or leave it out",
+            f"unknown format {data['format']!r}; use {SCENARIO_FORMAT!r} or leave it out",
             source=source,
             field="format",
         )

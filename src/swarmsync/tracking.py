@@ -104,9 +104,10 @@ from swarmsync._checks import (
     refuse,
     whole,
 )
+from swarmsync._files import write_atomically
 from swarmsync.bezier import BezierTrajectory
 from swarmsync.errors import SwarmsyncError
-from swarmsync.plan import Plan, _atomic_write, finite_or_none
+from swarmsync.plan import Plan, finite_or_none
 from swarmsync.scenario import Scenario
 
 __all__ = [
@@ -1530,7 +1531,7 @@ def write_tracking(result: TrackResult, out_dir: str | Path) -> list[Path]:
     json_path = out / "tracking.json"
     csv_path = out / "tracking.csv"
     doc = _tracking_document(result)
-    _atomic_write(json_path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    write_atomically(json_path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
     buf = io.StringIO()
     buf.write("t,drone,x,y,vx,vy,x_ref,y_ref,vx_ref,vy_ref\n")
@@ -1547,5 +1548,5 @@ def write_tracking(result: TrackResult, out_dir: str | Path) -> list[Path]:
             buf.write(f"{t:.4f},{drone_id},")
             buf.write(",".join(f"{v:.6f}" for v in row))
             buf.write("\n")
-    _atomic_write(csv_path, buf.getvalue())
+    write_atomically(csv_path, buf.getvalue())
     return [json_path, csv_path]
