@@ -444,6 +444,21 @@ def test_batch_table_keeps_its_columns_in_80_columns(tmp_path: Path) -> None:
     assert "stage" not in _clean(res, 0)
 
 
+@pytest.mark.slow
+def test_batch_table_with_tracking_fits_80_columns(tmp_path: Path) -> None:
+    """With --simulate the table has eight columns: its headers take two lines so that it
+    still fits 80 columns, every cell whole (it took 95)."""
+    crossing = PAPER.parent / "crossing.yaml"
+    res = runner.invoke(app, ["batch", str(PAPER), str(crossing), "-o",
+                              str(tmp_path / "r.csv"), "--workers", "1", "--simulate"],
+                        terminal_width=80)
+    text = _clean(res, 0)
+    rows = [line for line in text.splitlines() if line.startswith("│")]
+    assert len(rows) == 2 and "…" not in text
+    assert max(len(line) for line in text.splitlines() if line[:1] in "┏┃│└") <= 80
+    assert "max err" in text and "spread" in text and "│ yes │" in rows[0]
+
+
 def test_a_scenario_and_a_plan_given_the_wrong_way_round_are_named_so(tmp_path: Path,
                                                                      planned: Path) -> None:
     """A plan where a scenario belongs, or a scenario (YAML, or JSON) where a plan does:

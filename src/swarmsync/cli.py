@@ -736,9 +736,10 @@ def batch_cmd(
     def f(x: float | None, fmt: str) -> str:
         return "-" if x is None else format(x, fmt)
 
+    # headers on two lines, so that nine columns (with tracking) fit 80
     heads = ["scenario", "ok", *(["stage"] if failures else []), "T \\[s]",
-             "sep ratio", "clear \\[m]", "plan \\[s]"]
-    heads += ["spread \\[s]", "max err \\[m]"] if simulate else []
+             "sep\nratio", "clear\n\\[m]", "plan\n\\[s]"]
+    heads += ["spread\n\\[s]", "max err\n\\[m]"] if simulate else []
     rows = []
     for r in shown:
         cells = [escape(r.scenario), "yes" if r.success else "[red]no[/]",
@@ -751,7 +752,8 @@ def batch_cmd(
     # squeezed "yes" to "y…" and left itself none): the reasons are in the summary below
     # (two a stage) and in full in the CSV.
     for at, col in enumerate(heads):
-        width = max(len(Text.from_markup(c).plain) for c in [col, *(row[at] for row in rows)])
+        width = max(len(line) for c in [col, *(row[at] for row in rows)]
+                    for line in Text.from_markup(c).plain.splitlines())
         table.add_column(col, justify="left" if at < (3 if failures else 2) else "right",
                          no_wrap=True, min_width=width)
     for cells in rows:
