@@ -78,6 +78,22 @@ def test_simulate_writes_tracking(planned: Path, tmp_path: Path) -> None:
     assert (tmp_path / "tracking.csv").exists()
 
 
+def test_simulate_in_two_processes_writes_the_same_tracking(planned: Path,
+                                                             tmp_path: Path) -> None:
+    """--workers shares the drones' MPCs out over processes: the tracked flights written are
+    the same byte for byte; --workers 0 is refused (exit 2)."""
+    for workers in ("1", "2"):
+        res = runner.invoke(app, ["simulate", str(PAPER), str(planned / "plan.json"), "-o",
+                                  str(tmp_path / workers), "--no-figures", "--workers",
+                                  workers])
+        assert res.exit_code == 0, res.output
+    one, two = ((tmp_path / w / "tracking.csv").read_bytes() for w in ("1", "2"))
+    assert one == two
+    res = runner.invoke(app, ["simulate", str(PAPER), str(planned / "plan.json"), "-o",
+                              str(tmp_path / "0"), "--workers", "0"])
+    assert res.exit_code == 2 and "--workers" in res.output
+
+
 def test_generate_and_schema(tmp_path: Path) -> None:
     out = tmp_path / "s.yaml"
     res = runner.invoke(app, ["generate", "--family", "ring", "--drones", "6", "--goals", "3",

@@ -253,6 +253,36 @@ def test_progress_counts_the_steps_and_changes_nothing() -> None:
         simulate(scenario, plan, progress=5)  # type: ignore[arg-type]
 
 
+def _same_flight(a: TrackResult, b: TrackResult) -> None:
+    """Two results of one closed loop: every flown array and count equal, bit for bit."""
+    for name in ("positions", "velocities", "accelerations", "inputs", "iterations",
+                 "disturbance_estimates"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert (a.n_relaxed, a.n_failed, a.drones) == (b.n_relaxed, b.n_failed, b.drones)
+
+
+def test_processes_share_the_fleet_out_and_change_nothing() -> None:
+    """Two or three processes (one of them with two drones, and more asked than there are
+    drones) fly the closed loop of one, bit for bit: the drones do not interact and each
+    process draws the whole fleet's disturbances.  Progress rises to every step."""
+    scenario, plan = fleet_case([((0.0, 0.0), (60.0, 0.0)), ((0.0, 20.0), (60.0, 30.0)),
+                                 ((0.0, 40.0), (50.0, 60.0))], 12.0)
+    alone = simulate(scenario, plan, seed=3)
+    for workers in (2, 5):
+        calls: list[int] = []
+        shared = simulate(scenario, plan, seed=3, workers=workers,
+                          progress=lambda done, _, seen=calls: seen.append(done))
+        _same_flight(alone, shared)
+        assert calls == sorted(set(calls)) and calls[-1] == len(alone.times)
+
+
+@pytest.mark.parametrize("workers", [0, -2, 1.5, True, "2"])
+def test_workers_must_be_a_whole_number_of_processes(workers: object) -> None:
+    scenario, plan = two_parallel_lines()
+    with pytest.raises(ValueError, match="workers must be an integer >= 1"):
+        simulate(scenario, plan, workers=workers)  # type: ignore[arg-type]
+
+
 def test_disturbances_are_seeded_and_small() -> None:
     scenario, plan = two_parallel_lines()
     first = simulate(scenario, plan, seed=7)
@@ -370,6 +400,15 @@ def test_paper_plan_on_the_disturbed_integrator_meets_the_tracking_targets(
     assert res.min_separation_ratio >= 1.0
     assert res.min_clearance >= 0.0
     assert res.planned_arrival_spread < 1e-6  # the common arrival manoeuvre
+
+
+@pytest.mark.slow
+def test_rotorpy_vehicles_flown_in_processes_fly_as_in_one() -> None:
+    """On RotorPy each process builds and flies only its own vehicles: the same flights."""
+    pytest.importorskip("rotorpy")
+    scenario, plan = fleet_case([((0.0, 0.0), (20.0, 10.0)), ((0.0, 30.0), (20.0, 40.0))], 6.0)
+    _same_flight(simulate(scenario, plan, plant="rotorpy", seed=2),
+                 simulate(scenario, plan, plant="rotorpy", seed=2, workers=2))
 
 
 @pytest.mark.slow

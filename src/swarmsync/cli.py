@@ -360,13 +360,20 @@ def verify_cmd(
     raise typer.Exit(EXIT_VERIFY)
 
 
+#: Drones per tracking process by default (``simulate --workers``): a process takes about a
+#: second to start, which a share of fewer drones would not win back.
+_DRONES_PER_WORKER = 8
+
+
 def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
-              figures: bool) -> None:
+              figures: bool, workers: int | None = None) -> None:
     from swarmsync.tracking import simulate, write_tracking
 
+    if workers is None:
+        workers = max(1, min(os.cpu_count() or 1, -(-len(pl.drones) // _DRONES_PER_WORKER)))
     with _tracking_bar(len(pl.drones)) as tick:
         res = _run(lambda: simulate(sc, pl, plant=plant, disturbance=disturbance,  # type: ignore[arg-type]
-                                    progress=tick))
+                                    progress=tick, workers=workers))
     files = _run(lambda: write_tracking(res, out_dir))
     table = Table(title=f"MPC tracking on the {plant} plant")
     for col in ("drone", "planned arrival \\[s]", "tracked arrival \\[s]", "lag \\[s]",
@@ -419,6 +426,9 @@ def simulate_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path("out"),
     disturbance: Annotated[bool, typer.Option(help="Wind gusts and noise.")] = True,
     figures: Annotated[bool, typer.Option(help="Write figures.")] = True,
+    workers: Annotated[int | None, typer.Option(
+        min=1, help="Processes that share the drones' MPCs out (the result is the same); "
+        "default: one per 8 drones, at most one per CPU.")] = None,
 ) -> None:
     """Track a plan with MPC in closed loop; write tracking.json, tracking.csv and figures."""
     from swarmsync.plan import load_plan
@@ -429,7 +439,7 @@ def simulate_cmd(
     _out_dir(output)
     sc, pl = _run(lambda: (load_scenario(scenario), load_plan(plan)))
     _check_fits(sc, pl, plan, scenario)
-    _simulate(sc, pl, output, plant, disturbance, figures)
+    _simulate(sc, pl, output, plant, disturbance, figures, workers)
 
 
 #: Verifier findings that make a plan another scenario's (or no plan at all): tracking it

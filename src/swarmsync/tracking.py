@@ -79,6 +79,8 @@ from __future__ import annotations
 import io
 import json
 import math
+import multiprocessing
+import signal
 import sys
 import threading
 import time
@@ -86,6 +88,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager, redirect_stdout
 from dataclasses import dataclass, field
 from pathlib import Path
+from queue import Empty
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -961,7 +964,10 @@ class _RotorpyPlant:
         settings: RotorpyOptions,
         noise: Disturbances | None,
         rng: np.random.Generator,
+        flown: np.ndarray | None = None,
     ) -> None:
+        """``flown``: the drones whose vehicles fly (default all); the others stay at their
+        starts.  The random draws are the whole fleet's either way."""
         try:
             from rotorpy.controllers.quadrotor_control import SE3Control
             from rotorpy.vehicles.multirotor import Multirotor
@@ -980,10 +986,11 @@ class _RotorpyPlant:
         self._altitude = float(altitude)
         self._noise = noise
         self._rng = rng
-        self._vehicles = []
-        self._controllers = []
+        self._flown = np.arange(len(starts)) if flown is None else np.asarray(flown)
+        self._vehicles: dict[int, Any] = {}
+        self._controllers: dict[int, Any] = {}
         self._states: list[dict[str, np.ndarray]] = []
-        for p in starts:
+        for i, p in enumerate(starts):
             state = {
                 "x": np.array([p[0], p[1], self._altitude], dtype=float),
                 "v": np.zeros(3),
@@ -992,16 +999,16 @@ class _RotorpyPlant:
                 "wind": np.zeros(3),
                 "rotor_speeds": np.full(params["num_rotors"], hover),
             }
-            self._vehicles.append(
-                Multirotor(
-                    params,
-                    initial_state={k: v.copy() for k, v in state.items()},
-                    control_abstraction="cmd_motor_speeds",
-                    aero=settings.aero,
-                )
-            )
-            self._controllers.append(SE3Control(params))
             self._states.append(state)
+            if i not in self._flown:
+                continue
+            self._vehicles[i] = Multirotor(
+                params,
+                initial_state={k: v.copy() for k, v in state.items()},
+                control_abstraction="cmd_motor_speeds",
+                aero=settings.aero,
+            )
+            self._controllers[i] = SE3Control(params)
         self._accel = np.zeros((len(starts), 2))
         self._wind = np.zeros((len(starts), 2))
         self._t = 0.0
@@ -1012,7 +1019,7 @@ class _RotorpyPlant:
         # SE3Control's attitude loop (I w' = I (-kp e - kd w)) follows a ramp in the thrust
         # direction kd / kp seconds late, and it takes no angular-rate feed-forward from the
         # jerk: the flat acceleration is fed that much ahead along the commanded jerk.
-        ctrl0 = self._controllers[0]
+        ctrl0 = next(iter(self._controllers.values()))
         self._lead = float(ctrl0.kd_att) / float(ctrl0.kp_att) if settings.feedforward else 0.0
         if noise is not None:
             self._phi, self._innov = _ou_factor(dt, noise.wind_tau)
@@ -1099,7 +1106,8 @@ class _RotorpyPlant:
     def advance(self, initial: np.ndarray, jerk: np.ndarray, disturbance: np.ndarray) -> None:
         h = self._dt / self._substeps
         zero = np.zeros(3)
-        for i, (vehicle, ctrl) in enumerate(zip(self._vehicles, self._controllers, strict=True)):
+        for i, vehicle in self._vehicles.items():
+            ctrl = self._controllers[i]
             st = self._states[i]
             st["wind"] = np.array([self._wind[i, 0], self._wind[i, 1], 0.0])
             p0, v0, a0, j0 = initial[i, :2], initial[i, 2:4], initial[i, 4:6], jerk[i]
@@ -1295,6 +1303,195 @@ def _min_clearance(
 _PROGRESS_SHARE = 0.01
 
 
+@dataclass(frozen=True)
+class _Loop:
+    """What a closed loop is flown from: the same in every process that flies a part of it,
+    so that each computes the same references, random draws and plant steps."""
+
+    scenario: Scenario
+    plan: Plan
+    plant: str
+    options: MpcOptions
+    disturbance: bool
+    seed: int
+
+    def n_steps(self) -> int:
+        """Control periods flown: enough samples to reach ``arrival_time + settle_time``
+        (the epsilon absorbs rounding)."""
+        dt = self.options.dt
+        return math.ceil((self.plan.arrival_time + self.options.settle_time) / dt - 1e-9) + 1
+
+    def references(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """The number of steps, the (N, 2) start positions, and the (N, steps + P, 6)
+        reference states and (N, steps + P - 1, 2) reference jerks of every drone."""
+        opts = self.options
+        dt, horizon = opts.dt, opts.horizon
+        n_steps = self.n_steps()
+        grid = np.arange(n_steps + horizon) * dt
+        starts_by_id = {d.id: np.asarray(d.start, dtype=float) for d in self.scenario.drones}
+        starts = np.zeros((len(self.plan.drones), 2))
+        ref_x = np.zeros((len(self.plan.drones), len(grid), _N_STATE))
+        for i, d in enumerate(self.plan.drones):
+            ref_x[i] = _reference_states(d.trajectory, grid)
+            starts[i] = starts_by_id.get(d.id, ref_x[i, 0, :2])
+        ref_u = np.diff(ref_x[:, :, 4:6], axis=1) / dt  # (N, len(grid) - 1, 2)
+        return n_steps, starts, ref_x, ref_u
+
+
+@dataclass(frozen=True)
+class _Flown:
+    """The record of the drones ``drones`` (indices into the plan), as flown in one loop:
+    their rows of the arrays of :class:`TrackResult`, and their relaxed and failed steps."""
+
+    drones: np.ndarray
+    truth: np.ndarray
+    inputs: np.ndarray
+    solve_times: np.ndarray
+    iterations: np.ndarray
+    estimates: np.ndarray
+    n_relaxed: int
+    n_failed: int
+
+
+def _fly(loop: _Loop, drones: np.ndarray,
+         progress: Callable[[int, int], None] | None = None) -> _Flown:
+    """Fly the closed loop with the MPC of ``drones``; every other drone's plant runs with no
+    command.  The drones do not interact (each has its own MPC, the plants are independent
+    row by row), and the plant and its random draws are the whole fleet's whichever drones
+    are flown: so each drone's record is the same bit for bit as in a loop of the whole
+    fleet, which is how :func:`simulate` splits a fleet over processes."""
+    opts = loop.options
+    dt, horizon = opts.dt, opts.horizon
+    n_steps, starts, ref_x, ref_u = loop.references()
+    n_drones = len(starts)
+    limits = loop.scenario.limits
+    problems = {int(i): build_mpc(limits.max_speed, limits.max_acceleration, opts)
+                for i in drones}
+    rng = np.random.default_rng(loop.seed)
+    noise = opts.disturbances if loop.disturbance else None
+    sim: _Plant
+    if loop.plant == "rotorpy":
+        sim = _RotorpyPlant(starts, loop.scenario.altitude, dt, opts.rotorpy, noise, rng,
+                            flown=drones)
+    else:
+        sim = _IntegratorPlant(starts, dt, noise, rng)
+
+    truth = np.zeros((n_drones, n_steps, _N_STATE))
+    inputs = np.zeros((n_drones, n_steps, _N_INPUT))
+    solve_times = np.zeros((n_drones, n_steps))
+    iterations = np.zeros((n_drones, n_steps), dtype=int)
+    estimates = np.zeros((n_drones, n_steps, _N_INPUT))
+    d_hat = np.zeros((n_drones, _N_INPUT))
+    d_max = opts.max_disturbance
+    model = next(iter(problems.values()))
+    a_d, b_d, g_d = model.a_d, model.b_d, model.g_d
+    predicted: np.ndarray | None = None
+    n_relaxed = n_failed = 0
+    report_every = max(1, int(n_steps * _PROGRESS_SHARE))
+    for step in range(n_steps):
+        truth[:, step] = sim.truth()
+        measured = sim.measure()
+        if predicted is not None and opts.observer_gain > 0.0:
+            innovation = (measured[:, 2:4] - predicted[:, 2:4]) / dt
+            d_hat = np.clip(d_hat + opts.observer_gain * innovation, -d_max, d_max)
+        estimates[:, step] = d_hat
+        for i, problem in problems.items():
+            sol = solve_mpc(
+                problem,
+                measured[i],
+                ref_x[i, step : step + horizon + 1],
+                ref_u[i, step : step + horizon],
+                d_hat[i] if opts.observer_gain > 0.0 else None,
+            )
+            inputs[i, step] = sol.jerk
+            solve_times[i, step] = sol.solve_time
+            iterations[i, step] = sol.iterations
+            n_relaxed += sol.relaxed
+            n_failed += sol.status == "failed"
+        # The model's one-step prediction, against which the next measurement is compared
+        # (from the measurement itself: the QP meets x_0 = measurement only to its tolerance).
+        initial = measured
+        predicted = initial @ a_d.T + inputs[:, step] @ b_d.T + d_hat @ g_d.T
+        sim.advance(initial, inputs[:, step], d_hat)
+        if progress is not None and ((step + 1) % report_every == 0 or step + 1 == n_steps):
+            progress(step + 1, n_steps)
+    if len(drones) < n_drones:  # (the whole fleet's arrays are its rows already)
+        truth, inputs, solve_times = truth[drones], inputs[drones], solve_times[drones]
+        iterations, estimates = iterations[drones], estimates[drones]
+    return _Flown(drones, truth, inputs, solve_times, iterations, estimates, int(n_relaxed),
+                  int(n_failed))
+
+
+def _fly_part(loop: _Loop, drones: np.ndarray, part: int, queue: Any) -> None:
+    """A worker process of :func:`_fly_apart`: fly ``drones``, reporting the steps done and
+    then the record (or the exception) on ``queue``, tagged with ``part``."""
+    try:
+        flown = _fly(loop, drones, lambda done, _: queue.put(("step", part, done)))
+    except BaseException as e:  # (the caller raises it)
+        queue.put(("error", part, e))
+    else:
+        queue.put(("done", part, flown))
+
+
+@contextmanager
+def _interrupts_ignored() -> Iterator[None]:
+    """SIGINT ignored in the block, when this is the main thread: processes started in it
+    keep ignoring it (an ignored signal stays ignored across exec), so that Ctrl-C reaches
+    the caller alone and prints no worker's traceback; the caller then ends them."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _fly_apart(loop: _Loop, workers: int,
+               progress: Callable[[int, int], None] | None) -> list[_Flown]:
+    """The closed loop flown by ``workers`` processes, each with the MPC of a contiguous
+    share of the drones (an MPC step holds the GIL, so threads would take turns).  Processes
+    are spawned, not forked: the caller may run threads (the command line's progress bar
+    does).  ``progress`` gets the steps the slowest process has done."""
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    shares = np.array_split(np.arange(len(loop.plan.drones)), workers)
+    procs = [ctx.Process(target=_fly_part, args=(loop, share, k, queue), daemon=True,
+                         name=f"swarmsync-tracking-{k}") for k, share in enumerate(shares)]
+    with _interrupts_ignored():  # (inherited: Ctrl-C stops this process, which ends them)
+        for proc in procs:
+            proc.start()
+    done: dict[int, _Flown] = {}
+    steps = [0] * workers
+    shown = 0
+    try:
+        while len(done) < workers:
+            try:
+                kind, part, value = queue.get(timeout=1.0)
+            except Empty:
+                lost = [p for k, p in enumerate(procs) if k not in done and not p.is_alive()]
+                if lost:
+                    raise RuntimeError(f"a tracking process ended without its result (exit "
+                                       f"code {lost[0].exitcode})") from None
+                continue
+            if kind == "error":
+                raise value
+            if kind == "done":
+                done[part] = value
+            else:
+                steps[part] = value
+                if progress is not None and min(steps) > shown:
+                    shown = min(steps)
+                    progress(shown, loop.n_steps())
+    finally:
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+            proc.join()
+    return [done[k] for k in range(workers)]
+
+
 def simulate(
     scenario: Scenario,
     plan: Plan,
@@ -1304,6 +1501,7 @@ def simulate(
     disturbance: bool = True,
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
 ) -> TrackResult:
     """Track ``plan`` with one MPC per drone, all drones flying together in closed loop.
 
@@ -1328,6 +1526,14 @@ def simulate(
         Called as ``progress(steps_done, steps)`` after every hundredth of the steps
         (:data:`_PROGRESS_SHARE`) and after the last (a fleet of 64 drones takes about a
         minute: the command line shows a bar with it).  It does not change the result.
+    workers:
+        Processes that share the drones' MPCs out (an integer >= 1; at most one per drone).
+        The result is the same bit for bit whatever their number, solve times aside: the
+        drones do not interact, and each process draws the whole fleet's disturbances.  Two
+        on two cores track 64 drones in about half the time; each process takes about a
+        second to start.  Processes are spawned, so a script that asks for more than one
+        must guard its entry point (``if __name__ == "__main__":``).  Inside a daemonic
+        process (a ``multiprocessing.Pool`` worker) the loop runs in the process itself.
 
     Returns
     -------
@@ -1349,6 +1555,7 @@ def simulate(
     if options is not None:
         argument("simulate", "options", options, MpcOptions, "an MpcOptions or None")
     whole(0, why="numpy's generator takes no negative seed")("seed", seed)
+    whole(1, why="the drones' MPCs need a process to run in")("workers", workers)
     flag()("disturbance", disturbance)
     if progress is not None and not callable(progress):
         raise TypeError(f"simulate: progress must be a function (done, total) or None, got "
@@ -1358,69 +1565,28 @@ def simulate(
         raise ValueError(f"plant must be 'integrator' or 'rotorpy', got {plant!r}")
     if not plan.drones:
         raise ValueError("the plan has no drones to track")
-    dt, horizon = opts.dt, opts.horizon
+    loop = _Loop(scenario, plan, plant, opts, disturbance, seed)
     n_drones = len(plan.drones)
-    # Enough samples to reach arrival_time + settle_time (the epsilon absorbs rounding).
-    n_steps = math.ceil((plan.arrival_time + opts.settle_time) / dt - 1e-9) + 1
-    times = np.arange(n_steps) * dt
-    grid = np.arange(n_steps + horizon) * dt
-
-    starts_by_id = {d.id: np.asarray(d.start, dtype=float) for d in scenario.drones}
-    starts = np.zeros((n_drones, 2))
-    ref_x = np.zeros((n_drones, len(grid), _N_STATE))
-    for i, d in enumerate(plan.drones):
-        ref_x[i] = _reference_states(d.trajectory, grid)
-        starts[i] = starts_by_id.get(d.id, ref_x[i, 0, :2])
-    ref_u = np.diff(ref_x[:, :, 4:6], axis=1) / dt  # (N, len(grid) - 1, 2)
-
-    limits = scenario.limits
-    problems = [build_mpc(limits.max_speed, limits.max_acceleration, opts) for _ in plan.drones]
-    rng = np.random.default_rng(seed)
-    noise = opts.disturbances if disturbance else None
-    sim: _Plant
-    if plant == "rotorpy":
-        sim = _RotorpyPlant(starts, scenario.altitude, dt, opts.rotorpy, noise, rng)
-    else:
-        sim = _IntegratorPlant(starts, dt, noise, rng)
-
+    workers = min(workers, n_drones)
+    if workers > 1 and not multiprocessing.current_process().daemon:
+        parts = _fly_apart(loop, workers, progress)
+    else:  # (a daemonic process, a pool's worker, may not start processes: the same here)
+        parts = [_fly(loop, np.arange(n_drones), progress)]
+    n_steps, _, ref_x, _ = loop.references()
+    times = np.arange(n_steps) * opts.dt
     truth = np.zeros((n_drones, n_steps, _N_STATE))
     inputs = np.zeros((n_drones, n_steps, _N_INPUT))
     solve_times = np.zeros((n_drones, n_steps))
     iterations = np.zeros((n_drones, n_steps), dtype=int)
     estimates = np.zeros((n_drones, n_steps, _N_INPUT))
-    d_hat = np.zeros((n_drones, _N_INPUT))
-    d_max = opts.max_disturbance
-    a_d, b_d, g_d = problems[0].a_d, problems[0].b_d, problems[0].g_d
-    predicted: np.ndarray | None = None
-    n_relaxed = n_failed = 0
-    report_every = max(1, int(n_steps * _PROGRESS_SHARE))
-    for step in range(n_steps):
-        truth[:, step] = sim.truth()
-        measured = sim.measure()
-        if predicted is not None and opts.observer_gain > 0.0:
-            innovation = (measured[:, 2:4] - predicted[:, 2:4]) / dt
-            d_hat = np.clip(d_hat + opts.observer_gain * innovation, -d_max, d_max)
-        estimates[:, step] = d_hat
-        for i, problem in enumerate(problems):
-            sol = solve_mpc(
-                problem,
-                measured[i],
-                ref_x[i, step : step + horizon + 1],
-                ref_u[i, step : step + horizon],
-                d_hat[i] if opts.observer_gain > 0.0 else None,
-            )
-            inputs[i, step] = sol.jerk
-            solve_times[i, step] = sol.solve_time
-            iterations[i, step] = sol.iterations
-            n_relaxed += sol.relaxed
-            n_failed += sol.status == "failed"
-        # The model's one-step prediction, against which the next measurement is compared
-        # (from the measurement itself: the QP meets x_0 = measurement only to its tolerance).
-        initial = measured
-        predicted = initial @ a_d.T + inputs[:, step] @ b_d.T + d_hat @ g_d.T
-        sim.advance(initial, inputs[:, step], d_hat)
-        if progress is not None and ((step + 1) % report_every == 0 or step + 1 == n_steps):
-            progress(step + 1, n_steps)
+    for part in parts:
+        truth[part.drones] = part.truth
+        inputs[part.drones] = part.inputs
+        solve_times[part.drones] = part.solve_times
+        iterations[part.drones] = part.iterations
+        estimates[part.drones] = part.estimates
+    n_relaxed = sum(part.n_relaxed for part in parts)
+    n_failed = sum(part.n_failed for part in parts)
 
     positions, velocities = truth[:, :, :2], truth[:, :, 2:4]
     ref_p, ref_v = ref_x[:, :n_steps, :2], ref_x[:, :n_steps, 2:4]
