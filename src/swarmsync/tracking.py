@@ -87,6 +87,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, redirect_stdout
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from queue import Empty
 from typing import Any, Literal, Protocol
@@ -1321,9 +1322,11 @@ class _Loop:
         dt = self.options.dt
         return math.ceil((self.plan.arrival_time + self.options.settle_time) / dt - 1e-9) + 1
 
+    @cached_property
     def references(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
         """The number of steps, the (N, 2) start positions, and the (N, steps + P, 6)
-        reference states and (N, steps + P - 1, 2) reference jerks of every drone."""
+        reference states and (N, steps + P - 1, 2) reference jerks of every drone (computed
+        once: 0.08 s at 64 drones)."""
         opts = self.options
         dt, horizon = opts.dt, opts.horizon
         n_steps = self.n_steps()
@@ -1362,7 +1365,7 @@ def _fly(loop: _Loop, drones: np.ndarray,
     fleet, which is how :func:`simulate` splits a fleet over processes."""
     opts = loop.options
     dt, horizon = opts.dt, opts.horizon
-    n_steps, starts, ref_x, ref_u = loop.references()
+    n_steps, starts, ref_x, ref_u = loop.references
     n_drones = len(starts)
     limits = loop.scenario.limits
     problems = {int(i): build_mpc(limits.max_speed, limits.max_acceleration, opts)
@@ -1572,7 +1575,7 @@ def simulate(
         parts = _fly_apart(loop, workers, progress)
     else:  # (a daemonic process, a pool's worker, may not start processes: the same here)
         parts = [_fly(loop, np.arange(n_drones), progress)]
-    n_steps, _, ref_x, _ = loop.references()
+    n_steps, _, ref_x, _ = loop.references
     times = np.arange(n_steps) * opts.dt
     truth = np.zeros((n_drones, n_steps, _N_STATE))
     inputs = np.zeros((n_drones, n_steps, _N_INPUT))
