@@ -211,3 +211,29 @@ def test_a_wide_legend_stays_in_the_image(tmp_path: Path) -> None:
     image = np.asarray(Image.open(tmp_path / "map.png").convert("L"))
     assert (image[:, -5:] > 250).all()  # nothing drawn in the last columns
     assert (image[:, :-5] < 128).any(axis=0)[-200:].any()  # the legend text comes close to it
+
+
+def test_artists_clipped_to_the_axes_leave_the_layout_and_the_image_is_the_same(
+        paper: Scenario, result: PlanResult, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Lines, patches and collections clipped to their Axes are left out of the layout (it
+    measured each); the map comes out the same byte for byte, and the texts stay in it."""
+    from matplotlib.collections import Collection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    from matplotlib.spines import Spine
+    from matplotlib.text import Text
+
+    plotting.save_plan_figures(paper, result, tmp_path / "out")
+    fig, ax = plotting._agg_map_axes(paper)
+    plotting.plot_map(paper, roadmap=result.roadmap, paths=result.paths,
+                      corridors=result.corridors, plan=result.plan, ax=ax)
+    plotting._clipped_out_of_layout(fig)
+    shapes = [a for a in ax.get_children() if isinstance(a, (Line2D, Patch, Collection))
+              and not isinstance(a, Spine) and a is not ax.patch]  # (spines are not clipped)
+    assert len(shapes) > 20 and not any(a.get_in_layout() for a in shapes)
+    assert all(a.get_in_layout() for a in ax.get_children() if isinstance(a, Text))
+    monkeypatch.setattr(plotting, "_clipped_out_of_layout", lambda fig: None)
+    plotting.save_plan_figures(paper, result, tmp_path / "all")
+    for name in ("map.png", "distances.png", "speeds.png"):
+        assert (tmp_path / "out" / name).read_bytes() == (tmp_path / "all" / name).read_bytes()

@@ -147,9 +147,29 @@ def _glyphs_quiet() -> Iterator[None]:
         yield
 
 
+def _clipped_out_of_layout(fig: Figure) -> None:
+    """Leave out of the layout every line, patch and collection clipped to its Axes: each
+    lies within its Axes, which the layout takes in already, so the figure is the same
+    pixel for pixel.  The layout (constrained, then "tight") measured them one by one, before
+    the Axes took their aspect, when matplotlib cannot yet tell them clipped: a quarter of a
+    256-drone map's time."""
+    from matplotlib.collections import Collection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    for ax in fig.axes:
+        for artist in ax.get_children():
+            if (isinstance(artist, (Line2D, Patch, Collection)) and artist is not ax.patch
+                    and artist.get_clip_on()
+                    and (artist.get_clip_box() is not None
+                         or artist.get_clip_path() is not None)):
+                artist.set_in_layout(False)
+
+
 def _save(fig: Figure, path: Path, dpi: int) -> Path:
     # "tight": the image takes in every artist, a legend wider than its slot included (a
     # map's legend beside 256 drones' goals lost its last letters at the right edge)
+    _clipped_out_of_layout(fig)
     with _glyphs_quiet():
         fig.savefig(path, dpi=dpi, bbox_inches="tight", pad_inches=0.08)
     fig.clear()  # frees the artists now rather than at garbage collection
