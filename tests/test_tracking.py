@@ -276,6 +276,37 @@ def test_processes_share_the_fleet_out_and_change_nothing() -> None:
         assert calls == sorted(set(calls)) and calls[-1] == len(alone.times)
 
 
+def test_a_tracking_process_that_dies_is_an_error_that_says_what_to_do() -> None:
+    """A worker killed mid-flight (as for want of memory) makes ``simulate`` raise, naming
+    the exit code and the way out, rather than wait for it."""
+    import multiprocessing
+    import os
+    import signal
+    import threading
+    import time
+
+    scenario, plan = fleet_case([((0.0, 0.0), (300.0, 0.0)), ((0.0, 30.0), (300.0, 30.0))],
+                                200.0)
+    outcome: list[BaseException] = []
+
+    def track() -> None:
+        try:
+            simulate(scenario, plan, workers=2)
+        except BaseException as e:  # (reported to the test's thread)
+            outcome.append(e)
+
+    runner = threading.Thread(target=track)
+    runner.start()
+    deadline = time.monotonic() + 60.0
+    while not multiprocessing.active_children() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    os.kill(multiprocessing.active_children()[0].pid, signal.SIGKILL)
+    runner.join(60.0)
+    assert not runner.is_alive() and len(outcome) == 1
+    assert isinstance(outcome[0], SwarmsyncError)
+    assert "exit code -9" in str(outcome[0]) and "workers=1" in str(outcome[0])
+
+
 @pytest.mark.parametrize("workers", [0, -2, 1.5, True, "2"])
 def test_workers_must_be_a_whole_number_of_processes(workers: object) -> None:
     scenario, plan = two_parallel_lines()

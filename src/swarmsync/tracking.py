@@ -1475,8 +1475,10 @@ def _fly_apart(loop: _Loop, workers: int,
             except Empty:
                 lost = [p for k, p in enumerate(procs) if k not in done and not p.is_alive()]
                 if lost:
-                    raise RuntimeError(f"a tracking process ended without its result (exit "
-                                       f"code {lost[0].exitcode})") from None
+                    raise SwarmsyncError(
+                        f"a tracking process ended without its result (exit code "
+                        f"{lost[0].exitcode}; -9 is a kill, often for want of memory); "
+                        f"track in one process (workers=1, --workers 1)") from None
                 continue
             if kind == "error":
                 raise value
