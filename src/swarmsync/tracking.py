@@ -987,7 +987,7 @@ class _RotorpyPlant:
         self._altitude = float(altitude)
         self._noise = noise
         self._rng = rng
-        self._flown = np.arange(len(starts)) if flown is None else np.asarray(flown)
+        self._flown = set(range(len(starts)) if flown is None else map(int, flown))
         self._vehicles: dict[int, Any] = {}
         self._controllers: dict[int, Any] = {}
         self._states: list[dict[str, np.ndarray]] = []
@@ -1579,17 +1579,11 @@ def simulate(
         parts = [_fly(loop, np.arange(n_drones), progress)]
     n_steps, _, ref_x, _ = loop.references
     times = np.arange(n_steps) * opts.dt
-    truth = np.zeros((n_drones, n_steps, _N_STATE))
-    inputs = np.zeros((n_drones, n_steps, _N_INPUT))
-    solve_times = np.zeros((n_drones, n_steps))
-    iterations = np.zeros((n_drones, n_steps), dtype=int)
-    estimates = np.zeros((n_drones, n_steps, _N_INPUT))
-    for part in parts:
-        truth[part.drones] = part.truth
-        inputs[part.drones] = part.inputs
-        solve_times[part.drones] = part.solve_times
-        iterations[part.drones] = part.iterations
-        estimates[part.drones] = part.estimates
+    # (the processes' shares are contiguous and in order: their rows concatenate)
+    truth, inputs, solve_times, iterations, estimates = (
+        np.concatenate([getattr(part, name) for part in parts]) if len(parts) > 1
+        else getattr(parts[0], name)
+        for name in ("truth", "inputs", "solve_times", "iterations", "estimates"))
     n_relaxed = sum(part.n_relaxed for part in parts)
     n_failed = sum(part.n_failed for part in parts)
 
