@@ -746,7 +746,8 @@ def batch_cmd(
     def f(x: float | None, fmt: str) -> str:
         return "-" if x is None else format(x, fmt)
 
-    # headers on two lines, so that nine columns (with tracking) fit 80
+    # headers on two lines, so that the eight columns with tracking fit 80 (with a failed
+    # row's stage, nine, they fit while the names and stages are short)
     heads = ["scenario", "ok", *(["stage"] if failures else []), "T \\[s]",
              "sep\nratio", "clear\n\\[m]", "plan\n\\[s]"]
     heads += ["spread\n\\[s]", "max err\n\\[m]"] if simulate else []
