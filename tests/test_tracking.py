@@ -23,8 +23,10 @@ from swarmsync.tracking import (
     OptionalDependencyError,
     TrackResult,
     build_mpc,
+    final_arrival,
     first_arrival,
     planned_arrival,
+    planned_final_arrival,
     simulate,
     solve_mpc,
     triple_integrator,
@@ -194,21 +196,50 @@ def test_bounds_hold_under_a_large_initial_offset() -> None:
 
 
 def test_arrival_times_match_a_constant_velocity_case() -> None:
-    # Uniform motion at 2 m/s along x; the arrival points sit on the way (10 m and 14 m out),
-    # so the arrival times are known: (distance - tolerance) / speed = 4.75 s and 6.75 s.
-    lines = [((0.0, 0.0), (40.0, 0.0)), ((0.0, 10.0), (40.0, 10.0))]
-    scenario, plan = fleet_case(lines, 20.0, make=constant_velocity_line,
-                                arrival_points=[(10.0, 0.0), (14.0, 10.0)])
+    # Uniform motion to the arrival points, 10 m and 14 m out in 20 s (0.5 and 0.7 m/s), so
+    # the arrival times are known: (distance - tolerance) / speed = 19 s and 19.2857 s.
+    lines = [((0.0, 0.0), (10.0, 0.0)), ((0.0, 10.0), (14.0, 10.0))]
+    scenario, plan = fleet_case(lines, 20.0, make=constant_velocity_line)
     result = simulate(scenario, plan, disturbance=False)
     one, two = result.drones
-    assert one.planned_arrival == pytest.approx(4.75, abs=1e-6)
-    assert two.planned_arrival == pytest.approx(6.75, abs=1e-6)
-    # The drone starts at rest behind a moving reference, has caught up well before 4.75 s.
-    assert one.tracked_arrival == pytest.approx(4.75, abs=2e-3)
-    assert two.tracked_arrival == pytest.approx(6.75, abs=2e-3)
+    assert one.planned_arrival == pytest.approx(19.0, abs=1e-6)
+    assert two.planned_arrival == pytest.approx(13.5 / 0.7, abs=1e-6)
+    # The drone starts at rest behind a moving reference and has caught up well before.
+    assert one.tracked_arrival == pytest.approx(19.0, abs=2e-3)
+    assert two.tracked_arrival == pytest.approx(13.5 / 0.7, abs=2e-3)
     assert one.lag == pytest.approx(one.tracked_arrival - one.planned_arrival)
-    assert result.arrival_spread == pytest.approx(2.0, abs=4e-3)
-    assert result.planned_arrival_spread == pytest.approx(2.0, abs=1e-6)
+    assert result.planned_arrival_spread == pytest.approx(13.5 / 0.7 - 19.0, abs=1e-6)
+    assert result.arrival_spread == pytest.approx(13.5 / 0.7 - 19.0, abs=4e-3)
+
+
+def _there_and_back() -> BezierTrajectory:
+    """2 m/s from (0, 0) to (20, 0) in 10 s, then 1 m/s back to (10, 0) in 10 s."""
+    out = np.linspace([0.0, 0.0], [20.0, 0.0], 6)
+    back = np.linspace([20.0, 0.0], [10.0, 0.0], 6)
+    return BezierTrajectory(breaks=np.array([0.0, 10.0, 20.0]),
+                            control_points=np.stack([out, back]))
+
+
+def test_a_drone_that_passes_its_arrival_point_arrives_when_it_comes_back() -> None:
+    """A flight that passes its arrival point on the way (at 4.75 s) and comes back to it
+    (within 0.5 m from 19.5 s) arrives at 19.5 s; the first entry is still there to ask for.
+    (At 256 drones three drones with time to spare did so 43-107 s early, and their first
+    entries made a fleet's arrival spread of 105 s.)"""
+    traj, point = _there_and_back(), np.array([10.0, 0.0])
+    assert planned_arrival(traj, point, 0.5) == pytest.approx(4.75, abs=1e-7)
+    assert planned_final_arrival(traj, point, 0.5) == pytest.approx(19.5, abs=1e-7)
+    times = np.linspace(0.0, 20.0, 401)
+    track = traj.evaluate(times)
+    assert first_arrival(times, track, point, 0.5) == pytest.approx(4.75)
+    assert final_arrival(times, track, point, 0.5) == pytest.approx(19.5)
+    assert final_arrival(times, track, np.array([20.0, 0.0]), 0.5) is None  # it leaves
+    assert planned_final_arrival(traj, np.array([20.0, 0.0]), 0.5) is None
+    assert final_arrival(times, track * 0.0, np.array([0.0, 0.3]), 0.5) == 0.0  # always in
+    scenario, plan = fleet_case([((0.0, 0.0), (10.0, 0.0))], 20.0,
+                                make=lambda a, b, duration: _there_and_back())
+    d = simulate(scenario, plan, disturbance=False).drones[0]
+    assert d.planned_arrival == pytest.approx(19.5, abs=1e-7)
+    assert d.tracked_arrival == pytest.approx(19.5, abs=0.1)
 
 
 def test_first_arrival_interpolates_between_samples() -> None:

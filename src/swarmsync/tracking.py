@@ -70,8 +70,10 @@ All drones fly together: every control period each drone's MPC is solved and the
 advances the whole fleet, so the tracked separation and clearance are real figures.  The
 simulation runs from ``t = 0`` to ``arrival_time + settle_time`` (default 2 s).
 
-A drone *arrives* when it first comes within ``arrival_tolerance`` (default 0.5 m) of its
-arrival point; the planned arrival applies the same rule to the planned trajectory.
+A drone *arrives* when it comes within ``arrival_tolerance`` (default 0.5 m) of its arrival
+point for good (a drone with time to spare may pass its arrival point on the way and come back
+to it: it arrives when it comes back); the planned arrival applies the same rule to the planned
+trajectory.
 """
 
 from __future__ import annotations
@@ -126,8 +128,10 @@ __all__ = [
     "RotorpyOptions",
     "TrackResult",
     "build_mpc",
+    "final_arrival",
     "first_arrival",
     "planned_arrival",
+    "planned_final_arrival",
     "simulate",
     "solve_mpc",
     "triple_integrator",
@@ -819,7 +823,41 @@ def first_arrival(
     inside = np.flatnonzero(dist <= tolerance)
     if inside.size == 0:
         return None
-    k = int(inside[0])
+    return _entry(times, rel, int(inside[0]), tolerance)
+
+
+def final_arrival(
+    times: np.ndarray, positions: np.ndarray, point: np.ndarray, tolerance: float
+) -> float | None:
+    """The time a sampled track comes within ``tolerance`` of ``point`` for good: its entry
+    after the last sample outside.
+
+    A track that passes its arrival point on the way and leaves it again has not arrived
+    then (:func:`first_arrival` gives that earlier time).  Between samples the track is taken
+    as straight, as in :func:`first_arrival`.
+
+    Parameters
+    ----------
+    times, positions, point, tolerance:
+        As in :func:`first_arrival`.
+
+    Returns
+    -------
+    float or None
+        The arrival time [s], or None if the track ends farther than ``tolerance``.
+    """
+    rel = np.asarray(positions, dtype=float) - np.asarray(point, dtype=float)
+    outside = np.flatnonzero(np.hypot(rel[:, 0], rel[:, 1]) > tolerance)
+    if outside.size == 0:
+        return float(times[0])
+    k = int(outside[-1]) + 1
+    return None if k == len(rel) else _entry(times, rel, k, tolerance)
+
+
+def _entry(times: np.ndarray, rel: np.ndarray, k: int, tolerance: float) -> float:
+    """The time the straight step from sample ``k - 1`` (outside the disc of radius
+    ``tolerance`` about the origin of ``rel``) to sample ``k`` (inside) enters it; the first
+    sample's time for ``k = 0``."""
     if k == 0:
         return float(times[0])
     p0, step = rel[k - 1], rel[k] - rel[k - 1]
@@ -858,17 +896,59 @@ def planned_arrival(
         The arrival time [s], or None if the trajectory never comes that close.
     """
     _require_positive("planned_arrival", step=step)
-    target = np.asarray(point, dtype=float)
-    t0, t1 = float(trajectory.breaks[0]), float(trajectory.breaks[-1])
-    n = max(2, math.ceil((t1 - t0) / step) + 1)
-    ts = np.linspace(t0, t1, n)
-    rel = trajectory.evaluate(ts) - target
-    inside = np.flatnonzero(np.hypot(rel[:, 0], rel[:, 1]) <= tolerance)
+    ts, dist = _sampled_distance(trajectory, point, step)
+    inside = np.flatnonzero(dist <= tolerance)
     if inside.size == 0:
         return None
-    k = int(inside[0])
+    return _planned_entry(trajectory, point, tolerance, ts, int(inside[0]))
+
+
+def planned_final_arrival(
+    trajectory: BezierTrajectory, point: np.ndarray, tolerance: float, *, step: float = 0.01
+) -> float | None:
+    """The time a planned trajectory comes within ``tolerance`` of ``point`` for good: its
+    entry after the last sample outside, refined by bisection (to 1e-9 s).
+
+    A drone with time to spare can pass its arrival point on the way and come back to it
+    (256 drones, seed 1: three drones 43-107 s before the common arrival, whose first
+    entries made an arrival spread of 105 s); :func:`planned_arrival` gives the first entry.
+
+    Parameters
+    ----------
+    trajectory, point, tolerance, step:
+        As in :func:`planned_arrival`.
+
+    Returns
+    -------
+    float or None
+        The arrival time [s], or None if the trajectory ends farther than ``tolerance``.
+    """
+    _require_positive("planned_final_arrival", step=step)
+    ts, dist = _sampled_distance(trajectory, point, step)
+    outside = np.flatnonzero(dist > tolerance)
+    if outside.size == 0:
+        return float(ts[0])
+    k = int(outside[-1]) + 1
+    return None if k == len(ts) else _planned_entry(trajectory, point, tolerance, ts, k)
+
+
+def _sampled_distance(trajectory: BezierTrajectory, point: np.ndarray,
+                      step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Sample times every ``step`` (or less) over the trajectory, and the distances from
+    ``point`` there."""
+    t0, t1 = float(trajectory.breaks[0]), float(trajectory.breaks[-1])
+    ts = np.linspace(t0, t1, max(2, math.ceil((t1 - t0) / step) + 1))
+    rel = trajectory.evaluate(ts) - np.asarray(point, dtype=float)
+    return ts, np.hypot(rel[:, 0], rel[:, 1])
+
+
+def _planned_entry(trajectory: BezierTrajectory, point: np.ndarray, tolerance: float,
+                   ts: np.ndarray, k: int) -> float:
+    """The time the trajectory enters the disc between samples ``k - 1`` (outside) and
+    ``k`` (inside), by bisection on the exact curve; the first sample's time for ``k = 0``."""
     if k == 0:
-        return t0
+        return float(ts[0])
+    target = np.asarray(point, dtype=float)
     lo, hi = float(ts[k - 1]), float(ts[k])
     while hi - lo > 1e-9:
         mid = 0.5 * (lo + hi)
@@ -1153,8 +1233,9 @@ class DroneTracking:
     id:
         Drone id.
     planned_arrival, tracked_arrival:
-        First time [s] the planned / tracked position is within ``arrival_tolerance`` of the
-        arrival point; None if never.
+        Time [s] the planned / tracked position comes within ``arrival_tolerance`` of the
+        arrival point for good (:func:`planned_final_arrival`, :func:`final_arrival`); None
+        if it ends farther.
     lag:
         ``tracked_arrival - planned_arrival`` [s] (positive: late); None if either is None.
     max_position_error, rms_position_error:
@@ -1594,8 +1675,8 @@ def simulate(
     tol = opts.arrival_tolerance
     figures = []
     for i, d in enumerate(plan.drones):
-        planned = planned_arrival(d.trajectory, d.arrival_point, tol)
-        tracked = first_arrival(times, positions[i], d.arrival_point, tol)
+        planned = planned_final_arrival(d.trajectory, d.arrival_point, tol)
+        tracked = final_arrival(times, positions[i], d.arrival_point, tol)
         figures.append(
             DroneTracking(
                 id=d.id,
