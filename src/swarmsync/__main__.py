@@ -2,4 +2,5 @@
 
 from swarmsync.cli import app
 
-app()
+if __name__ == "__main__":  # (not when a spawned process imports it)
+    app()
