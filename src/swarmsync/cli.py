@@ -371,7 +371,7 @@ def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
 
     if workers is None:
         workers = max(1, min(os.cpu_count() or 1, -(-len(pl.drones) // _DRONES_PER_WORKER)))
-    with _tracking_bar(len(pl.drones)) as tick:
+    with _tracking_bar(len(pl.drones), min(workers, len(pl.drones))) as tick:
         res = _run(lambda: simulate(sc, pl, plant=plant, disturbance=disturbance,  # type: ignore[arg-type]
                                     progress=tick, workers=workers))
     files = _run(lambda: write_tracking(res, out_dir))
@@ -398,16 +398,18 @@ def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
 
 
 @contextmanager
-def _tracking_bar(n_drones: int) -> Iterator[Callable[[int, int], None] | None]:
+def _tracking_bar(n_drones: int, processes: int = 1
+                  ) -> Iterator[Callable[[int, int], None] | None]:
     """A progress bar of the simulated steps on standard error while the block runs, when
-    it is a terminal (64 drones take about a minute); the callback for
+    it is a terminal (64 drones take half a minute on two processes); the callback for
     :func:`~swarmsync.tracking.simulate`, or ``None``."""
     if not err.is_terminal:
         yield None
         return
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    with Progress(TextColumn(f"tracking {n_drones} drone(s)"), BarColumn(),
+    on = f" on {processes} processes" if processes > 1 else ""
+    with Progress(TextColumn(f"tracking {n_drones} drone(s){on}"), BarColumn(),
                   MofNCompleteColumn(), TextColumn("steps"), TimeElapsedColumn(), console=err,
                   transient=True) as bar:
         job = bar.add_task("tracking", total=None)
