@@ -326,12 +326,16 @@ def test_a_tracking_process_that_dies_is_an_error_that_says_what_to_do() -> None
         except BaseException as e:  # (reported to the test's thread)
             outcome.append(e)
 
+    def workers() -> list[multiprocessing.Process]:
+        return [p for p in multiprocessing.active_children()
+                if p.name.startswith("swarmsync-tracking-")]
+
     runner = threading.Thread(target=track)
     runner.start()
     deadline = time.monotonic() + 60.0
-    while not multiprocessing.active_children() and time.monotonic() < deadline:
+    while not workers() and time.monotonic() < deadline:
         time.sleep(0.01)
-    os.kill(multiprocessing.active_children()[0].pid, signal.SIGKILL)
+    os.kill(workers()[0].pid, signal.SIGKILL)
     runner.join(60.0)
     assert not runner.is_alive() and len(outcome) == 1
     assert isinstance(outcome[0], SwarmsyncError)
