@@ -31,7 +31,8 @@ def main() -> None:
         t0 = time.perf_counter()
         track = ss.simulate(sc, plan, workers=workers)
         seconds = time.perf_counter() - t0
-        first = first or track
+        if first is None:
+            first = track
         same = all(np.array_equal(getattr(first, f), getattr(track, f)) for f in _FLOWN)
         print(f"open-{n} seed {seed}: {len(track.times)} steps, {workers} process(es) "
               f"{seconds:.2f} s; the same flights as with {counts[0]}: {same}")

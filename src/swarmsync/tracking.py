@@ -1546,6 +1546,9 @@ def _fly_apart(loop: _Loop, workers: int,
     with _interrupts_ignored():  # (inherited: Ctrl-C stops this process, which ends them)
         for proc in procs:
             proc.start()
+    # the references the caller reads afterwards, made while the processes fly (each was
+    # sent its loop as it started, without them)
+    _ = loop.references
     done: dict[int, _Flown] = {}
     steps = [0] * workers
     shown = 0
