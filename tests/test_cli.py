@@ -508,3 +508,61 @@ def test_version_names_the_solvers_that_decide_plans(tmp_path: Path) -> None:
     one = _clean(runner.invoke(app, ["generate", "--drones", "1", "--goals", "1", "--zones",
                                      "0", "-o", str(tmp_path / "s.yaml")]), 0)
     assert "1 drone, 1 goal, 0 zones" in one
+
+
+def test_help_shows_no_type_after_a_flag() -> None:
+    """A flag takes no value: its help row has no ``<bool>`` (Typer 0.29 wrote one after
+    every flag, ``--help`` too), while options that take one keep their type."""
+    from swarmsync import cli
+
+    for command in [[], *([c.name] for c in cli.app.registered_commands)]:
+        res = runner.invoke(app, [*command, "--help"], terminal_width=200)
+        assert res.exit_code == 0, command
+        assert "<bool>" not in res.output and "--help" in res.output, command
+    res = runner.invoke(app, ["plan", "--help"], terminal_width=200)
+    assert "--no-figures" in res.output and "<path>" in res.output and "SECONDS" in res.output
+
+
+def _table_drones(text: str) -> list[str]:
+    """The drone ids of a printed table's rows."""
+    return [line.split("│")[1].strip() for line in text.splitlines() if line.startswith("│")]
+
+
+def test_a_large_fleets_table_lists_the_drones_nearest_each_other_and_the_zones(
+        tmp_path: Path) -> None:
+    """Of more than 20 drones the summary lists 20, in fleet order: taken in turn, the ones
+    nearest another drone and nearest a keep-out zone, which the caption says; with
+    --all-drones it lists every one, and the least separation and clearance of all are
+    among the 20."""
+    scenario = tmp_path / "s.yaml"
+    _clean(runner.invoke(app, ["generate", "--drones", "24", "--goals", "8", "--zones", "20",
+                               "-o", str(scenario)]), 0)
+    out = tmp_path / "out"
+    short = _clean(runner.invoke(app, ["plan", str(scenario), "-o", str(out), "--no-figures"],
+                                 terminal_width=100), 0)
+    shown = _table_drones(short)
+    assert len(shown) == 20 and shown == sorted(shown)
+    assert "20 of 24 drones, nearest each other or a keep-out zone; --all-drones lists all" in short
+    full = _clean(runner.invoke(app, ["verify", str(scenario), str(out / "plan.json"),
+                                      "--all-drones"], terminal_width=100), 0)
+    rows = {line.split("│")[1].strip(): line.split("│") for line in full.splitlines()
+            if line.startswith("│")}
+    assert len(rows) == 24 and "--all-drones" not in full
+    for column in (5, 6):  # min sep, min clear
+        least = min(rows, key=lambda d: float(rows[d][column]))
+        assert least in shown, column
+
+
+def test_first_rows_take_each_order_in_turn_and_leave_nan_last() -> None:
+    from swarmsync.cli import _TABLE_DRONES, _first_rows
+
+    n, half = _TABLE_DRONES + 5, _TABLE_DRONES // 2
+    rising = list(range(n))  # drone 0 first
+    falling = [float(n - i) for i in range(n)]
+    falling[n - 1] = float("nan")  # would be first, but is unknown: last
+    rows, caption = _first_rows([rising, falling], n, "what", False)
+    assert rows == sorted({*range(half), *range(n - 2, n - 2 - half, -1)})
+    assert n - 1 not in rows
+    assert caption == f"{_TABLE_DRONES} of {n} drones, what; --all-drones lists all"
+    assert _first_rows([rising], n, "what", True) == (rising, None)
+    assert _first_rows([rising], _TABLE_DRONES, "what", False) == (rising[:_TABLE_DRONES], None)

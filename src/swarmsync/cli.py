@@ -23,6 +23,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
+from typer.core import TyperCommand, TyperGroup
 
 from swarmsync.errors import (
     InfeasiblePlanError,
@@ -32,7 +33,32 @@ from swarmsync.errors import (
     SwarmsyncError,
 )
 
+
+def _bare_flags(params: list[Any]) -> list[Any]:
+    """``params`` with no type shown in the help for a flag: Typer 0.29 writes ``<bool>``
+    after every one (``--help`` too), as if it took a value."""
+    for param in params:
+        if getattr(param, "is_flag", False) and param.metavar is None:
+            param.metavar = ""
+    return params
+
+
+class _Group(TyperGroup):
+    """The command group, its flags shown without a type (:func:`_bare_flags`)."""
+
+    def get_params(self, ctx: Any) -> list[Any]:
+        return _bare_flags(super().get_params(ctx))
+
+
+class _Command(TyperCommand):
+    """A command, its flags shown without a type (:func:`_bare_flags`)."""
+
+    def get_params(self, ctx: Any) -> list[Any]:
+        return _bare_flags(super().get_params(ctx))
+
+
 app = typer.Typer(
+    cls=_Group,
     name="swarmsync",
     help="Cooperative multi-drone trajectory planning with simultaneous arrival.",
     no_args_is_help=True,
@@ -151,12 +177,47 @@ def _out_file(path: Path) -> Path:
     return path
 
 
-def _summary(scenario: Any, plan: Any, report: Any) -> Table:
-    table = Table(title=f"{escape(plan.scenario)}: common arrival at {plan.arrival_time:.2f} s")
+#: Drones a table lists whole; of a larger fleet it lists this many, the ones to look at
+#: first (``--all-drones``: every one).
+_TABLE_DRONES = 20
+
+#: The option that lists every drone of a large fleet in a command's table.
+_AllDrones = Annotated[bool, typer.Option(
+    "--all-drones", help=f"List every drone in the table; of more than {_TABLE_DRONES}, "
+    f"it lists the {_TABLE_DRONES} to look at first.")]
+
+
+def _first_rows(keys: list[Any], n: int, what: str, all_drones: bool,
+                ) -> tuple[list[int], str | None]:
+    """The rows (drone indices, in fleet order) of a table of ``n`` drones, and its
+    caption: every one when ``all_drones`` or ``n`` is at most :data:`_TABLE_DRONES`;
+    otherwise that many, taken in turn from the front of each key's order (the least first,
+    ``nan`` last), and a caption that says which (``what``) and how to list all."""
+    if all_drones or n <= _TABLE_DRONES or not keys:
+        return list(range(n)), None
+    import numpy as np
+
+    ranked = [np.argsort(np.nan_to_num(np.asarray(key, dtype=float), nan=np.inf),
+                         kind="stable").tolist() for key in keys]
+    chosen: dict[int, None] = {}
+    for at in range(n):
+        for ranking in ranked:
+            if len(chosen) < _TABLE_DRONES:
+                chosen.setdefault(ranking[at])
+    return sorted(chosen), f"{_TABLE_DRONES} of {n} drones, {what}; --all-drones lists all"
+
+
+def _summary(scenario: Any, plan: Any, report: Any, all_drones: bool = False) -> Table:
+    keys = [report.min_separation] + ([report.min_clearance] if len(scenario.zones) else [])
+    near = "nearest each other or a keep-out zone" if len(scenario.zones) else "nearest each other"
+    rows, caption = _first_rows(keys, len(plan.drones), near, all_drones)
+    table = Table(title=f"{escape(plan.scenario)}: common arrival at {plan.arrival_time:.2f} s",
+                  caption=caption)
     for col in ("drone", "goal", "path \\[m]", "arrival \\[s]", "min sep \\[m]", "min clear \\[m]",
                 "peak v \\[m/s]", "peak a \\[m/s²]"):
         table.add_column(col, justify="left" if col in ("drone", "goal") else "right")
-    for i, d in enumerate(plan.drones):
+    for i in rows:
+        d = plan.drones[i]
         table.add_row(
             escape(d.id), escape(d.goal), f"{report.path_length[i]:.1f}",
             f"{d.trajectory.breaks[-1]:.2f}",
@@ -263,7 +324,8 @@ def _progress(verbose: bool) -> Iterator[None]:
 
 def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
              packaged: str | None = None, reproducible: bool = False,
-             verbose: bool = False, time_budget: float | None = None) -> tuple[Any, Any, Any]:
+             verbose: bool = False, time_budget: float | None = None,
+             all_drones: bool = False) -> tuple[Any, Any, Any]:
     from swarmsync.pipeline import PlannerOptions, plan_detailed
     from swarmsync.plan import save_plan
     from swarmsync.scenario import load_scenario, packaged_scenario
@@ -279,7 +341,7 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
         return sc, result, result.report
 
     sc, result, report = _run(go)
-    out.print(_summary(sc, result.plan, report))
+    out.print(_summary(sc, result.plan, report, all_drones))
     out.print(_stage_line(result.plan), highlight=False)
     ratio = report.min_separation_ratio
     ratio_text = f"{ratio:.3f} (>= 1 is safe)" if math.isfinite(ratio) else "- (one drone)"
@@ -311,7 +373,7 @@ def _check_budget(seconds: float | None) -> None:
                            f"{seconds:g}; leave it out for no limit")
 
 
-@app.command("plan")
+@app.command("plan", cls=_Command)
 def plan_cmd(
     scenario: Annotated[Path, typer.Argument(help="Scenario file (YAML or JSON).")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path("out"),
@@ -325,6 +387,7 @@ def plan_cmd(
         "--time-budget", metavar="SECONDS",
         help="Give up (exit 3) when no plan is found within this many seconds \\[s]; "
         "default: no limit.", show_default=False)] = None,
+    all_drones: _AllDrones = False,
 ) -> None:
     """Plan a scenario: write OUT/plan.json (verified) and figures, print a summary.
 
@@ -333,13 +396,14 @@ def plan_cmd(
     """
     _check_budget(time_budget)
     _plan_to(scenario, output, figures, reproducible=reproducible, verbose=verbose,
-             time_budget=time_budget)
+             time_budget=time_budget, all_drones=all_drones)
 
 
-@app.command("verify")
+@app.command("verify", cls=_Command)
 def verify_cmd(
     scenario: Annotated[Path, typer.Argument(help="Scenario file.")],
     plan: Annotated[Path, typer.Argument(help="Plan file (swarmsync.plan/1).")],
+    all_drones: _AllDrones = False,
 ) -> None:
     """Check a plan against a scenario with the independent verifier (exit 1 on failure)."""
     from swarmsync.plan import load_plan
@@ -349,7 +413,7 @@ def verify_cmd(
     sc, pl = _run(lambda: (load_scenario(scenario), load_plan(plan)))
     report = verify_plan(sc, pl)
     if report.ok:
-        out.print(_summary(sc, pl, report))
+        out.print(_summary(sc, pl, report, all_drones))
         out.print(f"[bold green]ok[/]: {escape(str(plan))} satisfies every check of "
                   f"{escape(str(scenario))}", highlight=False)
         return
@@ -366,7 +430,7 @@ _DRONES_PER_WORKER = 8
 
 
 def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
-              figures: bool, workers: int | None = None) -> None:
+              figures: bool, workers: int | None = None, all_drones: bool = False) -> None:
     from swarmsync.tracking import simulate, write_tracking
 
     if workers is None:
@@ -375,14 +439,18 @@ def _simulate(sc: Any, pl: Any, out_dir: Path, plant: str, disturbance: bool,
         res = _run(lambda: simulate(sc, pl, plant=plant, disturbance=disturbance,  # type: ignore[arg-type]
                                     progress=tick, workers=workers))
     files = _run(lambda: write_tracking(res, out_dir))
-    table = Table(title=f"MPC tracking on the {plant} plant")
+    rows, caption = _first_rows(
+        [[-d.max_position_error for d in res.drones],
+         [math.nan if d.lag is None else -abs(d.lag) for d in res.drones]],
+        len(res.drones), "furthest off their plans in place or time", all_drones)
+    table = Table(title=f"MPC tracking on the {plant} plant", caption=caption)
     for col in ("drone", "planned arrival \\[s]", "tracked arrival \\[s]", "lag \\[s]",
                 "max pos err \\[m]", "rms pos err \\[m]", "max vel err \\[m/s]"):
         table.add_column(col, justify="left" if col == "drone" else "right")
     def f(x: float | None, fmt: str = ".3f") -> str:
         return "-" if x is None or not math.isfinite(x) else format(x, fmt)
 
-    for d in res.drones:
+    for d in (res.drones[i] for i in rows):
         table.add_row(escape(d.id), f(d.planned_arrival, ".2f"), f(d.tracked_arrival, ".2f"),
                       f(d.lag), f(d.max_position_error), f(d.rms_position_error),
                       f(d.max_velocity_error))
@@ -420,7 +488,7 @@ def _tracking_bar(n_drones: int, processes: int = 1
         yield tick
 
 
-@app.command("simulate")
+@app.command("simulate", cls=_Command)
 def simulate_cmd(
     scenario: Annotated[Path, typer.Argument(help="Scenario file.")],
     plan: Annotated[Path, typer.Argument(help="Plan file.")],
@@ -431,6 +499,7 @@ def simulate_cmd(
     workers: Annotated[int | None, typer.Option(
         min=1, help="Processes that share the drones' MPCs out (the result is the same); "
         "default: one per 8 drones, at most one per CPU.")] = None,
+    all_drones: _AllDrones = False,
 ) -> None:
     """Track a plan with MPC in closed loop; write tracking.json, tracking.csv and figures."""
     from swarmsync.plan import load_plan
@@ -441,7 +510,7 @@ def simulate_cmd(
     _out_dir(output)
     sc, pl = _run(lambda: (load_scenario(scenario), load_plan(plan)))
     _check_fits(sc, pl, plan, scenario)
-    _simulate(sc, pl, output, plant, disturbance, figures, workers)
+    _simulate(sc, pl, output, plant, disturbance, figures, workers, all_drones)
 
 
 #: Verifier findings that make a plan another scenario's (or no plan at all): tracking it
@@ -468,7 +537,7 @@ def _check_fits(sc: Any, pl: Any, plan: Path, scenario: Path, warn: bool = True)
                   markup=False)
 
 
-@app.command("demo")
+@app.command("demo", cls=_Command)
 def demo_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")] = Path(
         "out/demo"),
@@ -480,7 +549,7 @@ def demo_cmd(
         _simulate(sc, result.plan, output, "integrator", True, True)
 
 
-@app.command("generate")
+@app.command("generate", cls=_Command)
 def generate_cmd(
     family: Annotated[str, typer.Option(help="open, swap, ring or dense.")] = "open",
     drones: Annotated[int, typer.Option(help="Number of drones.")] = 5,
@@ -531,7 +600,7 @@ _MOST_FRAMES = 108_000
 _MOST_FPS = 100
 
 
-@app.command("export")
+@app.command("export", cls=_Command)
 def export_cmd(
     plan: Annotated[Path, typer.Argument(help="Plan file (swarmsync.plan/1).")],
     fmt: Annotated[str, typer.Option("--format", "-f",
@@ -615,7 +684,7 @@ def _check_tracked(tracked: Any, pl: Any, tracking: Path | None) -> None:
                            "tracking.csv of this plan")
 
 
-@app.command("animate")
+@app.command("animate", cls=_Command)
 def animate_cmd(
     scenario: Annotated[Path, typer.Argument(help="Scenario file.")],
     plan: Annotated[Path, typer.Argument(help="Plan file.")],
@@ -656,7 +725,7 @@ def animate_cmd(
     out.print(f"wrote {path}", highlight=False, markup=False)
 
 
-@app.command("batch")
+@app.command("batch", cls=_Command)
 def batch_cmd(
     scenarios: Annotated[list[Path] | None, typer.Argument(
         help="Scenario files (YAML or JSON).", show_default=False)] = None,
@@ -779,7 +848,7 @@ def batch_cmd(
     out.print(f"wrote {output}", highlight=False, markup=False)
 
 
-@app.command("schema")
+@app.command("schema", cls=_Command)
 def schema_cmd() -> None:
     """Print the JSON Schema of the scenario format."""
     from swarmsync.scenario import scenario_json_schema
