@@ -463,7 +463,7 @@ def test_batch_table_keeps_its_columns_in_80_columns(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_batch_table_with_tracking_fits_80_columns(tmp_path: Path) -> None:
     """With --simulate the table has eight columns: its headers take two lines so that it
-    still fits 80 columns, every cell whole (it took 95)."""
+    still fits 80 columns, every cell whole (it took 95); with a failed row's stage too."""
     crossing = PAPER.parent / "crossing.yaml"
     res = runner.invoke(app, ["batch", str(PAPER), str(crossing), "-o",
                               str(tmp_path / "r.csv"), "--workers", "1", "--simulate"],
@@ -473,6 +473,15 @@ def test_batch_table_with_tracking_fits_80_columns(tmp_path: Path) -> None:
     assert len(rows) == 2 and "…" not in text
     assert max(len(line) for line in text.splitlines() if line[:1] in "┏┃│└") <= 80
     assert "max err" in text and "spread" in text and "│ yes │" in rows[0]
+    # a failed row adds its stage: nine columns, which fit without the edges' padding (82)
+    enclosed = DATA / "infeasible" / "goal_enclosed.yaml"
+    res = runner.invoke(app, ["batch", str(PAPER), str(enclosed), "-o",
+                              str(tmp_path / "r.csv"), "--workers", "1", "--simulate"],
+                        terminal_width=80)
+    text = _clean(res, 0)
+    rows = [line for line in text.splitlines() if line.startswith("│")]
+    assert len(rows) == 2 and "…" not in text and "│ no  │ search │" in "".join(rows)
+    assert max(len(line) for line in text.splitlines() if line[:1] in "┏┃│└") <= 80
 
 
 def test_a_scenario_and_a_plan_given_the_wrong_way_round_are_named_so(tmp_path: Path,

@@ -818,7 +818,8 @@ def batch_cmd(
         return "-" if x is None else format(x, fmt)
 
     # headers on two lines, so that the eight columns with tracking fit 80 (with a failed
-    # row's stage, nine, they fit while the names and stages are short)
+    # row's stage, nine, they fit while the names and stages are short: paper-800 and a
+    # failure at search)
     heads = ["scenario", "ok", *(["stage"] if failures else []), "T \\[s]",
              "sep\nratio", "clear\n\\[m]", "plan\n\\[s]"]
     heads += ["spread\n\\[s]", "max err\n\\[m]"] if simulate else []
@@ -833,6 +834,8 @@ def batch_cmd(
     # Every column keeps its width in a narrow terminal (in 80 columns a column of reasons
     # squeezed "yes" to "y…" and left itself none): the reasons are in the summary below
     # (two a stage) and in full in the CSV.
+    # nine columns (a failed row's stage, and tracking) fit 80 without the edges' padding
+    table.pad_edge = len(heads) < 9
     for at, col in enumerate(heads):
         width = max(len(line) for c in [col, *(row[at] for row in rows)]
                     for line in Text.from_markup(c).plain.splitlines())
