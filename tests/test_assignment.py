@@ -202,8 +202,8 @@ def _record_relaxations(monkeypatch) -> list[str]:
     relax, real = asg.LinearRelaxation, asg._branch_and_bound
 
     class Logged(relax):
-        def solve(self):
-            res = super().solve()
+        def solve(self, deadline=float("inf")):
+            res = super().solve(deadline)
             log.append("fractional" if np.abs(res.x - np.round(res.x)).max() > 1e-6
                        else "integral")
             return res
@@ -430,3 +430,19 @@ def test_with_fewer_drones_than_goals_the_path_cost_is_exactly_the_least() -> No
             expected, abs=1e-6)
         solved += 1
     assert solved >= 20
+
+
+def test_the_assignment_stops_at_its_time_limit_and_is_the_same_within_it() -> None:
+    """HiGHS stops at ``time_limit`` (an error naming it, ``constraint="time_budget"``), and a
+    limit it does not reach leaves the assignment as it is without one."""
+    rng = np.random.default_rng(0)
+    cost = [rng.uniform(100.0, 1000.0, (200, 8)) for _ in range(40)]  # 0.2 s of dual simplex
+    conflicts: list[list[tuple[int, int]]] = [[] for _ in range(40)]
+    free = assign(cost, conflicts, 30.0)
+    with pytest.raises(InfeasiblePlanError, match=r"within the time limit of 0\.001 s") as info:
+        assign(cost, conflicts, 30.0, time_limit=1e-3)
+    assert info.value.constraint == "time_budget" and info.value.stage == "assignment"
+    timed = assign(cost, conflicts, 30.0, time_limit=600.0)
+    np.testing.assert_array_equal(timed.goal, free.goal)
+    np.testing.assert_array_equal(timed.slot, free.slot)
+    assert timed.objective == free.objective

@@ -1036,16 +1036,46 @@ def test_a_plan_found_within_its_time_budget_is_the_plan_found_without_one() -> 
 
 
 def test_a_spent_time_budget_ends_the_plan_with_a_message_naming_it() -> None:
-    # the budget is checked before the first attempt: the route alone takes longer than 1 µs
+    # the budget is checked before the assignment: the roadmap and search take longer than 1 µs
     with pytest.raises(InfeasiblePlanError) as info:
         ss.plan(ss.packaged_scenario("paper"), ss.PlannerOptions(time_budget=1e-6))
     assert info.value.constraint == "time_budget"
     assert "no plan within the time budget of 1e-06 s (PlannerOptions.time_budget)" in str(
         info.value)
-    assert "before attempt 1" in str(info.value) and "raise time_budget" in str(info.value)
+    assert "before the first attempt (assignment)" in str(info.value)
+    assert "raise time_budget" in str(info.value)
     # (the time spent to the millisecond below a second: never "stopped at 0.0 s")
     spent = float(str(info.value).split("stopped at ")[1].split(" s,")[0])
     assert 0.0 < spent < 1.0 and f"stopped at {spent:.3f} s," in str(info.value)
+
+
+def test_the_assignment_gets_what_is_left_of_the_budget_and_its_stop_ends_the_plan(
+        monkeypatch, paper) -> None:
+    # HiGHS is given the budget left (at 1,024 drones its relaxation runs for minutes, past
+    # any budget checked between stages); when it stops there, the plan ends with the
+    # budget's message, before the first attempt
+    import swarmsync.pipeline as pipeline
+
+    limits: list[float] = []
+
+    def stopped(sc, rm, table, options=None, time_limit=float("inf")):
+        limits.append(time_limit)
+        raise InfeasiblePlanError("no assignment within the time limit", stage="assignment",
+                                  constraint="time_budget")
+
+    monkeypatch.setattr(pipeline, "assign_goals", stopped)
+    with pytest.raises(InfeasiblePlanError) as info:
+        pipeline.plan_detailed(paper, pipeline.PlannerOptions(time_budget=600.0))
+    assert info.value.constraint == "time_budget" and info.value.stage == "assignment"
+    assert "no plan within the time budget of 600 s" in str(info.value)
+    assert "before the first attempt (assignment)" in str(info.value)
+    (left,) = limits
+    assert 590.0 < left < 600.0
+    # without a budget there is no limit
+    limits.clear()
+    with pytest.raises(InfeasiblePlanError):
+        pipeline.plan_detailed(paper)
+    assert limits == [float("inf")]
 
 
 def test_a_budget_spent_in_an_attempt_names_the_attempts_that_failed(monkeypatch,

@@ -137,6 +137,27 @@ def test_repair_sweeps_find_a_slot_the_prioritised_pass_left_taken() -> None:
     assert not np.array_equal(pass_grid.segment, repaired.segment)
 
 
+def test_a_call_before_each_repair_round_can_end_the_rounds() -> None:
+    """``between_rounds`` runs before every repair round (the planner's time budget): with
+    nothing raised the rounds are as without it; what it raises ends the call."""
+    paths = lane_queue()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    radii = np.full(5, 3.0)
+    grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0)
+    calls: list[int] = []
+    counted, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3,
+                                      between_rounds=lambda: calls.append(1))
+    plain, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3)
+    np.testing.assert_array_equal(counted.segment, plain.segment)
+    assert 1 <= len(calls) <= 3
+
+    def spent() -> None:
+        raise RuntimeError("spent")
+
+    with pytest.raises(RuntimeError, match="spent"):
+        deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3, between_rounds=spent)
+
+
 def test_deconfliction_keeps_the_grid_valid_and_flyable() -> None:
     """Pieces are only moved: same total, every segment kept, none flown above 0.8 max_speed
     unless it already was, and a lone drone is never touched."""

@@ -39,6 +39,8 @@ previous one, so extra drones spread over goals unless paths say otherwise.
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -227,6 +229,7 @@ def assign(
     ties: list[np.ndarray] | None = None,
     tie_share: float = 1e-6,
     cross: list[tuple[int, int, int, int]] | None = None,
+    time_limit: float = math.inf,
 ) -> Assignment:
     """Solve the assignment MILP exactly (its relaxation first, branch and bound if that is
     fractional).
@@ -245,12 +248,16 @@ def assign(
         move the objective by no more than that.  ``objective`` is without them.
     cross:
         Pairs of slots of two goals, ``(g, a, h, b)``, that may not both be used.
+    time_limit:
+        Seconds [s] HiGHS may take in all; it stops there (``inf``: no limit).
 
     Raises
     ------
     InfeasiblePlanError
-        When no assignment meets the constraints (e.g. more drones than slots).
+        When no assignment meets the constraints (e.g. more drones than slots); or, with
+        ``constraint="time_budget"``, when HiGHS reached ``time_limit`` first.
     """
+    deadline = time.perf_counter() + time_limit
     n = cost[0].shape[0]
     n_goals = len(cost)
     # x variables over finite (d, g, a) only.
@@ -354,14 +361,15 @@ def assign(
     np.minimum.at(least, xd_a, primary)
     program = _Program(obj, coo_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r, nv)
-    ).tocsc(), np.array(lo), np.array(hi), _MIP_GAP * max(float(least.sum()), 1.0))
+    ).tocsc(), np.array(lo), np.array(hi), _MIP_GAP * max(float(least.sum()), 1.0), deadline,
+        time_limit)
     # The linear relaxation first: with a row per clique of clashing slots (not per pair) its
     # optimum is integral on most scenarios measured (paper, generated fleets of 16 to 256,
     # swap, ring, dense), and an integral optimum of a relaxation is the program's.  A
     # fractional one gets the capacity rows it breaks, then goes to branch and bound over its
     # fractional drones, then if need be over everything.
     relaxation = _relaxation(program)
-    res = relaxation.solve()
+    res = _in_time(relaxation.solve(program.deadline), program)
     if _fractional(res):  # the capacities it breaks
         members: dict[int, list[int]] = {}
         for g in range(n_goals):
@@ -417,6 +425,23 @@ class _Program:
     lower: np.ndarray
     upper: np.ndarray
     gap: float  # absolute optimality gap of branch and bound
+    deadline: float = math.inf  # (a time.perf_counter time) when HiGHS stops
+    time_limit: float = math.inf  # the seconds that deadline gave, for the message
+
+
+def _in_time(res: MilpSolution, program: _Program) -> MilpSolution:
+    """``res``, unless HiGHS stopped at the program's deadline.
+
+    Raises
+    ------
+    InfeasiblePlanError
+        ``constraint="time_budget"``, when it did.
+    """
+    if res.status == "time_limit":
+        raise InfeasiblePlanError(
+            f"no assignment within the time limit of {program.time_limit:.3g} s "
+            f"(HiGHS: {res.message})", stage="assignment", constraint="time_budget")
+    return res
 
 
 def _relaxation(program: _Program) -> LinearRelaxation:
@@ -444,8 +469,8 @@ def _branch_and_bound(program: _Program, lb: np.ndarray, ub: np.ndarray) -> Milp
     """``program`` with every variable integer within the bounds ``lb <= v <= ub``, by
     HiGHS's branch and bound to the program's gap
     (:func:`~swarmsync.solvers.solve_milp`)."""
-    return solve_milp(program.cost, program.rows, program.lower, program.upper, lb, ub,
-                      program.gap)
+    return _in_time(solve_milp(program.cost, program.rows, program.lower, program.upper, lb,
+                               ub, program.gap, program.deadline), program)
 
 
 def _cut_capacities(program: _Program, relaxation: LinearRelaxation, relaxed: MilpSolution,
@@ -515,8 +540,9 @@ def _cut_capacities(program: _Program, relaxation: LinearRelaxation, relaxed: Mi
         relaxation.add_rows(rows, lower, upper)
         program = _Program(program.cost, vstack([program.rows, rows]).tocsc(),
                            np.concatenate([program.lower, lower]),
-                           np.concatenate([program.upper, upper]), program.gap)
-        relaxed = relaxation.solve()
+                           np.concatenate([program.upper, upper]), program.gap,
+                           program.deadline, program.time_limit)
+        relaxed = _in_time(relaxation.solve(program.deadline), program)
     return program, relaxed
 
 
@@ -587,15 +613,20 @@ def _cliques(slots: list[int], conflicts: list[tuple[int, int]]) -> list[tuple[i
 
 
 def assign_goals(
-    sc: Scenario, rm: Roadmap, table: PathTable, options: AssignmentOptions | None = None
+    sc: Scenario, rm: Roadmap, table: PathTable, options: AssignmentOptions | None = None,
+    time_limit: float = math.inf,
 ) -> Assignment:
-    """Stage 3 on a scenario: build costs and conflicts from the roadmap and solve exactly.
+    """Stage 3 on a scenario: build costs and conflicts from the roadmap and solve exactly,
+    within ``time_limit`` seconds of HiGHS (:func:`assign`; ``inf``: no limit).
 
     Raises
     ------
     NoPathError
         When a drone reaches no goal, or (with at least as many drones as goals) a goal is
         reached by no drone; names them and the zones around.
+    InfeasiblePlanError
+        When the goals cannot hold the fleet (``constraint="capacity"``), or HiGHS reached
+        ``time_limit`` (``constraint="time_budget"``).
     """
     opt = options or AssignmentOptions()
     cost = list(table.cost)
@@ -644,8 +675,10 @@ def assign_goals(
         raise InfeasiblePlanError(f"the {n} drones do not fit at the goals: {why}",
                                   stage="assignment", constraint="capacity")
     try:
-        return assign(cost, conflicts, force, ties, opt.tie_share, cross)
+        return assign(cost, conflicts, force, ties, opt.tie_share, cross, time_limit)
     except InfeasiblePlanError as e:
+        if e.constraint == "time_budget":
+            raise
         raise InfeasiblePlanError(
             f"the {n} drones do not fit at the goals they can reach: the goals hold {n} or "
             f"more together ({held()}), but not with every drone at a goal it can reach and every "

@@ -290,13 +290,15 @@ class PlannerOptions:
         use one thread: more only slow them down.
     time_budget:
         Wall-clock seconds [s] the planner may spend looking for a plan, > 0 (``inf``: no
-        limit).  It is checked between the stages of an attempt, between the decomposed
-        solve's calls to the solver, and before each attempt, never inside a solve: a plan
-        found within the budget is the plan found without it, but one that would have come
-        later is not found (an :class:`~swarmsync.errors.InfeasiblePlanError` with
-        ``constraint="time_budget"`` names the attempts made).  A call can run past it by
-        as much as its longest stage (one solver call: seconds at 256 drones).  A plan
-        found is verified whatever the budget.
+        limit).  It is checked before the assignment, between the stages of an attempt,
+        between the deconfliction's repair rounds, between the decomposed solve's calls to
+        the solver, and before each attempt, never inside a trajectory program's solve; the
+        assignment's HiGHS stops at it (at 1,024 drones its relaxation alone runs for
+        minutes).  A plan found within the budget is the plan found without it, but one that
+        would have come later is not found (an :class:`~swarmsync.errors.InfeasiblePlanError`
+        with ``constraint="time_budget"`` names the attempts made).  A call can run past it
+        by as much as one step between those checks (one solver call or repair round:
+        seconds at 256 drones).  A plan found is verified whatever the budget.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
@@ -1096,7 +1098,14 @@ class _Planner:
         clock.lap("roadmap")
         table = search_paths(rm, opt.search)
         clock.lap("search")
-        asg = assign_goals(sc, rm, table, opt.assignment)
+        self._within_budget("assignment", "before the first attempt")
+        try:  # (HiGHS stops where the time budget ends: at 1,024 drones it runs for minutes)
+            asg = assign_goals(sc, rm, table, opt.assignment,
+                               time_limit=opt.time_budget - clock.elapsed())
+        except InfeasiblePlanError as e:
+            if e.constraint != "time_budget":
+                raise
+            raise self._spent("assignment") from None
         arrivals = _arrival_points(sc, rm, asg)
         _check_arrivals(sc, arrivals)
         clock.lap("assignment")
@@ -1195,7 +1204,7 @@ class _Planner:
 
     def _within_budget(self, stage: str, where: str | None = None) -> None:
         """Raise once ``opt.time_budget`` is spent (called between stages and solver calls
-        on the planning thread, never inside a solve).
+        on the planning thread, never inside a solve; HiGHS's assignment stops at it).
 
         Raises
         ------
@@ -1203,19 +1212,23 @@ class _Planner:
             ``constraint="time_budget"``, at ``stage``; the message says ``where`` (default:
             in the attempt being made) and the reasons of the attempts made.
         """
+        if self.clock.elapsed() > self.opt.time_budget:
+            raise self._spent(stage, where)
+
+    def _spent(self, stage: str, where: str | None = None) -> InfeasiblePlanError:
+        """The error of a spent time budget, at ``stage`` (see :meth:`_within_budget`)."""
         budget = self.opt.time_budget
         spent = self.clock.elapsed()
-        if spent <= budget:
-            return
-        where = where or f"in attempt {self.ladder.made}"
+        where = where or (f"in attempt {self.ladder.made}" if self.ladder.made else
+                          "before the first attempt")
         attempts = self.ladder.attempts
         stopped = (f"no plan within the time budget of {budget:g} s "
                    f"(PlannerOptions.time_budget): stopped at {spent:.{1 if spent >= 1 else 3}f} "
                    f"s, {where} ({stage})")
         fix = "; raise time_budget (swarmsync plan --time-budget) to let the planner go on"
         tried = f"; attempts that did not plan: {'; '.join(attempts)}" if attempts else ""
-        raise InfeasiblePlanError(stopped + tried + fix, stage=stage, constraint="time_budget",
-                                  attempts=attempts, reason=stopped + fix)
+        return InfeasiblePlanError(stopped + tried + fix, stage=stage, constraint="time_budget",
+                                   attempts=attempts, reason=stopped + fix)
 
     def fly(self, route: _Route, last: bool = True) -> _Flight:
         """Stages 5-8, attempt after attempt along the recovery ladder, until one plans.
@@ -1232,7 +1245,7 @@ class _Planner:
         ladder = self.ladder
         goal_ids = [sc.goals[g].id for g in route.assignment.goal]
         deconfliction = _Deconfliction(route.paths, sc.drone_radii, route.widths, lim,
-                                       opt.threads)
+                                       opt.threads, lambda: self._within_budget("timing"))
         while True:
             self._within_budget("timing", f"before attempt {ladder.made + 1}")
             if not ladder.next_attempt():
@@ -1456,9 +1469,10 @@ class _Deconfliction:
     same on every attempt), and the last prioritised pass with its inputs."""
 
     def __init__(self, paths: list[np.ndarray], radii: np.ndarray, widths: list[np.ndarray],
-                 limits: Limits, threads: int | None) -> None:
+                 limits: Limits, threads: int | None,
+                 within_budget: Callable[[], None] | None = None) -> None:
         self.paths, self.radii, self.widths = paths, radii, widths
-        self.limits, self.threads = limits, threads
+        self.limits, self.threads, self.within_budget = limits, threads, within_budget
         self.close = CloseRuns()
         # the last prioritised pass: its inputs, the grid it started from, and its grid
         self.passed: tuple[tuple[TimingOptions, bool, frozenset[int] | bool], TimeGrid,
@@ -1491,7 +1505,8 @@ class _Deconfliction:
             self.paths, grid, self.radii, self.limits.cruise_speed, self.limits.max_speed,
             self.threads, sweeps=sweeps, widths=self.widths, crowded=crowded,
             keep_entries=keep, stop_when_crowded=stop_when_crowded, prioritised=start,
-            prioritised_out=pass_grid, close=self.close, parting=parting, flown=flown)
+            prioritised_out=pass_grid, close=self.close, parting=parting, flown=flown,
+            between_rounds=self.within_budget)
         if flown is None:  # (one from flights has no pass of its own: the last is kept)
             self.passed = (same, grid, pass_grid[0]) if pass_grid and not crowded else None
         return out, moved

@@ -7,6 +7,7 @@ non-negative orthant for ``A x <= b`` rows, second-order cones of dimension 3 fo
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Generator
@@ -318,8 +319,9 @@ def solve_linear_part(prob: ConeProblem, time_limit: float = 30.0) -> LinearSolu
 
 @dataclass(frozen=True)
 class MilpSolution:
-    """Result of :func:`solve_milp`: ``status`` is ``optimal``, ``infeasible`` or ``failed``;
-    ``x`` is ``None`` unless optimal."""
+    """Result of :func:`solve_milp`: ``status`` is ``optimal``, ``infeasible``, ``failed`` or
+    (when a deadline was given and HiGHS reached it) ``time_limit``; ``x`` is ``None`` unless
+    optimal."""
 
     status: str
     x: np.ndarray | None
@@ -361,9 +363,10 @@ class LinearRelaxation:
         self._h = _highs(cost, a, row_lower, row_upper, lower, upper)
         self._h.setOptionValue("presolve", "on")
 
-    def solve(self) -> MilpSolution:
-        """Solve the program as it now stands (from the last basis, after the first time)."""
-        return _run(self._h)
+    def solve(self, deadline: float = math.inf) -> MilpSolution:
+        """Solve the program as it now stands (from the last basis, after the first time),
+        stopping at ``deadline`` (a :func:`time.perf_counter` time) if it comes first."""
+        return _run(self._h, deadline)
 
     def add_rows(self, rows: sp.csr_matrix, lower: np.ndarray, upper: np.ndarray) -> None:
         """Add the constraints ``lower <= rows x <= upper`` (one per row of ``rows``)."""
@@ -381,7 +384,7 @@ _HIGHS_PROBING = 15
 
 def solve_milp(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
                row_upper: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-               gap: float) -> MilpSolution:
+               gap: float, deadline: float = math.inf) -> MilpSolution:
     """Minimise ``cost'x`` over integer ``x`` subject to ``row_lower <= a x <= row_upper`` and
     ``lower <= x <= upper`` (infinite bounds are ``inf``) by HiGHS's branch and bound, through
     ``highspy``; it stops within ``gap`` (absolute) of the optimum.
@@ -398,7 +401,7 @@ def solve_milp(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
     h.setOptionValue("mip_heuristic_run_feasibility_jump", False)
     h.setOptionValue("mip_rel_gap", 0.0)
     h.setOptionValue("mip_abs_gap", float(gap))
-    return _run(h)
+    return _run(h, deadline)
 
 
 def linear_part_infeasible(prob: ConeProblem, time_limit: float = 30.0) -> bool:
@@ -437,13 +440,22 @@ def linear_part_infeasible(prob: ConeProblem, time_limit: float = 30.0) -> bool:
 _IPX_ROWS = 100_000
 
 
-def _run(h: Any) -> MilpSolution:
-    """Run the ``highspy`` solver ``h`` (see :func:`_highs`) and read its result."""
+def _run(h: Any, deadline: float = math.inf) -> MilpSolution:
+    """Run the ``highspy`` solver ``h`` (see :func:`_highs`) and read its result; with a
+    finite ``deadline`` (a :func:`time.perf_counter` time) HiGHS stops there, and the status
+    is then ``time_limit``."""
     import highspy
 
+    if math.isfinite(deadline):
+        # (HiGHS's time limit counts the solver's run time so far: a relaxation solved
+        # again after more rows has spent some already)
+        left = max(deadline - time.perf_counter(), 1e-3)
+        h.setOptionValue("time_limit", float(left + h.getRunTime()))
     h.run()
     model = h.getModelStatus()
     message = h.modelStatusToString(model)
+    if model == highspy.HighsModelStatus.kTimeLimit:
+        return MilpSolution("time_limit", None, float("nan"), message)
     if model == highspy.HighsModelStatus.kOptimal:
         x = np.asarray(h.getSolution().col_value, dtype=float)
         return MilpSolution("optimal", x, float(h.getInfo().objective_function_value), message)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+from collections.abc import Callable
 from collections.abc import Set as AbstractSet
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
@@ -629,6 +630,7 @@ def deconflict_waypoints(
     close: CloseRuns | None = None,
     parting: bool | AbstractSet[int] = False,
     flown: np.ndarray | None = None,
+    between_rounds: Callable[[], None] | None = None,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -711,6 +713,9 @@ def deconflict_waypoints(
     rounds run, from ``grid``.  The flights pass waypoints away from the breakpoints (the
     corridors overlap there), which the model cannot know: at 64 drones (seed 9) two drones
     it scheduled 4.5 s apart at a crossing flew through it 0.8 m apart at one instant.
+
+    ``between_rounds``, when given, is called before each repair round; what it raises ends
+    the call (the planner's time budget: at 512 drones the rounds take half a minute).
 
     Returns the new grid and the number of drones whose schedule changed.
     """
@@ -909,6 +914,8 @@ def deconflict_waypoints(
     if prioritised_out is not None:
         prioritised_out.append(_grid_of(grid, counts))
     for _ in range(sweeps):
+        if between_rounds is not None:
+            between_rounds()  # (the planner's time budget: it raises when spent)
         if not run(True):
             break
     moved = sum(not np.array_equal(c, b) for c, b in zip(counts, original, strict=True))
