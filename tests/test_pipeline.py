@@ -1078,6 +1078,31 @@ def test_the_assignment_gets_what_is_left_of_the_budget_and_its_stop_ends_the_pl
     assert limits == [float("inf")]
 
 
+def test_group_programs_stop_where_the_budget_ends(monkeypatch) -> None:
+    # the group and window programs' solver is given what is left of the budget when that
+    # is less than its own limit; without a budget, its own (none by default)
+    import swarmsync.pipeline as pipeline
+
+    limits: list[float] = []
+    real = pipeline._solve_all
+
+    def solve_all(qps, opt, log=None):
+        limits.append(opt.solver.time_limit)
+        return real(qps, opt, log)
+
+    monkeypatch.setattr(pipeline, "_solve_all", solve_all)
+    sc = generate_scenario("open", drones=16, goals=6, zones=30, seed=0)
+    free = ss.plan(sc).to_dict()
+    assert limits and all(t == float("inf") for t in limits)
+    limits.clear()
+    timed = ss.plan(sc, ss.PlannerOptions(time_budget=600.0)).to_dict()
+    assert limits and all(590.0 < t < 600.0 for t in limits)
+    for doc in (free, timed):  # (what varies from run to run, as plan_hashes.py leaves out)
+        doc["stats"].pop("stage_seconds")
+        doc["stats"].pop("solver")
+    assert json.dumps(free, sort_keys=True) == json.dumps(timed, sort_keys=True)
+
+
 def test_a_budget_spent_in_an_attempt_names_the_attempts_that_failed(monkeypatch,
                                                                    paper) -> None:
     # the first attempt fails (drone 0 cannot follow its corridors, as if), then the clock

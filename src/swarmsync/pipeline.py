@@ -292,13 +292,15 @@ class PlannerOptions:
         Wall-clock seconds [s] the planner may spend looking for a plan, > 0 (``inf``: no
         limit).  It is checked before the assignment, between the stages of an attempt,
         between the deconfliction's repair rounds, between the decomposed solve's calls to
-        the solver, and before each attempt, never inside a trajectory program's solve; the
-        assignment's HiGHS stops at it (at 1,024 drones its relaxation alone runs for
-        minutes).  A plan found within the budget is the plan found without it, but one that
-        would have come later is not found (an :class:`~swarmsync.errors.InfeasiblePlanError`
-        with ``constraint="time_budget"`` names the attempts made).  A call can run past it
-        by as much as one step between those checks (one solver call or repair round:
-        seconds at 256 drones).  A plan found is verified whatever the budget.
+        the solver, and before each attempt; the assignment's HiGHS and the group and window
+        programs' Clarabel stop at it (at 1,024 drones the assignment's relaxation alone
+        runs for minutes).  A plan found within the budget is the plan found without it, but
+        one that would have come later is not found (an
+        :class:`~swarmsync.errors.InfeasiblePlanError` with ``constraint="time_budget"``
+        names the attempts made).  A call can run past it by as much as one step between
+        those checks (a stage of per-drone programs, a repair round or a proof of
+        infeasibility: seconds at 256 drones).  A plan
+        found is verified whatever the budget.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
@@ -1180,14 +1182,20 @@ class _Planner:
     def solve(self, qps: list[TrajectoryQP]) -> list[np.ndarray | None]:
         """Group and window programs, solved with the capped settings, timed; a program
         the plan has solved before (the same one, bit for bit, :func:`_program_key`) is
-        not solved again, nor twice in one call."""
+        not solved again, nor twice in one call.  Each solve stops where the time budget
+        ends, if that comes first: the check after the call then ends the plan (a group
+        program of 201 drones at 256 drones ran for its whole time limit)."""
         keys = [_program_key(qp) for qp in qps]
         first: dict[bytes, int] = {}  # each new program's first place
         for at, key in enumerate(keys):
             if key not in self.solved:
                 first.setdefault(key, at)
         todo = list(first.values())
-        for at, cps in zip(todo, _solve_all([qps[at] for at in todo], self.capped, self.log),
+        capped = self.capped
+        left = self.opt.time_budget - self.clock.elapsed()
+        if left < capped.solver.time_limit:  # (a solve stops where the budget ends)
+            capped = replace(capped, solver=replace(capped.solver, time_limit=max(left, 1e-3)))
+        for at, cps in zip(todo, _solve_all([qps[at] for at in todo], capped, self.log),
                            strict=True):
             if cps is not None:
                 cps.setflags(write=False)  # (handed out again, to any later caller)
