@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -520,7 +521,7 @@ def test_a_failed_window_whose_drones_are_proven_infeasible_is_not_grown(monkeyp
         def grow(unit, near, margins):  # only a failed unit grows (after an attempt)
             return ([0, 1, 2], unit[1]) if attempts and len(unit[0]) < 3 else None
 
-        def proven(prob, members, imposed, build, cones=False, iterations=60):
+        def proven(prob, members, imposed, build, cones=False, iterations=60, **kwargs):
             proofs.append(list(members))
             return proof
 
@@ -564,7 +565,7 @@ def test_a_split_program_whose_drones_are_proven_infeasible_is_not_solved_joint(
         built, split_ids = _record_splits(monkeypatch)
         proofs: list[list[int]] = []
 
-        def proven(prob, members, imposed, build, cones=False, iterations=60):
+        def proven(prob, members, imposed, build, cones=False, iterations=60, **kwargs):
             proofs.append(list(members))
             return proof
 
@@ -783,3 +784,39 @@ def test_a_flight_at_rest_comes_near_no_limit() -> None:
     assert not cones_near_limit(qp, rest, 0.3).any()
     flight = qp.control_points(solve_trajectory_qp(qp).x)
     assert cones_near_limit(qp, flight, 0.3).any()
+
+
+def test_the_proofs_get_what_is_left_of_the_time_budget(monkeypatch) -> None:
+    """A proof of infeasibility may take what is left of the planner's time budget and no
+    more (a proof cut short proves nothing, and the planner's next check ends the plan);
+    without a budget, its own bounds only (30 s of the linear check, iterations of the
+    conic one)."""
+    import swarmsync.decomposition as dc
+    import swarmsync.pipeline as pipeline
+
+    real, real_proof = pipeline.solve_decomposed, dc._proven_infeasible
+    limits: list[float] = []
+
+    def failing(prob, initial, near, far, solve, build, margin, lazy_rounds, **kwargs):
+        return real(prob, initial, near, far, lambda qps: [None] * len(qps), build,
+                    margin, lazy_rounds, **kwargs)
+
+    def proof(*args, **kwargs):
+        limits.append(kwargs["time_limit"])
+        return real_proof(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "solve_decomposed", failing)
+    monkeypatch.setattr(dc, "_proven_infeasible", proof)
+    sc = _pair_and_bystander()
+    for budget in (600.0, math.inf):
+        limits.clear()
+        try:  # (every group program fails, and the joint one is not tried)
+            ss.plan_detailed(sc, replace(CROSSED, joint_drones=2, window_pad=None,
+                                         recovery_rungs=1, time_budget=budget))
+        except ss.InfeasiblePlanError:
+            pass
+        assert limits, budget
+        if budget == math.inf:
+            assert all(t == math.inf for t in limits)
+        else:
+            assert all(590.0 < t < 600.0 for t in limits)

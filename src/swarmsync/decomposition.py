@@ -403,8 +403,10 @@ class _Proofs:
     and a check with the cones makes only the conic part after it."""
 
     def __init__(self, prob: TrajectoryProblem, build: Callable[..., TrajectoryQP],
-                 proved: Callable[[], None] | None = None) -> None:
+                 proved: Callable[[], None] | None = None,
+                 time_left: Callable[[], float] | None = None) -> None:
         self.prob, self.build, self.proved = prob, build, proved
+        self.time_left = time_left or (lambda: math.inf)
         self.made: dict[tuple[int, ...], tuple[RelativeConstraints, bool]] = {}
 
     def __call__(self, members: list[int], imposed: RelativeConstraints,
@@ -412,13 +414,15 @@ class _Proofs:
         key = tuple(members)
         hit = self.made.get(key)
         if hit is None or hit[0] is not imposed:
-            hit = (imposed, _proven_infeasible(self.prob, members, imposed, self.build))
+            hit = (imposed, _proven_infeasible(self.prob, members, imposed, self.build,
+                                               time_limit=self.time_left()))
             self.made[key] = hit
             self._proved()
         if hit[1] or not cones:
             return hit[1]
         out = _proven_infeasible(self.prob, members, imposed, self.build, cones=True,
-                                 iterations=iterations, linear=False)
+                                 iterations=iterations, linear=False,
+                                 time_limit=self.time_left())
         self._proved()
         return out
 
@@ -430,7 +434,7 @@ class _Proofs:
 def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
                        imposed: RelativeConstraints, build: Callable[..., TrajectoryQP],
                        cones: bool = False, iterations: int = 60,
-                       linear: bool = True) -> bool:
+                       linear: bool = True, time_limit: float = math.inf) -> bool:
     """Whether the group's own constraints (no half-planes) have no solution at all: a
     proof that the joint program, which contains them, is infeasible too.
 
@@ -445,15 +449,22 @@ def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
     its time limit at that size.  The full check is for a group that failed over whole
     flights (the joint program comes next); a failed window's drones, whose whole-flight
     groups usually solve, get the linear one only.  ``linear=False`` skips the linear
-    check (its rows are known to have a solution).
+    check (its rows are known to have a solution).  ``time_limit`` [s] is what the caller
+    has left (its time budget): a check cut short there proves nothing.
     """
     qp = build(subproblem(prob, members), group_constraints(imposed, members, prob.n_drones))
-    if linear and linear_part_infeasible(qp.problem):
+    left = max(time_limit, 1e-3)
+    if linear and linear_part_infeasible(qp.problem, min(_LINEAR_PROOF_SECONDS, left)):
         return True
     if not cones:
         return False
-    sol = solve_trajectory_qp(qp, SolverOptions(max_iter=iterations, time_limit=math.inf))
+    sol = solve_trajectory_qp(qp, SolverOptions(max_iter=iterations, time_limit=left))
     return sol.raw_status == "PrimalInfeasible"
+
+
+#: Seconds the linear check of :func:`_proven_infeasible` may take at most (a check that
+#: stops there proves nothing).
+_LINEAR_PROOF_SECONDS = 30.0
 
 
 def solve_decomposed(
@@ -462,6 +473,7 @@ def solve_decomposed(
     margin: float, lazy_rounds: int, lookahead: float = 3.0, pad: int | None = 4,
     loose: float = math.inf, loose_drones: int = 48, proof_iterations: int = 60,
     proved: Callable[[], None] | None = None, conic_proof: bool = True, hold: bool = False,
+    time_left: Callable[[], float] | None = None,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
     """Control points of the whole fleet from per-group programs, or ``None`` if one fails.
 
@@ -488,7 +500,9 @@ def solve_decomposed(
     ``loose`` and ``loose_drones`` split the loose pairs of large programs (fact 5 above;
     ``math.inf`` never does).  ``proof_iterations`` bounds the conic check of a failed
     whole-flight group (:func:`_proven_infeasible`); ``proved``, if given, is called after
-    each proof is made (the planner's clock counts it as solving).  ``conic_proof=False``
+    each proof is made (the planner's clock counts it as solving), and ``time_left``, if
+    given, says how many seconds a proof may still take (the planner's time budget; a proof
+    cut short proves nothing, and the planner's next check ends the plan).  ``conic_proof=False``
     leaves that check out (the linear one, made already, decides): for a caller that will
     not try the joint program either way, it only words the report (at 128 drones, seed 8,
     it took 13-15 s a failed attempt for groups of 43 and 47 drones).  With ``hold``, each
@@ -501,7 +515,7 @@ def solve_decomposed(
     infeasible (then so is the joint program).
     """
     lax = _Loose(loose, loose_drones) if math.isfinite(loose) else None
-    proofs = _Proofs(prob, build, proved)
+    proofs = _Proofs(prob, build, proved, time_left)
     margins = near.margins(initial)
     violated = margins < 0.0
     groups = coupled_groups(prob.n_drones, near, violated)

@@ -292,15 +292,14 @@ class PlannerOptions:
         Wall-clock seconds [s] the planner may spend looking for a plan, > 0 (``inf``: no
         limit).  It is checked before the assignment, between the stages of an attempt,
         between the deconfliction's repair rounds, between the decomposed solve's calls to
-        the solver, and before each attempt; the assignment's HiGHS and the group and window
-        programs' Clarabel stop at it (at 1,024 drones the assignment's relaxation alone
-        runs for minutes).  A plan found within the budget is the plan found without it, but
-        one that would have come later is not found (an
+        the solver, and before each attempt; the assignment's HiGHS, the group and window
+        programs' Clarabel and the proofs of infeasibility stop at it (at 1,024 drones the
+        assignment's relaxation alone runs for minutes).  A plan found within the budget is
+        the plan found without it, but one that would have come later is not found (an
         :class:`~swarmsync.errors.InfeasiblePlanError` with ``constraint="time_budget"``
         names the attempts made).  A call can run past it by as much as one step between
-        those checks (a stage of per-drone programs, a repair round or a proof of
-        infeasibility: seconds at 256 drones).  A plan
-        found is verified whatever the budget.
+        those checks (a stage of per-drone programs or a repair round: seconds at 256
+        drones).  A plan found is verified whatever the budget.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
@@ -1370,6 +1369,7 @@ class _Planner:
                 opt.lazy_rounds, pad=opt.window_pad, loose=opt.loose_split,
                 loose_drones=opt.loose_drones, proof_iterations=opt.group_iterations,
                 proved=self._proved,
+                time_left=lambda: opt.time_budget - clock.elapsed(),
                 # a fleet beyond the joint program fails the attempt either way: the proof
                 # with the cones would only word its message (but the last one's, the error)
                 conic_proof=len(ids) <= opt.joint_drones or ladder.last(),
