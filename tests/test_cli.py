@@ -575,3 +575,27 @@ def test_first_rows_take_each_order_in_turn_and_leave_nan_last() -> None:
     assert caption == f"{_TABLE_DRONES} of {n} drones, what; --all-drones lists all"
     assert _first_rows([rising], n, "what", True) == (rising, None)
     assert _first_rows([rising], _TABLE_DRONES, "what", False) == (rising[:_TABLE_DRONES], None)
+
+
+def test_a_plan_found_after_failed_attempts_names_them(monkeypatch, tmp_path: Path) -> None:
+    """A plan that the recovery ladder found after failed attempts says so, one line each
+    (why a large fleet took the time it did); a first-attempt plan prints no such line."""
+    import swarmsync.pipeline as pipeline
+
+    real_each = pipeline._solve_each
+    calls: list[int] = []
+
+    def failing_once(prob, opt, log=None):
+        calls.append(1)
+        return (None, [0], False) if len(calls) == 1 else real_each(prob, opt, log)
+
+    text = _clean(runner.invoke(app, ["plan", str(PAPER), "-o", str(tmp_path / "a"),
+                                      "--no-figures"]), 0)
+    assert "attempts that did not plan" not in text
+    monkeypatch.setattr(pipeline, "_solve_each", failing_once)
+    text = _clean(runner.invoke(app, ["plan", str(PAPER), "-o", str(tmp_path / "b"),
+                                      "--no-figures"]), 0)
+    assert "planned after attempts that did not plan (1):" in text
+    assert "  1. UAV1 cannot follow the corridors on" in text
+    doc = json.loads((tmp_path / "b" / "plan.json").read_text())
+    assert len(doc["stats"]["recovery"]) == 1

@@ -347,6 +347,12 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
     ratio_text = f"{ratio:.3f} (>= 1 is safe)" if math.isfinite(ratio) else "- (one drone)"
     out.print(f"min separation ratio {ratio_text}; plan verified; wrote "
               f"{out_dir / 'plan.json'}", highlight=False, markup=False)
+    recovery = result.plan.stats.get("recovery") or []
+    if recovery:  # (why the plan took the time it did: plan.json keeps them, stats.recovery)
+        out.print(f"planned after attempts that did not plan ({len(recovery)}):",
+                  highlight=False, markup=False)
+        for k, why in enumerate(recovery, 1):
+            out.print(f"  {k}. {why}", highlight=False, markup=False)
     extended = result.plan.stats.get("arrival_time_extended")
     if extended and sc.arrival_time is not None:
         out.print(f"note: arrival_time {extended['from']:g} s is too short for the limits; "
