@@ -227,6 +227,35 @@ def test_progress_shows_a_long_stage_so_far(monkeypatch) -> None:
                        "qp_build 0.250 s, qp_solve 1.000 s"]
 
 
+def test_the_status_lines_clock_runs_between_records(monkeypatch) -> None:
+    """The status line reads its clock as it is drawn: a stage that runs for minutes
+    between two records (the assignment of 1,024 drones: nine) does not freeze it."""
+    import io
+    import logging
+
+    from rich.console import Console
+
+    from swarmsync import cli
+
+    progress = cli._Progress(verbose=False)
+    now = [progress.start + 3.0]
+    monkeypatch.setattr(cli.time, "perf_counter", lambda: now[0])
+    assert progress.__rich__().plain == "planning, 3 s"
+    log = logging.getLogger("test.progress")
+    progress.emit(log.makeRecord(log.name, logging.DEBUG, __file__, 0, "stage", (), None,
+                                 extra={"stage": "search", "seconds": 0.5}))
+    now[0] += 540.0  # and no record
+    console = Console(file=io.StringIO(), force_terminal=True, width=80)
+    console.print(progress)
+    assert "planning: search done, 543 s" in console.file.getvalue()
+    # an attempt that starts: its number once, then its grid
+    progress.emit(log.makeRecord(log.name, logging.INFO, __file__, 0,
+                                 "attempt 2: 64 drones, 80 pieces, T = 158.8 s", (), None,
+                                 extra={"attempt": 2}))
+    assert progress.__rich__().plain == (
+        "planning: attempt 2: 64 drones, 80 pieces, T = 158.8 s, 543 s")
+
+
 def _tiny(tmp_path: Path, zones: str = "[{center: [50, 50], radius: 10}]",
           drones: str = "[{id: A, start: [10, 10]}, {id: B, start: [10, 90]}]",
           extra: str = "") -> Path:

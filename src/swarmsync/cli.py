@@ -23,6 +23,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
+from rich.text import Text
 from typer.core import TyperCommand, TyperGroup
 
 from swarmsync.errors import (
@@ -241,8 +242,8 @@ class _Progress(logging.Handler):
     the many programs of ``qp_solve``, summed into one line, shown so far every
     :attr:`EVERY` seconds) and one per attempt of the recovery ladder and why it did not
     plan.  Otherwise, on a terminal, one transient
-    status line with the attempt, the last stage that ended and the time so far; nothing
-    when standard error is not a terminal.
+    status line with the attempt, the last stage that ended and the time so far (read as
+    the line is drawn, :meth:`__rich__`); nothing when standard error is not a terminal.
     """
 
     #: Stages whose laps alternate (one build and one solve per program): one line for both.
@@ -258,7 +259,7 @@ class _Progress(logging.Handler):
         self.pending: dict[str, float] = {}  # consecutive laps: seconds per stage
         self.ended = 0.0  # when the last of them ended
         self.shown = 0.0  # when the last line was printed
-        self.status: Any = None
+        self.doing = "planning"  # the status line, without its clock
 
     def emit(self, record: logging.LogRecord) -> None:
         now = time.perf_counter() - self.start
@@ -278,12 +279,17 @@ class _Progress(logging.Handler):
         else:
             self.print_pending()
             message = record.getMessage()
-            if getattr(record, "attempt", None) is not None:  # an attempt starts
-                self.attempt = message.split(",", 1)[0] + ", "
             self._line(now, message)
+            if getattr(record, "attempt", None) is not None:  # an attempt starts
+                self.attempt, _, message = message.partition(", ")
+                self.attempt += ", "  # (its grid follows it, not the attempt again)
             done = message if len(message) < 60 else message[:57] + "..."
-        if self.status is not None:
-            self.status.update(f"planning: {escape(self.attempt)}{escape(done)}, {now:.0f} s")
+        self.doing = f"planning: {escape(self.attempt)}{escape(done)}"
+
+    def __rich__(self) -> Text:
+        """The status line, its clock read as it is drawn (a stage can run for minutes
+        between two records: the assignment of 1,024 drones for nine)."""
+        return Text.from_markup(f"{self.doing}, {time.perf_counter() - self.start:.0f} s")
 
     def print_pending(self) -> None:
         """The line of the laps summed so far, if any."""
@@ -311,8 +317,7 @@ def _progress(verbose: bool) -> Iterator[None]:
     logger.addHandler(handler)
     try:
         if not verbose and err.is_terminal:
-            with err.status("planning", spinner="dots") as status:
-                handler.status = status
+            with err.status(handler, spinner="dots"):  # (redrawn ten times a second)
                 yield
         else:
             yield
@@ -768,7 +773,6 @@ def batch_cmd(
         TextColumn,
         TimeElapsedColumn,
     )
-    from rich.text import Text
 
     from swarmsync import batch as bt
 
