@@ -202,6 +202,33 @@ def test_progress_sums_the_laps_of_one_stage_into_one_line(monkeypatch) -> None:
                        "attempt 1 did not plan: why", "verify 0.125 s"]
 
 
+def test_progress_prints_a_stage_that_does_not_repeat_at_once(monkeypatch) -> None:
+    """A stage that cannot lap again right away (the search before the assignment) gets its
+    line as it ends, not with the next record (at 1,024 drones the assignment's, nine
+    minutes later); one that can (the per-drone programs) waits for it."""
+    import logging
+
+    from swarmsync import cli
+
+    printed: list[str] = []
+    monkeypatch.setattr(cli._Progress, "_line", lambda self, when, text: printed.append(text))
+    progress = cli._Progress(verbose=True)
+    log = logging.getLogger("test.progress")
+
+    def lap(stage: str, seconds: float) -> None:
+        progress.emit(log.makeRecord(log.name, logging.DEBUG, __file__, 0, "stage", (), None,
+                                     extra={"stage": stage, "seconds": seconds}))
+
+    lap("roadmap", 1.0)
+    lap("search", 2.5)
+    assert printed == ["roadmap 1.000 s", "search 2.500 s"]
+    lap("initial", 2.0)
+    lap("initial", 0.25)
+    assert printed[2:] == []
+    lap("rsfc", 1.0)
+    assert printed[2:] == ["initial 2.250 s", "rsfc 1.000 s"]
+
+
 def test_progress_shows_a_long_stage_so_far(monkeypatch) -> None:
     """Laps summed into one line are shown so far once ``EVERY`` seconds have passed since
     the last line, and the line itself still comes when the stage ends."""

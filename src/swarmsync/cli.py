@@ -248,6 +248,10 @@ class _Progress(logging.Handler):
 
     #: Stages whose laps alternate (one build and one solve per program): one line for both.
     TOGETHER = ("qp_build", "qp_solve")
+    #: Stages that can lap again right after a lap: their line waits for the next record.
+    #: Any other stage's line is printed at once (the search's waited for the assignment's
+    #: lap: nine minutes at 1,024 drones, as if the search were running).
+    REPEATS = ("initial", *TOGETHER)
     #: Seconds after which laps summed into one line are shown so far (with ``verbose``).
     EVERY = 10.0
 
@@ -272,7 +276,9 @@ class _Progress(logging.Handler):
             self.pending[stage] = self.pending.get(stage, 0.0) + float(
                 getattr(record, "seconds", 0.0))
             self.ended = now
-            if now - self.shown >= self.EVERY:  # a long stage: its laps so far
+            if stage not in self.REPEATS:
+                self.print_pending()
+            elif now - self.shown >= self.EVERY:  # a long stage: its laps so far
                 self._line(now, f"{self._laps()} so far")
             done = (f"trajectory programs {sum(self.pending.values()):.0f} s"
                     if stage in self.TOGETHER else f"{stage} done")
