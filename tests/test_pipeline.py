@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import replace
 from typing import Any
 
@@ -1079,18 +1080,26 @@ def test_the_assignment_gets_what_is_left_of_the_budget_and_its_stop_ends_the_pl
 
 
 def test_group_programs_stop_where_the_budget_ends(monkeypatch) -> None:
-    # the group and window programs' solver is given what is left of the budget when that
-    # is less than its own limit; without a budget, its own (none by default)
+    # each group and window program's solver is given what is left of the budget as it
+    # starts, when that is less than its own limit; without a budget, its own (none by
+    # default)
     import swarmsync.pipeline as pipeline
 
     limits: list[float] = []
-    real = pipeline._solve_all
+    real, real_until = pipeline._solve_all, pipeline._until
 
-    def solve_all(qps, opt, log=None):
-        limits.append(opt.solver.time_limit)
-        return real(qps, opt, log)
+    def solve_all(qps, opt, log=None, deadline=float("inf")):
+        limits.append(deadline - time.perf_counter())  # (what is left as the call starts)
+        return real(qps, opt, log, deadline)
+
+    def until(opt, deadline):  # each program's solver: at most what is left
+        left = deadline - time.perf_counter()
+        cut = real_until(opt, deadline)
+        assert cut.solver.time_limit <= max(left, 1e-3)
+        return cut
 
     monkeypatch.setattr(pipeline, "_solve_all", solve_all)
+    monkeypatch.setattr(pipeline, "_until", until)
     sc = generate_scenario("open", drones=16, goals=6, zones=30, seed=0)
     free = ss.plan(sc).to_dict()
     assert limits and all(t == float("inf") for t in limits)

@@ -671,29 +671,31 @@ def _solve(qp: TrajectoryQP, opt: PlannerOptions,
 
 
 def _solve_all(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]], opt: PlannerOptions,
-               log: _Programs | None = None) -> list[np.ndarray | None]:
+               log: _Programs | None = None, deadline: float = math.inf,
+               ) -> list[np.ndarray | None]:
     """Solve independent programs, on ``opt.threads`` threads (Clarabel releases the GIL).
 
     A program may be given as a function that builds it: it is then built on the worker,
     while the other workers solve.  Results come back in order and do not depend on the
-    thread count.
+    thread count.  Each program's solves stop at ``deadline`` (a :func:`time.perf_counter`
+    time), if that comes before their own time limit.
     """
-    return [cps for cps, _ in _solve_all_outcomes(qps, opt, log)]
+    return [cps for cps, _ in _solve_all_outcomes(qps, opt, log, deadline=deadline)]
 
 
 def _solve_all_outcomes(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
                         opt: PlannerOptions, log: _Programs | None = None,
-                        solve_ahead: bool = False,
+                        solve_ahead: bool = False, deadline: float = math.inf,
                         ) -> list[tuple[np.ndarray | None, bool]]:
     """:func:`_solve_all`, with whether each failure was a solver stall.
 
     With ``solve_ahead`` the programs are built and set up on this thread and only
     Clarabel's solves are handed to workers, one fewer than the threads
-    (:func:`_solve_ahead`: for many small programs).
+    (:func:`_solve_ahead`: for many small programs; no ``deadline`` there).
     """
     def run(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> tuple[TrajectoryQP, Any]:
         qp = _built(item)
-        return qp, _solve_one(qp, opt)
+        return qp, _solve_one(qp, _until(opt, deadline))
 
     threads = worker_threads(opt.threads)
     if threads <= 1 or len(qps) <= 1:
@@ -707,6 +709,15 @@ def _solve_all_outcomes(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]]
         for qp, (_, iterations, _) in results:
             log.add(qp, iterations)
     return [(cps, stalled) for _, (cps, _, stalled) in results]
+
+
+def _until(opt: PlannerOptions, deadline: float) -> PlannerOptions:
+    """``opt`` with its solver's time limit cut to what is left until ``deadline`` (a
+    :func:`time.perf_counter` time), when that is less."""
+    left = deadline - time.perf_counter()
+    if left >= opt.solver.time_limit:
+        return opt
+    return replace(opt, solver=replace(opt.solver, time_limit=max(left, 1e-3)))
 
 
 def _built(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> TrajectoryQP:
@@ -1190,12 +1201,10 @@ class _Planner:
             if key not in self.solved:
                 first.setdefault(key, at)
         todo = list(first.values())
-        capped = self.capped
-        left = self.opt.time_budget - self.clock.elapsed()
-        if left < capped.solver.time_limit:  # (a solve stops where the budget ends)
-            capped = replace(capped, solver=replace(capped.solver, time_limit=max(left, 1e-3)))
-        for at, cps in zip(todo, _solve_all([qps[at] for at in todo], capped, self.log),
-                           strict=True):
+        # (each solve stops where the budget ends)
+        deadline = time.perf_counter() + (self.opt.time_budget - self.clock.elapsed())
+        for at, cps in zip(todo, _solve_all([qps[at] for at in todo], self.capped, self.log,
+                                            deadline), strict=True):
             if cps is not None:
                 cps.setflags(write=False)  # (handed out again, to any later caller)
             self.solved[keys[at]] = cps
