@@ -342,8 +342,8 @@ def _spy_loose(monkeypatch, fail_split: bool) -> list[int]:
     real_solve_all = pipeline._solve_all
     counts, split_programs = _record_splits(monkeypatch)
 
-    def solve_all(qps, opt, log=None):
-        out = real_solve_all(qps, opt, log)
+    def solve_all(qps, opt, log=None, deadline=float("inf")):
+        out = real_solve_all(qps, opt, log, deadline)
         return [None if fail_split and id(q) in split_programs else x
                 for q, x in zip(qps, out, strict=True)]
 
@@ -638,8 +638,8 @@ def _spy_holds(monkeypatch, fail_held: bool) -> list[tuple]:
             held.append((out[0], reference[members, window[0]:window[1]].copy()))
         return out
 
-    def solve_all(qps, opt, log=None):
-        out = real_solve_all(qps, opt, log)
+    def solve_all(qps, opt, log=None, deadline=float("inf")):
+        out = real_solve_all(qps, opt, log, deadline)
         return [None if fail_held and q.free is not None else x
                 for q, x in zip(qps, out, strict=True)]
 

@@ -925,9 +925,9 @@ def test_a_group_program_solved_before_in_the_plan_is_not_solved_again(monkeypat
     solved: list[int] = []
     real = pipeline._solve_all
 
-    def counting(qps, opt, log=None):
+    def counting(qps, opt, log=None, deadline=float("inf")):
         solved.append(len(qps))
-        return real(qps, opt, log)
+        return real(qps, opt, log, deadline)
 
     monkeypatch.setattr(pipeline, "_solve_all", counting)
     planner = pipeline._Planner(paper, ss.PlannerOptions())
