@@ -159,3 +159,35 @@ def test_a_relaxation_takes_rows_and_solves_again_from_its_basis() -> None:
     assert sol.objective == pytest.approx(-2.5, abs=1e-9)
     lp.add_rows(sp.csr_matrix(np.ones((1, 2))), np.array([3.0]), np.array([np.inf]))
     assert lp.solve().status == "infeasible"
+
+
+def test_a_relaxation_solved_again_has_its_deadline_from_now() -> None:
+    """HiGHS's time limit counts the run time of every solve so far: a relaxation solved
+    again (after more rows) is given that time on top of what is left, so a deadline that
+    leaves it enough is met, and one already past stops it."""
+    import time
+
+    from swarmsync.solvers import LinearRelaxation
+
+    rng = np.random.default_rng(1)
+    n, m = 300, 400  # an assignment of 300 to 400 slots: 120,000 columns
+    cost = rng.uniform(1.0, 100.0, n * m)
+    rows = sp.vstack([sp.kron(sp.identity(n), np.ones((1, m))),
+                      sp.kron(np.ones((1, n)), sp.identity(m))]).tocsc()
+    lower = np.concatenate([np.ones(n), np.zeros(m)])
+    upper = np.ones(n + m)
+    relaxation = LinearRelaxation(cost, rows, lower, upper, np.zeros(n * m), np.ones(n * m))
+    first = relaxation.solve()
+    assert first.status == "optimal"
+    spent = relaxation._h.getRunTime()
+    assert spent > 0.0
+    # one more row (the first drone's cheapest choice ruled out): a few iterations, far less
+    # than the first solve took, so half of that is enough
+    best = int(np.argmin(cost[:m]))
+    relaxation.add_rows(sp.csr_matrix(([1.0], ([0], [best])), shape=(1, n * m)),
+                        np.zeros(1), np.zeros(1))
+    again = relaxation.solve(time.perf_counter() + spent / 2)
+    assert again.status == "optimal" and again.objective > first.objective
+    # a deadline already past stops a fresh solve of the same program at once
+    fresh = LinearRelaxation(cost, rows, lower, upper, np.zeros(n * m), np.ones(n * m))
+    assert fresh.solve(time.perf_counter() - 1.0).status == "time_limit"

@@ -1220,7 +1220,8 @@ class _Planner:
 
     def _within_budget(self, stage: str, where: str | None = None) -> None:
         """Raise once ``opt.time_budget`` is spent (called between stages and solver calls
-        on the planning thread, never inside a solve; HiGHS's assignment stops at it).
+        on the planning thread; the solvers themselves are given what is left, see
+        :attr:`PlannerOptions.time_budget`).
 
         Raises
         ------
