@@ -71,7 +71,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from swarmsync.relative_corridors import RelativeConstraints
-from swarmsync.solvers import SolverOptions, linear_part_infeasible
+from swarmsync.solvers import PROOF_TIME_LIMIT, SolverOptions, linear_part_infeasible
 from swarmsync.timing import TimeGrid
 from swarmsync.trajopt import (
     HalfPlanes,
@@ -454,17 +454,12 @@ def _proven_infeasible(prob: TrajectoryProblem, members: list[int],
     """
     qp = build(subproblem(prob, members), group_constraints(imposed, members, prob.n_drones))
     left = max(time_limit, 1e-3)
-    if linear and linear_part_infeasible(qp.problem, min(_LINEAR_PROOF_SECONDS, left)):
+    if linear and linear_part_infeasible(qp.problem, min(PROOF_TIME_LIMIT, left)):
         return True
     if not cones:
         return False
     sol = solve_trajectory_qp(qp, SolverOptions(max_iter=iterations, time_limit=left))
     return sol.raw_status == "PrimalInfeasible"
-
-
-#: Seconds the linear check of :func:`_proven_infeasible` may take at most (a check that
-#: stops there proves nothing).
-_LINEAR_PROOF_SECONDS = 30.0
 
 
 def solve_decomposed(

@@ -1113,7 +1113,7 @@ class _Planner:
         self._within_budget("assignment", "before the first attempt")
         try:  # (HiGHS stops where the time budget ends: at 1,024 drones it runs for minutes)
             asg = assign_goals(sc, rm, table, opt.assignment,
-                               time_limit=opt.time_budget - clock.elapsed())
+                               time_limit=self._left())
         except InfeasiblePlanError as e:
             if e.constraint != "time_budget":
                 raise
@@ -1202,7 +1202,7 @@ class _Planner:
                 first.setdefault(key, at)
         todo = list(first.values())
         # (each solve stops where the budget ends)
-        deadline = time.perf_counter() + (self.opt.time_budget - self.clock.elapsed())
+        deadline = time.perf_counter() + self._left()
         for at, cps in zip(todo, _solve_all([qps[at] for at in todo], self.capped, self.log,
                                             deadline), strict=True):
             if cps is not None:
@@ -1229,8 +1229,12 @@ class _Planner:
             ``constraint="time_budget"``, at ``stage``; the message says ``where`` (default:
             in the attempt being made) and the reasons of the attempts made.
         """
-        if self.clock.elapsed() > self.opt.time_budget:
+        if self._left() < 0.0:
             raise self._spent(stage, where)
+
+    def _left(self) -> float:
+        """Seconds left of ``opt.time_budget`` (``inf`` without one; below 0 once spent)."""
+        return self.opt.time_budget - self.clock.elapsed()
 
     def _spent(self, stage: str, where: str | None = None) -> InfeasiblePlanError:
         """The error of a spent time budget, at ``stage`` (see :meth:`_within_budget`)."""
@@ -1379,7 +1383,7 @@ class _Planner:
                 opt.lazy_rounds, pad=opt.window_pad, loose=opt.loose_split,
                 loose_drones=opt.loose_drones, proof_iterations=opt.group_iterations,
                 proved=self._proved,
-                time_left=lambda: opt.time_budget - clock.elapsed(),
+                time_left=self._left,
                 # a fleet beyond the joint program fails the attempt either way: the proof
                 # with the cones would only word its message (but the last one's, the error)
                 conic_proof=len(ids) <= opt.joint_drones or ladder.last(),

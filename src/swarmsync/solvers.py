@@ -19,10 +19,11 @@ import scipy.sparse as sp
 
 from swarmsync._checks import check, flag, positive, real, whole
 
-__all__ = ["MAX_CONE_ROUNDS", "MAX_ITERATIONS", "MIN_ITERATIONS", "ClarabelSolve", "ConeProblem",
-           "ConeSolution", "LinearRelaxation", "LinearSolution", "MilpSolution", "SolverOptions",
-           "Solves", "cone_problem_solves", "cone_room", "linear_part_infeasible", "rows_of",
-           "run_solves", "solve_cone_problem", "solve_linear_part", "solve_lp", "solve_milp",
+__all__ = ["MAX_CONE_ROUNDS", "MAX_ITERATIONS", "MIN_ITERATIONS", "PROOF_TIME_LIMIT",
+           "ClarabelSolve", "ConeProblem", "ConeSolution", "LinearRelaxation",
+           "LinearSolution", "MilpSolution", "SolverOptions", "Solves", "cone_problem_solves",
+           "cone_room", "linear_part_infeasible", "rows_of", "run_solves",
+           "solve_cone_problem", "solve_linear_part", "solve_lp", "solve_milp",
            "worker_threads"]
 
 
@@ -292,7 +293,13 @@ class LinearSolution:
     seconds: float
 
 
-def solve_linear_part(prob: ConeProblem, time_limit: float = 30.0) -> LinearSolution:
+#: Seconds a check of a program's linear rows may take by default (one that stops there
+#: proves nothing).
+PROOF_TIME_LIMIT = 30.0
+
+
+def solve_linear_part(prob: ConeProblem, time_limit: float = PROOF_TIME_LIMIT,
+                      ) -> LinearSolution:
     """Minimise ``q'x`` over the equality and inequality rows of ``prob`` alone (HiGHS).
 
     The cost matrix and the second-order cones are dropped: the linear program is a
@@ -404,7 +411,7 @@ def solve_milp(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
     return _run(h, deadline)
 
 
-def linear_part_infeasible(prob: ConeProblem, time_limit: float = 30.0) -> bool:
+def linear_part_infeasible(prob: ConeProblem, time_limit: float = PROOF_TIME_LIMIT) -> bool:
     """Whether the equality and inequality rows of ``prob`` alone have no solution: then
     neither has ``prob`` (they are a relaxation of it), a proof in a fraction of the time an
     interior-point method on ``prob`` needs to give up.
