@@ -36,7 +36,8 @@ ALIAS = "swarmsync_rev"
 
 def extract(rev: str, into: Path) -> None:
     """The ``src/swarmsync`` package of git revision ``rev``, as package ``ALIAS`` in
-    ``into`` (its absolute imports of ``swarmsync`` renamed)."""
+    ``into`` (its absolute imports of ``swarmsync`` renamed, and the lazy imports of its
+    public names by module name, in revisions before they were relative)."""
     blob = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "src/swarmsync"],
                           check=True, capture_output=True).stdout
     with tarfile.open(fileobj=io.BytesIO(blob)) as tar:
@@ -46,7 +47,8 @@ def extract(rev: str, into: Path) -> None:
         text = path.read_text()
         path.write_text(text.replace("from swarmsync", f"from {ALIAS}")
                         .replace("import swarmsync", f"import {ALIAS}")
-                        .replace('"swarmsync"', f'"{ALIAS}"'))
+                        .replace('"swarmsync"', f'"{ALIAS}"')
+                        .replace('f"swarmsync.', f'f"{ALIAS}.'))
 
 
 def scenario(pkg: ModuleType, case: str) -> Any:

@@ -90,7 +90,7 @@ def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'swarmsync' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"swarmsync.{module}"), name)
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
     globals()[name] = value
     return value
 
