@@ -641,9 +641,9 @@ def test_a_plan_found_after_failed_attempts_names_them(monkeypatch, tmp_path: Pa
     real_each = pipeline._solve_each
     calls: list[int] = []
 
-    def failing_once(prob, opt, log=None):
+    def failing_once(prob, opt, log=None, poll=None):
         calls.append(1)
-        return (None, [0], False) if len(calls) == 1 else real_each(prob, opt, log)
+        return (None, [0], False) if len(calls) == 1 else real_each(prob, opt, log, poll)
 
     text = _clean(runner.invoke(app, ["plan", str(PAPER), "-o", str(tmp_path / "a"),
                                       "--no-figures"]), 0)

@@ -408,6 +408,40 @@ def test_the_first_attempt_has_repair_rounds_from_repair_from_drones(
             assert plan.stats["repair_rounds"] == first
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_poll_between_the_per_drone_programs_ends_the_stage(
+        paper_result, threads, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The per-drone programs call ``poll`` before each is built (the planner's time
+    budget): with nothing raised the flights are as without it, and what it raises ends
+    the stage there, with no further program built."""
+    import swarmsync.pipeline as pipeline
+    from swarmsync.pipeline import PlannerOptions, _solve_each
+
+    prob = paper_result.problem
+    opt = PlannerOptions(threads=threads)
+    calls: list[int] = []
+    polled, _, _ = _solve_each(prob, opt, poll=lambda: calls.append(1))
+    plain, _, _ = _solve_each(prob, opt)
+    assert polled is not None and plain is not None
+    np.testing.assert_array_equal(polled, plain)
+    assert len(calls) == prob.n_drones
+
+    built: list[int] = []
+    real_build = pipeline.build_trajectory_qp
+
+    def spent_at_third() -> None:
+        if len(calls) == 2:
+            raise RuntimeError("spent")
+        calls.append(1)
+
+    calls.clear()
+    monkeypatch.setattr(pipeline, "build_trajectory_qp",
+                        lambda p: built.append(1) or real_build(p))
+    with pytest.raises(RuntimeError, match="spent"):
+        _solve_each(prob, opt, poll=spent_at_third)
+    assert len(built) == 2
+
+
 def test_lazy_limits_leave_the_per_drone_optima_unchanged(paper_result) -> None:
     # Stage 6 generates the speed and acceleration cones lazily; each drone's optimum is the
     # one with every cone imposed (to the solver's tolerances), and it meets every limit.
@@ -675,11 +709,11 @@ def test_after_a_crowded_lane_the_finer_grid_has_the_whole_stretch(monkeypatch,
             crowded.append([0, 1])
         return real_deconflict(*args, crowded=crowded, **kwargs)
 
-    def failing_once(prob, opt, log=None):
+    def failing_once(prob, opt, log=None, poll=None):
         solved.append(1)
         if len(solved) == 1:
             return None, [0], False  # drone 0 cannot follow its corridors
-        return real_each(prob, opt, log)
+        return real_each(prob, opt, log, poll)
 
     monkeypatch.setattr(pipeline, "deconflict_waypoints", crowding_once)
     monkeypatch.setattr(pipeline, "_solve_each", failing_once)
@@ -1121,11 +1155,11 @@ def test_a_budget_spent_in_an_attempt_names_the_attempts_that_failed(monkeypatch
     real_each = pipeline._solve_each
     solved: list[int] = []
 
-    def failing_once(prob, opt, log=None):
+    def failing_once(prob, opt, log=None, poll=None):
         solved.append(1)
         if len(solved) == 1:
             return None, [0], False
-        return real_each(prob, opt, log)
+        return real_each(prob, opt, log, poll)
 
     real_check = pipeline._Planner._within_budget
 

@@ -137,25 +137,58 @@ def test_repair_sweeps_find_a_slot_the_prioritised_pass_left_taken() -> None:
     assert not np.array_equal(pass_grid.segment, repaired.segment)
 
 
-def test_a_call_before_each_repair_round_can_end_the_rounds() -> None:
-    """``between_rounds`` runs before every repair round (the planner's time budget): with
-    nothing raised the rounds are as without it; what it raises ends the call."""
+def test_a_poll_between_reschedules_can_end_the_deconfliction() -> None:
+    """``poll`` runs once the close pairs are found, after every drone's reschedule and
+    before each repair round (the planner's time budget): with nothing raised the grid is
+    as without it; what it raises ends the call at once, in the prioritised pass too."""
     paths = lane_queue()
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
     radii = np.full(5, 3.0)
     grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0)
     calls: list[int] = []
     counted, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3,
-                                      between_rounds=lambda: calls.append(1))
+                                      poll=lambda: calls.append(1))
     plain, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3)
     np.testing.assert_array_equal(counted.segment, plain.segment)
-    assert 1 <= len(calls) <= 3
+    # one after the pairs, one after each of the five drones of the pass, and for each
+    # round one before it and one after each drone
+    rounds, rest = divmod(len(calls) - 6, 6)
+    assert rest == 0 and 1 <= rounds <= 3
+
+    def spent_at_second() -> None:
+        calls.append(1)
+        if len(calls) == 2:
+            raise RuntimeError("spent")
+
+    calls.clear()
+    with pytest.raises(RuntimeError, match="spent"):
+        deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3, poll=spent_at_second)
+    assert len(calls) == 2  # after the first drone of the prioritised pass: nothing more
+
+
+def test_a_poll_ends_the_deconfliction_on_threads(monkeypatch: pytest.MonkeyPatch) -> None:
+    """On threads (large fleets) ``poll`` runs as the reschedules end: the grid is the
+    serial one, and what it raises ends the call."""
+    monkeypatch.setattr(timing, "_THREADED_DRONES", 1)
+    paths = lane_queue()
+    lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    radii = np.full(5, 3.0)
+    grid = timing.build_time_grid(lengths, 10.0, 15.0, 4.0)
+    calls: list[int] = []
+    threaded, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, threads=2, sweeps=3,
+                                       poll=lambda: calls.append(1))
+    serial, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, threads=1, sweeps=3)
+    np.testing.assert_array_equal(threaded.segment, serial.segment)
+    assert len(calls) > 2
 
     def spent() -> None:
-        raise RuntimeError("spent")
+        if len(calls) > 1:
+            raise RuntimeError("spent")
+        calls.append(1)
 
+    calls.clear()
     with pytest.raises(RuntimeError, match="spent"):
-        deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3, between_rounds=spent)
+        deconflict_waypoints(paths, grid, radii, 10.0, 15.0, threads=2, sweeps=3, poll=spent)
 
 
 def test_deconfliction_keeps_the_grid_valid_and_flyable() -> None:

@@ -291,15 +291,18 @@ class PlannerOptions:
     time_budget:
         Wall-clock seconds [s] the planner may spend looking for a plan, > 0 (``inf``: no
         limit).  It is checked before the assignment, between the stages of an attempt,
-        between the deconfliction's repair rounds, between the decomposed solve's calls to
-        the solver, and before each attempt; the assignment's HiGHS, the group and window
-        programs' Clarabel and the proofs of infeasibility stop at it (at 1,024 drones the
-        assignment's relaxation alone runs for minutes).  A plan found within the budget is
-        the plan found without it, but one that would have come later is not found (an
+        between the deconfliction's reschedules of single drones, between the per-drone
+        programs, between the decomposed solve's calls to the solver, and before each
+        attempt; the assignment's HiGHS, the group and window programs' Clarabel and the
+        proofs of infeasibility stop at it (at 1,024 drones the assignment's relaxation
+        alone runs for minutes).  A plan found within the budget is the plan found without
+        it, but one that would have come later is not found (an
         :class:`~swarmsync.errors.InfeasiblePlanError` with ``constraint="time_budget"``
         names the attempts made).  A call can run past it by as much as one step between
-        those checks (a stage of per-drone programs or a repair round: seconds at 256
-        drones).  A plan found is verified whatever the budget.
+        those checks, a stage without solver calls such as the relative corridors' or the
+        verification (about a second at 256 drones; at 512 drones a budget of 42 s, spent
+        in the deconfliction, stopped the plan at 42.4 s instead of 51.9 s when it was
+        checked between repair rounds only).  A plan found is verified whatever the budget.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
@@ -686,25 +689,34 @@ def _solve_all(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]], opt: Pl
 def _solve_all_outcomes(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
                         opt: PlannerOptions, log: _Programs | None = None,
                         solve_ahead: bool = False, deadline: float = math.inf,
+                        poll: Callable[[], None] | None = None,
                         ) -> list[tuple[np.ndarray | None, bool]]:
     """:func:`_solve_all`, with whether each failure was a solver stall.
 
     With ``solve_ahead`` the programs are built and set up on this thread and only
     Clarabel's solves are handed to workers, one fewer than the threads
-    (:func:`_solve_ahead`: for many small programs; no ``deadline`` there).
+    (:func:`_solve_ahead`: for many small programs; no ``deadline`` there).  ``poll``, when
+    given, is called before each program is built here, and what it raises ends the call
+    (the planner's time budget; with workers building, programs are not built here).
     """
     def run(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> tuple[TrajectoryQP, Any]:
         qp = _built(item)
         return qp, _solve_one(qp, _until(opt, deadline))
 
+    def polled(item: TrajectoryQP | Callable[[], TrajectoryQP],
+               ) -> tuple[TrajectoryQP, Any]:
+        if poll is not None:
+            poll()
+        return run(item)
+
     threads = worker_threads(opt.threads)
     if threads <= 1 or len(qps) <= 1:
-        results = [run(item) for item in qps]
+        results = [polled(item) for item in qps]
     elif not solve_ahead:
         with ThreadPoolExecutor(max_workers=threads) as pool:
             results = list(pool.map(run, qps))
     else:
-        results = _solve_ahead(qps, opt, threads - 1)
+        results = _solve_ahead(qps, opt, threads - 1, poll)
     if log is not None:
         for qp, (_, iterations, _) in results:
             log.add(qp, iterations)
@@ -726,7 +738,7 @@ def _built(item: TrajectoryQP | Callable[[], TrajectoryQP]) -> TrajectoryQP:
 
 
 def _solve_ahead(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
-                 opt: PlannerOptions, workers: int,
+                 opt: PlannerOptions, workers: int, poll: Callable[[], None] | None = None,
                  ) -> list[tuple[TrajectoryQP, tuple[np.ndarray | None, int, bool]]]:
     """:func:`_solve_one` of every program, in order, with the Clarabel solves on ``workers``
     threads: this thread builds each program, sets up its solves and reads their results,
@@ -741,7 +753,9 @@ def _solve_ahead(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
     threads, medians): the paper 10.0 ms instead of 11.2 ms, 64 drones 171 ms instead of
     227 ms, 128 drones 587 ms instead of 756 ms, 256 drones the same (2.3 s).  At most
     ``2 workers + 1`` solves are set up at once, so that a fleet's programs are not all in
-    memory; with that many waiting, this thread solves the next one itself.
+    memory; with that many waiting, this thread solves the next one itself.  ``poll`` is
+    called before each program is built; what it raises ends the call, and the solves set
+    up and not started are not run.
     """
     out: list[Any] = [None] * len(qps)
     flying: deque[tuple[int, TrajectoryQP, Solves, _Handover]] = deque()
@@ -770,6 +784,8 @@ def _solve_ahead(qps: Sequence[TrajectoryQP | Callable[[], TrajectoryQP]],
 
         try:
             for k, item in enumerate(qps):
+                if poll is not None:
+                    poll()
                 qp = _built(item)
                 advance(k, qp, _solve_one_steps(qp, opt))
                 while len(flying) > 2 * workers or (flying and flying[0][3].done.is_set()):
@@ -870,6 +886,7 @@ def _lazy_limits(opt: PlannerOptions) -> PlannerOptions:
 
 
 def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | None = None,
+                poll: Callable[[], None] | None = None,
                 ) -> tuple[np.ndarray | None, list[int], bool]:
     """Every drone's program without relative constraints, solved on its own.
 
@@ -894,7 +911,7 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
 
     lazy = _lazy_limits(opt)
     outcomes = _solve_all_outcomes([program(p) for p, _ in coarse], lazy, log,
-                                   solve_ahead=True)
+                                   solve_ahead=True, poll=poll)
     flights: list[np.ndarray | None] = [
         None if cps is None else refined_control_points(cps, parts)[0]
         for (cps, _), (_, parts) in zip(outcomes, coarse, strict=True)]
@@ -902,7 +919,7 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
     # a drone whose merged program fails is solved on the grid (unless it was the grid's)
     again = [d for d, f in enumerate(flights)
              if f is None and len(coarse[d][1]) < prob.grid.n_pieces]
-    retried = _solve_all_outcomes([program(own[d]) for d in again], lazy, log)
+    retried = _solve_all_outcomes([program(own[d]) for d in again], lazy, log, poll=poll)
     for d, (cps, stall) in zip(again, retried, strict=True):
         flights[d] = None if cps is None else cps[0]
         stalled[d] = stall
@@ -1350,7 +1367,8 @@ class _Planner:
         sc, opt, clock, log, ladder, ids = (self.sc, self.opt, self.clock, self.log,
                                             self.ladder, self.ids)
         grid = prob.grid
-        initial, lonely, stalled = _solve_each(prob, opt, log)
+        initial, lonely, stalled = _solve_each(prob, opt, log,
+                                               lambda: self._within_budget("initial"))
         clock.lap("initial")
         if initial is None:
             names = _names([ids[d] for d in lonely])
@@ -1528,7 +1546,7 @@ class _Deconfliction:
             self.threads, sweeps=sweeps, widths=self.widths, crowded=crowded,
             keep_entries=keep, stop_when_crowded=stop_when_crowded, prioritised=start,
             prioritised_out=pass_grid, close=self.close, parting=parting, flown=flown,
-            between_rounds=self.within_budget)
+            poll=self.within_budget)
         if flown is None:  # (one from flights has no pass of its own: the last is kept)
             self.passed = (same, grid, pass_grid[0]) if pass_grid and not crowded else None
         return out, moved

@@ -630,7 +630,7 @@ def deconflict_waypoints(
     close: CloseRuns | None = None,
     parting: bool | AbstractSet[int] = False,
     flown: np.ndarray | None = None,
-    between_rounds: Callable[[], None] | None = None,
+    poll: Callable[[], None] | None = None,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -714,8 +714,10 @@ def deconflict_waypoints(
     corridors overlap there), which the model cannot know: at 64 drones (seed 9) two drones
     it scheduled 4.5 s apart at a crossing flew through it 0.8 m apart at one instant.
 
-    ``between_rounds``, when given, is called before each repair round; what it raises ends
-    the call (the planner's time budget: at 512 drones the rounds take half a minute).
+    ``poll``, when given, is called after the close pairs are found, before each repair
+    round and between the drones' reschedules; what it raises ends the call (the planner's
+    time budget: at 512 drones the rounds take half a minute, and at 1,024 drones the
+    deconfliction 101 s).
 
     Returns the new grid and the number of drones whose schedule changed.
     """
@@ -764,6 +766,8 @@ def deconflict_waypoints(
     run_at, run_seg, run_lo, run_hi = found
     if len(run_at) == 0:
         return grid, 0
+    if poll is not None:
+        poll()
     seg_owner = np.concatenate([np.full(len(p) - 1, i) for i, p in enumerate(paths)])
     run_who = seg_owner[run_seg]
 
@@ -880,6 +884,8 @@ def deconflict_waypoints(
         if workers <= 1 or n < _THREADED_DRONES:  # the serial order itself
             for d in rank.tolist():
                 settle(d, task(d, both) if needed(d) else None)
+                if poll is not None:
+                    poll()
             rounds += 1
             return changed
         pending = [set(w) for w in waits]
@@ -891,6 +897,8 @@ def deconflict_waypoints(
                     running[pool.submit(task, d, both) if needed(d) else _done(None)] = d
                 ready = []
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                if poll is not None:
+                    poll()  # (the pool waits for the tasks running)
                 for fut in sorted(finished, key=lambda f: pos[running[f]]):
                     d = running.pop(fut)
                     settle(d, fut.result())
@@ -914,8 +922,8 @@ def deconflict_waypoints(
     if prioritised_out is not None:
         prioritised_out.append(_grid_of(grid, counts))
     for _ in range(sweeps):
-        if between_rounds is not None:
-            between_rounds()  # (the planner's time budget: it raises when spent)
+        if poll is not None:
+            poll()  # (the planner's time budget: it raises when spent)
         if not run(True):
             break
     moved = sum(not np.array_equal(c, b) for c, b in zip(counts, original, strict=True))
