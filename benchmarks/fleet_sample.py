@@ -4,8 +4,10 @@ Run: ``.venv/bin/python benchmarks/fleet_sample.py DRONES GOALS ZONES SEEDS [FAM
 [--options JSON]``, with ``SEEDS`` a range ``0-39`` or a list ``0,3,4``; each seed is planned
 with ``PlannerOptions(threads=1)`` (and the top-level planner options of ``JSON``, e.g.
 ``--options '{"recovery_sweeps": 1}'``), two seeds at once (one per core).  One JSON line per seed:
-success, attempts, arrival time T, plan time and the recovery log; the summary gives the
-successes, first attempts and mean T.  The 64-drone figures in BENCHMARKS.md used
+success, attempts, arrival time T, plan time, the recovery log and ``early``, the drones whose
+plan enters the 0.5 m circle of their arrival point at least 5 s before T (and leaves it
+again: see BENCHMARKS.md, 2026-12-17); the summary gives the successes, first attempts, mean
+T and the early drones.  The 64-drone figures in BENCHMARKS.md used
 ``64 16 50 0-39``, the 128-drone ones ``128 28 77 0-11``.
 """
 
@@ -30,9 +32,27 @@ def plan_seed(args: tuple[int, int, int, int, str, dict[str, object]]) -> dict[s
     except ss.SwarmsyncError as e:
         return {"seed": seed, "ok": False, "t": round(time.perf_counter() - t0, 2),
                 "error": str(e)}
+    seconds = time.perf_counter() - t0
     return {"seed": seed, "ok": True, "attempts": len(plan.stats["recovery"]) + 1,
-            "T": round(plan.arrival_time, 2), "t": round(time.perf_counter() - t0, 2),
-            "recovery": plan.stats["recovery"]}
+            "T": round(plan.arrival_time, 2), "t": round(seconds, 2),
+            "recovery": plan.stats["recovery"], "early": early_drones(plan)}
+
+
+def early_drones(plan: object, tolerance: float = 0.5, ahead: float = 5.0) -> list[str]:
+    """The drones of ``plan`` that come within ``tolerance`` [m] of their arrival point
+    ``ahead`` [s] or more before the common arrival time."""
+    import numpy as np
+
+    from swarmsync.tracking import planned_arrival
+
+    t_arr = plan.arrival_time  # type: ignore[attr-defined]
+    out = []
+    for d in plan.drones:  # type: ignore[attr-defined]
+        point = np.asarray(d.trajectory.evaluate(np.array([t_arr]), 0))[0]
+        first = planned_arrival(d.trajectory, point, tolerance)
+        if first is not None and first <= t_arr - ahead:
+            out.append(d.id)
+    return out
 
 
 def seeds_of(text: str) -> list[int]:
@@ -66,8 +86,10 @@ def main(argv: list[str]) -> None:
     ok = [r for r in rows if r["ok"]]
     first = sum(r["attempts"] == 1 for r in ok)
     mean_t = sum(float(r["T"]) for r in ok) / max(len(ok), 1)
+    early = sum(len(r["early"]) for r in ok)  # type: ignore[arg-type]
     print(f"{family}-{drones}: {len(ok)} / {len(rows)} planned, {first} on the first attempt, "
-          f"mean T {mean_t:.2f} s, plan times {sum(float(r['t']) for r in rows):.1f} s in all")
+          f"mean T {mean_t:.2f} s, plan times {sum(float(r['t']) for r in rows):.1f} s in all, "
+          f"{early} drones at their arrival point 5 s early or more")
 
 
 if __name__ == "__main__":
