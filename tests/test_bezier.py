@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from swarmsync.bezier import (
     BezierTrajectory,
+    acceleration_cost_matrix,
     bernstein,
     bernstein_gram,
     derivative_matrix,
@@ -92,6 +93,15 @@ def test_jerk_cost_of_the_minimum_jerk_line_is_720_L2_over_T5() -> None:
     cps = np.array([0, 0, 0, length, length, length], dtype=float)
     cost = cps @ jerk_cost_matrix(5) @ cps / duration**5
     assert cost == pytest.approx(720 * length**2 / duration**5, rel=1e-12)
+
+
+def test_acceleration_cost_of_the_minimum_jerk_line_is_120_L2_over_7_T3() -> None:
+    # the same quintic: a = L / T^2 (60 s - 180 s^2 + 120 s^3), whose square integrates to
+    # 120 / 7 L^2 / T^3
+    length, duration = 7.0, 3.0
+    cps = np.array([0, 0, 0, length, length, length], dtype=float)
+    cost = cps @ acceleration_cost_matrix(5) @ cps / duration**3
+    assert cost == pytest.approx(120 / 7 * length**2 / duration**3, rel=1e-12)
 
 
 def test_fleet_evaluation_matches_one_curve_at_a_time() -> None:

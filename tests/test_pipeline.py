@@ -1277,3 +1277,28 @@ def test_a_fleet_crowded_through_one_gap_plans_on_spread_paths() -> None:
     assert plan.stats["paths_spread"] > 0
     first = float(shortest[0].split("T = ")[1].split(" s")[0])  # (to 0.1 s)
     assert plan.arrival_time == pytest.approx(first, abs=0.06)
+
+
+def test_an_acceleration_weight_keeps_waiting_drones_out_of_the_arrival_area() -> None:
+    """On minimum jerk a drone scheduled to wait on its approach leg brakes into the arrival
+    area and backs off to where the common arrival manoeuvre starts (64 drones, seed 10:
+    two drones reach their arrival point 28-40 s early); with the squared acceleration in
+    the cost (``acceleration_weight``) they wait out of it, and the plan is verified."""
+    from swarmsync.generate import generate_scenario
+    from swarmsync.tracking import planned_arrival
+
+    sc = generate_scenario("open", drones=64, goals=16, zones=50, seed=10)
+
+    def early(plan: ss.Plan) -> list[str]:
+        out = []
+        for d in plan.drones:
+            point = np.asarray(d.trajectory.evaluate(np.array([plan.arrival_time]), 0))[0]
+            first = planned_arrival(d.trajectory, point, 0.5)
+            if first is not None and first <= plan.arrival_time - 5.0:
+                out.append(d.id)
+        return out
+
+    assert len(early(ss.plan(sc))) >= 2
+    weighted = ss.plan(sc, ss.PlannerOptions(acceleration_weight=0.1))
+    assert early(weighted) == []
+    assert ss.verify_plan(sc, weighted).ok

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from factories import as_solves
-from swarmsync.bezier import bernstein, elevation_matrix
+from swarmsync.bezier import acceleration_cost_matrix, bernstein, elevation_matrix
 from swarmsync.safe_corridors import build_corridors
 from swarmsync.timing import TimeGrid, allocate_pieces
 from swarmsync.trajopt import (
@@ -72,6 +72,37 @@ def test_min_jerk_line_cost_equals_closed_form(pieces: int) -> None:
     cps = qp.control_points(sol.x)
     assert jerk_cost(cps, duration / pieces) == pytest.approx(720 * length**2 / duration**5,
                                                                rel=1e-5)
+
+
+def _acceleration_cost(cps: np.ndarray, h: float) -> float:
+    """Integral of the squared acceleration of pieces ``cps`` (N, K, n + 1, 2) of ``h`` s."""
+    mat = acceleration_cost_matrix(cps.shape[2] - 1)
+    return float(np.einsum("nkia,ij,nkja->", cps, mat, cps)) / h**3
+
+
+def test_an_acceleration_weight_trades_jerk_for_acceleration_optimally() -> None:
+    """With ``acceleration_weight`` w the program minimises jerk + w acceleration (both
+    squared and integrated): its flight costs no more than the quintic (the least jerk)
+    in that sum, has more jerk and less acceleration than it, the more so the larger w,
+    and w = 0 builds the minimum-jerk program exactly."""
+    length, duration, pieces = 100.0, 20.0, 8
+    h = duration / pieces
+    base = _line_problem(length, duration, pieces)
+    np.testing.assert_array_equal(
+        build_trajectory_qp(replace(base, acceleration_weight=0.0)).problem.P.toarray(),
+        build_trajectory_qp(base).problem.P.toarray())
+    quintic = _quintic_control_points(length, duration, pieces)
+    j0, a0 = jerk_cost(quintic, h), _acceleration_cost(quintic, h)
+    last_a = a0
+    for w in (0.3, 3.0):
+        qp = build_trajectory_qp(replace(base, acceleration_weight=w))
+        sol = solve_trajectory_qp(qp)
+        assert sol.status == "solved"
+        cps = qp.control_points(sol.x)
+        j, a = jerk_cost(cps, h), _acceleration_cost(cps, h)
+        assert j + w * a <= (j0 + w * a0) * (1 + 1e-6)
+        assert j > j0 * (1 + 1e-4) and a < last_a * (1 - 1e-4)
+        last_a = a
 
 
 def test_min_jerk_line_on_uneven_pieces_is_the_quintic() -> None:

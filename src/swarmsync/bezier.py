@@ -16,6 +16,7 @@ import numpy as np
 
 __all__ = [
     "BezierTrajectory",
+    "acceleration_cost_matrix",
     "bernstein",
     "bernstein_gram",
     "derivative_matrix",
@@ -106,6 +107,17 @@ def jerk_cost_matrix(n: int) -> np.ndarray:
         raise ValueError("jerk needs degree >= 3")
     d3 = derivative_matrix(n, 3)
     mat = d3.T @ bernstein_gram(n - 3) @ d3
+    mat.setflags(write=False)
+    return mat
+
+
+@lru_cache(maxsize=64)
+def acceleration_cost_matrix(n: int) -> np.ndarray:
+    """(n + 1, n + 1) matrix ``A`` with ``int_0^h |p''|^2 dt = c^T A c / h**3`` per axis."""
+    if n < 2:
+        raise ValueError("acceleration needs degree >= 2")
+    d2 = derivative_matrix(n, 2)
+    mat = d2.T @ bernstein_gram(n - 2) @ d2
     mat.setflags(write=False)
     return mat
 

@@ -111,6 +111,18 @@ class PlannerOptions:
         Bezier degree of every piece, from 3 (the braking piece is a cubic, and plan files
         need it) to 15 (5: the least for C2 min-jerk, and the best conditioned; 7 gives more
         room at corridor switches at about four times the solve time).
+    acceleration_weight:
+        Weight ``w`` [s^2] of the squared acceleration in every trajectory program's cost,
+        ``int |j|^2 + w |a|^2 dt``, from 0 (the paper's minimum jerk, the default) to 100.
+        Some drones are scheduled to wait on their approach leg (the deconfliction lets them
+        pass every crossing before it early); on minimum jerk they brake into the arrival
+        area, go about 50 m back, to where the common arrival manoeuvre starts, and come in
+        again.  0.1 s^2 leaves fewer of them (``open`` 64 drones seeds 0-39: 5 instead of
+        9; 128 drones seeds 0-11: 4 instead of 10) and planned those samples as well (38
+        and 12 on the first attempt instead of 36 and 11); but it moves every plan, and of
+        256 drones seeds 0-13 it planned 13 instead of 14 (six on the first attempt
+        instead of four, 1,748 s of plans instead of 1,220 s).  See BENCHMARKS.md
+        (2026-12-17).
     relinearise:
         Extra joint solves with normals rebuilt from the last solution (cost never rises),
         from 0 to 10.
@@ -314,6 +326,7 @@ class PlannerOptions:
     solver: SolverOptions = field(default_factory=lambda: SolverOptions(refine=False))
     verify: VerifyOptions = field(default_factory=VerifyOptions)
     degree: int = 5
+    acceleration_weight: float = 0.0
     relinearise: int = 0
     limit_factor: float = 0.995
     synchronise_arrival: bool = True
@@ -346,7 +359,8 @@ class PlannerOptions:
               assignment=instance(AssignmentOptions), corridors=instance(CorridorOptions),
               timing=instance(TimingOptions), rsfc=instance(RsfcOptions),
               solver=instance(SolverOptions), verify=instance(VerifyOptions),
-              degree=whole(3, 15), relinearise=whole(0, 10),
+              degree=whole(3, 15), acceleration_weight=real(0.0, 100.0),
+              relinearise=whole(0, 10),
               limit_factor=positive(1.0, why="the share of the limits the optimiser may use"),
               synchronise_arrival=flag(), deconflict=flag(), approach_speed=positive(),
               time_stretch=real(1.0, 4.0, above=True), recovery_rungs=whole(1, 10),
@@ -1332,6 +1346,7 @@ class _Planner:
                 max_speed=lim.max_speed * opt.limit_factor,
                 max_acceleration=lim.max_acceleration * opt.limit_factor, bounds=sc.bounds,
                 final_piece=final, pace=_pace(route.lengths, grid),
+                acceleration_weight=opt.acceleration_weight,
             )
             prob = replace(prob, jerk_reference=jerk_reference(prob))
             self.clock.lap("timing")

@@ -26,7 +26,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 import scipy.sparse as sp
 
-from swarmsync.bezier import jerk_cost_matrix, split_matrices
+from swarmsync.bezier import acceleration_cost_matrix, jerk_cost_matrix, split_matrices
 from swarmsync.relative_corridors import RelativeConstraints
 from swarmsync.safe_corridors import Corridors
 from swarmsync.solvers import (
@@ -83,6 +83,10 @@ class TrajectoryProblem:
         The jerk [m^2/s^5] the cost is normalised by; ``None``: that of rest-to-rest straight
         lines for these drones (:func:`jerk_reference`).  Programs solved separately for parts
         of one fleet share the fleet's value, so that each is scaled like the joint program.
+    acceleration_weight:
+        Weight ``w`` [s^2] of the squared acceleration in the cost, ``int |j|^2 + w |a|^2 dt``
+        (0: minimum jerk alone; see ``PlannerOptions.acceleration_weight`` for why the
+        planner sets one).
     pace:
         Optional (N, K) mean speed [m/s] the time grid gives each piece (its path segment's
         length over the segment's duration).  The speed cones of pieces paced at
@@ -109,6 +113,7 @@ class TrajectoryProblem:
     first_points: np.ndarray | None = None
     last_points: np.ndarray | None = None
     pace: np.ndarray | None = None
+    acceleration_weight: float = 0.0
 
     @property
     def n_drones(self) -> int:
@@ -304,7 +309,12 @@ def build_trajectory_qp(
     # rows: its largest entry is capped at _HESSIAN_CAP, and the absolute gap tolerance
     # shrinks with the cost (ConeProblem.cost_unit), so the solve stops at the same accuracy
     shrink = min(1.0, _HESSIAN_CAP / (float(cost_scale.max()) * float(np.abs(hj).max())))
-    P = _jerk_hessian(deg, np.tile(cost_scale * shrink, n_dr))
+    # with an acceleration weight w [s^2], the cost is int |j|^2 + w |a|^2 dt: a piece's
+    # acceleration block is scaled by h^-3, its jerk block's h^-5 times w h^2
+    acceleration = (None if not prob.acceleration_weight else
+                    np.tile(cost_scale * shrink * _powers(h, 2) * prob.acceleration_weight,
+                            n_dr))
+    P = _jerk_hessian(deg, np.tile(cost_scale * shrink, n_dr), acceleration)
     q = np.zeros(nv)
     if n_slack:
         P = sp.block_diag([P, sp.csc_matrix((n_slack, n_slack))], format="csc")
@@ -574,19 +584,26 @@ def cones_near_limit(qp: TrajectoryQP, cps: np.ndarray, room: float) -> np.ndarr
     return cone_room(slack) < room * slack[:, 0]
 
 
-def _jerk_hessian(degree: int, factor: np.ndarray) -> sp.csc_matrix:
-    """Upper triangle of the program's jerk Hessian: ``factor[b]`` times the squared-jerk
-    block of one piece, for every (drone, piece) ``b`` down the diagonal (what
-    ``sp.kron(I, block)`` gives for equal factors, built from the block's arrays directly: a
-    fifth of a small program's assembly)."""
-    block = _jerk_block(degree)
+def _jerk_hessian(degree: int, factor: np.ndarray,
+                  acceleration: np.ndarray | None = None) -> sp.csc_matrix:
+    """Upper triangle of the program's cost Hessian: ``factor[b]`` times the squared-jerk
+    block of one piece (plus ``acceleration[b]`` times its squared-acceleration block), for
+    every (drone, piece) ``b`` down the diagonal (what ``sp.kron(I, block)`` gives for equal
+    factors, built from the block's arrays directly: a fifth of a small program's
+    assembly)."""
+    if acceleration is None:
+        block = _jerk_block(degree)
+        data = block.data[None, :] * np.asarray(factor, dtype=float)[:, None]
+    else:
+        block, jerk = _cost_blocks(degree)
+        data = (jerk[None, :] * np.asarray(factor, dtype=float)[:, None]
+                + block.data[None, :] * np.asarray(acceleration, dtype=float)[:, None])
     size, nnz = block.shape[0], block.nnz
     copies = len(factor)
     step = np.arange(copies)[:, None]
     indptr = np.append((block.indptr[:-1][None, :] + nnz * step).ravel(), nnz * copies)
     indices = (block.indices[None, :] + size * step).ravel()
-    data = (block.data[None, :] * np.asarray(factor, dtype=float)[:, None]).ravel()
-    return sp.csc_matrix((data, indices, indptr), shape=(size * copies, size * copies))
+    return sp.csc_matrix((data.ravel(), indices, indptr), shape=(size * copies, size * copies))
 
 
 def _powers(h: np.ndarray, k: int) -> np.ndarray:
@@ -611,6 +628,21 @@ def _jerk_block(degree: int) -> sp.csc_matrix:
     """Upper triangle of one piece's squared-jerk block in the variable order (control
     point, axis): the per-axis block spread with stride 2 (cached; do not modify)."""
     return sp.csc_matrix(np.triu(np.kron(jerk_cost_matrix(degree), np.eye(2))))
+
+
+@lru_cache(maxsize=8)
+def _cost_blocks(degree: int) -> tuple[sp.csc_matrix, np.ndarray]:
+    """One piece's squared-acceleration block as :func:`_jerk_block`, on the entries of
+    either block (the jerk block has zeros where the acceleration block has none), and the
+    jerk block's values on the same entries (cached; do not modify)."""
+    jerk = np.triu(np.kron(jerk_cost_matrix(degree), np.eye(2)))
+    acceleration = np.triu(np.kron(acceleration_cost_matrix(degree), np.eye(2)))
+    block = sp.csc_matrix((jerk != 0.0) | (acceleration != 0.0), dtype=float)
+    cols = np.repeat(np.arange(block.shape[1]), np.diff(block.indptr))
+    block.data = acceleration[block.indices, cols]
+    values = jerk[block.indices, cols]
+    values.setflags(write=False)
+    return block, values
 
 
 def coarse_problem(prob: TrajectoryProblem, span: int) -> tuple[TrajectoryProblem, np.ndarray]:
