@@ -103,21 +103,22 @@ def bernstein_gram(n: int) -> np.ndarray:
 @lru_cache(maxsize=64)
 def jerk_cost_matrix(n: int) -> np.ndarray:
     """(n + 1, n + 1) matrix ``H`` with ``int_0^h |p'''|^2 dt = c^T H c / h**5`` per axis."""
-    if n < 3:
-        raise ValueError("jerk needs degree >= 3")
-    d3 = derivative_matrix(n, 3)
-    mat = d3.T @ bernstein_gram(n - 3) @ d3
-    mat.setflags(write=False)
-    return mat
+    return _squared_derivative_matrix(n, 3, "jerk")
 
 
 @lru_cache(maxsize=64)
 def acceleration_cost_matrix(n: int) -> np.ndarray:
     """(n + 1, n + 1) matrix ``A`` with ``int_0^h |p''|^2 dt = c^T A c / h**3`` per axis."""
-    if n < 2:
-        raise ValueError("acceleration needs degree >= 2")
-    d2 = derivative_matrix(n, 2)
-    mat = d2.T @ bernstein_gram(n - 2) @ d2
+    return _squared_derivative_matrix(n, 2, "acceleration")
+
+
+def _squared_derivative_matrix(n: int, order: int, name: str) -> np.ndarray:
+    """The Gram matrix of the ``order``-th derivative of degree-``n`` Bezier curves on
+    ``[0, 1]`` (read-only)."""
+    if n < order:
+        raise ValueError(f"{name} needs degree >= {order}")
+    d = derivative_matrix(n, order)
+    mat = d.T @ bernstein_gram(n - order) @ d
     mat.setflags(write=False)
     return mat
 
