@@ -311,10 +311,10 @@ class PlannerOptions:
         it, but one that would have come later is not found (an
         :class:`~swarmsync.errors.InfeasiblePlanError` with ``constraint="time_budget"``
         names the attempts made).  A call can run past it by as much as one step between
-        those checks, a stage without solver calls such as the relative corridors' or the
-        verification (about a second at 256 drones; at 512 drones a budget of 42 s, spent
-        in the deconfliction, stopped the plan at 42.4 s instead of 51.9 s when it was
-        checked between repair rounds only).  A plan found is verified whatever the budget.
+        those checks: a stage without solver calls, such as building the relative
+        corridors or the verification (about a second at 256 drones; at 512 drones a
+        budget of 42 s, spent in the deconfliction, stopped the plan at 42.4 s, and at
+        51.9 s when the budget was checked between repair rounds only).  A plan found is verified whatever the budget.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
