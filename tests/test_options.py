@@ -79,6 +79,8 @@ BAD: list[tuple[type, str, Any]] = [
     (SolverOptions, "tol_feas", -1.0), (SolverOptions, "tol_feas", NAN),
     (VerifyOptions, "refine", 0), (PlannerOptions, "relinearise", -1),
     (PlannerOptions, "window_pad", -1), (MpcOptions, "max_iter", 1),
+    (PlannerOptions, "acceleration_weight", -0.1), (PlannerOptions, "acceleration_weight", NAN),
+    (PlannerOptions, "acceleration_weight", 101.0),
     # and their neighbours: infinities, wrong types, the other side of each range
     (PlannerOptions, "degree", 16), (PlannerOptions, "degree", True),
     (PlannerOptions, "degree", 5.0), (PlannerOptions, "limit_factor", INF),
