@@ -314,7 +314,8 @@ class PlannerOptions:
         those checks: a stage without solver calls, such as building the relative
         corridors or the verification (about a second at 256 drones; at 512 drones a
         budget of 42 s, spent in the deconfliction, stopped the plan at 42.4 s, and at
-        51.9 s when the budget was checked between repair rounds only).  A plan found is verified whatever the budget.
+        51.9 s when the budget was checked between repair rounds only).  A plan found is
+        verified whatever the budget.
     """
 
     roadmap: RoadmapOptions = field(default_factory=RoadmapOptions)
