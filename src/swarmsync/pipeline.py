@@ -121,8 +121,8 @@ class PlannerOptions:
         9; 128 drones seeds 0-11: 4 instead of 10) and planned those samples as well (38
         and 12 on the first attempt instead of 36 and 11); but it moves every plan, and of
         256 drones seeds 0-13 it planned 13 instead of 14 (six on the first attempt
-        instead of four, 1,748 s of plans instead of 1,220 s).  See BENCHMARKS.md
-        (2026-12-17).
+        instead of four, 7 such drones instead of 41, 1,748 s of plans instead of
+        1,435 s).  See BENCHMARKS.md (2026-12-17).
     relinearise:
         Extra joint solves with normals rebuilt from the last solution (cost never rises),
         from 0 to 10.
