@@ -94,18 +94,26 @@ def _check_promises(sc: Scenario, family: str) -> None:
     # inside the bounds, with room for the arrival ring
     assert np.all((starts >= (xmin + 20, ymin + 20)) & (starts <= (xmax - 20, ymax - 20)))
     assert np.all((goals >= (xmin + 40, ymin + 40)) & (goals <= (xmax - 40, ymax - 40)))
-    # clear of the zones: starts by more than r + 5 m, goals by 30 m of approach room
-    assert np.all(_edge_clearance(starts, sc) >= R + 5.0)
-    assert np.all(_edge_clearance(goals, sc) >= 30.0)
+    # clear of the zones: starts by more than r + 5 m, goals by 30 m of approach room (the
+    # generator checks sums of its centimetre values, these differences of them, which float
+    # arithmetic can put 1e-14 m on the other side: open, 92 zones, seed 92 has a zone at
+    # y = 48.66 m of radius 28.66 m, and 48.66 - 28.66 < 20 in floats)
+    assert np.all(_edge_clearance(starts, sc) >= R + 5.0 - _ROUNDING)
+    assert np.all(_edge_clearance(goals, sc) >= 30.0 - _ROUNDING)
     if sc.zones:
         c, rz = sc.zone_centers, sc.zone_radii
         gap = 4 * R if family == "dense" else 20.0
         # zones inside the bounds and clear of them and of each other by at least two diameters
-        assert np.all(c - rz[:, None] >= (xmin + gap, ymin + gap))
-        assert np.all(c + rz[:, None] <= (xmax - gap, ymax - gap))
+        assert np.all(c - rz[:, None] >= (xmin + gap - _ROUNDING, ymin + gap - _ROUNDING))
+        assert np.all(c + rz[:, None] <= (xmax - gap + _ROUNDING, ymax - gap + _ROUNDING))
         d = np.hypot(*(c[:, None] - c[None]).transpose(2, 0, 1)) - rz[:, None] - rz[None]
         np.fill_diagonal(d, np.inf)
-        assert d.min() >= gap
+        assert d.min() >= gap - _ROUNDING
+
+
+#: Float error [m] allowed in the promises' differences of centimetre values (a millionth of
+#: their resolution).
+_ROUNDING = 1e-8
 
 
 @pytest.mark.parametrize("family", FAMILIES)
