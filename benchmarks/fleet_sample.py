@@ -17,6 +17,10 @@ import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from swarmsync.plan import Plan
 
 
 def plan_seed(args: tuple[int, int, int, int, str, dict[str, object]]) -> dict[str, object]:
@@ -38,16 +42,16 @@ def plan_seed(args: tuple[int, int, int, int, str, dict[str, object]]) -> dict[s
             "recovery": plan.stats["recovery"], "early": early_drones(plan)}
 
 
-def early_drones(plan: object, tolerance: float = 0.5, ahead: float = 5.0) -> list[str]:
+def early_drones(plan: Plan, tolerance: float = 0.5, ahead: float = 5.0) -> list[str]:
     """The drones of ``plan`` that come within ``tolerance`` [m] of their arrival point
     ``ahead`` [s] or more before the common arrival time."""
     import numpy as np
 
     from swarmsync.tracking import planned_arrival
 
-    t_arr = plan.arrival_time  # type: ignore[attr-defined]
+    t_arr = plan.arrival_time
     out = []
-    for d in plan.drones:  # type: ignore[attr-defined]
+    for d in plan.drones:
         point = np.asarray(d.trajectory.evaluate(np.array([t_arr]), 0))[0]
         first = planned_arrival(d.trajectory, point, tolerance)
         if first is not None and first <= t_arr - ahead:
