@@ -314,7 +314,7 @@ def build_trajectory_qp(
     acceleration = (None if not prob.acceleration_weight else
                     np.tile(cost_scale * shrink * _powers(h, 2) * prob.acceleration_weight,
                             n_dr))
-    P = _jerk_hessian(deg, np.tile(cost_scale * shrink, n_dr), acceleration)
+    P = _cost_hessian(deg, np.tile(cost_scale * shrink, n_dr), acceleration)
     q = np.zeros(nv)
     if n_slack:
         P = sp.block_diag([P, sp.csc_matrix((n_slack, n_slack))], format="csc")
@@ -584,7 +584,7 @@ def cones_near_limit(qp: TrajectoryQP, cps: np.ndarray, room: float) -> np.ndarr
     return cone_room(slack) < room * slack[:, 0]
 
 
-def _jerk_hessian(degree: int, factor: np.ndarray,
+def _cost_hessian(degree: int, factor: np.ndarray,
                   acceleration: np.ndarray | None = None) -> sp.csc_matrix:
     """Upper triangle of the program's cost Hessian: ``factor[b]`` times the squared-jerk
     block of one piece (plus ``acceleration[b]`` times its squared-acceleration block), for
@@ -635,7 +635,7 @@ def _cost_blocks(degree: int) -> tuple[sp.csc_matrix, np.ndarray]:
     """One piece's squared-acceleration block as :func:`_jerk_block`, on the entries of
     either block (the jerk block has zeros where the acceleration block has none), and the
     jerk block's values on the same entries (cached; do not modify)."""
-    jerk = np.triu(np.kron(jerk_cost_matrix(degree), np.eye(2)))
+    jerk = _jerk_block(degree).toarray()
     acceleration = np.triu(np.kron(acceleration_cost_matrix(degree), np.eye(2)))
     block = sp.csc_matrix((jerk != 0.0) | (acceleration != 0.0), dtype=float)
     cols = np.repeat(np.arange(block.shape[1]), np.diff(block.indptr))
