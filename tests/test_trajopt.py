@@ -83,14 +83,24 @@ def _acceleration_cost(cps: np.ndarray, h: float) -> float:
 def test_an_acceleration_weight_trades_jerk_for_acceleration_optimally() -> None:
     """With ``acceleration_weight`` w the program minimises jerk + w acceleration (both
     squared and integrated): its flight costs no more than the quintic (the least jerk)
-    in that sum, has more jerk and less acceleration than it, the more so the larger w,
-    and w = 0 builds the minimum-jerk program exactly."""
+    in that sum, has more jerk and less acceleration than it, the more so the larger w;
+    and its quadratic form is jerk + w acceleration, measured on the flights of random
+    solution vectors, on one scale for every w (w = 0: the minimum-jerk program)."""
     length, duration, pieces = 100.0, 20.0, 8
     h = duration / pieces
     base = _line_problem(length, duration, pieces)
-    np.testing.assert_array_equal(
-        build_trajectory_qp(replace(base, acceleration_weight=0.0)).problem.P.toarray(),
-        build_trajectory_qp(base).problem.P.toarray())
+    rng = np.random.default_rng(3)
+    ratios = []
+    for w in (0.0, 0.3, 3.0):
+        qp = build_trajectory_qp(replace(base, acceleration_weight=w))
+        upper = qp.problem.P.toarray()
+        whole = upper + upper.T - np.diag(np.diag(upper))
+        for _ in range(3):
+            x = rng.normal(size=qp.n_control_variables)
+            cps = qp.control_points(x)
+            ratios.append(float(x @ whole @ x)
+                          / (jerk_cost(cps, h) + w * _acceleration_cost(cps, h)))
+    np.testing.assert_allclose(ratios, ratios[0], rtol=1e-9)
     quintic = _quintic_control_points(length, duration, pieces)
     j0, a0 = jerk_cost(quintic, h), _acceleration_cost(quintic, h)
     last_a = a0
