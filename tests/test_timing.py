@@ -320,6 +320,47 @@ def test_smooth_progress_passes_waypoints_at_their_breakpoints() -> None:
     assert t == pytest.approx([12 * h, 12 * h, 18 * h], abs=1e-6)
 
 
+@pytest.mark.parametrize("second", [0.0, 0.05, 2.0])
+def test_smooth_progress_is_the_least_squares_optimum_with_its_acceleration_weight(
+        second: float) -> None:
+    """The banded solve's progress is the minimiser of the squared third differences plus
+    ``second`` times the squared second differences, at rest at both ends and through the
+    waypoints: the same as a dense least-squares solve of the equality-constrained program
+    (its KKT system), built here from the difference matrices themselves."""
+    from swarmsync.timing import _least_jerk_progress
+
+    lengths, counts, sub = np.array([100.0, 20.0, 200.0]), np.array([5, 3, 7]), 4
+    x = _least_jerk_progress(counts, lengths, sub, second)
+    n = sub * int(counts.sum())
+    d3 = np.diff(np.eye(n + 1), n=3, axis=0)
+    d2 = np.diff(np.eye(n + 1), n=2, axis=0)
+    hessian = d3.T @ d3 + second * d2.T @ d2
+    waypoints = sub * np.cumsum(counts)[:-1]
+    pinned = [0, 1, 2, *waypoints.tolist(), n - 2, n - 1, n]
+    values = [0.0, 0.0, 0.0, *np.cumsum(lengths)[:-1].tolist(), *[lengths.sum()] * 3]
+    rows = np.eye(n + 1)[pinned]
+    kkt = np.block([[hessian, rows.T], [rows, np.zeros((len(pinned), len(pinned)))]])
+    expected = np.linalg.solve(kkt, np.concatenate([np.zeros(n + 1), values]))[: n + 1]
+    np.testing.assert_allclose(x, expected, rtol=0, atol=1e-7 * lengths.sum())
+
+
+def test_an_acceleration_weight_moves_the_smooth_passages_towards_constant_speed() -> None:
+    """With the trajectory programs' weight on squared acceleration the modelled drone
+    speeds up sooner and brakes later: every passage inside the legs moves towards the
+    constant-speed time, the more so the larger the weight, and the waypoints stay at
+    their breakpoints."""
+    lengths, counts, h = np.array([100.0, 50.0, 100.0]), np.array([10, 10, 10]), 2.0
+    seg, frac = np.repeat([0, 1, 2], 2), np.tile([0.25, 0.75], 3)
+    constant = _passage_times(counts, seg, frac, h)
+    gap = [np.abs(_smooth_passage_times(counts, lengths, seg, frac, h,
+                                        acceleration_weight=w) - constant)
+           for w in (0.0, 0.1, 1.0)]
+    assert (gap[1] < gap[0]).all() and (gap[2] < gap[1]).all()
+    at = _smooth_passage_times(counts, lengths, np.array([1, 2]), np.zeros(2), h,
+                               acceleration_weight=1.0)
+    assert at == pytest.approx([10 * h, 20 * h], abs=1e-6)
+
+
 @pytest.mark.parametrize(("drones", "goals", "zones", "seed"),
                          [(16, 3, 30, 67), (12, 4, 30, 111), (6, 5, 23, 67)])
 def test_dense_scenarios_with_braided_lanes_plan(drones: int, goals: int, zones: int,

@@ -1298,7 +1298,8 @@ class _Planner:
         ladder = self.ladder
         goal_ids = [sc.goals[g].id for g in route.assignment.goal]
         deconfliction = _Deconfliction(route.paths, sc.drone_radii, route.widths, lim,
-                                       opt.threads, lambda: self._within_budget("timing"))
+                                       opt.threads, lambda: self._within_budget("timing"),
+                                       opt.acceleration_weight)
         while True:
             self._within_budget("timing", f"before attempt {ladder.made + 1}")
             if not ladder.next_attempt():
@@ -1526,8 +1527,10 @@ class _Deconfliction:
 
     def __init__(self, paths: list[np.ndarray], radii: np.ndarray, widths: list[np.ndarray],
                  limits: Limits, threads: int | None,
-                 within_budget: Callable[[], None] | None = None) -> None:
+                 within_budget: Callable[[], None] | None = None,
+                 acceleration_weight: float = 0.0) -> None:
         self.paths, self.radii, self.widths = paths, radii, widths
+        self.acceleration_weight = acceleration_weight
         self.limits, self.threads, self.within_budget = limits, threads, within_budget
         self.close = CloseRuns()
         # the last prioritised pass: its inputs, the grid it started from, and its grid
@@ -1562,7 +1565,7 @@ class _Deconfliction:
             self.threads, sweeps=sweeps, widths=self.widths, crowded=crowded,
             keep_entries=keep, stop_when_crowded=stop_when_crowded, prioritised=start,
             prioritised_out=pass_grid, close=self.close, parting=parting, flown=flown,
-            poll=self.within_budget)
+            poll=self.within_budget, acceleration_weight=self.acceleration_weight)
         if flown is None:  # (one from flights has no pass of its own: the last is kept)
             self.passed = (same, grid, pass_grid[0]) if pass_grid and not crowded else None
         return out, moved

@@ -541,7 +541,8 @@ def _passage_times(counts: np.ndarray, seg: np.ndarray, frac: np.ndarray, h: flo
 
 
 def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarray,
-                          frac: np.ndarray, h: float, sub: int = 4) -> np.ndarray:
+                          frac: np.ndarray, h: float, sub: int = 4,
+                          acceleration_weight: float = 0.0) -> np.ndarray:
     """Like :func:`_passage_times`, but for the motion the trajectory program will roughly
     produce: the least-jerk progress along the path, from rest to rest, through every
     waypoint at the first breakpoint of its segment.
@@ -550,11 +551,30 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
     is flown slowly at first, fast at its end), so constant-speed times can be off by many
     seconds there.  The progress ``s(t)`` is the least sum of squared third differences on
     ``sub`` samples per piece (a discrete quintic spline), solved as one small banded system.
+    With ``acceleration_weight`` w [s^2] (the trajectory programs' cost ``int |j|^2 + w |a|^2
+    dt``, :attr:`~swarmsync.pipeline.PlannerOptions.acceleration_weight`) the progress
+    minimises the same sum, with ``w`` times the squared second differences (scaled by the
+    samples' spacing squared, to the same units).
     """
+    n = sub * int(counts.sum())
+    if float(lengths.sum()) <= 1e-9 or n < 8:
+        return _passage_times(counts, seg, frac, h)
+    # (w int |a|^2 dt against int |j|^2 dt, in squared differences of samples dt apart)
+    x = _least_jerk_progress(counts, lengths, sub, acceleration_weight * (h / sub) ** 2)
+    prog = np.maximum.accumulate(x) + 1e-9 * np.arange(n + 1)  # monotone for the inverse
+    arc = np.concatenate([[0.0], np.cumsum(lengths)])[seg] + frac * lengths[seg]
+    return np.interp(arc, prog, (h / sub) * np.arange(n + 1))
+
+
+def _least_jerk_progress(counts: np.ndarray, lengths: np.ndarray, sub: int,
+                         second: float = 0.0) -> np.ndarray:
+    """The progress [m] along a path of segments ``lengths`` flown in ``counts`` pieces, at
+    ``sub`` samples per piece (``sub * sum(counts) + 1`` of them, the first at rest at 0 and
+    the last at rest at the end): the least sum of squared third differences, plus
+    ``second`` times that of the second differences, with waypoint ``p`` at sample
+    ``sub * sum(counts[:p])`` (:func:`_smooth_passage_times`)."""
     total = float(lengths.sum())
     n = sub * int(counts.sum())
-    if total <= 1e-9 or n < 8:
-        return _passage_times(counts, seg, frac, h)
     fixed = np.zeros(n + 1, dtype=bool)
     value = np.zeros(n + 1)
     fixed[[0, 1, 2, n - 2, n - 1, n]] = True  # rest at both ends
@@ -571,6 +591,11 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
     for lag in range(4):
         for t in range(4 - lag):  # row r = i - t meets sample i at tap t, i + lag at t + lag
             gram[lag, t : n - 2 + t] += taps[t] * taps[t + lag]
+    taps2 = np.array([1.0, -2.0, 1.0])
+    if second:  # second differences d2 x (rows r: x[r + 2] - 2 x[r + 1] + x[r])
+        for lag in range(3):
+            for t in range(3 - lag):
+                gram[lag, t : n - 1 + t] += second * taps2[t] * taps2[t + lag]
     pos = np.full(n + 1, -1)
     pos[free] = np.arange(len(free))
     normal = np.zeros((4, len(free)))  # upper banded form (LAPACK pbsv)
@@ -585,6 +610,10 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
     back = np.zeros(n + 1)  # d3' d3 (fixed part)
     for t, w in enumerate(taps):
         back[t : n - 2 + t] += w * d3
+    if second:  # and second d2' d2
+        d2 = fixed_part[2:] - 2.0 * fixed_part[1:-1] + fixed_part[:-2]
+        for t, w in enumerate(taps2):
+            back[t : n - 1 + t] += second * w * d2
     grad = -back[free]
     x = value.copy()
     if len(free):
@@ -594,9 +623,7 @@ def _smooth_passage_times(counts: np.ndarray, lengths: np.ndarray, seg: np.ndarr
         if info > 0:
             raise LinAlgError(f"{info}th leading minor not positive definite")
         x[free] = x_free
-    prog = np.maximum.accumulate(x) + 1e-9 * np.arange(n + 1)  # monotone for the inverse
-    arc = np.concatenate([[0.0], np.cumsum(lengths)])[seg] + frac * lengths[seg]
-    return np.interp(arc, prog, (h / sub) * np.arange(n + 1))
+    return x
 
 
 #: Fleets smaller than this are rescheduled on one thread: their programs are too small for
@@ -631,6 +658,7 @@ def deconflict_waypoints(
     parting: bool | AbstractSet[int] = False,
     flown: np.ndarray | None = None,
     poll: Callable[[], None] | None = None,
+    acceleration_weight: float = 0.0,
 ) -> tuple[TimeGrid, int]:
     """Stagger drones whose paths would take them through the same place at the same time
     (a deconfliction step before the trajectory program).
@@ -719,6 +747,9 @@ def deconflict_waypoints(
     time budget: at 512 drones the rounds take half a minute, and at 1,024 drones the
     deconfliction 101 s).
 
+    ``acceleration_weight`` [s^2] is the trajectory programs' weight on squared
+    acceleration: the least-jerk model of the passages minimises the same cost.
+
     Returns the new grid and the number of drones whose schedule changed.
     """
     h = grid.piece_duration
@@ -784,7 +815,8 @@ def deconflict_waypoints(
         lane_seg = np.concatenate(lane_of)
 
     def model(i: int, c: np.ndarray) -> np.ndarray:
-        return _smooth_passage_times(c, lengths[i], segs[span[i]], fracs[span[i]], h)
+        return _smooth_passage_times(c, lengths[i], segs[span[i]], fracs[span[i]], h,
+                                     acceleration_weight=acceleration_weight)
 
     # flown on ``grid``: the times of those flights, moved as the model's move with the counts
     shift = None if flown is None else np.concatenate([
