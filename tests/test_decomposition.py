@@ -504,7 +504,9 @@ def test_a_failed_window_whose_drones_are_proven_infeasible_is_not_grown(monkeyp
     from swarmsync.trajopt import build_trajectory_qp
 
     sc = open_field([(50, 190), (50, 210), (80, 200)], [(350, 200), (350, 185)])
-    res = ss.plan_detailed(sc, replace(CROSSED, decompose=False))
+    # (on minimum jerk, which this fleet was made for: the default weight on acceleration
+    # moves the flights, and its failed window then needs no growing)
+    res = ss.plan_detailed(sc, replace(CROSSED, decompose=False, acceleration_weight=0.0))
     near = res.relative
     none = near.select(np.zeros(len(near), dtype=bool))
     real_attempt = dec._attempt
@@ -763,7 +765,7 @@ def test_window_programs_impose_first_the_limits_their_reference_nearly_reaches(
         assert cone_room(s).min() > -1e-7  # every cone, those left out too
         assert lazy.objective == pytest.approx(every.objective, rel=1e-6, abs=1e-9)
         np.testing.assert_allclose(qp.control_points(lazy.x), qp.control_points(every.x),
-                                   atol=1e-4)
+                                   atol=1e-3)  # (a millimetre: the solver's tolerance)
     programs.clear()
     ss.plan_detailed(_sixteen(), replace(opt, window_pad=None))  # groups over whole flights
     assert programs and all(qp.likely_cones.all() for qp, _ in programs)

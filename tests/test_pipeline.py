@@ -989,7 +989,9 @@ def test_a_plan_that_grows_its_windows_reuses_the_programs_it_builds_again() -> 
     """Failed windows grow and their attempt is made again: the units unchanged are not
     solved again, and the plan is the one each solve would give (it verifies)."""
     sc = generate_scenario("open", drones=64, goals=16, zones=50, seed=20)
-    res = ss.plan_detailed(sc, ss.PlannerOptions(threads=1))
+    # (on minimum jerk: with the default weight on acceleration no 64-drone fleet of seeds
+    # 0-39 grows a window)
+    res = ss.plan_detailed(sc, ss.PlannerOptions(threads=1, acceleration_weight=0.0))
     assert res.plan.stats["solver"]["reused"] > 0
     assert ss.verify_plan(sc, res.plan).ok
 
@@ -1280,10 +1282,11 @@ def test_a_fleet_crowded_through_one_gap_plans_on_spread_paths() -> None:
 
 
 def test_an_acceleration_weight_keeps_waiting_drones_out_of_the_arrival_area() -> None:
-    """On minimum jerk a drone scheduled to wait on its approach leg brakes into the arrival
-    area and backs off to where the common arrival manoeuvre starts (64 drones, seed 10:
-    two drones reach their arrival point 28-40 s early); with the squared acceleration in
-    the cost (``acceleration_weight``) they wait out of it, and the plan is verified."""
+    """On minimum jerk (``acceleration_weight=0``) a drone scheduled to wait on its approach
+    leg brakes into the arrival area and backs off to where the common arrival manoeuvre
+    starts (64 drones, seed 10: two drones reach their arrival point 28-40 s early); with
+    the squared acceleration in the cost (the default weight) they wait out of it (another
+    drone of this fleet still comes in early), and the plan is verified."""
     from swarmsync.generate import generate_scenario
     from swarmsync.tracking import planned_arrival
 
@@ -1298,7 +1301,9 @@ def test_an_acceleration_weight_keeps_waiting_drones_out_of_the_arrival_area() -
                 out.append(d.id)
         return out
 
-    assert len(early(ss.plan(sc))) >= 2
-    weighted = ss.plan(sc, ss.PlannerOptions(acceleration_weight=0.1))
-    assert early(weighted) == []
+    jerk_only = early(ss.plan(sc, ss.PlannerOptions(acceleration_weight=0.0)))
+    assert len(jerk_only) >= 2
+    weighted = ss.plan(sc)
+    assert ss.PlannerOptions().acceleration_weight > 0
+    assert not set(early(weighted)) & set(jerk_only) and len(early(weighted)) < len(jerk_only)
     assert ss.verify_plan(sc, weighted).ok

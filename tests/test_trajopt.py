@@ -144,7 +144,8 @@ def test_a_coarse_problems_flight_cut_back_is_a_flight_of_the_grid_costing_no_le
         family: str, goals: int, seed: int, drone: int) -> None:
     # The merged pieces' flight, cut back into the grid's pieces, meets every row of the
     # grid's program (continuity exactly, corridors and limits to the solver's tolerance),
-    # and cannot beat the grid's own optimum; on these fleets it is within 1 % of it.
+    # and cannot beat the grid's own optimum (of jerk and weighted acceleration, the
+    # programs' cost); on these fleets it is within 1 % of it.
     import swarmsync as ss
     from swarmsync.decomposition import subproblem
     from swarmsync.generate import generate_scenario
@@ -172,9 +173,13 @@ def test_a_coarse_problems_flight_cut_back_is_a_flight_of_the_grid_costing_no_le
     assert slack[nz : nz + nn].min() > -1e-8
     cones = slack[nz + nn :].reshape(-1, 3)
     assert np.all(np.linalg.norm(cones[:, 1:], axis=1) <= cones[:, 0] + 1e-8)
-    h = fine.grid.piece_duration
-    best = jerk_cost(fine_qp.control_points(fine_sol.x), h)
-    assert best * (1 - 1e-6) <= jerk_cost(flight, h) <= best * 1.01
+    h, w = fine.grid.piece_duration, fine.acceleration_weight
+
+    def cost(cps: np.ndarray) -> float:
+        return jerk_cost(cps, h) + w * _acceleration_cost(cps, h)
+
+    best = cost(fine_qp.control_points(fine_sol.x))
+    assert best * (1 - 1e-6) <= cost(flight) <= best * 1.01
 
 
 def test_built_program_is_feasible_at_a_known_point() -> None:
@@ -307,13 +312,16 @@ def _dense_fine_program(monkeypatch: pytest.MonkeyPatch | None = None,
                         cap: float | None = None) -> tuple[TrajectoryProblem, TrajectoryQP]:
     """Drone 6 of the dense scenario of seed 1 on a grid twice as fine (a long grid of short
     pieces: a large jerk Hessian), built with the Hessian cap ``cap`` (default: the
-    module's)."""
+    module's); planned and posed on minimum jerk alone (``acceleration_weight=0``: the
+    squared acceleration in the cost makes the program better conditioned, and the
+    uncapped one then solves)."""
     import swarmsync as ss
     from swarmsync import trajopt
     from swarmsync.decomposition import subproblem
     from swarmsync.generate import generate_scenario
 
-    res = ss.plan_detailed(generate_scenario("dense", drones=16, goals=3, zones=30, seed=1))
+    res = ss.plan_detailed(generate_scenario("dense", drones=16, goals=3, zones=30, seed=1),
+                           ss.PlannerOptions(acceleration_weight=0.0))
     coarse = replace(subproblem(res.problem, [6]), final_piece=None, jerk_reference=None)
     g = coarse.grid
     fine = replace(coarse, grid=TimeGrid(g.arrival_time,

@@ -113,16 +113,18 @@ class PlannerOptions:
         room at corridor switches at about four times the solve time).
     acceleration_weight:
         Weight ``w`` [s^2] of the squared acceleration in every trajectory program's cost,
-        ``int |j|^2 + w |a|^2 dt``, from 0 (the paper's minimum jerk, the default) to 100.
-        Some drones are scheduled to wait on their approach leg (the deconfliction lets them
-        pass every crossing before it early); on minimum jerk they brake into the arrival
-        area, go about 50 m back, to where the common arrival manoeuvre starts, and come in
-        again.  0.1 s^2 leaves fewer of them (``open`` 64 drones seeds 0-39: 5 instead of
-        9; 128 drones seeds 0-11: 4 instead of 10) and planned those samples as well (38
-        and 12 on the first attempt instead of 36 and 11); but it moves every plan, and of
-        256 drones seeds 0-13 it planned 13 instead of 14 (six on the first attempt
-        instead of four, 7 such drones instead of 41, 1,748 s of plans instead of
-        1,435 s).  See BENCHMARKS.md (2026-12-17).
+        ``int |j|^2 + w |a|^2 dt``, from 0 (the paper's minimum jerk) to 100; 0.02 by
+        default.  The deconfliction's model of the flights minimises the same cost.  On
+        minimum jerk some drones scheduled to wait on their approach leg brake into the
+        arrival area, go about 50 m back (to where the common arrival manoeuvre starts) and
+        come in again.  With the weight, and the model on the same cost, more attempts
+        plan (the weight in the programs alone planned 13 of the 256-drone fleets below).
+        ``fleet_sample.py`` (BENCHMARKS.md, 2026-12-17), 0.02 against 0:
+        ``open`` 256 drones seeds 0-13, 14 / 14 both, 8 on the first attempt instead of 4,
+        about half the planning time in all, 16 such drones instead of 41; 64 drones seeds
+        0-39, 37 first attempts instead of 36, 3 such drones instead of 9; 128 drones seeds
+        0-11, 10 first attempts instead of 11, 7 such drones instead of 10.  At 0.03 the
+        paper's per-drone flights break a relative corridor (a group program of two).
     relinearise:
         Extra joint solves with normals rebuilt from the last solution (cost never rises),
         from 0 to 10.
@@ -327,7 +329,7 @@ class PlannerOptions:
     solver: SolverOptions = field(default_factory=lambda: SolverOptions(refine=False))
     verify: VerifyOptions = field(default_factory=VerifyOptions)
     degree: int = 5
-    acceleration_weight: float = 0.0
+    acceleration_weight: float = 0.02
     relinearise: int = 0
     limit_factor: float = 0.995
     synchronise_arrival: bool = True
