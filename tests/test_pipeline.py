@@ -938,9 +938,11 @@ def test_fleets_the_model_mis_timed_plan_from_their_flights(family: str, seed: i
     """64-drone scenarios whose first attempt cannot separate drones that the least-jerk
     model had scheduled seconds apart plan on the next attempt, rescheduled from their
     flights, at the first attempt's arrival time (without it: a third attempt at a 25 %
-    longer one)."""
+    longer one).  On minimum jerk, which these fleets were found on: with the default
+    weight on acceleration (and the model on the same cost) ``dense`` seed 9 plans on its
+    first attempt."""
     sc = generate_scenario(family, drones=64, goals=16, zones=50, seed=seed)
-    plan = ss.plan(sc)
+    plan = ss.plan(sc, ss.PlannerOptions(acceleration_weight=0.0))
     _check(sc, plan)
     (failed,) = plan.stats["recovery"]
     assert why in failed  # proven only where its linear rows show it (before the last rung)
@@ -1269,9 +1271,11 @@ def test_no_second_ladder_without_crowded_edges_or_time(monkeypatch, paper, case
 def test_a_fleet_crowded_through_one_gap_plans_on_spread_paths() -> None:
     """``dense`` 64 drones (seed 6): every attempt on the shortest paths fails on a group of
     17-23 drones; on paths spread off the crowded edges the second ladder's first attempt
-    plans, at the first attempt's arrival time."""
+    plans, at the first attempt's arrival time.  On minimum jerk, which this fleet was
+    found on: with the default weight on acceleration it plans on spread paths too, but on
+    the second ladder's second attempt."""
     sc = generate_scenario("dense", drones=64, goals=16, zones=40, seed=6)
-    plan = ss.plan(sc)
+    plan = ss.plan(sc, ss.PlannerOptions(acceleration_weight=0.0))
     _check(sc, plan)
     *shortest, spread = plan.stats["recovery"]
     assert all("cannot all be separated" in r or "narrow lane" in r for r in shortest)
