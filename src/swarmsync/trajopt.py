@@ -1,9 +1,10 @@
-"""Stages 6 and 8: the min-jerk trajectory program over all drones' Bezier control points
+"""Stages 6 and 8: the trajectory program over all drones' Bezier control points
 [paper: Eq. 14-19].
 
 Variables are every control point of every drone, in a scaled frame ``X = (p - centre) / L``
 so that coordinates are of order one whatever the world size.  The cost is the exact integral
-of squared jerk (block diagonal: one Bernstein Gram block per piece).  Equalities pin the start
+of squared jerk, plus ``acceleration_weight`` times that of squared acceleration (the
+paper's minimum jerk when it is 0; block diagonal: one Bernstein Gram block per piece).  Equalities pin the start
 and arrival states (position, zero velocity, zero acceleration) and make pieces meet with
 continuous position, velocity and acceleration.  Inequalities keep every piece's control points
 in its Safe Flight Corridor, keep the relative control points of constrained pairs on the safe
