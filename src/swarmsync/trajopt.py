@@ -4,14 +4,15 @@
 Variables are every control point of every drone, in a scaled frame ``X = (p - centre) / L``
 so that coordinates are of order one whatever the world size.  The cost is the exact integral
 of squared jerk, plus ``acceleration_weight`` times that of squared acceleration (the
-paper's minimum jerk when it is 0; block diagonal: one Bernstein Gram block per piece).  Equalities pin the start
-and arrival states (position, zero velocity, zero acceleration) and make pieces meet with
-continuous position, velocity and acceleration.  Inequalities keep every piece's control points
-in its Safe Flight Corridor, keep the relative control points of constrained pairs on the safe
-side of their RSFC half-plane, and bound velocity and acceleration through their derivative
-control points with second-order cones (``|v_c| <= v_max``: exact per control point, hence
-sufficient for the whole curve by the convex-hull property, and tighter than the paper's
-per-axis boxes).  The initial trajectories (stage 6) are the same program without RSFC.
+paper's minimum jerk when it is 0; block diagonal: one Bernstein Gram block per piece).
+Equalities pin the start and arrival states (position, zero velocity, zero acceleration) and
+make pieces meet with continuous position, velocity and acceleration.  Inequalities keep every
+piece's control points in its Safe Flight Corridor, keep the relative control points of
+constrained pairs on the safe side of their RSFC half-plane, and bound velocity and
+acceleration through their derivative control points with second-order cones
+(``|v_c| <= v_max``: exact per control point, hence sufficient for the whole curve by the
+convex-hull property, and tighter than the paper's per-axis boxes).  The initial
+trajectories (stage 6) are the same program without RSFC.
 
 :func:`build_trajectory_qp` returns an inspectable :class:`TrajectoryQP`;
 :func:`solve_trajectory_qp` solves it.  Assembly is vectorised: every constraint family is one
