@@ -113,14 +113,55 @@ def test_an_overfull_goal_exits_3_naming_its_capacity(tmp_path: Path) -> None:
     assert not (tmp_path / "plan.json").exists()
 
 
-@pytest.mark.parametrize("budget", ["0", "-1", "nan"])
-def test_a_time_budget_that_is_not_positive_exits_2(budget: str, tmp_path: Path) -> None:
+_BUDGET = "--time-budget: must be a positive number of seconds"
+_WEIGHT = "--acceleration-weight: must be a number in [0, 100] (s^2)"
+
+
+@pytest.mark.parametrize(("flag", "value", "message"), [
+    ("--time-budget", "0", _BUDGET), ("--time-budget", "-1", _BUDGET),
+    ("--time-budget", "nan", _BUDGET), ("--acceleration-weight", "-1", _WEIGHT),
+    ("--acceleration-weight", "101", _WEIGHT), ("--acceleration-weight", "nan", _WEIGHT)])
+def test_a_planner_flag_out_of_its_range_exits_2(flag: str, value: str, message: str,
+                                                 tmp_path: Path) -> None:
+    # a time budget that is not positive, an acceleration weight outside 0-100 s^2: one
+    # line naming the flag and its range, nothing written, from plan and batch alike
     for command in (["plan", str(PAPER), "-o", str(tmp_path / "out")],
                     ["batch", str(PAPER), "-o", str(tmp_path / "r.csv")]):
-        res = runner.invoke(app, [*command, "--time-budget", budget])
+        res = runner.invoke(app, [*command, flag, value])
         assert res.exit_code == 2, res.output
-        assert "--time-budget: must be a positive number of seconds" in res.output
+        assert message in res.output and "Traceback" not in res.output
     assert not list(tmp_path.iterdir())
+
+
+def test_the_acceleration_weight_flag_plans_with_that_weight(tmp_path: Path) -> None:
+    """``--acceleration-weight 0`` writes the plan ``PlannerOptions(acceleration_weight=0)``
+    gives (minimum jerk, byte for byte with --reproducible), not the default's; and a
+    batch's rows are planned with it too."""
+    import swarmsync as ss
+    from swarmsync.plan import save_plan
+
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["plan", str(PAPER), "-o", str(out), "--no-figures",
+                              "--reproducible", "--acceleration-weight", "0"])
+    assert res.exit_code == 0, res.output
+    paper = ss.load_scenario(PAPER)
+    for weight, name in ((0.0, "jerk.json"), (None, "default.json")):
+        options = None if weight is None else ss.PlannerOptions(acceleration_weight=weight)
+        save_plan(ss.plan(paper, options), tmp_path / name, reproducible=True)
+    written = (out / "plan.json").read_bytes()
+    assert written == (tmp_path / "jerk.json").read_bytes()
+    assert written != (tmp_path / "default.json").read_bytes()
+    ratios = {}
+    for weight in ("0", None):
+        flag = [] if weight is None else ["--acceleration-weight", weight]
+        res = runner.invoke(app, ["batch", str(PAPER), "-o", str(tmp_path / "r.csv"),
+                                  "--workers", "1", *flag])
+        assert res.exit_code == 0, res.output
+        (row,) = csv.DictReader((tmp_path / "r.csv").open())
+        ratios[weight] = float(row["min_separation_ratio"])
+    jerk = ss.plan(paper, ss.PlannerOptions(acceleration_weight=0.0))
+    assert ratios["0"] == pytest.approx(ss.verify_plan(paper, jerk).min_separation_ratio)
+    assert ratios["0"] != pytest.approx(ratios[None])
 
 
 def test_a_spent_time_budget_exits_3_naming_it_and_writes_no_plan(tmp_path: Path) -> None:

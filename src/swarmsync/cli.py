@@ -336,7 +336,8 @@ def _progress(verbose: bool) -> Iterator[None]:
 def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
              packaged: str | None = None, reproducible: bool = False,
              verbose: bool = False, time_budget: float | None = None,
-             all_drones: bool = False) -> tuple[Any, Any, Any]:
+             all_drones: bool = False,
+             acceleration_weight: float | None = None) -> tuple[Any, Any, Any]:
     from swarmsync.pipeline import PlannerOptions, plan_detailed
     from swarmsync.plan import save_plan
     from swarmsync.scenario import load_scenario, packaged_scenario
@@ -345,7 +346,7 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
 
     def go() -> tuple[Any, Any, Any]:
         sc = packaged_scenario(packaged) if packaged else load_scenario(scenario_path or "")
-        options = None if time_budget is None else PlannerOptions(time_budget=time_budget)
+        options = _planner_options(PlannerOptions, time_budget, acceleration_weight)
         with _progress(verbose):
             result = plan_detailed(sc, options)
         save_plan(result.plan, out_dir / "plan.json", reproducible=reproducible)
@@ -390,6 +391,41 @@ def _check_budget(seconds: float | None) -> None:
                            f"{seconds:g}; leave it out for no limit")
 
 
+def _check_weight(weight: float | None) -> None:
+    """Refuse an ``--acceleration-weight`` that ``PlannerOptions`` refuses (exit 2), with
+    its range."""
+    if weight is None:
+        return
+    from swarmsync.pipeline import PlannerOptions
+
+    try:
+        PlannerOptions(acceleration_weight=weight)
+    except ValueError as e:
+        allowed = str(e).split(" must be ", 1)[-1].split(", got ", 1)[0]
+        raise _input_error(f"--acceleration-weight: must be {allowed} (s^2), got "
+                           f"{weight:g}; 0 plans minimum-jerk trajectories, and leaving it "
+                           "out takes the default") from None
+
+
+def _planner_options(options: Any, time_budget: float | None,
+                     acceleration_weight: float | None) -> Any:
+    """The ``PlannerOptions`` (the class ``options``) of the command line's flags, or
+    ``None`` (the defaults) when none is given."""
+    given: dict[str, float] = {}
+    if time_budget is not None:
+        given["time_budget"] = time_budget
+    if acceleration_weight is not None:
+        given["acceleration_weight"] = acceleration_weight
+    return options(**given) if given else None
+
+
+_AccelerationWeight = Annotated[float | None, typer.Option(
+    "--acceleration-weight", metavar="S2",
+    help="Weight \\[s^2] of the squared acceleration in the trajectories' cost (jerk + "
+    "weight x acceleration, both squared and integrated), 0 to 100; 0 gives the paper's "
+    "minimum jerk; default: 0.02 (docs/method.md, section 3).", show_default=False)]
+
+
 @app.command("plan", cls=_Command)
 def plan_cmd(
     scenario: Annotated[Path, typer.Argument(help="Scenario file (YAML or JSON).")],
@@ -405,6 +441,7 @@ def plan_cmd(
         help="Give up (exit 3) when no plan is found within this many seconds \\[s]; "
         "default: no limit.", show_default=False)] = None,
     all_drones: _AllDrones = False,
+    acceleration_weight: _AccelerationWeight = None,
 ) -> None:
     """Plan a scenario: write OUT/plan.json (verified) and figures, print a summary.
 
@@ -412,8 +449,10 @@ def plan_cmd(
     take seconds to minutes); --verbose prints them line by line instead.
     """
     _check_budget(time_budget)
+    _check_weight(acceleration_weight)
     _plan_to(scenario, output, figures, reproducible=reproducible, verbose=verbose,
-             time_budget=time_budget, all_drones=all_drones)
+             time_budget=time_budget, all_drones=all_drones,
+             acceleration_weight=acceleration_weight)
 
 
 @app.command("verify", cls=_Command)
@@ -763,6 +802,7 @@ def batch_cmd(
         "--time-budget", metavar="SECONDS",
         help="Seconds \\[s] each scenario may take to find a plan before its row fails at "
         "the budget; default: no limit.", show_default=False)] = None,
+    acceleration_weight: _AccelerationWeight = None,
 ) -> None:
     """Plan and verify many scenarios in parallel; write one CSV row per scenario.
 
@@ -783,6 +823,7 @@ def batch_cmd(
     from swarmsync import batch as bt
 
     _check_budget(time_budget)
+    _check_weight(acceleration_weight)
 
     def prepare() -> tuple[list[bt.BatchTask], bt.ExecutorSpec]:
         for p in scenarios or []:
@@ -793,7 +834,7 @@ def batch_cmd(
                 raise ScenarioError("file not found; check the path", source=str(p))
         from swarmsync.pipeline import PlannerOptions
 
-        planner = None if time_budget is None else PlannerOptions(time_budget=time_budget)
+        planner = _planner_options(PlannerOptions, time_budget, acceleration_weight)
         tasks = bt.file_tasks(scenarios or [], simulate=simulate, planner=planner)
         for spec in generate or []:
             tasks += bt.generator_tasks(spec, simulate=simulate, planner=planner)
