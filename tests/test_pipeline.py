@@ -1117,6 +1117,30 @@ def test_the_assignment_gets_what_is_left_of_the_budget_and_its_stop_ends_the_pl
     assert limits == [float("inf")]
 
 
+def test_a_budget_spent_by_the_chosen_paths_ends_the_plan_before_the_corridors(
+        monkeypatch, paper) -> None:
+    # the budget is checked once the assigned drones' paths are made, before their corridors
+    import time
+
+    import swarmsync.pipeline as pipeline
+
+    real_paths, corridors = pipeline._paths, []
+
+    def slow_paths(*args, **kwargs):
+        out = real_paths(*args, **kwargs)
+        time.sleep(0.4)
+        return out
+
+    monkeypatch.setattr(pipeline, "_paths", slow_paths)
+    monkeypatch.setattr(pipeline, "build_corridors",
+                        lambda *a, **k: corridors.append(1))
+    with pytest.raises(InfeasiblePlanError) as info:
+        pipeline.plan_detailed(paper, pipeline.PlannerOptions(time_budget=0.3))
+    assert info.value.constraint == "time_budget" and info.value.stage == "search"
+    assert "before the first attempt (search)" in str(info.value)
+    assert corridors == []
+
+
 def test_group_programs_stop_where_the_budget_ends(monkeypatch) -> None:
     # each group and window program's solver is given what is left of the budget as it
     # starts, when that is less than its own limit; without a budget, its own (none by

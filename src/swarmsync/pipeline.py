@@ -1157,6 +1157,9 @@ class _Planner:
         clock.lap("assignment")
         paths = _paths(sc, rm, table, asg, arrivals)
         clock.lap("search")
+        # (at 512 drones the assignment's LP can end just before the budget does, and the
+        # paths and corridors take a second more)
+        self._within_budget("search", "before the first attempt")
         return _Route.of(rm, asg, arrivals, paths, self._corridors(paths), table)
 
     def _corridors(self, paths: list[np.ndarray]) -> list[Corridors]:
