@@ -138,9 +138,10 @@ def test_repair_sweeps_find_a_slot_the_prioritised_pass_left_taken() -> None:
 
 
 def test_a_poll_between_reschedules_can_end_the_deconfliction() -> None:
-    """``poll`` runs once the close pairs are found, after every drone's reschedule and
-    before each repair round (the planner's time budget): with nothing raised the grid is
-    as without it; what it raises ends the call at once, in the prioritised pass too."""
+    """``poll`` runs while the close pairs are found (once a chunk of them: one here), once
+    they are found, after every drone's reschedule and before each repair round (the
+    planner's time budget): with nothing raised the grid is as without it; what it raises
+    ends the call at once, in the prioritised pass too."""
     paths = lane_queue()
     lengths = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
     radii = np.full(5, 3.0)
@@ -150,20 +151,48 @@ def test_a_poll_between_reschedules_can_end_the_deconfliction() -> None:
                                       poll=lambda: calls.append(1))
     plain, _ = deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3)
     np.testing.assert_array_equal(counted.segment, plain.segment)
-    # one after the pairs, one after each of the five drones of the pass, and for each
-    # round one before it and one after each drone
-    rounds, rest = divmod(len(calls) - 6, 6)
+    # one for the pairs' one chunk, one after the pairs, one after each of the five drones
+    # of the pass, and for each round one before it and one after each drone
+    rounds, rest = divmod(len(calls) - 7, 6)
     assert rest == 0 and 1 <= rounds <= 3
 
-    def spent_at_second() -> None:
+    def spent_at_third() -> None:
         calls.append(1)
-        if len(calls) == 2:
+        if len(calls) == 3:
             raise RuntimeError("spent")
 
     calls.clear()
     with pytest.raises(RuntimeError, match="spent"):
-        deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3, poll=spent_at_second)
-    assert len(calls) == 2  # after the first drone of the prioritised pass: nothing more
+        deconflict_waypoints(paths, grid, radii, 10.0, 15.0, sweeps=3, poll=spent_at_third)
+    assert len(calls) == 3  # after the first drone of the prioritised pass: nothing more
+
+
+def test_a_poll_between_chunks_of_close_pairs_can_end_their_search(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The close pairs are found in chunks of points (at 512 drones about 3 s in all):
+    ``poll`` runs after each, the runs are the same with it, and what it raises ends the
+    search there."""
+    paths = lane_queue()
+    radii = np.full(5, 3.0)
+    step = 1.5
+    pts, owner, segs, _, parts = timing._path_samples(paths, step)
+    whole = timing._close_runs(paths, pts, owner, segs, parts, radii, step)
+    monkeypatch.setattr(timing, "_RUN_CHUNK", 64)
+    calls: list[int] = []
+    chunked = timing._close_runs(paths, pts, owner, segs, parts, radii, step,
+                                 poll=lambda: calls.append(1))
+    assert len(calls) >= 3
+    for a, b in zip(whole, chunked, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+    def spent() -> None:
+        calls.append(1)
+        raise RuntimeError("spent")
+
+    calls.clear()
+    with pytest.raises(RuntimeError, match="spent"):
+        timing._close_runs(paths, pts, owner, segs, parts, radii, step, poll=spent)
+    assert len(calls) == 1
 
 
 def test_a_poll_ends_the_deconfliction_on_threads(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -304,8 +304,9 @@ class PlannerOptions:
         use one thread: more only slow them down.
     time_budget:
         Wall-clock seconds [s] the planner may spend looking for a plan, > 0 (``inf``: no
-        limit).  It is checked before the assignment, between the stages of an attempt,
-        between the deconfliction's reschedules of single drones, between the per-drone
+        limit).  It is checked before the assignment, once the drones' paths are made,
+        between the stages of an attempt, between chunks of the deconfliction's search for
+        close pairs and between its reschedules of single drones, between the per-drone
         programs, between the decomposed solve's calls to the solver, and before each
         attempt; the assignment's HiGHS, the group and window programs' Clarabel and the
         proofs of infeasibility stop at it (at 1,024 drones the assignment's relaxation

@@ -359,7 +359,7 @@ _ROOT_DOUBT = 1e-4
 
 def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, segs: np.ndarray,
                 parts: np.ndarray, radii: np.ndarray, step: float,
-                pos: np.ndarray | None = None,
+                pos: np.ndarray | None = None, poll: Callable[[], None] | None = None,
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The close points of other drones of every path point, as runs along their segments.
 
@@ -377,6 +377,8 @@ def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, seg
     in the order of the point's segment, the other segment, then the point (so drone by
     drone).  With ``pos`` (each drone's place in the order of priority), only the runs
     against drones placed before the point's: those of all the runs, in the same order.
+    ``poll``, when given, is called after each chunk of points tried (what it raises ends
+    the call: at 512 drones the runs take about 3 s).
     """
     none = np.zeros(0, dtype=np.int64)
     reach = 2.0 * float(np.max(radii)) + step
@@ -491,7 +493,11 @@ def _close_runs(paths: list[np.ndarray], pts: np.ndarray, owner: np.ndarray, seg
     # in chunks of about _RUN_CHUNK points to try (at 256 drones, 5.7 million in all)
     ends = np.searchsorted(np.cumsum(n_try), np.arange(_RUN_CHUNK, int(n_try.sum()), _RUN_CHUNK))
     edges = np.unique([0, *(ends + 1).tolist(), len(own)])
-    chunks = [runs_of(slice(lo, hi)) for lo, hi in itertools.pairwise(edges.tolist())]
+    chunks = []
+    for lo, hi in itertools.pairwise(edges.tolist()):
+        chunks.append(runs_of(slice(lo, hi)))
+        if poll is not None:
+            poll()
     point, other, lo_i, hi_i = (np.concatenate(x) for x in zip(*chunks, strict=True))
     return point, other, lo_i, hi_i
 
@@ -742,10 +748,10 @@ def deconflict_waypoints(
     corridors overlap there), which the model cannot know: at 64 drones (seed 9) two drones
     it scheduled 4.5 s apart at a crossing flew through it 0.8 m apart at one instant.
 
-    ``poll``, when given, is called after the close pairs are found, before each repair
-    round and between the drones' reschedules; what it raises ends the call (the planner's
-    time budget: at 512 drones the rounds take half a minute, and at 1,024 drones the
-    deconfliction 101 s).
+    ``poll``, when given, is called while the close pairs are found (between chunks of
+    them) and after, before each repair round and between the drones' reschedules; what it
+    raises ends the call (the planner's time budget: at 512 drones the close pairs take
+    about 3 s and the rounds half a minute, and at 1,024 drones the deconfliction 101 s).
 
     ``acceleration_weight`` [s^2] is the trajectory programs' weight on squared
     acceleration: the least-jerk model of the passages minimises the same cost.
@@ -789,7 +795,7 @@ def deconflict_waypoints(
     found = close.runs if close.runs is not None or sweeps > 0 else close.earlier
     if found is None:
         found = _close_runs(paths, pts, owner, segs, parts, radii, step,
-                            None if sweeps > 0 else pos)
+                            None if sweeps > 0 else pos, poll)
         if sweeps > 0:
             close.runs = found
         else:
