@@ -338,7 +338,7 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
              verbose: bool = False, time_budget: float | None = None,
              all_drones: bool = False,
              acceleration_weight: float | None = None) -> tuple[Any, Any, Any]:
-    from swarmsync.pipeline import PlannerOptions, plan_detailed
+    from swarmsync.pipeline import plan_detailed
     from swarmsync.plan import save_plan
     from swarmsync.scenario import load_scenario, packaged_scenario
 
@@ -346,7 +346,7 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
 
     def go() -> tuple[Any, Any, Any]:
         sc = packaged_scenario(packaged) if packaged else load_scenario(scenario_path or "")
-        options = _planner_options(PlannerOptions, time_budget, acceleration_weight)
+        options = _planner_options(time_budget, acceleration_weight)
         with _progress(verbose):
             result = plan_detailed(sc, options)
         save_plan(result.plan, out_dir / "plan.json", reproducible=reproducible)
@@ -407,16 +407,18 @@ def _check_weight(weight: float | None) -> None:
                            "out takes the default") from None
 
 
-def _planner_options(options: Any, time_budget: float | None,
-                     acceleration_weight: float | None) -> Any:
-    """The ``PlannerOptions`` (the class ``options``) of the command line's flags, or
-    ``None`` (the defaults) when none is given."""
-    given: dict[str, float] = {}
-    if time_budget is not None:
-        given["time_budget"] = time_budget
-    if acceleration_weight is not None:
-        given["acceleration_weight"] = acceleration_weight
-    return options(**given) if given else None
+def _planner_options(time_budget: float | None, acceleration_weight: float | None) -> Any:
+    """The ``PlannerOptions`` of the command line's flags, or ``None`` (the defaults) when
+    none is given."""
+    from swarmsync.pipeline import PlannerOptions
+
+    if time_budget is None and acceleration_weight is None:
+        return None
+    default = PlannerOptions()
+    return PlannerOptions(
+        time_budget=default.time_budget if time_budget is None else time_budget,
+        acceleration_weight=(default.acceleration_weight if acceleration_weight is None
+                             else acceleration_weight))
 
 
 _AccelerationWeight = Annotated[float | None, typer.Option(
@@ -832,9 +834,7 @@ def batch_cmd(
                                     source=str(p))
             if not p.is_file():
                 raise ScenarioError("file not found; check the path", source=str(p))
-        from swarmsync.pipeline import PlannerOptions
-
-        planner = _planner_options(PlannerOptions, time_budget, acceleration_weight)
+        planner = _planner_options(time_budget, acceleration_weight)
         tasks = bt.file_tasks(scenarios or [], simulate=simulate, planner=planner)
         for spec in generate or []:
             tasks += bt.generator_tasks(spec, simulate=simulate, planner=planner)

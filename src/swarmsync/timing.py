@@ -591,17 +591,17 @@ def _least_jerk_progress(counts: np.ndarray, lengths: np.ndarray, sub: int,
     # third differences d3 x (rows r: x[r + 3] - 3 x[r + 2] + 3 x[r + 1] - x[r]); least squares
     # in the free samples.  Their normal matrix is the free rows and columns of d3' d3, which
     # is banded (lags 0-3), and stays banded (lags 0-3) in the free samples' order
-    taps = np.array([-1.0, 3.0, -3.0, 1.0])
+    # (and, with ``second``, its second differences d2 x: x[r + 2] - 2 x[r + 1] + x[r])
+    bands = [(np.array([-1.0, 3.0, -3.0, 1.0]), 1.0)]
+    if second:
+        bands.append((np.array([1.0, -2.0, 1.0]), second))
     free = np.flatnonzero(~fixed)
-    gram = np.zeros((4, n + 1))  # gram[l, i] = (d3' d3)[i, i + l]
-    for lag in range(4):
-        for t in range(4 - lag):  # row r = i - t meets sample i at tap t, i + lag at t + lag
-            gram[lag, t : n - 2 + t] += taps[t] * taps[t + lag]
-    taps2 = np.array([1.0, -2.0, 1.0])
-    if second:  # second differences d2 x (rows r: x[r + 2] - 2 x[r + 1] + x[r])
-        for lag in range(3):
-            for t in range(3 - lag):
-                gram[lag, t : n - 1 + t] += second * taps2[t] * taps2[t + lag]
+    gram = np.zeros((4, n + 1))  # gram[l, i] = (d3' d3 + second d2' d2)[i, i + l]
+    for taps, weight in bands:
+        m = len(taps)
+        for lag in range(m):
+            for t in range(m - lag):  # row r = i - t meets sample i at tap t, i + lag at t + lag
+                gram[lag, t : n + 2 - m + t] += weight * taps[t] * taps[t + lag]
     pos = np.full(n + 1, -1)
     pos[free] = np.arange(len(free))
     normal = np.zeros((4, len(free)))  # upper banded form (LAPACK pbsv)
@@ -612,14 +612,13 @@ def _least_jerk_progress(counts: np.ndarray, lengths: np.ndarray, sub: int,
         i, j = i[both], j[both]
         normal[3 - (pos[j] - pos[i]), pos[j]] = gram[lag, i]
     fixed_part = np.where(fixed, value, 0.0)
-    d3 = fixed_part[3:] - 3.0 * fixed_part[2:-1] + 3.0 * fixed_part[1:-2] - fixed_part[:-3]
-    back = np.zeros(n + 1)  # d3' d3 (fixed part)
-    for t, w in enumerate(taps):
-        back[t : n - 2 + t] += w * d3
-    if second:  # and second d2' d2
-        d2 = fixed_part[2:] - 2.0 * fixed_part[1:-1] + fixed_part[:-2]
-        for t, w in enumerate(taps2):
-            back[t : n - 1 + t] += second * w * d2
+    diffs = [fixed_part[3:] - 3.0 * fixed_part[2:-1] + 3.0 * fixed_part[1:-2] - fixed_part[:-3]]
+    if second:
+        diffs.append(fixed_part[2:] - 2.0 * fixed_part[1:-1] + fixed_part[:-2])
+    back = np.zeros(n + 1)  # (d3' d3 + second d2' d2) (fixed part)
+    for (taps, weight), diff in zip(bands, diffs, strict=True):
+        for t, w in enumerate(taps):
+            back[t : n + 2 - len(taps) + t] += weight * w * diff
     grad = -back[free]
     x = value.copy()
     if len(free):
