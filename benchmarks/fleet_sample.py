@@ -17,16 +17,13 @@ import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from swarmsync.plan import Plan
 
 
 def plan_seed(args: tuple[int, int, int, int, str, dict[str, object]]) -> dict[str, object]:
     """Plan one seed; its outcome as a JSON-ready dict."""
     import swarmsync as ss
     from swarmsync.generate import generate_scenario
+    from swarmsync.tracking import early_arrivals
 
     drones, goals, zones, seed, family, options = args
     sc = generate_scenario(family, drones=drones, goals=goals, zones=zones, seed=seed)
@@ -39,24 +36,7 @@ def plan_seed(args: tuple[int, int, int, int, str, dict[str, object]]) -> dict[s
     seconds = time.perf_counter() - t0
     return {"seed": seed, "ok": True, "attempts": len(plan.stats["recovery"]) + 1,
             "T": round(plan.arrival_time, 2), "t": round(seconds, 2),
-            "recovery": plan.stats["recovery"], "early": early_drones(plan)}
-
-
-def early_drones(plan: Plan, tolerance: float = 0.5, ahead: float = 5.0) -> list[str]:
-    """The drones of ``plan`` that come within ``tolerance`` [m] of their arrival point
-    ``ahead`` [s] or more before the common arrival time."""
-    import numpy as np
-
-    from swarmsync.tracking import planned_arrival
-
-    t_arr = plan.arrival_time
-    out = []
-    for d in plan.drones:
-        point = np.asarray(d.trajectory.evaluate(np.array([t_arr]), 0))[0]
-        first = planned_arrival(d.trajectory, point, tolerance)
-        if first is not None and first <= t_arr - ahead:
-            out.append(d.id)
-    return out
+            "recovery": plan.stats["recovery"], "early": early_arrivals(plan)}
 
 
 def seeds_of(text: str) -> list[int]:

@@ -1316,18 +1316,9 @@ def test_an_acceleration_weight_keeps_waiting_drones_out_of_the_arrival_area() -
     the squared acceleration in the cost (the default weight) they wait out of it (another
     drone of this fleet still comes in early), and the plan is verified."""
     from swarmsync.generate import generate_scenario
-    from swarmsync.tracking import planned_arrival
+    from swarmsync.tracking import early_arrivals as early
 
     sc = generate_scenario("open", drones=64, goals=16, zones=50, seed=10)
-
-    def early(plan: ss.Plan) -> list[str]:
-        out = []
-        for d in plan.drones:
-            point = np.asarray(d.trajectory.evaluate(np.array([plan.arrival_time]), 0))[0]
-            first = planned_arrival(d.trajectory, point, 0.5)
-            if first is not None and first <= plan.arrival_time - 5.0:
-                out.append(d.id)
-        return out
 
     jerk_only = early(ss.plan(sc, ss.PlannerOptions(acceleration_weight=0.0)))
     assert len(jerk_only) >= 2

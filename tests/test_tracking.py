@@ -23,6 +23,7 @@ from swarmsync.tracking import (
     OptionalDependencyError,
     TrackResult,
     build_mpc,
+    early_arrivals,
     final_arrival,
     first_arrival,
     planned_arrival,
@@ -240,6 +241,26 @@ def test_a_drone_that_passes_its_arrival_point_arrives_when_it_comes_back() -> N
     d = simulate(scenario, plan, disturbance=False).drones[0]
     assert d.planned_arrival == pytest.approx(19.5, abs=1e-7)
     assert d.tracked_arrival == pytest.approx(19.5, abs=0.1)
+
+
+def test_early_arrivals_are_the_drones_at_their_point_well_before_the_common_time() -> None:
+    """Of two drones arriving at 20 s, the one that passes its point at 4.75 s and comes back
+    is early (by 15.25 s); the min-jerk one, within 0.5 m of its point from 18.34 s, is not.
+    With ``ahead`` beyond 15.25 s neither is; a circle of 20 m, which the min-jerk one enters
+    at 13.47 s, finds both."""
+    def make(a: tuple[float, float], b: tuple[float, float], duration: float) -> BezierTrajectory:
+        return _there_and_back() if b == (10.0, 0.0) else min_jerk_line(a, b, duration)
+
+    _, plan = fleet_case([((0.0, 0.0), (10.0, 0.0)), ((0.0, 50.0), (100.0, 50.0))], 20.0,
+                         make=make)
+    assert early_arrivals(plan) == ["D1"]
+    assert early_arrivals(plan, ahead=15.2) == ["D1"]
+    assert early_arrivals(plan, ahead=15.3) == []
+    near = planned_arrival(plan.drones[1].trajectory, np.array([100.0, 50.0]), 20.0)
+    assert near == pytest.approx(13.468, abs=1e-3)
+    assert early_arrivals(plan, tolerance=20.0) == ["D1", "D2"]
+    with pytest.raises(ValueError, match="ahead"):
+        early_arrivals(plan, ahead=0.0)
 
 
 def test_first_arrival_interpolates_between_samples() -> None:

@@ -396,15 +396,15 @@ def _check_weight(weight: float | None) -> None:
     its range."""
     if weight is None:
         return
-    from swarmsync.pipeline import PlannerOptions
+    from swarmsync.pipeline import MAX_ACCELERATION_WEIGHT, PlannerOptions
 
     try:
         PlannerOptions(acceleration_weight=weight)
-    except ValueError as e:
-        allowed = str(e).split(" must be ", 1)[-1].split(", got ", 1)[0]
-        raise _input_error(f"--acceleration-weight: must be {allowed} (s^2), got "
-                           f"{weight:g}; 0 plans minimum-jerk trajectories, and leaving it "
-                           "out takes the default") from None
+    except ValueError:
+        raise _input_error(f"--acceleration-weight: must be a number in "
+                           f"[0, {MAX_ACCELERATION_WEIGHT:g}] (s^2), got {weight:g}; 0 plans "
+                           "minimum-jerk trajectories, and leaving it out takes the "
+                           "default") from None
 
 
 def _planner_options(time_budget: float | None, acceleration_weight: float | None) -> Any:

@@ -95,6 +95,9 @@ from swarmsync.verify import VerifyOptions, VerifyReport, verify_plan
 
 __all__ = ["STAGES", "PlanResult", "PlannerOptions", "plan", "plan_detailed"]
 
+#: Largest :attr:`PlannerOptions.acceleration_weight` [s^2] (the command line's range too).
+MAX_ACCELERATION_WEIGHT = 100.0
+
 
 @dataclass(frozen=True)
 class PlannerOptions:
@@ -363,7 +366,7 @@ class PlannerOptions:
               assignment=instance(AssignmentOptions), corridors=instance(CorridorOptions),
               timing=instance(TimingOptions), rsfc=instance(RsfcOptions),
               solver=instance(SolverOptions), verify=instance(VerifyOptions),
-              degree=whole(3, 15), acceleration_weight=real(0.0, 100.0),
+              degree=whole(3, 15), acceleration_weight=real(0.0, MAX_ACCELERATION_WEIGHT),
               relinearise=whole(0, 10),
               limit_factor=positive(1.0, why="the share of the limits the optimiser may use"),
               synchronise_arrival=flag(), deconflict=flag(), approach_speed=positive(),

@@ -128,6 +128,7 @@ __all__ = [
     "RotorpyOptions",
     "TrackResult",
     "build_mpc",
+    "early_arrivals",
     "final_arrival",
     "first_arrival",
     "planned_arrival",
@@ -930,6 +931,24 @@ def planned_final_arrival(
         return float(ts[0])
     k = int(outside[-1]) + 1
     return None if k == len(ts) else _planned_entry(trajectory, point, tolerance, ts, k)
+
+
+def early_arrivals(plan: Plan, tolerance: float = 0.5, ahead: float = 5.0) -> list[str]:
+    """The ids of the drones of ``plan`` that come within ``tolerance`` [m] of where they
+    are at the common arrival time ``ahead`` [s] or more before it: drones that reach their
+    arrival point early and wait there, or leave it and come back (on minimum jerk, drones
+    scheduled to wait on their approach leg did; see
+    :attr:`~swarmsync.pipeline.PlannerOptions.acceleration_weight`).  In plan order.
+    """
+    _require_positive("early_arrivals", tolerance=tolerance, ahead=ahead)
+    t_arr = plan.arrival_time
+    out = []
+    for d in plan.drones:
+        point = np.asarray(d.trajectory.evaluate(np.array([t_arr]), 0))[0]
+        first = planned_arrival(d.trajectory, point, tolerance)
+        if first is not None and first <= t_arr - ahead:
+            out.append(d.id)
+    return out
 
 
 def _sampled_distance(trajectory: BezierTrajectory, point: np.ndarray,
