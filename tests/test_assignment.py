@@ -180,9 +180,9 @@ def test_odd_cycles_of_clashes_are_solved_exactly(monkeypatch) -> None:
         calls["integer"] += 1
         return real(program, lb, ub)
 
-    def relaxation(*args):
+    def relaxation(*args, **kwargs):
         calls["relaxed"] += 1
-        return relax(*args)
+        return relax(*args, **kwargs)
 
     monkeypatch.setattr(asg, "_branch_and_bound", counted)
     monkeypatch.setattr(asg, "LinearRelaxation", relaxation)

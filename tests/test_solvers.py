@@ -161,6 +161,30 @@ def test_a_relaxation_takes_rows_and_solves_again_from_its_basis() -> None:
     assert lp.solve().status == "infeasible"
 
 
+def test_devex_pricing_reaches_the_same_optimum_of_an_assignment() -> None:
+    """An assignment of 60 drones to 80 slots with integer costs 1-5 (many equal-cost
+    optima): with Devex pricing (its option set on HiGHS) the relaxation's optimum has the
+    objective of the default pricing's, every drone takes one slot, no slot two, and the
+    vertex is integral (the program is totally unimodular)."""
+    rng = np.random.default_rng(4)
+    n, m = 60, 80
+    cost = rng.integers(1, 6, n * m).astype(float)
+    rows = sp.vstack([sp.kron(sp.identity(n), np.ones((1, m))),
+                      sp.kron(np.ones((1, n)), sp.identity(m))]).tocsc()
+    lower, upper = np.concatenate([np.ones(n), np.zeros(m)]), np.ones(n + m)
+    args = (cost, rows, lower, upper, np.zeros(n * m), np.ones(n * m))
+    plain, devex = LinearRelaxation(*args), LinearRelaxation(*args, devex=True)
+    weights = "simplex_dual_edge_weight_strategy"
+    assert devex._h.getOptionValue(weights)[1] == 1 != plain._h.getOptionValue(weights)[1]
+    a, b = plain.solve(), devex.solve()
+    assert a.status == b.status == "optimal"
+    assert b.objective == pytest.approx(a.objective, abs=1e-9)
+    assert b.x is not None and np.abs(b.x - np.round(b.x)).max() < 1e-9
+    x = np.round(b.x).reshape(n, m)
+    assert (x.sum(axis=1) == 1).all() and (x.sum(axis=0) <= 1).all()
+    assert float(cost @ b.x) == pytest.approx(b.objective, abs=1e-9)
+
+
 def test_a_relaxation_solved_again_has_its_deadline_from_now() -> None:
     """HiGHS's time limit counts the run time of every solve so far: a relaxation solved
     again (after more rows) is given that time on top of what is left, so a deadline that

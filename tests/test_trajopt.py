@@ -137,49 +137,52 @@ def test_min_jerk_line_on_uneven_pieces_is_the_quintic() -> None:
                            length * (10 * s**3 - 15 * s**4 + 6 * s**5), atol=1e-3)
 
 
-@pytest.mark.parametrize(("family", "goals", "seed", "drone"),
-                         [("dense", 3, 67, 0), ("dense", 3, 67, 9), ("dense", 3, 67, 12),
-                          ("open", 6, 0, 3)])
+@pytest.mark.parametrize(("family", "goals", "seed"), [("dense", 3, 67), ("open", 6, 0)])
 def test_a_coarse_problems_flight_cut_back_is_a_flight_of_the_grid_costing_no_less(
-        family: str, goals: int, seed: int, drone: int) -> None:
-    # The merged pieces' flight, cut back into the grid's pieces, meets every row of the
-    # grid's program (continuity exactly, corridors and limits to the solver's tolerance),
-    # and cannot beat the grid's own optimum (of jerk and weighted acceleration, the
-    # programs' cost); on these fleets it is within 1 % of it.
+        family: str, goals: int, seed: int) -> None:
+    # Every drone's merged pieces' flight, cut back into the grid's pieces, meets every row
+    # of the grid's program (continuity exactly, corridors and limits to the solver's
+    # tolerance), and cannot beat the grid's own optimum (of jerk and weighted acceleration,
+    # the programs' cost).  On these fleets the median drone's is within 0.1 % of it; a few
+    # drones' are 2-22 % above (a wait merged into fewer pieces has less room to shape).
     import swarmsync as ss
     from swarmsync.decomposition import subproblem
     from swarmsync.generate import generate_scenario
 
     res = ss.plan_detailed(generate_scenario(family, drones=16, goals=goals, zones=30,
                                              seed=seed))
-    fine = subproblem(res.problem, [drone])
-    coarse, parts = coarse_problem(fine, 4)
-    assert parts.sum() == fine.grid.n_pieces and parts.max() <= 4
-    assert len(parts) < fine.grid.n_pieces / 2
-    start = np.cumsum(parts) - parts
-    seg = fine.grid.segment[0]
-    for k0, c in zip(start.tolist(), parts.tolist(), strict=True):
-        assert len(set(seg[k0 : k0 + c].tolist())) == 1  # a piece never spans two segments
-    if family == "open":  # the arrival manoeuvre's piece is kept as it is
-        assert fine.final_piece is not None and parts[-1] == 1
-    fine_qp, coarse_qp = build_trajectory_qp(fine), build_trajectory_qp(coarse)
-    fine_sol, coarse_sol = solve_trajectory_qp(fine_qp), solve_trajectory_qp(coarse_qp)
-    assert fine_sol.status == coarse_sol.status == "solved"
-    flight = refined_control_points(coarse_qp.control_points(coarse_sol.x), parts)
-    p = fine_qp.problem
-    slack = p.b - p.A @ fine_qp.to_x(flight)
-    nz, nn = p.n_zero, p.n_nonneg
-    assert np.abs(slack[:nz]).max() < 1e-9
-    assert slack[nz : nz + nn].min() > -1e-8
-    cones = slack[nz + nn :].reshape(-1, 3)
-    assert np.all(np.linalg.norm(cones[:, 1:], axis=1) <= cones[:, 0] + 1e-8)
-    h, w = fine.grid.piece_duration, fine.acceleration_weight
+    ratios = []
+    for drone in range(16):
+        fine = subproblem(res.problem, [drone])
+        coarse, parts = coarse_problem(fine, 4)
+        assert parts.sum() == fine.grid.n_pieces and parts.max() <= 4
+        assert len(parts) < fine.grid.n_pieces / 2
+        start = np.cumsum(parts) - parts
+        seg = fine.grid.segment[0]
+        for k0, c in zip(start.tolist(), parts.tolist(), strict=True):
+            assert len(set(seg[k0 : k0 + c].tolist())) == 1  # a piece never spans two segments
+        if family == "open":  # the arrival manoeuvre's piece is kept as it is
+            assert fine.final_piece is not None and parts[-1] == 1
+        fine_qp, coarse_qp = build_trajectory_qp(fine), build_trajectory_qp(coarse)
+        fine_sol, coarse_sol = solve_trajectory_qp(fine_qp), solve_trajectory_qp(coarse_qp)
+        assert fine_sol.status == coarse_sol.status == "solved"
+        flight = refined_control_points(coarse_qp.control_points(coarse_sol.x), parts)
+        p = fine_qp.problem
+        slack = p.b - p.A @ fine_qp.to_x(flight)
+        nz, nn = p.n_zero, p.n_nonneg
+        assert np.abs(slack[:nz]).max() < 1e-9
+        assert slack[nz : nz + nn].min() > -1e-8
+        cones = slack[nz + nn :].reshape(-1, 3)
+        assert np.all(np.linalg.norm(cones[:, 1:], axis=1) <= cones[:, 0] + 1e-8)
+        h, w = fine.grid.piece_duration, fine.acceleration_weight
 
-    def cost(cps: np.ndarray) -> float:
-        return jerk_cost(cps, h) + w * _acceleration_cost(cps, h)
+        def cost(cps: np.ndarray, h: float = h, w: float = w) -> float:
+            return jerk_cost(cps, h) + w * _acceleration_cost(cps, h)
 
-    best = cost(fine_qp.control_points(fine_sol.x))
-    assert best * (1 - 1e-6) <= cost(flight) <= best * 1.01
+        best = cost(fine_qp.control_points(fine_sol.x))
+        assert cost(flight) >= best * (1 - 1e-6)
+        ratios.append(cost(flight) / best)
+    assert float(np.median(ratios)) <= 1.001
 
 
 def test_built_program_is_feasible_at_a_known_point() -> None:

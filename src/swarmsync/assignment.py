@@ -445,24 +445,27 @@ def _in_time(res: MilpSolution, program: _Program) -> MilpSolution:
 
 
 def _relaxation(program: _Program) -> LinearRelaxation:
-    """The linear relaxation of ``program`` (every variable in ``[0, 1]``), to be solved.
+    """The linear relaxation of ``program`` (every variable in ``[0, 1]``), to be solved by
+    HiGHS's dual simplex method with presolve and Devex pricing
+    (:class:`~swarmsync.solvers.LinearRelaxation`).
 
     Its optimum is rarely one vertex: drones whose paths join at a node can swap slots at no
     cost, and the ties that tell them apart are below the simplex method's tolerances.
-    Which vertex comes back decides plans one by one, no better or worse on average.  The
-    relaxation is solved as earlier releases solved it through ``scipy.optimize.milp``
-    (HiGHS's dual simplex with presolve, which gives the same vertex on every program
-    measured).  With Devex pricing, 40 of the 64-drone benchmark's drones take other slots
-    at the same cost and its deconfliction needs a program over whole flights (3.2 s instead
-    of 1.6 s), while on 40 seeds there were 34 first attempts instead of 32.  By column
-    generation (0.9 s instead of 3.5-4.6 s at 256 drones), the 256-drone benchmark's vertex
-    sends 22 drones through one narrow lane, and it plans on its fourth attempt (124 s
-    instead of about 22 s).  So that vertex is kept: the plans measured stay.  An assignment
-    that saw lanes could choose among equal costs on purpose.
+    Which vertex comes back decides plans one by one, no better or worse on average.
+    Earlier releases kept HiGHS's default pricing for the vertex it gave the seeds the
+    planner was tuned on.  Devex solves the relaxation in a third of the iterations (256
+    drones: 2.3 s instead of 3.4 s; 512 drones: 15.9 s instead of 34.4 s), and on seeds not
+    tuned on it plans as well (BENCHMARKS.md, 2026-12-17, third session): 256 drones seeds
+    14-27, 14 / 14 both, 4 first attempts both, 663 s of plans in all instead of 1,123 s.
+    On the tuned seeds 0-13 the default vertex planned 8 fleets on their first attempt,
+    Devex's 4 (700 s against 1,237 s); at 64 and 128 drones Devex's planned on their first
+    attempt more often (39 of 40 instead of 37, 11 of 12 instead of 10).  Column generation
+    was faster still (0.9 s at 256 drones) but needed a coarse program to seed its columns.
+    An assignment that saw lanes could choose among equal costs on purpose.
     """
     n = len(program.cost)
     return LinearRelaxation(program.cost, program.rows, program.lower, program.upper,
-                            np.zeros(n), np.ones(n))
+                            np.zeros(n), np.ones(n), devex=True)
 
 
 def _branch_and_bound(program: _Program, lb: np.ndarray, ub: np.ndarray) -> MilpSolution:

@@ -915,8 +915,10 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
     merged pieces of the drone's own (``opt.initial_piece_time``,
     :func:`~swarmsync.trajopt.coarse_problem`): the other drones' breakpoints are no use to
     it.  Cut back into the grid's pieces, every flight is one of the stage-6 program on the
-    grid, within a fraction of a percent of its optimum there (at 64 drones the program is a
-    third of the size, and the stage takes 40 % less time).  A drone whose merged program
+    grid, the median drone's within 0.1 % of its optimum there and a few 2-22 % above it
+    (fleets of 16 drones, ``dense`` seed 67 and ``open`` seed 0: a wait merged into fewer
+    pieces has less room to shape).  At 64 drones the program is a third of the size, and
+    the stage takes 40 % less time.  A drone whose merged program
     fails is solved on the grid.
 
     Returns the (N, K, n + 1, 2) control points, ``[]`` and ``False``; or ``None``, the
