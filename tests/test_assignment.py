@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from factories import open_field
 from swarmsync.assignment import (
@@ -446,3 +447,20 @@ def test_the_assignment_stops_at_its_time_limit_and_is_the_same_within_it() -> N
     np.testing.assert_array_equal(timed.goal, free.goal)
     np.testing.assert_array_equal(timed.slot, free.slot)
     assert timed.objective == free.objective
+
+
+def test_large_relaxations_are_priced_by_devex_weights(monkeypatch) -> None:
+    """The assignment's relaxation has HiGHS's default pricing below
+    ``_DEVEX_COLUMNS`` columns (the vertex small plans were measured on) and Devex from
+    there (fewer simplex iterations on large ones)."""
+    import swarmsync.assignment as asg
+
+    weights = "simplex_dual_edge_weight_strategy"
+    rows = sp.csc_matrix(np.ones((1, 10)))
+    program = asg._Program(np.arange(10.0), rows, np.ones(1), np.ones(1), 1e-4)
+    assert asg._relaxation(program)._h.getOptionValue(weights)[1] != 1
+    monkeypatch.setattr(asg, "_DEVEX_COLUMNS", 10)
+    relaxation = asg._relaxation(program)
+    assert relaxation._h.getOptionValue(weights)[1] == 1
+    solved = relaxation.solve()
+    assert solved.status == "optimal" and solved.objective == pytest.approx(0.0)

@@ -301,23 +301,23 @@ def test_the_64_drone_benchmark_scenario_plans_on_its_first_grid() -> None:
 
 @pytest.mark.slow
 def test_128_drones_plan_after_the_deconfliction_is_repaired() -> None:
-    """128 drones, 28 goals, 77 zones (the benchmark's size, seed 11): drones from one start
-    area share lanes, and the prioritised deconfliction leaves some no slot (a group of
-    drones cannot be separated on the first grid).  A fleet this large has the repair rounds
-    from the first attempt, which plans them all; without them the attempt rescheduled from
-    the first one's flights does, at the same arrival time.  Without any rounds the ladder
-    needs more time: the third attempt (a longer arrival time) or the fourth (a finer grid)
+    """128 drones, 28 goals, 77 zones (the benchmark's): drones from one start area share
+    lanes, and the prioritised deconfliction leaves some no slot (a group of drones cannot
+    be separated on the first grid).  A fleet this large has the repair rounds from the
+    first attempt, which plans them all; without them the attempt rescheduled from the
+    first one's flights does, at the same arrival time.  Without any rounds the ladder needs
+    more time: the third attempt (a longer arrival time) or the fourth (a finer grid)
     plans."""
     from swarmsync.pipeline import PlannerOptions
 
-    sc = generate_scenario("open", drones=128, goals=28, zones=77, seed=11)
+    sc = generate_scenario("open", drones=128, goals=28, zones=77, seed=0)
     plan = ss.plan(sc)
     assert ss.verify_plan(sc, plan).ok
     assert plan.stats["recovery"] == []
     later = ss.plan(sc, PlannerOptions(repair_from_drones=129))
     assert ss.verify_plan(sc, later).ok
     (first,) = later.stats["recovery"]
-    assert "be separated" in first and "on 80 pieces" in first
+    assert "cannot all be separated on 80 pieces" in first
     assert later.stats["repair_rounds"] > 0  # the rounds, from the flights
     assert f"T = {later.arrival_time:.1f} s" in first  # the time is kept
     assert later.arrival_time == pytest.approx(plan.arrival_time)
@@ -930,22 +930,23 @@ def test_after_a_failed_attempt_from_flights_the_ladder_goes_on_as_without_it(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("family", "seed", "why"), [
-    ("open", 20, "could not be separated (the joint program of 64 drones is not tried)"),
-    ("dense", 6, "cannot all be separated")])
+@pytest.mark.parametrize(("family", "seed", "first", "why"), [
+    ("open", 20, 153.85, "could not be separated (the joint program of 64 drones is not tried)"),
+    ("dense", 9, 276.49, "cannot all be separated")])
 def test_fleets_the_model_mis_timed_plan_from_their_flights(family: str, seed: int,
-                                                            why: str) -> None:
+                                                            first: float, why: str) -> None:
     """64-drone scenarios whose first attempt cannot separate drones that the least-jerk
     model had scheduled seconds apart plan on the next attempt, rescheduled from their
     flights, at the first attempt's arrival time (without it: a third attempt at a 25 %
-    longer one).  On minimum jerk, which these fleets were found on."""
+    longer one).  On minimum jerk, which these fleets were found on: with the default
+    weight on acceleration (and the model on the same cost) ``dense`` seed 9 plans on its
+    first attempt."""
     sc = generate_scenario(family, drones=64, goals=16, zones=50, seed=seed)
     plan = ss.plan(sc, ss.PlannerOptions(acceleration_weight=0.0))
     _check(sc, plan)
     (failed,) = plan.stats["recovery"]
     assert why in failed  # proven only where its linear rows show it (before the last rung)
-    first = float(failed.split("T = ")[1].split(" s")[0])  # (to 0.1 s)
-    assert plan.arrival_time == pytest.approx(first, abs=0.06)
+    assert plan.arrival_time == pytest.approx(first, abs=0.01)
 
 
 def test_a_group_program_solved_before_in_the_plan_is_not_solved_again(monkeypatch, paper,
@@ -990,9 +991,9 @@ def test_a_plan_that_grows_its_windows_reuses_the_programs_it_builds_again() -> 
     """Failed windows grow and their attempt is made again: the units unchanged are not
     solved again, and the plan is the one each solve would give (it verifies)."""
     sc = generate_scenario("open", drones=64, goals=16, zones=50, seed=20)
-    # (of the 64-drone fleets of seeds 0-39 only this one grows a window; on minimum jerk
-    # seeds 18 and 38 do)
-    res = ss.plan_detailed(sc, ss.PlannerOptions(threads=1))
+    # (on minimum jerk: with the default weight on acceleration no 64-drone fleet of seeds
+    # 0-39 grows a window)
+    res = ss.plan_detailed(sc, ss.PlannerOptions(threads=1, acceleration_weight=0.0))
     assert res.plan.stats["solver"]["reused"] > 0
     assert ss.verify_plan(sc, res.plan).ok
 
@@ -1311,13 +1312,13 @@ def test_a_fleet_crowded_through_one_gap_plans_on_spread_paths() -> None:
 def test_an_acceleration_weight_keeps_waiting_drones_out_of_the_arrival_area() -> None:
     """On minimum jerk (``acceleration_weight=0``) a drone scheduled to wait on its approach
     leg brakes into the arrival area and backs off to where the common arrival manoeuvre
-    starts (64 drones, seed 31: three drones reach their arrival point 41-60 s early); with
-    the squared acceleration in the cost (the default weight) they wait out of it, and the
-    plan is verified."""
+    starts (64 drones, seed 10: two drones reach their arrival point 28-40 s early); with
+    the squared acceleration in the cost (the default weight) they wait out of it (another
+    drone of this fleet still comes in early), and the plan is verified."""
     from swarmsync.generate import generate_scenario
     from swarmsync.tracking import early_arrivals as early
 
-    sc = generate_scenario("open", drones=64, goals=16, zones=50, seed=31)
+    sc = generate_scenario("open", drones=64, goals=16, zones=50, seed=10)
 
     jerk_only = early(ss.plan(sc, ss.PlannerOptions(acceleration_weight=0.0)))
     assert len(jerk_only) >= 2

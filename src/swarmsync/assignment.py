@@ -446,26 +446,39 @@ def _in_time(res: MilpSolution, program: _Program) -> MilpSolution:
 
 def _relaxation(program: _Program) -> LinearRelaxation:
     """The linear relaxation of ``program`` (every variable in ``[0, 1]``), to be solved by
-    HiGHS's dual simplex method with presolve and Devex pricing
-    (:class:`~swarmsync.solvers.LinearRelaxation`).
+    HiGHS's dual simplex method with presolve; with Devex pricing from
+    :data:`_DEVEX_COLUMNS` columns (:class:`~swarmsync.solvers.LinearRelaxation`).
 
     Its optimum is rarely one vertex: drones whose paths join at a node can swap slots at no
     cost, and the ties that tell them apart are below the simplex method's tolerances.
     Which vertex comes back decides plans one by one, no better or worse on average.
-    Earlier releases kept HiGHS's default pricing for the vertex it gave the seeds the
-    planner was tuned on.  Devex solves the relaxation in a third of the iterations (256
-    drones: 2.3 s instead of 3.4 s; 512 drones: 15.9 s instead of 34.4 s), and on seeds not
-    tuned on it plans as well (BENCHMARKS.md, 2026-12-17, third session): 256 drones seeds
-    14-27, 14 / 14 both, 4 first attempts both, 663 s of plans in all instead of 1,123 s.
-    On the tuned seeds 0-13 the default vertex planned 8 fleets on their first attempt,
-    Devex's 4 (700 s against 1,237 s); at 64 and 128 drones Devex's planned on their first
-    attempt more often (39 of 40 instead of 37, 11 of 12 instead of 10).  Column generation
-    was faster still (0.9 s at 256 drones) but needed a coarse program to seed its columns.
-    An assignment that saw lanes could choose among equal costs on purpose.
+    Small relaxations are solved as earlier releases solved them through
+    ``scipy.optimize.milp`` (HiGHS's default pricing, which gives the same vertex on every
+    program measured), and their plans stay.  With Devex pricing, 40 of the 64-drone
+    benchmark's drones take other slots at the same cost, and its plan took 1.15 s instead
+    of 1.01 s (interleaved medians: more of its relaxation fractional, more windows), in as
+    many simplex iterations (1,190 against 1,129).  Large relaxations take far fewer: 128
+    drones 3,050 instead of 5,005 (0.35 s against 0.40 s), 256 drones 7,463 instead of
+    20,963 (2.2 s against 3.3 s), 512 drones 14,445 instead of 74,289 (15.9 s against 34.4 s),
+    to the same objectives.  On seeds the planner was not tuned on, Devex's vertices plan as
+    well (BENCHMARKS.md, 2026-12-17, third session): 256 drones seeds 14-27, 14 / 14 both, 4
+    first attempts both (663 s of plans in all against 1,123 s, median 50 s against 33 s).
+    On the tuned 256-drone seeds 0-13 the default's planned 8 fleets on their first
+    attempt, Devex's 4.  (At 128 drones, below the threshold, Devex's planned 11 of seeds
+    12-23 on their first attempt instead of 10, but the 128-drone benchmark's took two.)
+    Column generation was faster still (0.9 s at 256 drones) but needed a coarse program to
+    seed its columns.  An assignment that saw lanes could choose among equal costs on
+    purpose.
     """
     n = len(program.cost)
     return LinearRelaxation(program.cost, program.rows, program.lower, program.upper,
-                            np.zeros(n), np.ones(n), devex=True)
+                            np.zeros(n), np.ones(n), devex=n >= _DEVEX_COLUMNS)
+
+
+#: Columns of the assignment's relaxation from which its simplex method prices by Devex
+#: weights (:func:`_relaxation`): 128 drones to 28 goals have 53,820, 256 drones to 48 goals
+#: 181,632.
+_DEVEX_COLUMNS = 100_000
 
 
 def _branch_and_bound(program: _Program, lb: np.ndarray, ub: np.ndarray) -> MilpSolution:

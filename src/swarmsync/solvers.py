@@ -366,10 +366,10 @@ class LinearRelaxation:
     devex:
         Price the dual simplex method's rows by Devex weights instead of HiGHS's default
         (dual steepest edge, where it judges that worth its cost).  On the assignment's
-        relaxations each iteration is cheaper, and far fewer are needed: at 256 drones
-        7,463 iterations instead of 20,963 (2.3 s instead of 3.4 s), at 512 drones 14,445
-        instead of 74,289 (15.9 s instead of 34.4 s), to the same objective.  Where the
-        optimum is not one vertex, another may come back.
+        large relaxations it needs far fewer iterations, if dearer ones: at 256 drones
+        7,463 instead of 20,963 (2.2 s instead of 3.3 s), at 512 drones 14,445 instead of
+        74,289 (15.9 s instead of 34.4 s), to the same objective; at 64 drones as many.
+        Where the optimum is not one vertex, another may come back.
     """
 
     def __init__(self, cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
