@@ -20,11 +20,12 @@ made the trajectory program infeasible); goals joined by such clashes share thei
 With those rows the linear relaxation is solved first; its optimum is integral on most
 scenarios measured, and is then the program's (64 drones: 0.09 s instead of 0.40 s of
 branch and bound, 256 drones: 2.8 s instead of 8.6 s).  Odd cycles of clashes can leave it
-fractional (of 256-drone seeds 0-13, six; of 64-drone seeds 0-39, four).  Where it then
-puts more drones at a goal, or at a set of goals joined by clashes, than its slots hold
-(half a drone on each slot of a cycle), those capacities become rows and the relaxation is
-solved again from its last basis (:func:`_cut_capacities`; 256 drones seed 1: integral in
-0.14 s instead of 7.9 s of branch and bound over the whole program).  Cycles through goals
+fractional (of 256-drone seeds 0-13, six, on HiGHS's default pricing; of 64-drone seeds
+0-39, four).  Where it then puts more drones at a goal, or at a set of goals joined by
+clashes, than its slots hold (half a drone on each slot of a cycle), those capacities
+become rows and the relaxation is solved again from its last basis
+(:func:`_cut_capacities`; 256 drones seed 1: integral in 0.14 s instead of 7.9 s of branch
+and bound over the whole program).  Cycles through goals
 that hold their counts can leave it fractional still (the 64-drone benchmark: 63
 fractional variables): branch and bound over those drones alone, the others kept, settles
 it when its objective is within the optimality gap of the relaxation's (0.06-0.09 s

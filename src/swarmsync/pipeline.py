@@ -918,8 +918,8 @@ def _solve_each(prob: TrajectoryProblem, opt: PlannerOptions, log: _Programs | N
     grid, the median drone's within 0.1 % of its optimum there and a few 2-22 % above it
     (fleets of 16 drones, ``dense`` seed 67 and ``open`` seed 0: a wait merged into fewer
     pieces has less room to shape).  At 64 drones the program is a third of the size, and
-    the stage takes 40 % less time.  A drone whose merged program
-    fails is solved on the grid.
+    the stage takes 40 % less time.  A drone whose merged program fails is solved on the
+    grid.
 
     Returns the (N, K, n + 1, 2) control points, ``[]`` and ``False``; or ``None``, the
     drones whose programs failed, and whether every failure was a solver stall (no proof
