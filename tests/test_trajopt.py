@@ -80,6 +80,12 @@ def _acceleration_cost(cps: np.ndarray, h: float) -> float:
     return float(np.einsum("nkia,ij,nkja->", cps, mat, cps)) / h**3
 
 
+def _program_cost(cps: np.ndarray, h: float, w: float) -> float:
+    """The trajectory programs' cost of pieces ``cps`` of ``h`` s: squared jerk plus ``w``
+    times squared acceleration, integrated."""
+    return jerk_cost(cps, h) + w * _acceleration_cost(cps, h)
+
+
 def test_an_acceleration_weight_trades_jerk_for_acceleration_optimally() -> None:
     """With ``acceleration_weight`` w the program minimises jerk + w acceleration (both
     squared and integrated): its flight costs no more than the quintic (the least jerk)
@@ -98,8 +104,7 @@ def test_an_acceleration_weight_trades_jerk_for_acceleration_optimally() -> None
         for _ in range(3):
             x = rng.normal(size=qp.n_control_variables)
             cps = qp.control_points(x)
-            ratios.append(float(x @ whole @ x)
-                          / (jerk_cost(cps, h) + w * _acceleration_cost(cps, h)))
+            ratios.append(float(x @ whole @ x) / _program_cost(cps, h, w))
     np.testing.assert_allclose(ratios, ratios[0], rtol=1e-9)
     quintic = _quintic_control_points(length, duration, pieces)
     j0, a0 = jerk_cost(quintic, h), _acceleration_cost(quintic, h)
@@ -175,13 +180,9 @@ def test_a_coarse_problems_flight_cut_back_is_a_flight_of_the_grid_costing_no_le
         cones = slack[nz + nn :].reshape(-1, 3)
         assert np.all(np.linalg.norm(cones[:, 1:], axis=1) <= cones[:, 0] + 1e-8)
         h, w = fine.grid.piece_duration, fine.acceleration_weight
-
-        def cost(cps: np.ndarray, h: float = h, w: float = w) -> float:
-            return jerk_cost(cps, h) + w * _acceleration_cost(cps, h)
-
-        best = cost(fine_qp.control_points(fine_sol.x))
-        assert cost(flight) >= best * (1 - 1e-6)
-        ratios.append(cost(flight) / best)
+        best = _program_cost(fine_qp.control_points(fine_sol.x), h, w)
+        assert _program_cost(flight, h, w) >= best * (1 - 1e-6)
+        ratios.append(_program_cost(flight, h, w) / best)
     assert float(np.median(ratios)) <= 1.001
 
 

@@ -412,13 +412,9 @@ def _planner_options(time_budget: float | None, acceleration_weight: float | Non
     none is given."""
     from swarmsync.pipeline import PlannerOptions
 
-    if time_budget is None and acceleration_weight is None:
-        return None
-    default = PlannerOptions()
-    return PlannerOptions(
-        time_budget=default.time_budget if time_budget is None else time_budget,
-        acceleration_weight=(default.acceleration_weight if acceleration_weight is None
-                             else acceleration_weight))
+    flags = {"time_budget": time_budget, "acceleration_weight": acceleration_weight}
+    given: dict[str, Any] = {name: value for name, value in flags.items() if value is not None}
+    return PlannerOptions(**given) if given else None
 
 
 _AccelerationWeight = Annotated[float | None, typer.Option(
