@@ -822,3 +822,56 @@ def test_the_proofs_get_what_is_left_of_the_time_budget(monkeypatch) -> None:
             assert all(t == math.inf for t in limits)
         else:
             assert all(590.0 < t < 600.0 for t in limits)
+
+
+def test_a_failed_window_no_drone_would_help_is_made_longer_before_whole_flights(
+        monkeypatch) -> None:
+    """Windows that fail when they span too few pieces (stubbed), and no neighbour to take
+    in (stubbed): the failed window is solved again over ``2 pad`` more pieces each side,
+    within the flight, before any whole-flight group is tried; the result meets every
+    constraint imposed."""
+    import swarmsync.decomposition as dec
+    from swarmsync.pipeline import _solve
+    from swarmsync.trajopt import build_trajectory_qp
+
+    sc = open_field([(50, 190), (50, 210), (80, 200)], [(350, 200), (350, 185)])
+    res = ss.plan_detailed(sc, replace(CROSSED, decompose=False, acceleration_weight=0.0))
+    near = res.relative
+    none = near.select(np.zeros(len(near), dtype=bool))
+    n_pieces, pad = res.grid.n_pieces, 2
+    real_attempt = dec._attempt
+    spans: list[list[tuple[int, int]]] = []
+
+    def attempt(*args, **kwargs):
+        spans.append([span for _, span in args[9]])
+        return real_attempt(*args, **kwargs)
+
+    monkeypatch.setattr(dec, "_attempt", attempt)
+    monkeypatch.setattr(dec, "_grown", lambda unit, near, margins: None)
+    shortest = [math.inf]
+
+    def long_enough(qps):  # the windows of the first attempt are too short
+        if len(spans) == 1:
+            shortest[0] = min([shortest[0], *(qp.shape[1] for qp in qps)])
+        return [None if qp.shape[1] <= shortest[0] else _solve(qp, CROSSED) for qp in qps]
+
+    cps, imposed, report = dec.solve_decomposed(res.problem, res.initial, near, none,
+                                                long_enough, build_trajectory_qp, margin=0.1,
+                                                lazy_rounds=3, pad=pad)
+    assert cps is not None and report.failed is None and len(spans) >= 2
+    whole = (0, n_pieces)
+    assert all(whole not in attempt_spans for attempt_spans in spans)  # windows only
+    grown = [(a, b) for a, b in zip(spans[0], spans[1], strict=True) if a != b]
+    assert len(grown) == 1  # the failed window alone, longer by 2 pad each side
+    (first, stop), wider = grown[0]
+    assert wider == (max(0, first - 2 * pad), min(n_pieces, stop + 2 * pad))
+    assert imposed.margins(cps).min() >= -1e-6
+
+
+def test_widened_stops_at_the_whole_flight() -> None:
+    """A window made longer stays within the flight; a whole flight is not made longer."""
+    from swarmsync.decomposition import _widened
+
+    assert _widened(([1, 2], (10, 14)), 4, 80) == ([1, 2], (2, 22))
+    assert _widened(([1], (3, 78)), 4, 80) == ([1], (0, 80))
+    assert _widened(([1], (0, 80)), 4, 80) is None

@@ -30,7 +30,8 @@ unchanged, and the verifier checks the result as always.
    pieces instead of whole flights (at 64 drones the largest program shrinks from 14 drones
    x 79 pieces to a fraction, for about 1-2 % more jerk).  Outside its windows a drone flies
    its reference, which meets its halves of every split and every constraint it does not
-   violate.  If a window program fails, the groups are re-planned over whole flights.
+   violate.  A window program that fails takes in its close neighbours, then more pieces;
+   if it still fails, the groups are re-planned over whole flights.
 
 4. **Waves.**  Two windows can re-plan one drone on the same piece (one window's cells, the
    other's span).  They are not merged (at 256 drones merging snowballed into one program
@@ -483,9 +484,15 @@ def solve_decomposed(
     far smaller programs.  A window can be too tight where a drone it does not re-plan
     passes close by: a window that fails takes in those drones (closer than their
     separation to one of its drones on its pieces) and the solve is repeated, up to
-    ``_GROWTHS`` times, unless the failed window's own constraints are proven infeasible
-    over whole flights (checked at each failure: then so is every program that contains
-    them, and the report says so); then the groups are re-planned over the whole flight.
+    ``_GROWTHS`` times.  A window can also be too short, its drones pinned to their
+    reference a few pieces from their meeting: once it has no more drones to take in (or
+    has taken them in ``_GROWTHS`` times), it is made longer by ``2 pad`` pieces each side,
+    up to ``_WIDENINGS`` times (:func:`_widened`; at 256 drones, seed 27, a window of 3-6
+    drones over pieces 57-67 failed with every neighbour taken in, and solved over 49-75,
+    where the whole-flight groups that came next took 38 s).  All that stops when the
+    failed window's own constraints are proven infeasible over whole flights (checked at
+    each failure: then so is every program that contains them, and the report says so);
+    otherwise the groups are then re-planned over the whole flight.
     A whole-flight group that fails grows the same way (merging the groups it meets), up to
     ``_GROWTHS`` times, unless its own linear rows are infeasible or it has more than
     ``_GROW_MOST`` drones: at 256 drones (seed 1) a pair failed against the half-planes of
@@ -518,7 +525,8 @@ def solve_decomposed(
     if pad is not None and groups:
         units, owner = _window_units(prob, near, margins, pad)
         lead = None  # the unit grown after it failed: solved first (see _solve_waves)
-        for _ in range(_GROWTHS + 1):
+        grew = widened = 0
+        while True:
             cps, imposed, report, failed = _attempt(prob, initial, near, far, solve, build,
                                                     margin, lazy_rounds, lookahead, units,
                                                     tally, owner, lax, pad, proofs, lead,
@@ -535,7 +543,13 @@ def solve_decomposed(
                 # and 31 drones took 4.6 s before the same proof on 31 drones, 2.8 s)
                 return None, imposed, replace(report, groups=groups, windows=len(units),
                                               proven_infeasible=True)
-            grown = _grown(units[failed], near, margins)
+            # its close neighbours taken in, up to _GROWTHS times; then more pieces
+            grown = _grown(units[failed], near, margins) if grew < _GROWTHS else None
+            if grown is not None:
+                grew += 1
+            elif widened < _WIDENINGS:
+                grown = _widened(units[failed], pad, prob.grid.n_pieces)
+                widened += 1
             if grown is None:
                 break
             units[failed], lead = grown, failed
@@ -569,6 +583,19 @@ _GROWTHS = 3
 #: the fallback: at 256 drones, seed 1, a failed group of 94 grew to 113, whose program
 #: took minutes to fail again).
 _GROW_MOST = 24
+
+
+#: How many times a failed window is made longer (:func:`_widened`) once no more drones
+#: can be taken in (or ``_GROWTHS`` have been), before whole flights.
+_WIDENINGS = 2
+
+
+def _widened(unit: _Unit, pad: int, n_pieces: int) -> _Unit | None:
+    """``unit`` over ``2 pad`` more pieces each side (within the flight), or ``None`` when
+    it spans the whole flight already."""
+    members, (first, stop) = unit
+    span = (max(0, first - 2 * pad), min(n_pieces, stop + 2 * pad))
+    return None if span == (first, stop) else (members, span)
 
 
 def _absorb(units: list[_Unit], failed: int, members: list[int]) -> list[_Unit]:
