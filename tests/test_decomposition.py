@@ -149,16 +149,19 @@ def test_beyond_joint_drones_only_the_last_rung_proves_a_failed_group_with_its_c
     """Every group program made to fail, ``joint_drones`` below the fleet: an attempt fails
     whatever the proof says, so the check of the failed group with its limit cones (seconds
     at 128 drones) is made on the ladder's last rung only, whose error it words; within
-    ``joint_drones`` it decides whether the joint program is tried, on every rung."""
+    ``joint_drones`` it decides whether the joint program is tried, on every rung.  The
+    whole-flight groups after failed windows are asked for on the same attempts."""
     import swarmsync.decomposition as dc
     import swarmsync.pipeline as pipeline
 
     real, real_proof = pipeline.solve_decomposed, dc._proven_infeasible
     asked: list[bool] = []
+    whole: list[bool] = []
     conic: list[int] = []
 
     def failing(prob, initial, near, far, solve, build, margin, lazy_rounds, **kwargs):
         asked.append(kwargs["conic_proof"])
+        whole.append(kwargs["whole_flights"])
         return real(prob, initial, near, far, lambda qps: [None] * len(qps), build,
                     margin, lazy_rounds, **kwargs)
 
@@ -173,13 +176,14 @@ def test_beyond_joint_drones_only_the_last_rung_proves_a_failed_group_with_its_c
     runs = [(2, 3, False), (2, 1, True), (48, 3, True)]  # joint_drones, rungs, first proves
     for joint, rungs, proves in runs:
         asked.clear()
+        whole.clear()
         conic.clear()
         try:
             ss.plan_detailed(sc, replace(CROSSED, joint_drones=joint, window_pad=None,
                                          recovery_rungs=rungs))
         except ss.InfeasiblePlanError:
             pass
-        assert asked[0] is proves
+        assert asked[0] is proves and whole == asked and asked[-1]
         assert all(asked[at] for at in conic)  # only attempts that ask make one
         assert (0 in conic) is proves  # the first attempt's failed group is checked
 
@@ -875,3 +879,40 @@ def test_widened_stops_at_the_whole_flight() -> None:
     assert _widened(([1, 2], (10, 14)), 4, 80) == ([1, 2], (2, 22))
     assert _widened(([1], (3, 78)), 4, 80) == ([1], (0, 80))
     assert _widened(([1], (0, 80)), 4, 80) is None
+
+
+def test_without_whole_flights_a_failed_window_ends_the_solve(monkeypatch) -> None:
+    """Every program made to fail, no neighbour to take in and no proof (stubbed): with
+    ``whole_flights=False`` the decomposition returns the failed window's drones after the
+    windows alone, not proven infeasible; by default whole-flight groups are tried next."""
+    import swarmsync.decomposition as dec
+    from swarmsync.trajopt import build_trajectory_qp
+
+    sc = open_field([(50, 190), (50, 210), (80, 200)], [(350, 200), (350, 185)])
+    res = ss.plan_detailed(sc, replace(CROSSED, decompose=False, acceleration_weight=0.0))
+    near = res.relative
+    none = near.select(np.zeros(len(near), dtype=bool))
+    whole = (0, res.grid.n_pieces)
+    real_attempt = dec._attempt
+    monkeypatch.setattr(dec, "_grown", lambda unit, near, margins: None)
+    monkeypatch.setattr(dec, "_proven_infeasible", lambda *args, **kwargs: False)
+
+    def run(**kwargs) -> tuple:
+        spans: list[list[tuple[int, int]]] = []
+
+        def attempt(*args, **kw):
+            spans.append([span for _, span in args[9]])
+            return real_attempt(*args, **kw)
+
+        monkeypatch.setattr(dec, "_attempt", attempt)
+        cps, _, report = dec.solve_decomposed(res.problem, res.initial, near, none,
+                                              lambda qps: [None] * len(qps),
+                                              build_trajectory_qp, margin=0.1, lazy_rounds=3,
+                                              pad=2, **kwargs)
+        return cps, report, spans
+
+    cps, report, spans = run(whole_flights=False)
+    assert cps is None and not report.proven_infeasible and report.failed
+    assert spans and all(whole not in s for s in spans)
+    cps, report, spans = run()
+    assert cps is None and any(whole in s for s in spans)

@@ -469,7 +469,7 @@ def solve_decomposed(
     margin: float, lazy_rounds: int, lookahead: float = 3.0, pad: int | None = 4,
     loose: float = math.inf, loose_drones: int = 48, proof_iterations: int = 60,
     proved: Callable[[], None] | None = None, conic_proof: bool = True, hold: bool = False,
-    time_left: Callable[[], float] | None = None,
+    time_left: Callable[[], float] | None = None, whole_flights: bool = True,
 ) -> tuple[np.ndarray | None, RelativeConstraints, Decomposition]:
     """Control points of the whole fleet from per-group programs, or ``None`` if one fails.
 
@@ -510,7 +510,9 @@ def solve_decomposed(
     it took 13-15 s a failed attempt for groups of 43 and 47 drones).  With ``hold``, each
     window re-plans its drones only near their close approaches (``pad`` pieces around
     them) and holds their other pieces (:func:`_group_program`); a window that fails so is
-    solved again with every piece free before it counts as failed.
+    solved again with every piece free before it counts as failed.  ``whole_flights=False``
+    returns the failed window instead of going on to whole-flight groups (the planner's
+    choice for a fleet beyond its joint program, except on its last attempt).
 
     Returns the control points, the constraints imposed in the end and a report; when a
     group fails, the report says which, and whether its own constraints are provably
@@ -553,6 +555,8 @@ def solve_decomposed(
             if grown is None:
                 break
             units[failed], lead = grown, failed
+        if not whole_flights:
+            return None, imposed, replace(report, groups=groups, windows=len(units))
     whole = (0, prob.grid.n_pieces)
     units = [(members, whole) for members in groups]
     lead = None

@@ -292,7 +292,10 @@ class PlannerOptions:
         nothing the next attempt did not: with 160 instead, the samples of 56 (seeds 0-19),
         64 (0-39; ``dense`` 0-9), 96 and 128 drones (0-11) have the same outcomes seed by
         seed, in more time (64 drones seed 20: 52 s instead of 35 s; 96 drones 86 s in all
-        instead of 73 s, 128 drones 141 s instead of 116 s).
+        instead of 73 s, 128 drones 141 s instead of 116 s).  A larger fleet also skips
+        the whole-flight group programs after failed windows, except on its last attempt:
+        on the samples of 2026-12-17 (fourth session) they planned nothing there either,
+        and took up to 70 s a failed attempt.
     solver:
         Clarabel settings of every program; the planner's default turns iterative
         refinement off (half the time per iteration) and retries a program that stalls or
@@ -1433,7 +1436,11 @@ class _Planner:
                 # a fleet beyond the joint program fails the attempt either way: the proof
                 # with the cones would only word its message (but the last one's, the error)
                 conic_proof=len(ids) <= opt.joint_drones or ladder.last(),
-                hold=opt.window_holds)
+                hold=opt.window_holds,
+                # for such a fleet whole-flight groups after failed windows planned nothing
+                # the next attempt did not (BENCHMARKS.md, 2026-12-17, the fourth session):
+                # on its last attempt only
+                whole_flights=len(ids) <= opt.joint_drones or ladder.last())
             clock.lap("qp_solve")
             if cps is not None:
                 rel = rel_dec
