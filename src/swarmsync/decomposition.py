@@ -512,7 +512,8 @@ def solve_decomposed(
     them) and holds their other pieces (:func:`_group_program`); a window that fails so is
     solved again with every piece free before it counts as failed.  ``whole_flights=False``
     returns the failed window instead of going on to whole-flight groups (the planner's
-    choice for a fleet beyond its joint program, except on its last attempt).
+    choice for a fleet beyond its joint program, except on its last attempt); windows
+    that ran out of lazy rounds without a failure still go on to them.
 
     Returns the control points, the constraints imposed in the end and a report; when a
     group fails, the report says which, and whether its own constraints are provably
@@ -555,7 +556,7 @@ def solve_decomposed(
             if grown is None:
                 break
             units[failed], lead = grown, failed
-        if not whole_flights:
+        if not whole_flights and failed is not None:  # (not lazy rounds run out)
             return None, imposed, replace(report, groups=groups, windows=len(units))
     whole = (0, prob.grid.n_pieces)
     units = [(members, whole) for members in groups]
