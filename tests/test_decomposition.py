@@ -496,6 +496,31 @@ def test_a_patch_that_fails_gives_way_to_solving_the_units_again(monkeypatch) ->
     assert far.margins(cps)[0] >= -1e-6
 
 
+def _three_in_windows() -> tuple:
+    """Three drones whose breaches make windows of two (planned without the decomposition,
+    on minimum jerk, which this fleet was made for: the default weight on acceleration
+    moves the flights, and its failed window then needs no growing): the plan, its relative
+    constraints, and none deferred."""
+    sc = open_field([(50, 190), (50, 210), (80, 200)], [(350, 200), (350, 185)])
+    res = ss.plan_detailed(sc, replace(CROSSED, decompose=False, acceleration_weight=0.0))
+    near = res.relative
+    return res, near, near.select(np.zeros(len(near), dtype=bool))
+
+
+def _record_spans(monkeypatch, dec) -> list[list[tuple[int, int]]]:
+    """The spans of the units of every ``_attempt`` of ``dec`` (the decomposition module)
+    from now on, attempt after attempt."""
+    real_attempt = dec._attempt
+    spans: list[list[tuple[int, int]]] = []
+
+    def attempt(*args, **kwargs):
+        spans.append([span for _, span in args[9]])
+        return real_attempt(*args, **kwargs)
+
+    monkeypatch.setattr(dec, "_attempt", attempt)
+    return spans
+
+
 def test_a_failed_window_whose_drones_are_proven_infeasible_is_not_grown(monkeypatch) -> None:
     """Three drones whose breaches make windows of two, with programs of fewer than three
     drones made to fail, and a failed window made to grow by the third drone (stubbed).
@@ -507,12 +532,7 @@ def test_a_failed_window_whose_drones_are_proven_infeasible_is_not_grown(monkeyp
     from swarmsync.pipeline import _solve
     from swarmsync.trajopt import build_trajectory_qp
 
-    sc = open_field([(50, 190), (50, 210), (80, 200)], [(350, 200), (350, 185)])
-    # (on minimum jerk, which this fleet was made for: the default weight on acceleration
-    # moves the flights, and its failed window then needs no growing)
-    res = ss.plan_detailed(sc, replace(CROSSED, decompose=False, acceleration_weight=0.0))
-    near = res.relative
-    none = near.select(np.zeros(len(near), dtype=bool))
+    res, near, none = _three_in_windows()
     real_attempt = dec._attempt
 
     def run(proof: bool) -> tuple:
@@ -838,19 +858,9 @@ def test_a_failed_window_no_drone_would_help_is_made_longer_before_whole_flights
     from swarmsync.pipeline import _solve
     from swarmsync.trajopt import build_trajectory_qp
 
-    sc = open_field([(50, 190), (50, 210), (80, 200)], [(350, 200), (350, 185)])
-    res = ss.plan_detailed(sc, replace(CROSSED, decompose=False, acceleration_weight=0.0))
-    near = res.relative
-    none = near.select(np.zeros(len(near), dtype=bool))
+    res, near, none = _three_in_windows()
     n_pieces, pad = res.grid.n_pieces, 2
-    real_attempt = dec._attempt
-    spans: list[list[tuple[int, int]]] = []
-
-    def attempt(*args, **kwargs):
-        spans.append([span for _, span in args[9]])
-        return real_attempt(*args, **kwargs)
-
-    monkeypatch.setattr(dec, "_attempt", attempt)
+    spans = _record_spans(monkeypatch, dec)
     monkeypatch.setattr(dec, "_grown", lambda unit, near, margins: None)
     shortest = [math.inf]
 
@@ -888,23 +898,13 @@ def test_without_whole_flights_a_failed_window_ends_the_solve(monkeypatch) -> No
     import swarmsync.decomposition as dec
     from swarmsync.trajopt import build_trajectory_qp
 
-    sc = open_field([(50, 190), (50, 210), (80, 200)], [(350, 200), (350, 185)])
-    res = ss.plan_detailed(sc, replace(CROSSED, decompose=False, acceleration_weight=0.0))
-    near = res.relative
-    none = near.select(np.zeros(len(near), dtype=bool))
+    res, near, none = _three_in_windows()
     whole = (0, res.grid.n_pieces)
-    real_attempt = dec._attempt
     monkeypatch.setattr(dec, "_grown", lambda unit, near, margins: None)
     monkeypatch.setattr(dec, "_proven_infeasible", lambda *args, **kwargs: False)
 
     def run(**kwargs) -> tuple:
-        spans: list[list[tuple[int, int]]] = []
-
-        def attempt(*args, **kw):
-            spans.append([span for _, span in args[9]])
-            return real_attempt(*args, **kw)
-
-        monkeypatch.setattr(dec, "_attempt", attempt)
+        spans = _record_spans(monkeypatch, dec)  # (this run's attempts from here)
         cps, _, report = dec.solve_decomposed(res.problem, res.initial, near, none,
                                               lambda qps: [None] * len(qps),
                                               build_trajectory_qp, margin=0.1, lazy_rounds=3,

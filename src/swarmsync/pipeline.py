@@ -1427,20 +1427,19 @@ class _Planner:
         clock.lap("rsfc")
         cps, decomposition = None, None
         if opt.decompose:
+            # a fleet beyond the joint program fails the attempt either way when a group
+            # fails: the proof with the cones would only word its message, and whole-flight
+            # groups after failed windows planned nothing the next attempt did not
+            # (BENCHMARKS.md, 2026-12-17, the fourth session); on the last attempt both run
+            # (its failure is the error)
+            exhaustive = len(ids) <= opt.joint_drones or ladder.last()
             cps, rel_dec, decomposition = solve_decomposed(
                 prob, initial, rel, deferred, self.solve, self.build, opt.rsfc.margin,
                 opt.lazy_rounds, pad=opt.window_pad, loose=opt.loose_split,
                 loose_drones=opt.loose_drones, proof_iterations=opt.group_iterations,
                 proved=self._proved,
-                time_left=self._left,
-                # a fleet beyond the joint program fails the attempt either way: the proof
-                # with the cones would only word its message (but the last one's, the error)
-                conic_proof=len(ids) <= opt.joint_drones or ladder.last(),
-                hold=opt.window_holds,
-                # for such a fleet whole-flight groups after failed windows planned nothing
-                # the next attempt did not (BENCHMARKS.md, 2026-12-17, the fourth session):
-                # on its last attempt only
-                whole_flights=len(ids) <= opt.joint_drones or ladder.last())
+                time_left=self._left, conic_proof=exhaustive, hold=opt.window_holds,
+                whole_flights=exhaustive)
             clock.lap("qp_solve")
             if cps is not None:
                 rel = rel_dec
