@@ -73,6 +73,21 @@ def test_enclosed_goal_names_the_zones() -> None:
         ss.plan(sc)
 
 
+@pytest.mark.parametrize(("bearing", "clearance"), [(3.5, 0.02), (17.0, 0.08), (44.0, 0.003)])
+def test_drones_that_start_almost_touching_plan(bearing: float, clearance: float) -> None:
+    """Two drones (radii 3 m) start ``6 m + clearance`` apart at a bearing off the normals'
+    angular grid (steps of 5 degrees): a launch pad packed to the radii.  Their starts meet
+    the contract, so the plan must too; its closest approach is at the start."""
+    a = np.radians(bearing)
+    second = (100.0 + (6.0 + clearance) * np.cos(a), 100.0 + (6.0 + clearance) * np.sin(a))
+    sc = open_field([(100.0, 100.0), second], [(350, 120), (340, 330)],
+                    zones=[(200, 300, 30)])
+    plan = ss.plan(sc)
+    _check(sc, plan)
+    ratio = ss.verify_plan(sc, plan).min_separation_ratio
+    assert 1.0 <= ratio <= (6.0 + clearance) / 6.0 + 1e-9
+
+
 def test_several_drones_per_goal_arrive_apart_from_distinct_directions() -> None:
     sc = open_field([(30, 30), (30, 370), (370, 30), (370, 370)], [(200, 200)])
     plan = ss.plan(sc)

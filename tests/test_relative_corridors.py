@@ -120,6 +120,44 @@ def test_stepped_normals_meet_the_pinned_control_points() -> None:
     assert len(told) == 3 and pinned_margins(told).min() > 0.0
 
 
+@pytest.mark.parametrize("clearance", [0.02, 0.003])
+def test_drones_starting_closer_than_the_margin_keep_offsets_their_starts_meet(
+        clearance: float) -> None:
+    """Two drones at rest 6 m + ``clearance`` apart (radii 3 m) at a bearing of 3.5 degrees,
+    then flying apart.  The offset is their start distance (less than ``r_i + r_j`` plus
+    the 0.1 m margin), which no direction of the 5-degree grid meets at the pinned start:
+    the first piece's row is lowered to what the start gives along its normal, or, within
+    a few millimetres of touching, turned along the start difference; never below 6 m.
+    The other pieces' rows are as without pinned points."""
+    m, a = 6, np.radians(3.5)
+    start = (6.0 + clearance) * np.array([np.cos(a), np.sin(a)])
+    rel = np.zeros((3, m, 2))
+    rel[0, :3] = start
+    rel[0, 3:] = start + np.linspace(0.0, 2.0, 3)[:, None] * [0.0, 1.0]
+    rel[1] = rel[0, -1] + np.linspace(0.0, 5.0, m)[:, None] * [0.0, 1.0]
+    rel[2] = rel[1, -1] + np.linspace(0.0, 5.0, m)[:, None] * [0.0, 1.0]
+    cps = np.full((2, 3, m, 2), 500.0)
+    cps[0] += rel
+    square = np.array([[0.0, 0.0], [1000.0, 0.0], [1000.0, 1000.0], [0.0, 1000.0]])
+    corners = np.broadcast_to(square, (2, 3, 4, 2))
+    pinned = np.zeros((3, m), dtype=bool)
+    pinned[0, :3] = pinned[2, -3:] = True
+    radii, bounds = np.array([3.0, 3.0]), (0.0, 0.0, 1000.0, 1000.0)
+
+    def pinned_margins(c):
+        along = np.einsum("kcd,kd->kc", rel[c.piece], c.normal)
+        return np.where(pinned[c.piece], along, np.inf).min(axis=1) - c.offset
+
+    blind = build_relative_constraints(cps, radii, corners, bounds)
+    told = build_relative_constraints(cps, radii, corners, bounds, pinned=pinned)
+    assert blind.offset[0] == pytest.approx(6.0 + clearance) and pinned_margins(blind)[0] < 0
+    assert len(told) == 3 and pinned_margins(told).min() >= 0.0
+    assert told.offset.min() >= 6.0
+    assert told.offset[0] < blind.offset[0]
+    np.testing.assert_array_equal(told.offset[1:], blind.offset[1:])
+    np.testing.assert_array_equal(told.normal[1:], blind.normal[1:])
+
+
 def _rectangle(rng: np.random.Generator) -> np.ndarray:
     """A random rectangle (4, 2): centre within 20 m, sides 1-60 m, any angle."""
     c, (w, h), a = rng.uniform(-20, 20, 2), rng.uniform(1, 60, 2), rng.uniform(0, np.pi)

@@ -1465,7 +1465,9 @@ class _Planner:
             return None
         for _ in range(opt.relinearise):
             rel2 = build_relative_constraints(cps, sc.drone_radii, corners, sc.bounds, opt.rsfc,
-                                              strategy="max-margin", candidates=candidates)
+                                              strategy="max-margin",
+                                              pinned=pinned_control_points(prob),
+                                              candidates=candidates)
             cps2 = _solve(build_trajectory_qp(prob, rel2), opt, log)
             clock.lap("qp_solve")
             if cps2 is None:

@@ -688,5 +688,50 @@ def build_relative_constraints(
                                           strict=True):
                 ang[lo:hi] = th[best_dir]
     normal = np.column_stack([np.cos(ang), np.sin(ang)])
+    if pinned is not None:
+        normal, offset = _meet_pinned(rel, normal, offset, pinned[k], radii[i] + radii[j])
     return RelativeConstraints(i=i, j=j, piece=k, normal=normal, offset=offset,
                                reference_margin=score - offset)
+
+
+def _meet_pinned(rel: np.ndarray, normal: np.ndarray, offset: np.ndarray, pinned: np.ndarray,
+                 base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``normal`` and ``offset`` where the pinned relative control points meet them.
+
+    Two drones may start (or arrive) closer than ``r_i + r_j + margin``: the offset is then
+    their distance there, which only a normal along their difference meets, and the angular
+    grid rarely holds that direction.  Every program pins those points, so such a row made
+    the program infeasible at once (two drones 6.02 m apart with radii of 3 m, at 3.5
+    degrees: "cannot be separated in piece 0").  Its offset is lowered to what the pinned
+    points give along its normal, never below ``r_i + r_j``; where they give less than that,
+    the normal is their mean difference's direction instead.  Rows that the pinned points
+    meet are unchanged.  ``rel`` is (M, m, 2), ``pinned`` (M, m) and ``base`` (M,).
+    """
+    rows = np.flatnonzero(pinned.any(axis=1))
+    least = np.where(pinned[rows], np.einsum("mcd,md->mc", rel[rows], normal[rows]),
+                     np.inf).min(axis=1)
+    breach = least < offset[rows] - _PINNED_SLACK
+    rows, least = rows[breach], least[breach]
+    if len(rows) == 0:
+        return normal, offset
+    normal, offset = normal.copy(), offset.copy()
+    mean = np.where(pinned[rows][:, :, None], rel[rows], 0.0).sum(axis=1) / pinned[rows].sum(
+        axis=1, keepdims=True)
+    size = np.linalg.norm(mean, axis=1)
+    turn = least < base[rows] + _PINNED_SLACK  # the normal's own direction cannot meet r_i + r_j
+    along = mean / np.maximum(size, 1e-12)[:, None]
+    least_along = np.where(pinned[rows], np.einsum("mcd,md->mc", rel[rows], along),
+                           np.inf).min(axis=1)
+    turn &= least_along >= base[rows] + _PINNED_SLACK
+    normal[rows[turn]] = along[turn]
+    least = np.where(turn, least_along, least)
+    # (rows whose pinned points give less than r_i + r_j along any such normal are left:
+    # they cannot be met safely, and the program says so)
+    ok = least >= base[rows] + _PINNED_SLACK
+    offset[rows[ok]] = np.minimum(offset[rows[ok]], least[ok] - _PINNED_SLACK)
+    return normal, offset
+
+
+#: How far [m] a lowered offset stays below what the pinned points give along its normal
+#: (they are met to the solver's tolerances only).
+_PINNED_SLACK = 1e-9
