@@ -31,7 +31,32 @@ def small_scenarios(draw: st.DrawFn) -> dict:
     }
 
 
-def _check(doc: dict) -> None:
+@st.composite
+def launch_pads(draw: st.DrawFn) -> dict:
+    """Drones on a launch grid packed to their radii (spacing ``2 r`` plus 1 mm to 1 m), at
+    any bearing, flying to goals beyond a few zones."""
+    radius = draw(st.sampled_from([0.5, 1.0, 3.0]))
+    spacing = 2.0 * radius + draw(st.sampled_from([0.001, 0.01, 0.05, 0.2, 1.0]))
+    n_drones, columns = draw(st.integers(2, 8)), draw(st.integers(1, 4))
+    bearing = draw(st.floats(0.0, np.pi))
+    turn = np.array([[np.cos(bearing), -np.sin(bearing)], [np.sin(bearing), np.cos(bearing)]])
+    grid = np.array([(k % columns, k // columns) for k in range(n_drones)], float) * spacing
+    starts = grid @ turn.T + 80.0
+    spot = st.floats(200.0, 480.0)
+    return {
+        "bounds": [0.0, 0.0, 500.0, 500.0],
+        "zones": [{"center": [draw(spot), draw(spot)], "radius": draw(st.floats(5.0, 30.0))}
+                  for _ in range(draw(st.integers(0, 5)))],
+        "drones": [{"id": f"D{k}", "start": p.tolist(), "radius": radius}
+                   for k, p in enumerate(starts)],
+        "goals": [{"id": f"G{k}", "position": [draw(spot), draw(spot)], "arrival_radius": 20.0}
+                  for k in range(draw(st.integers(1, 4)))],
+    }
+
+
+def _check(doc: dict, allowed: tuple[str, ...] | None = None) -> None:
+    """A verified plan, or a named error of one line (with ``allowed``, an
+    :class:`InfeasiblePlanError` of one of those constraints only)."""
     try:
         sc = ss.parse_scenario(doc, source="<fuzz>")
     except ScenarioError:
@@ -40,6 +65,8 @@ def _check(doc: dict) -> None:
         plan = ss.plan(sc)
     except (InfeasiblePlanError, NoPathError) as e:
         assert str(e) and "\n" not in str(e)
+        if allowed is not None:
+            assert isinstance(e, InfeasiblePlanError) and e.constraint in allowed, str(e)
         return
     report = ss.verify_plan(sc, plan)
     assert report.ok, [v.message for v in report.violations]
@@ -57,3 +84,18 @@ def test_plan_returns_a_verified_plan_or_a_named_error(doc: dict) -> None:
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_plan_fuzz_long(doc: dict) -> None:
     _check(doc)
+
+
+@given(launch_pads())
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_drones_packed_on_a_launch_pad_plan(doc: dict) -> None:
+    """Starts that meet the contract, however tightly packed, are never what stops a plan:
+    a verified plan, or an assignment that has too few arrival slots for the drones."""
+    _check(doc, allowed=("capacity",))
+
+
+@pytest.mark.slow
+@given(launch_pads())
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_launch_pad_fuzz_long(doc: dict) -> None:
+    _check(doc, allowed=("capacity",))
