@@ -16,6 +16,7 @@ import numpy as np
 
 import swarmsync as ss
 from swarmsync.errors import InfeasiblePlanError, NoPathError, ScenarioError
+from swarmsync.generate import launch_grid
 
 
 def pad(rng: np.random.Generator) -> dict[str, object]:
@@ -24,9 +25,7 @@ def pad(rng: np.random.Generator) -> dict[str, object]:
     spacing = 2.0 * radius + float(rng.choice([0.001, 0.01, 0.05, 0.2, 1.0]))
     n_drones, columns = int(rng.integers(2, 13)), int(rng.integers(1, 5))
     bearing = float(rng.uniform(0.0, np.pi))
-    turn = np.array([[np.cos(bearing), -np.sin(bearing)], [np.sin(bearing), np.cos(bearing)]])
-    grid = np.array([(k % columns, k // columns) for k in range(n_drones)], float) * spacing
-    starts = grid @ turn.T + 80.0
+    starts = launch_grid(n_drones, columns, spacing, bearing, (80.0, 80.0))
     goals = rng.uniform(200.0, 480.0, (int(rng.integers(1, 5)), 2))
     zones = [{"center": rng.uniform(120.0, 450.0, 2).tolist(), "radius": float(rng.uniform(5, 30))}
              for _ in range(int(rng.integers(0, 8)))]

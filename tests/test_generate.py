@@ -14,6 +14,7 @@ from scipy import ndimage
 from swarmsync.generate import (
     FAMILIES,
     generate_scenario,
+    launch_grid,
     scenario_to_dict,
     world_side,
     write_scenario,
@@ -146,6 +147,19 @@ def test_same_arguments_same_scenario(family: str) -> None:
     assert scenario_to_dict(a) == scenario_to_dict(b)
     c = generate_scenario(family, **{**kw, "seed": 124})
     assert scenario_to_dict(c) != scenario_to_dict(a)
+
+
+def test_a_launch_grid_spaces_rows_and_columns_and_turns_about_its_first_drone() -> None:
+    starts = launch_grid(7, 3, 6.5, math.radians(30.0), (100.0, 50.0))
+    assert starts.shape == (7, 2)
+    np.testing.assert_allclose(starts[0], [100.0, 50.0])
+    along, across = starts[1] - starts[0], starts[3] - starts[0]  # next column, next row
+    c, s = math.cos(math.pi / 6), math.sin(math.pi / 6)
+    np.testing.assert_allclose(along, [6.5 * c, 6.5 * s])
+    np.testing.assert_allclose(across, [-6.5 * s, 6.5 * c])
+    gaps = np.linalg.norm(starts[:, None] - starts[None], axis=2)[np.triu_indices(7, 1)]
+    assert gaps.min() == pytest.approx(6.5)
+    assert launch_grid(0, 4, 2.0).shape == (0, 2)
 
 
 def test_world_side_formula() -> None:

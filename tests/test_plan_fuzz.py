@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 import swarmsync as ss
 from swarmsync.errors import InfeasiblePlanError, NoPathError, ScenarioError
+from swarmsync.generate import launch_grid
 
 
 @st.composite
@@ -38,10 +39,7 @@ def launch_pads(draw: st.DrawFn) -> dict:
     radius = draw(st.sampled_from([0.5, 1.0, 3.0]))
     spacing = 2.0 * radius + draw(st.sampled_from([0.001, 0.01, 0.05, 0.2, 1.0]))
     n_drones, columns = draw(st.integers(2, 8)), draw(st.integers(1, 4))
-    bearing = draw(st.floats(0.0, np.pi))
-    turn = np.array([[np.cos(bearing), -np.sin(bearing)], [np.sin(bearing), np.cos(bearing)]])
-    grid = np.array([(k % columns, k // columns) for k in range(n_drones)], float) * spacing
-    starts = grid @ turn.T + 80.0
+    starts = launch_grid(n_drones, columns, spacing, draw(st.floats(0.0, np.pi)), (80.0, 80.0))
     spot = st.floats(200.0, 480.0)
     return {
         "bounds": [0.0, 0.0, 500.0, 500.0],

@@ -52,7 +52,8 @@ from numpy.typing import NDArray
 from swarmsync._files import write_atomically
 from swarmsync.scenario import MAX_DRONES, MAX_GOALS, MAX_ZONES, Scenario, parse_scenario
 
-__all__ = ["FAMILIES", "generate_scenario", "scenario_to_dict", "world_side", "write_scenario"]
+__all__ = ["FAMILIES", "generate_scenario", "launch_grid", "scenario_to_dict", "world_side",
+           "write_scenario"]
 
 FAMILIES = ("open", "swap", "ring", "dense")
 
@@ -110,6 +111,20 @@ def world_side(drones: int, goals: int, zones: int) -> float:
     16 drones, growing so the area per drone (and per goal and zone) stays constant.
     """
     return _BASE_SIDE * math.sqrt(max(1.0, drones / 16.0, goals / 12.0, zones / 60.0))
+
+
+def launch_grid(drones: int, columns: int, spacing: float, bearing: float = 0.0,
+                origin: tuple[float, float] = (0.0, 0.0)) -> Array:
+    """(drones, 2) starts [m] on a launch grid: rows of ``columns`` drones ``spacing`` apart
+    (the first at ``origin``), turned by ``bearing`` [rad] counter-clockwise about it.
+
+    Drones of radius ``r`` may stand as close as ``spacing = 2 r`` (the scenario's contract),
+    and the planner flies them from there at any bearing.
+    """
+    turn = np.array([[math.cos(bearing), -math.sin(bearing)],
+                     [math.sin(bearing), math.cos(bearing)]])
+    cells = np.array([(k % columns, k // columns) for k in range(drones)], dtype=float)
+    return cells.reshape(-1, 2) * spacing @ turn.T + np.asarray(origin, dtype=float)
 
 
 def generate_scenario(
