@@ -36,3 +36,17 @@ def test_a_corridor_stops_at_the_zone_beside_it() -> None:
     assert top == pytest.approx(30.0 - 13.0)  # zone radius + drone radius
     bottom = cor.corners[0, :2, 1].min()
     assert bottom == pytest.approx(-40.0)  # nothing below: grows to max_half_width
+
+
+def test_a_segment_closer_than_the_margin_to_a_zone_keeps_out_of_it() -> None:
+    """A first leg that starts 0.05 m from a zone inflated by the drone's radius (the
+    margin is 0.25 m) and runs past it.  Its rectangle grows only as far as that room
+    allows: it holds its segment and stays out of the zone (before, a zone overlapping the
+    segment's margin blocked no side, and the rectangle grew through it)."""
+    center, radius, r = np.array([200.0, 200.0]), 40.0, 3.0
+    start = center + (radius + r + 0.05) * np.array([np.cos(0.6), np.sin(0.6)])
+    path = [np.array([start, start + np.array([60.0, -90.0])])]
+    cor = build_corridors(path, np.array([r]), center[None], np.array([radius]),
+                          (0, 0, 500, 500), 0.25)[0]
+    assert rectangle_clearance(cor.corners, center[None], np.array([radius + r]))[0] >= 0.0
+    assert cor.contains(0, path[0], tol=1e-6).all()

@@ -88,6 +88,35 @@ def test_drones_that_start_almost_touching_plan(bearing: float, clearance: float
     assert 1.0 <= ratio <= (6.0 + clearance) / 6.0 + 1e-9
 
 
+@pytest.mark.parametrize(("bearing", "room"), [(0.0, 0.001), (37.0, 0.05), (101.0, 0.2)])
+def test_a_drone_that_starts_within_the_margin_of_a_zone_plans(bearing: float,
+                                                               room: float) -> None:
+    """A drone whose start is ``room`` from a zone inflated by its radius: less than the
+    planning margin of 0.25 m, but the contract holds.  It is let out, and its plan keeps
+    at least that room."""
+    a = np.radians(bearing)
+    start = np.array([200.0, 200.0]) + (40.0 + 3.0 + room) * np.array([np.cos(a), np.sin(a)])
+    goal = np.array([200.0, 200.0]) - 100.0 * np.array([np.cos(a), np.sin(a)])
+    sc = open_field([tuple(start)], [tuple(goal)], zones=[(200.0, 200.0, 40.0)],
+                    bounds=(0, 0, 500, 500))
+    plan = ss.plan(sc)
+    _check(sc, plan)
+    assert np.min(ss.verify_plan(sc, plan).min_clearance) >= room - 1e-6
+
+
+def test_a_small_drone_beside_a_zone_in_a_fleet_of_large_ones_plans() -> None:
+    """The roadmap inflates the zones by the largest radius (3 m) plus the margin; a drone
+    of 0.5 m that starts 2 m from a zone's edge meets its own contract, and was refused as
+    walled in."""
+    doc = {"bounds": [0, 0, 500, 500], "zones": [{"center": [200, 200], "radius": 40}],
+           "drones": [{"id": "small", "start": [242.5, 200.0], "radius": 0.5},
+                      {"id": "large", "start": [30.0, 30.0], "radius": 3.0}],
+           "goals": [{"id": "G", "position": [450, 450]}, {"id": "H", "position": [60, 450]}]}
+    sc = ss.parse_scenario(doc)
+    plan = ss.plan(sc)
+    _check(sc, plan)
+
+
 def test_several_drones_per_goal_arrive_apart_from_distinct_directions() -> None:
     sc = open_field([(30, 30), (30, 370), (370, 30), (370, 370)], [(200, 200)])
     plan = ss.plan(sc)

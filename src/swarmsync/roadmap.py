@@ -167,6 +167,34 @@ def _visible_pairs(
     return src[ok], dst[ok], clr[ok]
 
 
+def _ways_out(zones: ZoneSet, core: np.ndarray, start: np.ndarray, radius: float,
+              inflation: float, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Up to ``k`` nearest core nodes (indices, clearances) visible from a ``start`` that lies
+    inside the fleet's inflated zones, through the zones inflated only as far as the start
+    itself allows (never less than the drone's ``radius``, never more than ``inflation``).
+
+    The roadmap inflates every zone by the largest drone radius plus the margin.  A drone
+    of a smaller radius, or one whose start is within the margin of a zone, may start inside
+    that inflation while meeting the contract (a drone of 0.5 m, 2 m from a zone's edge, in
+    a fleet of 3 m drones): no segment from it cleared the inflated zones, and the drone was
+    refused as walled in.  Its first leg now leaves the zones it starts near no closer than
+    it starts (and no closer than its radius); the corridors keep the same room
+    (:func:`~swarmsync.safe_corridors.build_corridors`).
+    """
+    room = np.linalg.norm(zones.centers - start, axis=1) - (zones.radii - inflation)
+    own = ZoneSet(zones.centers, zones.radii - inflation
+                  + np.clip(room - _START_ROOM, radius, inflation))
+    found = np.argsort(np.linalg.norm(core - start, axis=1), kind="stable")[: max(64, k)]
+    clr = own.segment_clearance(np.repeat(start[None], len(found), 0), core[found])
+    ok = clr >= 0.0
+    return found[ok][:k], clr[ok][:k]
+
+
+#: How far [m] inside what its start allows a drone's way out of the fleet's inflated zones
+#: keeps from them (:func:`_ways_out`): the start itself then clears them.
+_START_ROOM = 1e-9
+
+
 def _containing_triangle(points: np.ndarray, triangles: np.ndarray, p: np.ndarray) -> np.ndarray:
     """(P,) index of a triangle containing each point (-1 if none), by barycentric signs.
 
@@ -360,6 +388,9 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
         )
         if len(t) == 0:  # nothing near is visible: look farther
             t, clr = nearest_visible(starts[i], opt.start_neighbours, 64)
+        if len(t) == 0 and len(zones) and len(core):
+            t, clr = _ways_out(zones, core, starts[i], float(sc.drones[i].radius),
+                               r_drone + opt.margin, opt.start_neighbours)
         edge_src.append(np.full(len(t), start_nodes[i]))
         edge_dst.append(t)
         edge_clr.append(clr)

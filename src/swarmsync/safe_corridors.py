@@ -131,6 +131,11 @@ def _grow(
     return np.minimum(w0, np.maximum(lim, cap))
 
 
+#: How far [m] a segment's rectangle keeps inside the room it has from a zone it passes closer
+#: than the margin (:func:`build_corridors`), so that the zone blocks its growth.
+_TIGHT = 1e-6
+
+
 def build_corridors(
     paths: list[np.ndarray],
     radii: np.ndarray,
@@ -175,6 +180,15 @@ def build_corridors(
         cs = np.einsum("szd,sd->sz", rel, u)
         cw = np.einsum("szd,sd->sz", rel, nrm)
         r = zone_radii[None, :] + radii[owner][:, None] + margin
+        # A segment closer than the margin to a zone (the first leg of a drone that starts
+        # that close: the roadmap lets it out) grows its rectangle with the room it has: a
+        # circle that overlaps the segment itself would block no side.
+        ds = np.maximum(0.0, np.maximum(-cs, cs - length[:, None]))
+        room = np.hypot(ds, cw) - (zone_radii[None, :] + radii[owner][:, None])
+        tight = room < margin - _TIGHT
+        if tight.any():
+            r = np.where(tight, zone_radii[None, :] + radii[owner][:, None]
+                         + np.maximum(room - _TIGHT, 0.0), r)
         # Zones far from a segment can never block it within the caps: drop them per row.
         reach = max(opt.max_half_width, opt.max_extension) + r
         near = (cs > -reach) & (cs < length[:, None] + reach) & (np.abs(cw) < reach)
