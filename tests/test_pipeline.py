@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -113,6 +114,20 @@ def test_a_small_drone_beside_a_zone_in_a_fleet_of_large_ones_plans() -> None:
                       {"id": "large", "start": [30.0, 30.0], "radius": 3.0}],
            "goals": [{"id": "G", "position": [450, 450]}, {"id": "H", "position": [60, 450]}]}
     sc = ss.parse_scenario(doc)
+    plan = ss.plan(sc)
+    _check(sc, plan)
+
+
+def test_a_roadmap_split_by_overlapping_zones_is_joined() -> None:
+    """Overlapping zones split the roadmap's graph where free space is not split: drone D0
+    was refused as walled in.  The roadmap joins its part to the rest, through edges that
+    clear the inflated zones like every other."""
+    from swarmsync.roadmap import build_roadmap
+
+    sc = ss.load_scenario(Path(__file__).parent / "data" / "feasible" / "split_roadmap.json")
+    rm = build_roadmap(sc)
+    a, b = rm.nodes[rm.edges[:, 0]], rm.nodes[rm.edges[:, 1]]
+    assert np.all(rm.zones.segment_clearance(a, b) >= -1e-9)
     plan = ss.plan(sc)
     _check(sc, plan)
 

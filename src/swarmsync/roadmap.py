@@ -19,6 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from swarmsync._checks import check, real, whole
@@ -165,6 +167,71 @@ def _visible_pairs(
     clr = zones.segment_clearance(nodes[src], nodes[dst])
     ok = clr >= 0.0
     return src[ok], dst[ok], clr[ok]
+
+
+def _bridges(zones: ZoneSet, nodes: np.ndarray, n_core: int, goal_nodes: np.ndarray,
+             start_nodes: np.ndarray, src: np.ndarray,
+             dst: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Edges that join a start cut off from every goal (or a goal cut off from every start)
+    to the rest of the roadmap, or ``None`` when none is cut off.
+
+    Paths run through the core of the roadmap (its first ``n_core`` nodes: gap, centroid and
+    approach nodes; never through a start or a goal).  The roadmap joins only the nodes of
+    one triangle, and overlapping zones leave triangles without nodes: the core can split
+    where free space does not (of 300 random scenarios with overlapping zones, 19 drones
+    were refused as walled in that a flood fill of the free space, inflated as the roadmap
+    inflates, joined to their goals).  Each core node of a part that a cut-off start or
+    goal touches is joined to its ``_BRIDGE_NEIGHBOURS`` nearest core nodes of other parts
+    that it sees, round after round, until every start reaches a goal and every goal a
+    start, or no part can be joined.  A roadmap where they all do is unchanged.
+    """
+    src_all, dst_all, clr_all = [src], [dst], []
+    tree = cKDTree(nodes[:n_core]) if n_core else None
+    for _ in range(_BRIDGE_ROUNDS):
+        a, b = np.concatenate(src_all), np.concatenate(dst_all)
+        core = (a < n_core) & (b < n_core)
+        _, part = connected_components(
+            coo_matrix((np.ones(int(core.sum())), (a[core], b[core])), shape=(n_core, n_core)),
+            directed=False)
+        # the core parts each start and each goal touch (an edge joins it to a core node)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        touch = (lo < n_core) & (hi >= n_core)
+        end, at = hi[touch], part[lo[touch]]
+        starts_in = {int(v): set(at[end == v].tolist()) for v in start_nodes}
+        goals_in = {int(v): set(at[end == v].tolist()) for v in goal_nodes}
+        of_starts = set().union(*starts_in.values())
+        of_goals = set().union(*goals_in.values())
+        cut = set()
+        for parts in starts_in.values():
+            if parts and not parts & of_goals:
+                cut |= parts
+        for parts in goals_in.values():
+            if parts and not parts & of_starts:
+                cut |= parts
+        if not cut or tree is None:
+            break
+        mine = np.flatnonzero(np.isin(part, sorted(cut)))
+        _, near = tree.query(nodes[mine], k=min(n_core, _BRIDGE_NEIGHBOURS + 1))
+        near = np.asarray(near).reshape(len(mine), -1)
+        u, v = np.repeat(mine, near.shape[1]), near.ravel()
+        other = part[u] != part[v]
+        u, v = u[other], v[other]
+        clr = zones.segment_clearance(nodes[u], nodes[v]) if len(zones) else np.full(len(u), np.inf)
+        ok = clr >= 0.0
+        if not ok.any():
+            break
+        src_all.append(u[ok])
+        dst_all.append(v[ok])
+        clr_all.append(clr[ok])
+    if not clr_all:
+        return None
+    return np.concatenate(src_all[1:]), np.concatenate(dst_all[1:]), np.concatenate(clr_all)
+
+
+#: Nearest nodes each node of a cut-off part of the roadmap may be joined to
+#: (:func:`_bridges`), and most rounds of joining.
+_BRIDGE_NEIGHBOURS = 12
+_BRIDGE_ROUNDS = 8
 
 
 def _ways_out(zones: ZoneSet, core: np.ndarray, start: np.ndarray, radius: float,
@@ -396,6 +463,12 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
         edge_clr.append(clr)
 
     nodes_all = np.vstack([nodes_arr, goals, starts])
+    bridges = _bridges(zones, nodes_all, len(nodes_arr), goal_nodes, start_nodes,
+                       np.concatenate(edge_src), np.concatenate(edge_dst))
+    if bridges is not None:
+        edge_src.append(bridges[0])
+        edge_dst.append(bridges[1])
+        edge_clr.append(bridges[2])
     kind_all = np.concatenate(
         [*all_kinds, np.full(len(goals), NodeKind.GOAL, np.int8),
          np.full(len(starts), NodeKind.START, np.int8)]
