@@ -105,6 +105,20 @@ def test_a_drone_that_starts_within_the_margin_of_a_zone_plans(bearing: float,
     assert np.min(ss.verify_plan(sc, plan).min_clearance) >= room - 1e-6
 
 
+@pytest.mark.parametrize(("drones", "room"), [(1, 0.001), (1, 0.2), (3, 0.05)])
+def test_a_goal_within_the_margin_of_a_zone_is_reached(drones: int, room: float) -> None:
+    """A goal ``room`` from a zone inflated by the drones' radius (3 m): its approach legs
+    all started inside the roadmap's inflation (0.25 m more), and the goal was refused as
+    enclosed.  A lone drone arrives at the goal itself, that close to the zone."""
+    goal = np.array([200.0, 200.0]) + (40.0 + 3.0 + room) * np.array([np.cos(0.3), np.sin(0.3)])
+    sc = open_field([(30.0 + 10 * k, 30.0) for k in range(drones)], [tuple(goal)],
+                    zones=[(200.0, 200.0, 40.0)], bounds=(0, 0, 500, 500))
+    plan = ss.plan(sc)
+    _check(sc, plan)
+    if drones == 1:
+        assert np.min(ss.verify_plan(sc, plan).min_clearance) == pytest.approx(room, abs=1e-6)
+
+
 def test_a_small_drone_beside_a_zone_in_a_fleet_of_large_ones_plans() -> None:
     """The roadmap inflates the zones by the largest radius (3 m) plus the margin; a drone
     of 0.5 m that starts 2 m from a zone's edge meets its own contract, and was refused as

@@ -248,17 +248,24 @@ def _ways_out(zones: ZoneSet, core: np.ndarray, start: np.ndarray, radius: float
     it starts (and no closer than its radius); the corridors keep the same room
     (:func:`~swarmsync.safe_corridors.build_corridors`).
     """
-    room = np.linalg.norm(zones.centers - start, axis=1) - (zones.radii - inflation)
-    own = ZoneSet(zones.centers, zones.radii - inflation
-                  + np.clip(room - _START_ROOM, radius, inflation))
+    own = _room_zones(zones, start, radius, inflation)
     found = np.argsort(np.linalg.norm(core - start, axis=1), kind="stable")[: max(64, k)]
     clr = own.segment_clearance(np.repeat(start[None], len(found), 0), core[found])
     ok = clr >= 0.0
     return found[ok][:k], clr[ok][:k]
 
 
-#: How far [m] inside what its start allows a drone's way out of the fleet's inflated zones
-#: keeps from them (:func:`_ways_out`): the start itself then clears them.
+def _room_zones(zones: ZoneSet, point: np.ndarray, least: float, inflation: float) -> ZoneSet:
+    """``zones`` (inflated by ``inflation``) inflated instead only as far as ``point`` allows:
+    by what it has from each, never less than ``least`` and never more than ``inflation``
+    (legs from a start or to a goal that lies inside the fleet's inflated zones)."""
+    room = np.linalg.norm(zones.centers - point, axis=1) - (zones.radii - inflation)
+    return ZoneSet(zones.centers, zones.radii - inflation
+                   + np.clip(room - _START_ROOM, least, inflation))
+
+
+#: How far [m] inside what its start (or goal) allows a leg out of the fleet's inflated zones
+#: keeps from them (:func:`_room_zones`): the start itself then clears them.
 _START_ROOM = 1e-9
 
 
@@ -361,14 +368,19 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
     all_nodes = [core]
     all_kinds = list(kinds)
     ring_of_goal: list[np.ndarray] = []
+    legs_of_goal: list[ZoneSet] = []
     for gi, g in enumerate(sc.goals):
         dist = max(opt.approach_distance * g.arrival_radius, 20.0)
         ang = 2 * np.pi * np.arange(opt.approach_bearings) / opt.approach_bearings
         ring = goals[gi] + dist * np.column_stack([np.cos(ang), np.sin(ang)])
         ok = _inside(ring, bounds)
+        legs = zones  # what the approach legs keep clear of
         if len(zones):
+            if zones.point_clearance(goals[gi])[0] < 0:  # a goal closer than the margin
+                legs = _room_zones(zones, goals[gi], r_drone, r_drone + opt.margin)
             ok &= zones.point_clearance(ring) >= 0
-            ok &= zones.segment_clearance(np.repeat(goals[gi][None], len(ring), 0), ring) >= 0
+            ok &= legs.segment_clearance(np.repeat(goals[gi][None], len(ring), 0), ring) >= 0
+        legs_of_goal.append(legs)
         idx = n_v + np.arange(ok.sum())
         all_nodes.append(ring[ok])
         all_kinds.append(np.full(int(ok.sum()), NodeKind.APPROACH, dtype=np.int8))
@@ -425,7 +437,8 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
         nb, clr = nb[far][: opt.goal_neighbours], clr[far][: opt.goal_neighbours]
         ring = ring_of_goal[gi]
         rclr = (
-            zones.segment_clearance(np.repeat(goals[gi][None], len(ring), 0), nodes_arr[ring])
+            legs_of_goal[gi].segment_clearance(np.repeat(goals[gi][None], len(ring), 0),
+                                               nodes_arr[ring])
             if len(ring)
             else np.zeros(0)
         )
