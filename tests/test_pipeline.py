@@ -133,17 +133,19 @@ def test_a_small_drone_beside_a_zone_in_a_fleet_of_large_ones_plans() -> None:
 
 
 def test_a_roadmap_split_by_overlapping_zones_is_joined() -> None:
-    """Overlapping zones split the roadmap's graph where free space is not split: drone D0
-    was refused as walled in.  The roadmap joins its part to the rest, through edges that
-    clear the inflated zones like every other."""
+    """Overlapping zones split the roadmap's graph where free space is not split: a drone
+    was refused as walled in.  The roadmap joins its part to the rest (nodes in sight of
+    each other, or waypoints through a passage no node sees), through edges that clear the
+    inflated zones like every other."""
     from swarmsync.roadmap import build_roadmap
 
-    sc = ss.load_scenario(Path(__file__).parent / "data" / "feasible" / "split_roadmap.json")
-    rm = build_roadmap(sc)
-    a, b = rm.nodes[rm.edges[:, 0]], rm.nodes[rm.edges[:, 1]]
-    assert np.all(rm.zones.segment_clearance(a, b) >= -1e-9)
-    plan = ss.plan(sc)
-    _check(sc, plan)
+    for name in ("split_roadmap.json", "narrow_passage.json"):
+        sc = ss.load_scenario(Path(__file__).parent / "data" / "feasible" / name)
+        rm = build_roadmap(sc)
+        a, b = rm.nodes[rm.edges[:, 0]], rm.nodes[rm.edges[:, 1]]
+        assert np.all(rm.zones.segment_clearance(a, b) >= -1e-9)
+        plan = ss.plan(sc)
+        _check(sc, plan)
 
 
 def test_several_drones_per_goal_arrive_apart_from_distinct_directions() -> None:
