@@ -963,6 +963,31 @@ def test_a_pair_to_blame_is_told_where_it_cannot_pass(monkeypatch: pytest.Monkey
             "to pass; tried: attempt one") in err
 
 
+def test_the_place_of_a_pair_that_cannot_pass_is_where_its_reference_flights_are(
+        monkeypatch: pytest.MonkeyPatch, paper: ss.Scenario, paper_result: Any) -> None:
+    """Given the attempt's reference flights, the place is where the pair flies in the
+    pieces blamed (the median of its control points' means there), not the middle of
+    its corridors: a first corridor can run hundreds of metres past the drones."""
+    import swarmsync.pipeline as pl
+
+    rel, grid, prob = paper_result.relative, paper_result.grid, paper_result.problem
+    ref = paper_result.initial
+    # the row whose pair's reference is furthest from its corridors' middle
+    far = [np.linalg.norm(pl._middle(prob, grid, [int(a), int(b)], [int(k)] * 2)
+                          - pl._middle(prob, grid, [int(a), int(b)], [int(k)] * 2, ref))
+           for a, b, k in zip(rel.i, rel.j, rel.piece, strict=True)]
+    m = int(np.argmax(far))
+    assert far[m] > 5.0
+    monkeypatch.setattr(pl, "_elastic_blame", lambda *args: [m])
+    err = str(pl._infeasible(paper, ["attempt one"],
+                             pl._Failure(prob, rel, grid, [], reference=ref),
+                             pl.PlannerOptions()))
+    x, y = (float(v) for v in err.split("around (")[1].split(")")[0].split(", "))
+    i, j, k = int(rel.i[m]), int(rel.j[m]), int(rel.piece[m])
+    at = np.median([ref[i, k].mean(axis=0), ref[j, k].mean(axis=0)], axis=0)
+    assert (x, y) == (round(float(at[0])), round(float(at[1])))
+
+
 def test_a_place_near_one_zone_or_none_is_worded_so() -> None:
     """With one keep-out zone the place is "next to" it; with none, the point alone."""
     import swarmsync.pipeline as pl

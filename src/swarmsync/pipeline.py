@@ -437,6 +437,7 @@ class _Failure:
     lonely: list[int]
     group: list[int] | None = None
     stalled: bool = False
+    reference: np.ndarray | None = None  # (N, K, m, 2) the attempt's reference flights
 
 
 #: The stages timed in ``stats["stage_seconds"]`` (every key is always present).
@@ -1453,7 +1454,8 @@ class _Planner:
                 ladder.failed(f"drones {_names([ids[d] for d in group])} {why} on "
                               f"{_attempt_label(grid, timing, from_flights)}", grid,
                               flights=initial, suspects=frozenset(group),
-                              failure=_Failure(prob, rel_dec, grid, [], group))
+                              failure=_Failure(prob, rel_dec, grid, [], group,
+                                               reference=initial))
                 return None
         if cps is None:
             cps, rel = _solve_lazily(prob, rel, deferred, opt, clock, log)
@@ -1461,7 +1463,8 @@ class _Planner:
                 decomposition = replace(decomposition, fallback=True)
         if cps is None:
             ladder.failed(f"joint program not solved on {_attempt_label(grid, timing)}", grid,
-                          suspects=frozenset(), failure=_Failure(prob, rel, grid, []))
+                          suspects=frozenset(),
+                          failure=_Failure(prob, rel, grid, [], reference=initial))
             return None
         for _ in range(opt.relinearise):
             rel2 = build_relative_constraints(cps, sc.drone_radii, corners, sc.bounds, opt.rsfc,
@@ -1856,7 +1859,8 @@ def _infeasible(sc: Scenario, attempts: list[str],
         # the diagnosis (within its time limit) singles out no pair: the group is the answer
         names = [sc.drones[d].id for d in failure.group]
         return error(f"drones {_names(names)} cannot all be separated (no single pair to "
-                     f"blame){_where_they_meet(sc, prob, rel, grid)}", "joint_qp", "separation",
+                     f"blame){_where_they_meet(sc, prob, rel, grid, failure.reference)}",
+                     "joint_qp", "separation",
                      names)
     if not blamed:
         return error("no feasible joint trajectory", "joint_qp", "separation")
@@ -1865,15 +1869,22 @@ def _infeasible(sc: Scenario, attempts: list[str],
     pk = sorted(int(rel.piece[b]) for b in blamed if int(rel.i[b]) == i and int(rel.j[b]) == j)
     t0, t1 = grid.breaks[pk[0]], grid.breaks[pk[-1] + 1]
     piece = f"piece {pk[0]}" if len(pk) == 1 else f"pieces {pk[0]}-{pk[-1]}"
-    where = _around(sc, _middle(prob, grid, [i] * len(pk) + [j] * len(pk), pk * 2))
+    where = _around(sc, _middle(prob, grid, [i] * len(pk) + [j] * len(pk), pk * 2,
+                                failure.reference))
     return error(f"drones {sc.drones[i].id} and {sc.drones[j].id} cannot be separated in "
                  f"{piece} (t = {t0:.1f}-{t1:.1f} s){where}: their corridors leave no room to "
                  "pass", "joint_qp", "separation", [sc.drones[i].id, sc.drones[j].id])
 
 
-def _middle(prob: TrajectoryProblem, grid: TimeGrid, drones: list[int],
-            pieces: list[int]) -> np.ndarray:
-    """The median of the centres of the corridors of ``drones[m]`` in ``pieces[m]``."""
+def _middle(prob: TrajectoryProblem, grid: TimeGrid, drones: list[int], pieces: list[int],
+            reference: np.ndarray | None = None) -> np.ndarray:
+    """The median of where ``drones[m]`` fly in ``pieces[m]``: in their ``reference`` flights
+    ((N, K, m, 2) control points) when given, else at the centres of their corridors (a
+    corridor runs the length of a path's segment: a first one of a few hundred metres put
+    two drones that cannot be separated at their starts 160 m from them)."""
+    if reference is not None:
+        return np.median([reference[d, k].mean(axis=0)
+                          for d, k in zip(drones, pieces, strict=True)], axis=0)
     return np.median([prob.corridors[d].corners[grid.segment[d][k]].mean(axis=0)
                       for d, k in zip(drones, pieces, strict=True)], axis=0)
 
@@ -1894,12 +1905,13 @@ def _around(sc: Scenario, point: np.ndarray) -> str:
 
 
 def _where_they_meet(sc: Scenario, prob: TrajectoryProblem, rel: RelativeConstraints,
-                     grid: TimeGrid) -> str:
+                     grid: TimeGrid, reference: np.ndarray | None = None) -> str:
     """Where and when the drones of relative constraints ``rel`` (fleet indices) come too
     close in their reference flights, for a message: ``" where their corridors meet at
     t = a-b s around (x, y) m, between keep-out zones Z3 and Z17"`` (the middle 80 % of
-    those times, the middle of their corridors there and the zones nearest it,
-    :func:`_around`), or ``""`` when the reference breaks none of them.  A group too large
+    those times, where their ``reference`` flights are then, or the middle of their
+    corridors without them (:func:`_middle`), and the zones nearest it, :func:`_around`),
+    or ``""`` when the reference breaks none of them.  A group too large
     for a single pair to blame is a crowd, and the map shows it there."""
     if rel.reference_margin is None:
         return ""
@@ -1907,7 +1919,8 @@ def _where_they_meet(sc: Scenario, prob: TrajectoryProblem, rel: RelativeConstra
     if not len(breached):
         return ""
     pieces = breached.piece.tolist()
-    middle = _middle(prob, grid, breached.i.tolist() + breached.j.tolist(), pieces * 2)
+    middle = _middle(prob, grid, breached.i.tolist() + breached.j.tolist(), pieces * 2,
+                     reference)
     first, last = np.quantile(breached.piece, [0.1, 0.9])
     t0, t1 = grid.breaks[int(first)], grid.breaks[int(last) + 1]
     return f" where their corridors meet at t = {t0:.0f}-{t1:.0f} s{_around(sc, middle)}"
