@@ -151,7 +151,9 @@ def build_corridors(
     ----------
     paths:
         Per drone, a (P_i, 2) polyline [m] whose segments are clear of the zones inflated by
-        ``radii[i] + margin``.
+        ``radii[i] + margin``, or by ``radii[i]`` plus what room they have where that is
+        less (a first leg from a start closer than the margin): a rectangle then keeps that
+        room.
     radii:
         (N,) drone safety radii [m].
     zone_centers, zone_radii:
