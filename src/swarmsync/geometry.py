@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["ZoneSet", "point_segment_distance", "segment_clearance", "segment_distance"]
+__all__ = ["ZoneSet", "point_segment_distance", "segment_clearance", "segment_distance",
+           "string_pull"]
 
 
 def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -151,3 +152,18 @@ class ZoneSet:
             dist, _ = tree.query(mid[far])
             out[far] = dist - half[far] - rmax
         return out
+
+
+def string_pull(zones: ZoneSet, points: np.ndarray, last: int | None = None) -> np.ndarray:
+    """Indices of the points of polyline ``points`` (P, 2) that string pulling keeps up to
+    ``points[last]`` (default the last point): from each kept point the farthest one up to
+    ``last`` in clear sight of it (the next one when none is), vectorised over the
+    candidates."""
+    last = len(points) - 1 if last is None else last
+    out, i = [0], 0
+    while i < last:
+        cand = np.arange(last, i, -1)
+        clr = zones.segment_clearance(np.repeat(points[i][None], len(cand), 0), points[cand])
+        i = int(cand[np.argmax(clr >= 0)]) if np.any(clr >= 0) else i + 1
+        out.append(i)
+    return np.asarray(out)

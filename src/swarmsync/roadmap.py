@@ -26,7 +26,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from swarmsync._checks import check, real, whole
-from swarmsync.geometry import ZoneSet, segment_clearance
+from swarmsync.geometry import ZoneSet, segment_clearance, string_pull
 from swarmsync.scenario import Scenario
 
 __all__ = ["MAX_MARGIN", "NodeKind", "Roadmap", "RoadmapOptions", "build_roadmap"]
@@ -197,10 +197,12 @@ def _cut_parts(n_core: int, goal_nodes: np.ndarray, start_nodes: np.ndarray, a: 
 
 
 def _bridges(zones: ZoneSet, nodes: np.ndarray, n_core: int, goal_nodes: np.ndarray,
-             start_nodes: np.ndarray, src: np.ndarray,
-             dst: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+             start_nodes: np.ndarray, src: np.ndarray, dst: np.ndarray,
+             ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+                        tuple[np.ndarray, list[int], list[int]]]:
     """Edges that join a start cut off from every goal (or a goal cut off from every start)
-    to the rest of the roadmap, or ``None`` when none is cut off.
+    to the rest of the roadmap (``None`` when none is cut off), and :func:`_cut_parts` of
+    the roadmap with them.
 
     Paths run through the core of the roadmap (its first ``n_core`` nodes: gap, centroid and
     approach nodes; never through a start or a goal).  The roadmap joins only the nodes of
@@ -214,12 +216,13 @@ def _bridges(zones: ZoneSet, nodes: np.ndarray, n_core: int, goal_nodes: np.ndar
     """
     src_all, dst_all, clr_all = [src], [dst], []
     tree = cKDTree(nodes[:n_core]) if n_core else None
-    for _ in range(_BRIDGE_ROUNDS):
-        part, cut, _ = _cut_parts(n_core, goal_nodes, start_nodes, np.concatenate(src_all),
-                                  np.concatenate(dst_all))
-        if not cut or tree is None:
+    for round_ in range(_BRIDGE_ROUNDS + 1):
+        parts = _cut_parts(n_core, goal_nodes, start_nodes, np.concatenate(src_all),
+                           np.concatenate(dst_all))
+        part, cut, _ = parts
+        if not cut or tree is None or round_ == _BRIDGE_ROUNDS:
             break
-        mine = np.flatnonzero(np.isin(part, sorted(cut)))
+        mine = np.flatnonzero(np.isin(part, cut))
         _, near = tree.query(nodes[mine], k=min(n_core, _BRIDGE_NEIGHBOURS + 1))
         near = np.asarray(near).reshape(len(mine), -1)
         u, v = np.repeat(mine, near.shape[1]), near.ravel()
@@ -233,8 +236,9 @@ def _bridges(zones: ZoneSet, nodes: np.ndarray, n_core: int, goal_nodes: np.ndar
         dst_all.append(v[ok])
         clr_all.append(clr[ok])
     if not clr_all:
-        return None
-    return np.concatenate(src_all[1:]), np.concatenate(dst_all[1:]), np.concatenate(clr_all)
+        return None, parts
+    return (np.concatenate(src_all[1:]), np.concatenate(dst_all[1:]),
+            np.concatenate(clr_all)), parts
 
 
 def _passages(zones: ZoneSet, core: np.ndarray, part: np.ndarray, cut: list[int],
@@ -303,24 +307,12 @@ def _passages(zones: ZoneSet, core: np.ndarray, part: np.ndarray, cut: list[int]
         cells = np.asarray(chain)
         points = np.vstack([core[target], np.column_stack([xs[cells // ny], ys[cells % ny]]),
                             core[source]])
-        points = _pulled(zones, points)
+        points = points[string_pull(zones, points)]
         ids = [target, *(len(core) + len(new) + k for k in range(len(points) - 2)), source]
         new.extend(points[1:-1])
         edges.extend(itertools.pairwise(ids))
     return (np.asarray(new, dtype=float).reshape(-1, 2),
             np.asarray(edges, dtype=np.int64).reshape(-1, 2))
-
-
-def _pulled(zones: ZoneSet, points: np.ndarray) -> np.ndarray:
-    """``points`` with the turns string pulling keeps: from each kept point, the farthest
-    one in clear sight of it (the next one at least)."""
-    out, i = [0], 0
-    while i < len(points) - 1:
-        cand = np.arange(len(points) - 1, i, -1)
-        clr = zones.segment_clearance(np.repeat(points[i][None], len(cand), 0), points[cand])
-        i = int(cand[np.argmax(clr >= 0)]) if (clr >= 0).any() else i + 1
-        out.append(i)
-    return points[np.asarray(out)]
 
 
 #: Most cells of the raster that :func:`_passages` searches.
@@ -575,8 +567,9 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
         edge_clr.append(clr)
 
     nodes_all = np.vstack([nodes_arr, goals, starts])
-    bridges = _bridges(zones, nodes_all, len(nodes_arr), goal_nodes, start_nodes,
-                       np.concatenate(edge_src), np.concatenate(edge_dst))
+    n_core = len(nodes_arr)
+    bridges, (part, cut, joined) = _bridges(zones, nodes_all, n_core, goal_nodes, start_nodes,
+                                            np.concatenate(edge_src), np.concatenate(edge_dst))
     if bridges is not None:
         edge_src.append(bridges[0])
         edge_dst.append(bridges[1])
@@ -587,8 +580,6 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
     )
     edges = np.column_stack([np.concatenate(edge_src), np.concatenate(edge_dst)]).astype(np.int64)
     clr_all = np.concatenate(edge_clr)
-    n_core = len(nodes_arr)
-    part, cut, joined = _cut_parts(n_core, goal_nodes, start_nodes, edges[:, 0], edges[:, 1])
     if cut and joined and len(zones):
         # no node of a cut-off part sees another part: waypoints through free space
         added, links = _passages(zones, nodes_arr, part, cut, joined, bounds)

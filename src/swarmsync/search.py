@@ -31,6 +31,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from swarmsync._checks import check, positive, real, whole
+from swarmsync.geometry import string_pull
 from swarmsync.roadmap import NodeKind, Roadmap
 
 __all__ = [
@@ -248,17 +249,8 @@ def shorten_path(rm: Roadmap, points: np.ndarray, keep_last: int = 1) -> np.ndar
     last = len(pts) - 1 - keep_last
     if last <= 1:
         return pts
-    out = [0]
-    i = 0
-    while i < last:
-        # Farthest j reachable in a straight line from i (vectorised over candidates).
-        cand = np.arange(last, i, -1)
-        clr = rm.zones.segment_clearance(np.repeat(pts[i][None], len(cand), 0), pts[cand])
-        j = int(cand[np.argmax(clr >= 0)]) if np.any(clr >= 0) else i + 1
-        out.append(j)
-        i = j
-    out.extend(range(last + 1, len(pts)))
-    return pts[np.asarray(out)]
+    kept = string_pull(rm.zones, pts, last)
+    return pts[np.concatenate([kept, np.arange(last + 1, len(pts))])]
 
 
 #: A re-routed path may be at most this share of the fleet's longest path: the common arrival
