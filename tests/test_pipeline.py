@@ -15,6 +15,8 @@ import swarmsync as ss
 from factories import as_solves, lane_queue, open_field
 from swarmsync.errors import InfeasiblePlanError, NoPathError
 from swarmsync.generate import FAMILIES, generate_scenario
+from swarmsync.geometry import ZoneSet
+from swarmsync.roadmap import RoadmapOptions
 
 
 def _check(sc: ss.Scenario, plan: ss.Plan) -> None:
@@ -146,6 +148,50 @@ def test_a_roadmap_split_by_overlapping_zones_is_joined() -> None:
         assert np.all(rm.zones.segment_clearance(a, b) >= -1e-9)
         plan = ss.plan(sc)
         _check(sc, plan)
+
+
+def test_a_gap_only_the_small_drones_fit_carries_them_alone() -> None:
+    """A wall of overlapping zones with one gap of 3 m: the roadmap, inflated by the largest
+    radius (3 m) plus the margin, shut it, and the 0.5 m drone behind it was refused as
+    walled in.  A narrow passage now carries the drones it fits, and no others."""
+    from swarmsync.roadmap import build_roadmap
+    from swarmsync.search import drone_classes
+
+    path = Path(__file__).parent / "data" / "feasible" / "mixed_radii_gap.json"
+    sc = ss.load_scenario(path)
+    rm = build_roadmap(sc)
+    assert rm.narrow and rm.fits is not None
+    narrow = np.isfinite(rm.fits)
+    # each narrow edge clears the zones by what it claims to carry plus the margin, exactly
+    a, b = rm.nodes[rm.edges[narrow, 0]], rm.nodes[rm.edges[narrow, 1]]
+    bare = ZoneSet.inflated(sc.zone_centers, sc.zone_radii, RoadmapOptions().margin)
+    assert np.allclose(bare.segment_clearance(a, b), rm.fits[narrow])
+    assert np.all((rm.fits[narrow] >= 0.5) & (rm.fits[narrow] < 3.0))
+    # every other edge clears the zones inflated for the whole fleet
+    a, b = rm.nodes[rm.edges[~narrow, 0]], rm.nodes[rm.edges[~narrow, 1]]
+    assert np.all(rm.zones.segment_clearance(a, b) >= -1e-9)
+    classes = drone_classes(rm)
+    assert [list(members) for members, _ in classes] == [[1], [0]]  # large first
+    plan = ss.plan(sc)
+    _check(sc, plan)
+    # the small drone crosses the wall (x = 100) in the gap, 95 + 10 < y < 118 - 10
+    small = plan.drone("small").trajectory
+    t = np.linspace(0.0, plan.arrival_time, 4001)
+    p = small.evaluate(t)
+    k = int(np.argmax(p[:, 0] >= 100.0))
+    assert p[0, 0] < 100.0 <= p[-1, 0] and 105.5 < p[k, 1] < 107.5
+
+
+def test_a_drone_larger_than_the_gap_is_still_walled_in() -> None:
+    """The passage of the small drones carries no larger drone: one behind the wall that
+    does not fit its 3 m gap with the margin (1.4 m: 2 x 1.65 > 3) is refused, named."""
+    path = Path(__file__).parent / "data" / "feasible" / "mixed_radii_gap.json"
+    doc = json.loads(path.read_text())
+    doc["drones"].append({"id": "middle", "start": [50.0, 60.0], "radius": 1.4})
+    doc["goals"].append({"id": "K", "position": [160, 60]})
+    with pytest.raises(NoPathError, match="drone middle is walled in") as err:
+        ss.plan(ss.parse_scenario(doc))
+    assert err.value.drone == "middle"
 
 
 def test_several_drones_per_goal_arrive_apart_from_distinct_directions() -> None:

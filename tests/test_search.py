@@ -10,7 +10,15 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from swarmsync.roadmap import build_roadmap
-from swarmsync.search import astar, edge_costs, extract_path, search_paths, shorten_path
+from swarmsync.search import (
+    SearchOptions,
+    astar,
+    edge_costs,
+    extract_path,
+    search_paths,
+    shorten_path,
+    spread_paths,
+)
 
 
 def _random_graph(seed: int, n: int = 60) -> tuple[np.ndarray, csr_matrix]:
@@ -145,3 +153,36 @@ def test_paths_under_the_crowd_limit_or_with_no_rounds_stay_the_shortest(crowded
         paths, moved = spread_paths(rm, table, asg.goal, asg.slot, opt)
         assert moved == 0
         assert all(np.array_equal(a, b) for a, b in zip(paths, shortest, strict=True))
+
+
+def test_paths_of_a_mixed_fleet_take_only_the_edges_that_carry_each_drone() -> None:
+    """A narrow passage (``Roadmap.fits``) carries the small drone behind a wall; every path,
+    shortest or spread, of every drone uses only edges that carry it, and the path table's
+    costs are those of the paths it gives (edge costs, then the approach leg's length)."""
+    from pathlib import Path
+
+    import swarmsync as ss
+
+    sc = ss.load_scenario(Path(__file__).parent / "data" / "feasible" / "mixed_radii_gap.json")
+    rm = build_roadmap(sc)
+    table = search_paths(rm)
+    assert rm.fits is not None
+    fits = {(int(u), int(v)): float(f) for (u, v), f in zip(rm.edges, rm.fits, strict=True)}
+    cost = dict(zip(map(tuple, rm.edges.tolist()), edge_costs(rm).tolist(), strict=True))
+    goal = np.zeros(len(sc.drones), np.int64)
+    for d, drone in enumerate(sc.drones):
+        for g in range(len(sc.goals)):
+            for a in range(len(rm.approach[g])):
+                path = extract_path(rm, table, d, g, a)
+                hops = [(min(h), max(h)) for h in itertools.pairwise(path.tolist())]
+                assert all(fits[h] >= drone.radius for h in hops)
+                leg = float(np.linalg.norm(rm.nodes[path[-1]] - rm.nodes[path[-2]]))
+                assert table.cost[g][d, a] == pytest.approx(sum(cost[h] for h in hops[:-1])
+                                                            + leg)  # the goal leg: its length
+        goal[d] = int(np.argmin([table.cost[g][d].min() for g in range(len(sc.goals))]))
+    assert np.all(np.isfinite([table.cost[g][d].min() for g in range(2) for d in range(2)]))
+    slot = np.array([int(np.argmin(table.cost[goal[d]][d])) for d in range(len(sc.drones))])
+    spread, _ = spread_paths(rm, table, goal, slot, SearchOptions(crowd_limit=1))
+    for d, path in enumerate(spread):
+        hops = [(min(h), max(h)) for h in itertools.pairwise(path.tolist())]
+        assert all(fits[h] >= sc.drones[d].radius for h in hops)

@@ -790,16 +790,24 @@ def _raise_enclosure(sc: Scenario, rm: Roadmap, reach: np.ndarray) -> None:
     """Name what is walled in: a goal or a start, and the zones of the wall.
 
     The roadmap's connected components tell which: the largest component is the open world;
-    a start or goal outside it is enclosed.  The wall is every zone nearer to the enclosed
-    point than the nearest node of the open world.
+    a start or goal outside it is enclosed (for a start, in the graph of the edges that carry
+    its drone, ``Roadmap.fits``).  The wall is every zone nearer to the enclosed point than
+    the nearest node of the open world.
     """
     n_nodes = rm.n_nodes
-    adj = csr_matrix((np.ones(len(rm.edges)), (rm.edges[:, 0], rm.edges[:, 1])),
-                     shape=(n_nodes, n_nodes))
-    _, label = connected_components(adj, directed=False)
-    main = np.bincount(label).argmax()
 
-    def wall(p: np.ndarray) -> list[str]:
+    def components(radius: float | None) -> tuple[np.ndarray, int]:
+        """Each node's component, of the edges that carry a drone of ``radius`` (``None``:
+        every edge), and the largest component."""
+        carry = None if radius is None else rm.usable(radius)
+        e = rm.edges if carry is None else rm.edges[carry]
+        adj = csr_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_nodes, n_nodes))
+        _, lab = connected_components(adj, directed=False)
+        return lab, int(np.bincount(lab).argmax())
+
+    label, main = components(None)
+
+    def wall(p: np.ndarray, label: np.ndarray = label, main: int = main) -> list[str]:
         if len(rm.zones) == 0:
             return []
         outside = rm.nodes[label == main]
@@ -839,7 +847,7 @@ def _raise_enclosure(sc: Scenario, rm: Roadmap, reach: np.ndarray) -> None:
             )
     for d in range(len(sc.drones)):
         if not reach[d].any():
-            zones = wall(sc.starts[d])
+            zones = wall(sc.starts[d], *components(float(sc.drones[d].radius)))
             raise NoPathError(
                 f"drone {sc.drones[d].id} is walled in by zones {', '.join(zones)}: no gap "
                 "wider than the drone leads out; move its start or shrink those zones",

@@ -8,6 +8,11 @@ a node at its centroid when that point is free, which keeps triangles with one b
 connected.  Nodes of one triangle connect to each other where the straight connection clears
 every inflated zone (exact segment-circle distance).
 
+The zones are inflated by the fleet's largest radius plus a margin, so one roadmap serves
+every drone.  Where the radii differ, that shuts a gap that only the smaller drones fit;
+where a start or a goal would be cut off by it, a *narrow passage* that carries only the
+drones it fits joins it again (:attr:`Roadmap.fits`; :func:`build_roadmap`).
+
 Beyond the paper, each goal gets a ring of *approach nodes* (``approach_bearings`` directions at
 ``approach_distance`` from it) in addition to its nearest visible roadmap nodes: these are the
 approach directions that drones sharing a goal choose from.  Starts connect to the visible nodes
@@ -100,7 +105,8 @@ class Roadmap:
     length:
         (E,) edge lengths [m].
     clearance:
-        (E,) clearance [m] of each edge from the inflated zones (>= 0).
+        (E,) clearance [m] of each edge from the inflated zones: >= 0, except on the edges
+        of narrow passages (see ``fits``).
     start_nodes, goal_nodes:
         (N,) and (G,) node indices of drone starts and goals.
     approach:
@@ -109,6 +115,15 @@ class Roadmap:
         The inflated keep-out zones used (radius + max drone radius + margin).
     points, triangles:
         The triangulated points (P, 2) and triangles (T, 3), for figures.
+    fits:
+        (E,) largest drone radius [m] each edge may carry: ``inf`` on every edge that clears
+        the inflated zones (it carries every drone), less on the edges of *narrow passages*,
+        which only drones smaller than the largest fit (added only where a start or a goal
+        is cut off from the rest of the roadmap otherwise; see :func:`build_roadmap`).
+        ``None``: ``inf`` everywhere.
+    drone_radii:
+        (N,) radius [m] of each drone, whose start is ``start_nodes[i]``; ``None`` when no
+        edge is narrow.
     """
 
     nodes: np.ndarray
@@ -122,10 +137,25 @@ class Roadmap:
     zones: ZoneSet
     points: np.ndarray
     triangles: np.ndarray
+    fits: np.ndarray | None = None
+    drone_radii: np.ndarray | None = None
 
     @property
     def n_nodes(self) -> int:
         return len(self.nodes)
+
+    def usable(self, radius: float) -> np.ndarray | None:
+        """(E,) whether each edge carries a drone of ``radius`` [m]; ``None`` when every
+        edge does."""
+        if self.fits is None or bool((self.fits >= radius).all()):
+            return None
+        return self.fits >= radius
+
+    @property
+    def narrow(self) -> bool:
+        """Whether some edge does not carry some drone (a narrow passage, ``fits``)."""
+        return (self.fits is not None and self.drone_radii is not None
+                and bool((self.fits < float(self.drone_radii.max())).any()))
 
 
 def _boundary_points(bounds: tuple[float, float, float, float], spacing: float) -> np.ndarray:
@@ -171,11 +201,38 @@ def _visible_pairs(
     return src[ok], dst[ok], clr[ok]
 
 
+@dataclass(frozen=True)
+class _Parts:
+    """The parts (connected components) of a roadmap's core graph, and which of them its
+    starts and goals touch.
+
+    Attributes
+    ----------
+    part:
+        (V_core,) the part of each core node.
+    cut:
+        The parts that a start cut off from every goal, or a goal cut off from every start,
+        touches (a start's parts and a goal's are cut off when no part touches both).
+    of_starts, of_goals:
+        The parts that some start touches, and some goal.
+    """
+
+    part: np.ndarray
+    cut: list[int]
+    of_starts: set[int]
+    of_goals: set[int]
+
+    def ways(self, parts: list[int]) -> list[tuple[int, list[int]]]:
+        """Each of ``parts`` (cut off) with the parts a way out of it should reach: those a
+        goal touches for a part a start touches, else those a start touches."""
+        return [(p, sorted((self.of_goals if p in self.of_starts else self.of_starts) - {p}))
+                for p in parts]
+
+
 def _cut_parts(n_core: int, goal_nodes: np.ndarray, start_nodes: np.ndarray, a: np.ndarray,
-               b: np.ndarray) -> tuple[np.ndarray, list[int], list[int]]:
-    """The part of the core graph (its first ``n_core`` nodes) each core node is in, the
-    parts that a start cut off from every goal, or a goal cut off from every start, touches,
-    and the other parts that a start or a goal touches (edges ``a``-``b``)."""
+               b: np.ndarray) -> _Parts:
+    """The :class:`_Parts` of the core graph (the first ``n_core`` nodes) of edges
+    ``a``-``b``."""
     core = (a < n_core) & (b < n_core)
     _, part = connected_components(
         coo_matrix((np.ones(int(core.sum())), (a[core], b[core])), shape=(n_core, n_core)),
@@ -193,13 +250,12 @@ def _cut_parts(n_core: int, goal_nodes: np.ndarray, start_nodes: np.ndarray, a: 
     for parts in goals_in:
         if parts and not parts & of_starts:
             cut |= parts
-    return part, sorted(cut), sorted((of_starts | of_goals) - cut)
+    return _Parts(part, sorted(cut), of_starts, of_goals)
 
 
 def _bridges(zones: ZoneSet, nodes: np.ndarray, n_core: int, goal_nodes: np.ndarray,
              start_nodes: np.ndarray, src: np.ndarray, dst: np.ndarray,
-             ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray] | None,
-                        tuple[np.ndarray, list[int], list[int]]]:
+             ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray] | None, _Parts]:
     """Edges that join a start cut off from every goal (or a goal cut off from every start)
     to the rest of the roadmap (``None`` when none is cut off), and :func:`_cut_parts` of
     the roadmap with them.
@@ -219,7 +275,7 @@ def _bridges(zones: ZoneSet, nodes: np.ndarray, n_core: int, goal_nodes: np.ndar
     for round_ in range(_BRIDGE_ROUNDS + 1):
         parts = _cut_parts(n_core, goal_nodes, start_nodes, np.concatenate(src_all),
                            np.concatenate(dst_all))
-        part, cut, _ = parts
+        part, cut = parts.part, parts.cut
         if not cut or tree is None or round_ == _BRIDGE_ROUNDS:
             break
         mine = np.flatnonzero(np.isin(part, cut))
@@ -241,19 +297,20 @@ def _bridges(zones: ZoneSet, nodes: np.ndarray, n_core: int, goal_nodes: np.ndar
             np.concatenate(clr_all)), parts
 
 
-def _passages(zones: ZoneSet, core: np.ndarray, part: np.ndarray, cut: list[int],
-              joined: list[int], bounds: tuple[float, float, float, float],
+def _passages(zones: ZoneSet, core: np.ndarray, part: np.ndarray,
+              cut: list[tuple[int, list[int]]], bounds: tuple[float, float, float, float],
               ) -> tuple[np.ndarray, np.ndarray]:
-    """Waypoints through free space from each cut-off part of the core graph to a part of
-    ``joined`` (parts a start or a goal touches), where no node of one sees a node of the
-    other (:func:`_bridges` found none): (P, 2) new nodes, and (E, 2) edges between them and
-    core nodes (new node ``j`` is ``len(core) + j``).
+    """Waypoints through free space from each cut-off part ``p`` of the core graph to one of
+    its parts ``to`` (``cut`` holds the pairs ``(p, to)``; for the whole fleet, the parts a
+    start or a goal touches), where no node of one sees a node of the other (:func:`_bridges`
+    found none): (P, 2) new nodes, and (E, 2) edges between them and core nodes (new node
+    ``j`` is ``len(core) + j``).
 
     A raster of the world (at most ``_PASSAGE_CELLS`` cells) marks the cells whose centre
     clears every inflated zone by three quarters of a cell, so that the segment between two
     neighbouring free centres clears the zones, and so does the one from a node to its
     cell's centre.  A shortest 8-connected path of free cells runs from the nodes of the
-    cut-off part to the nearest node of a joined part; string pulling keeps its turns
+    cut-off part to the nearest node of its target parts; string pulling keeps its turns
     (each edge tested exactly against the zones).  Passages narrower than about two cells
     stay shut.  At 600 random worlds (``benchmarks/random_worlds.py 600 104``) the
     passages let 10 more fleets out of 34 refused as walled in.
@@ -289,9 +346,9 @@ def _passages(zones: ZoneSet, core: np.ndarray, part: np.ndarray, cut: list[int]
                        shape=(nx * ny, nx * ny)).tocsr()
     new: list[np.ndarray] = []
     edges: list[tuple[int, int]] = []
-    for p in cut:
+    for p, to in cut:
         srcs = np.flatnonzero((part == p) & usable)
-        dsts = np.flatnonzero(np.isin(part, joined) & usable)
+        dsts = np.flatnonzero(np.isin(part, to) & usable)
         if len(srcs) == 0 or len(dsts) == 0:
             continue
         dist, pred, origin = dijkstra(graph, directed=False, indices=np.unique(at[srcs]),
@@ -313,6 +370,91 @@ def _passages(zones: ZoneSet, core: np.ndarray, part: np.ndarray, cut: list[int]
         edges.extend(itertools.pairwise(ids))
     return (np.asarray(new, dtype=float).reshape(-1, 2),
             np.asarray(edges, dtype=np.int64).reshape(-1, 2))
+
+
+@dataclass(frozen=True)
+class _Graph:
+    """A roadmap being built: its nodes (core nodes first, then goals, then starts), their
+    kinds, its edges, and where the goals and starts are."""
+
+    nodes: np.ndarray
+    kind: np.ndarray
+    edges: np.ndarray
+    n_core: int
+    goal_nodes: np.ndarray
+    start_nodes: np.ndarray
+
+    def with_passage(self, added: np.ndarray, links: np.ndarray) -> _Graph:
+        """The graph with core nodes ``added`` and edges ``links`` (:func:`_passages`: new
+        node ``j`` is ``n_core + j``) appended after the edges it has."""
+        shift, n = len(added), self.n_core
+        if shift == 0 and len(links) == 0:
+            return self
+        return _Graph(np.vstack([self.nodes[:n], added, self.nodes[n:]]),
+                      np.concatenate([self.kind[:n], np.full(shift, NodeKind.GAP, np.int8),
+                                      self.kind[n:]]),
+                      np.vstack([np.where(self.edges >= n, self.edges + shift, self.edges),
+                                 links]),
+                      n + shift, self.goal_nodes + shift, self.start_nodes + shift)
+
+
+def _narrow_passages(sc: Scenario, margin: float, zones: ZoneSet, graph: _Graph,
+                     clearance: np.ndarray, fits: np.ndarray,
+                     ) -> tuple[_Graph, np.ndarray, np.ndarray]:
+    """``graph`` with passages that only drones smaller than the largest fit, from each part
+    of its core still cut off (:func:`_cut_parts`), and the clearances and ``fits`` of its
+    edges with theirs.
+
+    The roadmap inflates every zone by the largest drone radius, so a gap that only the
+    smaller drones of a mixed fleet fit through is shut to them all (of 600 random worlds,
+    ``benchmarks/random_worlds.py 600 104``, 7 drones refused as walled in had a way out at
+    their own radius).  The smaller radii wanted, largest first, get :func:`_passages`
+    through the zones inflated by that radius plus the margin: a part that a drone's start
+    touches wants that drone's radius if it is smaller than the largest, a part that a goal
+    touches the smallest radius.  Each edge of a passage carries the drones up to the
+    radius it clears (``Roadmap.fits``, exact); the search gives each drone only the edges
+    that carry it.  At most :data:`_NARROW_ROUNDS` radii are tried.
+    """
+    radii = sc.drone_radii
+    largest = float(radii.max())
+    tried: set[float] = set()
+    bare = ZoneSet.inflated(sc.zone_centers, sc.zone_radii, margin)
+    for _ in range(_NARROW_ROUNDS):
+        e = graph.edges
+        parts = _cut_parts(graph.n_core, graph.goal_nodes, graph.start_nodes, e[:, 0], e[:, 1])
+        if not parts.cut:
+            break
+        lo, hi = np.minimum(e[:, 0], e[:, 1]), np.maximum(e[:, 0], e[:, 1])
+        touch = (lo < graph.n_core) & (hi >= graph.n_core)
+        # each cut-off part: the radii that want a way out of it
+        wanted: dict[int, set[float]] = {p: set() for p in parts.cut}
+        for ends, want in ((graph.start_nodes, radii), (graph.goal_nodes, None)):
+            for k, v in enumerate(ends.tolist()):
+                r = float(radii.min()) if want is None else float(want[k])
+                for p in set(parts.part[lo[touch & (hi == v)]].tolist()) & wanted.keys():
+                    if r < largest:
+                        wanted[p].add(r)
+        options = sorted({r for rs in wanted.values() for r in rs} - tried, reverse=True)
+        if not options:
+            break
+        r = options[0]
+        tried.add(r)
+        ways = parts.ways([p for p in parts.cut if any(w <= r for w in wanted[p])])
+        own = ZoneSet.inflated(sc.zone_centers, sc.zone_radii, r + margin)
+        added, links = _passages(own, graph.nodes[: graph.n_core], parts.part, ways,
+                                 sc.bounds)
+        if len(links) == 0:
+            continue
+        graph = graph.with_passage(added, links)
+        a, b = graph.nodes[links[:, 0]], graph.nodes[links[:, 1]]
+        clearance = np.concatenate([clearance, zones.segment_clearance(a, b)])
+        room = bare.segment_clearance(a, b)
+        fits = np.concatenate([fits, np.where(room >= largest, np.inf, room)])
+    return graph, clearance, fits
+
+
+#: Most radii :func:`_narrow_passages` tries.
+_NARROW_ROUNDS = 4
 
 
 #: Most cells of the raster that :func:`_passages` searches.
@@ -383,7 +525,12 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
     """Build the roadmap of scenario ``sc`` (stage 1).
 
     The zones are inflated by the largest drone radius plus ``options.margin`` so that one
-    roadmap serves the whole fleet.
+    roadmap serves the whole fleet.  Where that cuts a start off from every goal (or a goal
+    from every start), the roadmap is joined again: through nodes in sight of each other
+    (:func:`_bridges`), waypoints through a passage that no node sees (:func:`_passages`),
+    and last, passages that only drones smaller than the largest fit
+    (:func:`_narrow_passages`, :attr:`Roadmap.fits`).  A roadmap where every start reaches
+    a goal is built without them.
     """
     opt = options or RoadmapOptions()
     bounds = sc.bounds
@@ -568,8 +715,8 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
 
     nodes_all = np.vstack([nodes_arr, goals, starts])
     n_core = len(nodes_arr)
-    bridges, (part, cut, joined) = _bridges(zones, nodes_all, n_core, goal_nodes, start_nodes,
-                                            np.concatenate(edge_src), np.concatenate(edge_dst))
+    bridges, parts = _bridges(zones, nodes_all, n_core, goal_nodes, start_nodes,
+                              np.concatenate(edge_src), np.concatenate(edge_dst))
     if bridges is not None:
         edge_src.append(bridges[0])
         edge_dst.append(bridges[1])
@@ -580,23 +727,25 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
     )
     edges = np.column_stack([np.concatenate(edge_src), np.concatenate(edge_dst)]).astype(np.int64)
     clr_all = np.concatenate(edge_clr)
-    if cut and joined and len(zones):
+    fits = np.full(len(edges), np.inf)
+    graph = _Graph(nodes_all, kind_all, edges, n_core, goal_nodes, start_nodes)
+    if parts.cut and len(zones):
         # no node of a cut-off part sees another part: waypoints through free space
-        added, links = _passages(zones, nodes_arr, part, cut, joined, bounds)
-        if len(added):
-            shift = len(added)
-            edges = np.vstack([np.where(edges >= n_core, edges + shift, edges), links])
-            goal_nodes, start_nodes = goal_nodes + shift, start_nodes + shift
-            nodes_all = np.vstack([nodes_arr, added, goals, starts])
-            kind_all = np.concatenate([kind_all[:n_core], np.full(shift, NodeKind.GAP, np.int8),
-                                       kind_all[n_core:]])
-            clr_all = np.concatenate([clr_all, zones.segment_clearance(
-                nodes_all[links[:, 0]], nodes_all[links[:, 1]])])
-    edges = np.sort(edges, axis=1)
+        graph = graph.with_passage(*_passages(zones, nodes_arr, parts.part,
+                                              parts.ways(parts.cut), bounds))
+        links = graph.edges[len(edges):]
+        clr_all = np.concatenate([clr_all, zones.segment_clearance(graph.nodes[links[:, 0]],
+                                                                   graph.nodes[links[:, 1]])])
+        fits = np.concatenate([fits, np.full(len(links), np.inf)])
+    if parts.cut and len(zones) and float(sc.drone_radii.min()) < r_drone:
+        graph, clr_all, fits = _narrow_passages(sc, opt.margin, zones, graph, clr_all, fits)
+    nodes_all, kind_all, goal_nodes, start_nodes = (graph.nodes, graph.kind, graph.goal_nodes,
+                                                    graph.start_nodes)
+    edges = np.sort(graph.edges, axis=1)
     edges, first = np.unique(edges, axis=0, return_index=True)
-    clr_all = clr_all[first]
+    clr_all, fits = clr_all[first], fits[first]
     valid = edges[:, 0] != edges[:, 1]
-    edges, clr_all = edges[valid], clr_all[valid]
+    edges, clr_all, fits = edges[valid], clr_all[valid], fits[valid]
     length = np.linalg.norm(nodes_all[edges[:, 1]] - nodes_all[edges[:, 0]], axis=1)
     return Roadmap(
         nodes=nodes_all,
@@ -610,4 +759,6 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
         zones=zones,
         points=points,
         triangles=simplices,
+        fits=fits,
+        drone_radii=sc.drone_radii.copy(),
     )

@@ -38,6 +38,7 @@ __all__ = [
     "PathTable",
     "SearchOptions",
     "astar",
+    "drone_classes",
     "edge_costs",
     "extract_path",
     "search_paths",
@@ -156,20 +157,38 @@ class PathTable:
     first_hop:
         Per goal, (N, A_g) index of the core node the drone's start connects to first.
     predecessors:
-        Per goal, (A_g, V) Dijkstra predecessor arrays over the core graph.
+        Per class of drones (``drone_class``), per goal, (A_g, V) Dijkstra predecessor
+        arrays over the core graph of the edges that carry that class.
+    drone_class:
+        (N,) class of each drone: drones of one class are carried by the same edges (one
+        class, 0, unless the roadmap has narrow passages, ``Roadmap.fits``).
     """
 
     cost: tuple[np.ndarray, ...]
     first_hop: tuple[np.ndarray, ...]
-    predecessors: tuple[np.ndarray, ...]
+    predecessors: tuple[tuple[np.ndarray, ...], ...]
+    drone_class: np.ndarray
+
+
+def drone_classes(rm: Roadmap) -> list[tuple[np.ndarray, np.ndarray | None]]:
+    """The classes of drones that the same roadmap edges carry: each class's drones
+    (indices) and its edges (a mask; ``None``: every edge), the largest drones first.
+    One class of every drone unless the roadmap has narrow passages (``Roadmap.fits``)."""
+    n = len(rm.start_nodes)
+    if not rm.narrow or rm.fits is None or rm.drone_radii is None:
+        return [(np.arange(n), None)]
+    widths = np.unique(rm.fits[np.isfinite(rm.fits)])
+    key = np.searchsorted(widths, rm.drone_radii, side="left")  # widths too narrow for each
+    return [(np.flatnonzero(key == k), rm.usable(float(rm.drone_radii[key == k].max())))
+            for k in np.unique(key)[::-1]]
 
 
 def search_paths(rm: Roadmap, options: SearchOptions | None = None) -> PathTable:
-    """Costs of all (drone, goal, approach) triples by one Dijkstra per approach node."""
+    """Costs of all (drone, goal, approach) triples by one Dijkstra per approach node (and
+    per class of drones, :func:`drone_classes`)."""
     cost = edge_costs(rm, options)
     kind = rm.kind
     core_edge = _core_edges(rm)
-    adj = _adjacency(rm.n_nodes, rm.edges[core_edge], cost[core_edge])
     # Start legs: start node -> first core node.
     n = len(rm.start_nodes)
     s_mask = kind[rm.edges[:, 1]] == NodeKind.START
@@ -185,27 +204,34 @@ def search_paths(rm: Roadmap, options: SearchOptions | None = None) -> PathTable
     hop_tab[start_of, slot] = s_edges[:, 0]
     leg_tab = np.full((n, width), np.inf)
     leg_tab[start_of, slot] = s_cost
-    out_cost, out_hop, out_pred = [], [], []
-    for gi, app in enumerate(rm.approach):
-        if len(app) == 0:
-            out_cost.append(np.full((n, 0), np.inf))
-            out_hop.append(np.zeros((n, 0), np.int64))
-            out_pred.append(np.zeros((0, rm.n_nodes), np.int64))
-            continue
-        dist, pred = dijkstra(adj, directed=False, indices=app, return_predecessors=True)
-        goal_leg = np.linalg.norm(rm.nodes[app] - rm.nodes[rm.goal_nodes[gi]], axis=1)
-        # total = start leg + dist(first hop, approach) + approach -> goal
-        via = np.where(hop_tab[None] >= 0, dist[:, np.maximum(hop_tab, 0)], np.inf)
-        tot = leg_tab[None] + via  # (A, N, width)
-        best = np.argmin(tot, axis=2)  # (A, N)
-        gc = np.take_along_axis(tot, best[..., None], axis=2)[..., 0].T + goal_leg[None, :]
-        hop = np.take_along_axis(np.broadcast_to(hop_tab, tot.shape), best[..., None],
-                                 axis=2)[..., 0].T
-        hop = np.where(np.isfinite(gc), hop, -1)
-        out_cost.append(gc)
-        out_hop.append(hop)
-        out_pred.append(pred)
-    return PathTable(tuple(out_cost), tuple(out_hop), tuple(out_pred))
+    out_cost = [np.full((n, len(app)), np.inf) for app in rm.approach]
+    out_hop = [np.full((n, len(app)), -1, np.int64) for app in rm.approach]
+    out_pred: list[tuple[np.ndarray, ...]] = []
+    drone_class = np.zeros(n, np.int64)
+    for c, (members, usable) in enumerate(drone_classes(rm)):
+        drone_class[members] = c
+        carry = core_edge if usable is None else core_edge & usable
+        adj = _adjacency(rm.n_nodes, rm.edges[carry], cost[carry])
+        preds = []
+        for gi, app in enumerate(rm.approach):
+            if len(app) == 0:
+                preds.append(np.zeros((0, rm.n_nodes), np.int64))
+                continue
+            dist, pred = dijkstra(adj, directed=False, indices=app, return_predecessors=True)
+            goal_leg = np.linalg.norm(rm.nodes[app] - rm.nodes[rm.goal_nodes[gi]], axis=1)
+            # total = start leg + dist(first hop, approach) + approach -> goal
+            hops = hop_tab[members]
+            via = np.where(hops[None] >= 0, dist[:, np.maximum(hops, 0)], np.inf)
+            tot = leg_tab[members][None] + via  # (A, N, width)
+            best = np.argmin(tot, axis=2)  # (A, N)
+            gc = np.take_along_axis(tot, best[..., None], axis=2)[..., 0].T + goal_leg[None, :]
+            hop = np.take_along_axis(np.broadcast_to(hops, tot.shape), best[..., None],
+                                     axis=2)[..., 0].T
+            out_cost[gi][members] = gc
+            out_hop[gi][members] = np.where(np.isfinite(gc), hop, -1)
+            preds.append(pred)
+        out_pred.append(tuple(preds))
+    return PathTable(tuple(out_cost), tuple(out_hop), tuple(out_pred), drone_class)
 
 
 def _core_edges(rm: Roadmap) -> np.ndarray:
@@ -221,7 +247,7 @@ def extract_path(rm: Roadmap, table: PathTable, drone: int, goal: int, a: int) -
     v = int(table.first_hop[goal][drone, a])
     if v < 0:
         return np.zeros(0, np.int64)
-    return _walk(rm, drone, v, table.predecessors[goal][a], goal)
+    return _walk(rm, drone, v, table.predecessors[table.drone_class[drone]][goal][a], goal)
 
 
 def _walk(rm: Roadmap, drone: int, first: int, pred: np.ndarray, goal: int) -> np.ndarray:
@@ -325,6 +351,10 @@ def spread_paths(rm: Roadmap, table: PathTable, goal: np.ndarray, slot: np.ndarr
                 continue
             np.add.at(use, used[d], -1.0)
             weight = base * (1.0 + np.maximum(0.0, use + 1.0 - limit) / limit)
+            if rm.drone_radii is not None:
+                carry = rm.usable(float(rm.drone_radii[d]))
+                if carry is not None:  # a narrow passage that does not carry this drone
+                    weight = np.where(carry[ce], weight, np.inf)
             adj.data[place] = np.concatenate([weight, weight])
             g, a = int(goal[d]), int(slot[d])
             dist, pred = dijkstra(adj, directed=False, indices=int(rm.approach[g][a]),
