@@ -1196,16 +1196,26 @@ def test_the_braking_piece_uses_the_corridor_behind_a_short_last_leg() -> None:
     assert on_leg is not None and on_leg["distance"] == pytest.approx(0.9 * 4.0 / 2.5)
 
 
-def test_a_goal_whose_approaches_leave_the_world_names_its_arrival_radius() -> None:
-    # approach points 80 m and more from a goal 10 m from two edges of a 100 m world: none is
-    # in it, and the message once blamed the only zone ("enclosed by zones Z1")
+def test_a_goal_whose_approaches_leave_the_world_holds_one_drone() -> None:
+    """Approach points 80 m and more from a goal 10 m from two edges of a 100 m world: none
+    is in it, and every node in sight is within twice its arrival radius, so no direction
+    to arrive from is spaced for two drones.  The goal was refused as having no approach
+    direction (and once as "enclosed by zones Z1"), yet a lone drone arrives at the goal
+    itself: it now plans, and more drones are refused, told to lower the radius."""
     sc = open_field([(10, 10), (10, 90), (10, 50)], [(90, 90)], [(50, 50, 10)],
                     bounds=(0, 0, 100, 100))
     doc = sc.model_dump()
     doc["goals"][0]["arrival_radius"] = 40.0
-    with pytest.raises(NoPathError) as info:
+    with pytest.raises(InfeasiblePlanError) as info:
         ss.plan(ss.parse_scenario(doc))
-    assert "arrival_radius" in str(info.value) and "Z1" not in str(info.value)
+    assert info.value.constraint == "capacity"
+    text = str(info.value)
+    assert "lower the arrival_radius of G1 (goals[0])" in text and "Z1" not in text
+    doc["drones"] = doc["drones"][:1]
+    lone = ss.parse_scenario(doc)
+    plan = ss.plan(lone)
+    _check(lone, plan)
+    assert np.allclose(plan.drones[0].arrival_point, [90, 90])
 
 
 # -- the time budget -----------------------------------------------------------------------------

@@ -45,14 +45,15 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 from scipy.sparse import coo_matrix, csc_matrix, csr_matrix, vstack
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from swarmsync._checks import check, real
 from swarmsync.errors import InfeasiblePlanError, NoPathError
-from swarmsync.geometry import segment_distance
-from swarmsync.roadmap import MAX_MARGIN, Roadmap
+from swarmsync.geometry import ZoneSet, segment_distance
+from swarmsync.roadmap import MAX_MARGIN, Roadmap, free_raster
 from swarmsync.scenario import Scenario
 from swarmsync.search import PathTable
 from swarmsync.solvers import LinearRelaxation, MilpSolution, solve_milp
@@ -668,9 +669,23 @@ def assign_goals(
     slots = [len(rm.approach[g]) for g in range(len(sc.goals))]
     n = len(sc.drones)
 
+    # goals whose approach nodes all lie within twice their arrival radius (slot_clashes)
+    lone = [g for g, goal in enumerate(sc.goals) if len(rm.approach[g]) and bool(np.all(
+        np.linalg.norm(rm.nodes[rm.approach[g]] - goal.position, axis=1)
+        < 2.0 * goal.arrival_radius))]
+
     def held() -> str:
         caps = [_capacity(slots[g], conflicts[g]) for g in range(len(sc.goals))]
         return ", ".join(f"{goal.id} at most {c}" for goal, c in zip(sc.goals, caps, strict=True))
+
+    advice = "add goals, enlarge arrival_radius or use fewer drones"
+    if lone:
+        one = len(lone) == 1
+        advice = (f"lower the arrival_radius of {', '.join(sc.goals[g].id for g in lone)} "
+                  f"({', '.join(f'goals[{g}]' for g in lone)}): no roadmap node in sight of "
+                  f"{'it is twice its' if one else 'them is twice their'} arrival_radius "
+                  f"away, so {'it holds' if one else 'each holds'} one drone; or add goals or "
+                  "use fewer drones")
 
     fleet = fleet_capacity(slots, conflicts, cross, enough=n)
     if fleet < n:
@@ -679,8 +694,7 @@ def assign_goals(
         alone = fleet_capacity(slots, conflicts, [])
         if alone < n:
             why = (f"each goal holds only as many drones as it has approach directions spaced "
-                   f"for separation ({held()}); add goals, enlarge arrival_radius or use fewer "
-                   "drones")
+                   f"for separation ({held()}); {advice}")
         else:
             pairs = sorted({(g, h) for g, _, h, _ in cross})
             named = ", ".join(f"{sc.goals[g].id}/{sc.goals[h].id}" for g, h in pairs[:4])
@@ -699,7 +713,7 @@ def assign_goals(
         raise InfeasiblePlanError(
             f"the {n} drones do not fit at the goals they can reach: the goals hold {n} or "
             f"more together ({held()}), but not with every drone at a goal it can reach and every "
-            "goal given a drone; add goals, enlarge arrival_radius or use fewer drones",
+            f"goal given a drone; {advice}",
             stage="assignment",
             constraint="capacity",
         ) from e
@@ -715,7 +729,14 @@ def slot_clashes(sc: Scenario, rm: Roadmap, options: AssignmentOptions | None = 
     for g, goal in enumerate(sc.goals):
         app = rm.nodes[rm.approach[g]] - np.asarray(goal.position)
         bearings = np.arctan2(app[:, 1], app[:, 0])
-        conflicts.append(slot_conflicts(bearings, goal.arrival_radius, sep, opt.min_approach_angle))
+        pairs = slot_conflicts(bearings, goal.arrival_radius, sep, opt.min_approach_angle)
+        # approach nodes closer than twice the arrival radius (only where no node is
+        # farther, build_roadmap) lead a lone drone, and no second one
+        near = np.linalg.norm(app, axis=1) < 2.0 * goal.arrival_radius
+        if near.any():
+            pairs = sorted(set(pairs) | {(a, b) for a in range(len(app))
+                                         for b in range(a + 1, len(app)) if near[a] or near[b]})
+        conflicts.append(pairs)
     return conflicts, leg_conflicts(sc, rm, sep, opt.leg_tail)
 
 
@@ -786,6 +807,28 @@ def _capacity(n_slots: int, conflicts: list[tuple[int, int]]) -> int:
     return best((1 << n_slots) - 1)
 
 
+def _open_to_a_start(sc: Scenario, rm: Roadmap, g: int) -> bool:
+    """Whether free space joins the arrival area of goal ``g`` (its arrival radius) to some
+    start, for the fleet's smallest drone: on a raster of the world
+    (:func:`~swarmsync.roadmap.free_raster`, 8-connected) of the zones inflated by the
+    smallest radius plus the margin.  Then a goal without approaches is not enclosed,
+    whatever the roadmap's parts say: its approaches fell outside the world or in zones.
+    """
+    if len(rm.zones) == 0:
+        return True
+    shrink = float(sc.drone_radii.max() - sc.drone_radii.min())
+    free, xs, ys = free_raster(ZoneSet(rm.zones.centers, rm.zones.radii - shrink), sc.bounds)
+    label, _ = ndimage.label(free, structure=np.ones((3, 3), dtype=bool))
+    goal, radius = sc.goal_positions[g], sc.goals[g].arrival_radius
+    gx, gy = np.meshgrid(xs - goal[0], ys - goal[1], indexing="ij")
+    near = set(np.unique(label[(gx**2 + gy**2 <= radius**2) & free]).tolist())
+    x0, y0, x1, y1 = sc.bounds
+    i = np.clip(((sc.starts[:, 0] - x0) / (x1 - x0) * len(xs)).astype(int), 0, len(xs) - 1)
+    j = np.clip(((sc.starts[:, 1] - y0) / (y1 - y0) * len(ys)).astype(int), 0, len(ys) - 1)
+    at = {int(v) for v in label[i, j] if v > 0}
+    return bool(near & at)
+
+
 def _raise_enclosure(sc: Scenario, rm: Roadmap, reach: np.ndarray) -> None:
     """Name what is walled in: a goal or a start, and the zones of the wall.
 
@@ -826,15 +869,16 @@ def _raise_enclosure(sc: Scenario, rm: Roadmap, reach: np.ndarray) -> None:
 
     for g in range(len(sc.goals)):
         if (len(rm.approach[g]) == 0 and not reach[:, g].any()
-                and in_sight(sc.goal_positions[g])):
-            # no wall: the approach ring is outside the world, and every node in sight of
-            # the goal is within twice its arrival radius (too close to give a direction)
+                and (in_sight(sc.goal_positions[g]) or _open_to_a_start(sc, rm, g))):
+            # no wall: the approach ring is outside the world or in zones, and every node in
+            # sight of the goal is within twice its arrival radius (too close to give a
+            # direction)
             radius = sc.goals[g].arrival_radius
             raise NoPathError(
                 f"goal {sc.goals[g].id} has no approach direction: its approach points, at "
                 f"least {2 * radius:g} m from it (twice its arrival_radius), all lie outside "
-                f"the world or out of its sight; lower goals[{g}].arrival_radius or move the "
-                "goal away from the world's edge",
+                f"the world, in zones or out of its sight; lower goals[{g}].arrival_radius "
+                "or move the goal away from the world's edge and the zones near it",
                 goal=sc.goals[g].id,
             )
         if label[rm.goal_nodes[g]] != main and not reach[:, g].any():

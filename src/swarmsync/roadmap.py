@@ -34,7 +34,8 @@ from swarmsync._checks import check, real, whole
 from swarmsync.geometry import ZoneSet, segment_clearance, string_pull
 from swarmsync.scenario import Scenario
 
-__all__ = ["MAX_MARGIN", "NodeKind", "Roadmap", "RoadmapOptions", "build_roadmap"]
+__all__ = ["MAX_MARGIN", "NodeKind", "Roadmap", "RoadmapOptions", "build_roadmap",
+           "free_raster"]
 
 
 class NodeKind:
@@ -301,12 +302,11 @@ def _passages(zones: ZoneSet, core: np.ndarray, part: np.ndarray,
               cut: list[tuple[int, list[int]]], bounds: tuple[float, float, float, float],
               ) -> tuple[np.ndarray, np.ndarray]:
     """Waypoints through free space from each cut-off part ``p`` of the core graph to one of
-    its parts ``to`` (``cut`` holds the pairs ``(p, to)``; for the whole fleet, the parts a
-    start or a goal touches), where no node of one sees a node of the other (:func:`_bridges`
-    found none): (P, 2) new nodes, and (E, 2) edges between them and core nodes (new node
-    ``j`` is ``len(core) + j``).
+    its parts ``to`` (``cut`` holds the pairs ``(p, to)``, :meth:`_Parts.ways`), where no
+    node of one sees a node of the other (:func:`_bridges` found none): (P, 2) new nodes,
+    and (E, 2) edges between them and core nodes (new node ``j`` is ``len(core) + j``).
 
-    A raster of the world (at most ``_PASSAGE_CELLS`` cells) marks the cells whose centre
+    A raster of the world (:func:`free_raster`) marks the cells whose centre
     clears every inflated zone by three quarters of a cell, so that the segment between two
     neighbouring free centres clears the zones, and so does the one from a node to its
     cell's centre.  A shortest 8-connected path of free cells runs from the nodes of the
@@ -315,18 +315,10 @@ def _passages(zones: ZoneSet, core: np.ndarray, part: np.ndarray,
     stay shut.  At 600 random worlds (``benchmarks/random_worlds.py 600 104``) the
     passages let 10 more fleets out of 34 refused as walled in.
     """
-    x0, y0, x1, y1 = bounds
-    res = max(math.sqrt((x1 - x0) * (y1 - y0) / _PASSAGE_CELLS), 1e-3)
-    nx, ny = max(int((x1 - x0) / res), 1), max(int((y1 - y0) / res), 1)
-    dx, dy = (x1 - x0) / nx, (y1 - y0) / ny
-    xs, ys = x0 + (np.arange(nx) + 0.5) * dx, y0 + (np.arange(ny) + 0.5) * dy
-    free = np.ones((nx, ny), dtype=bool)
-    for c, r in zip(zones.centers, zones.radii + 0.75 * max(dx, dy), strict=True):
-        i0, i1 = np.searchsorted(xs, [c[0] - r, c[0] + r])
-        j0, j1 = np.searchsorted(ys, [c[1] - r, c[1] + r])
-        if i0 < i1 and j0 < j1:
-            gx, gy = np.meshgrid(xs[i0:i1] - c[0], ys[j0:j1] - c[1], indexing="ij")
-            free[i0:i1, j0:j1] &= gx**2 + gy**2 >= r**2
+    x0, y0 = bounds[:2]
+    free, xs, ys = free_raster(zones, bounds)
+    nx, ny = free.shape
+    dx, dy = (bounds[2] - x0) / nx, (bounds[3] - y0) / ny  # as free_raster has them
     ci = np.clip(((core[:, 0] - x0) / dx).astype(int), 0, nx - 1)
     cj = np.clip(((core[:, 1] - y0) / dy).astype(int), 0, ny - 1)
     at = ci * ny + cj
@@ -455,6 +447,26 @@ def _narrow_passages(sc: Scenario, margin: float, zones: ZoneSet, graph: _Graph,
 
 #: Most radii :func:`_narrow_passages` tries.
 _NARROW_ROUNDS = 4
+
+
+def free_raster(zones: ZoneSet, bounds: tuple[float, float, float, float],
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A raster of the world of at most :data:`_PASSAGE_CELLS` cells: (nx, ny) whether each
+    cell's centre clears every zone of ``zones`` by three quarters of a cell (so the segment
+    between neighbouring free centres clears them), and the centres' x and y [m]."""
+    x0, y0, x1, y1 = bounds
+    res = max(math.sqrt((x1 - x0) * (y1 - y0) / _PASSAGE_CELLS), 1e-3)
+    nx, ny = max(int((x1 - x0) / res), 1), max(int((y1 - y0) / res), 1)
+    dx, dy = (x1 - x0) / nx, (y1 - y0) / ny
+    xs, ys = x0 + (np.arange(nx) + 0.5) * dx, y0 + (np.arange(ny) + 0.5) * dy
+    free = np.ones((nx, ny), dtype=bool)
+    for c, r in zip(zones.centers, zones.radii + 0.75 * max(dx, dy), strict=True):
+        i0, i1 = np.searchsorted(xs, [c[0] - r, c[0] + r])
+        j0, j1 = np.searchsorted(ys, [c[1] - r, c[1] + r])
+        if i0 < i1 and j0 < j1:
+            gx, gy = np.meshgrid(xs[i0:i1] - c[0], ys[j0:j1] - c[1], indexing="ij")
+            free[i0:i1, j0:j1] &= gx**2 + gy**2 >= r**2
+    return free, xs, ys
 
 
 #: Most cells of the raster that :func:`_passages` searches.
@@ -672,8 +684,13 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
         nb, clr = nearest_visible(goals[gi], opt.goal_neighbours + 4, 24)
         # A node almost on the goal gives no direction to approach from: leave it out.
         far = np.linalg.norm(nodes_arr[nb] - goals[gi], axis=1) >= 2.0 * sc.goals[gi].arrival_radius
-        nb, clr = nb[far][: opt.goal_neighbours], clr[far][: opt.goal_neighbours]
         ring = ring_of_goal[gi]
+        if len(ring) or far.any():
+            nb, clr = nb[far], clr[far]
+        # else no node gives a direction (a world small for the arrival radius): the nearest
+        # still lead one drone, which arrives at the goal itself, and their slots clash
+        # (assignment.slot_clashes), so the goal holds no more
+        nb, clr = nb[: opt.goal_neighbours], clr[: opt.goal_neighbours]
         rclr = (
             legs_of_goal[gi].segment_clearance(np.repeat(goals[gi][None], len(ring), 0),
                                                nodes_arr[ring])
