@@ -194,6 +194,33 @@ def test_a_drone_larger_than_the_gap_is_still_walled_in() -> None:
     assert err.value.drone == "middle"
 
 
+def test_a_goal_that_twelve_directions_cannot_hold_the_fleet_through_tries_finer_ones() -> None:
+    """Eight 3 m drones at one goal of arrival radius 10 m: arrival points on its ring must
+    be 7 m apart (2 r + the 1 m margin), 41 degrees, so the ring holds
+    floor(360 / 41) = 8 of them, but twelve directions 30 degrees apart hold 6 (60 degrees).
+    The planner tries again with 72 directions; nine drones are refused, the goal holding
+    8."""
+    def fleet(n: int) -> ss.Scenario:
+        sc = open_field([(20 + 15 * k, 20) for k in range(n)], [(200, 250)], [(120, 140, 20)],
+                        bounds=(0, 0, 400, 400))
+        doc = sc.model_dump()
+        for d in doc["drones"]:
+            d["radius"] = 3.0
+        return ss.parse_scenario(doc)
+
+    sc = fleet(8)
+    plan = ss.plan(sc)
+    _check(sc, plan)
+    assert plan.stats["approach_bearings"] == 72
+    points = np.array([d.arrival_point for d in plan.drones])
+    assert np.allclose(np.linalg.norm(points - [200, 250], axis=1), 10.0)
+    gaps = np.linalg.norm(points[:, None] - points[None], axis=2) + 1e9 * np.eye(8)
+    assert gaps.min() >= 7.0 - 1e-9
+    with pytest.raises(InfeasiblePlanError, match="G1 at most 8") as info:
+        ss.plan(fleet(9))
+    assert info.value.constraint == "capacity"
+
+
 def test_several_drones_per_goal_arrive_apart_from_distinct_directions() -> None:
     sc = open_field([(30, 30), (30, 370), (370, 30), (370, 370)], [(200, 200)])
     plan = ss.plan(sc)

@@ -1129,6 +1129,14 @@ class _Flight:
     manoeuvre: dict[str, Any] | None
 
 
+#: Approach directions around every goal with which the planner tries again where the goals
+#: cannot hold the fleet through fewer (:meth:`_Planner.route`): 5 degrees apart, so that the
+#: drones' approaches can be spaced as their separation needs to within a few degrees (on a
+#: 10-degree grid, 3 m drones on a ring of 10 m need 50 degrees where 45 would do: 7 drones
+#: instead of 8).
+FINE_BEARINGS = 72
+
+
 class _Planner:
     """One plan of a scenario: the stages in order, and the recovery ladder's attempts
     (:meth:`fly`), timed by one clock and counting the programs solved."""
@@ -1148,20 +1156,24 @@ class _Planner:
                                                   cone_rounds=opt.window_cone_rounds))
 
     def route(self) -> _Route:
-        """Stages 1-4: roadmap, paths, assignment and corridors."""
+        """Stages 1-4: roadmap, paths, assignment and corridors.
+
+        Where the goals cannot hold the fleet through the roadmap's approach directions
+        (``roadmap.approach_bearings``), the first three stages run again with
+        :data:`FINE_BEARINGS` of them, if that is more: twelve directions 30 degrees apart
+        hold six 3 m drones on a ring of 10 m, while 45 degrees apart hold eight.
+        """
         sc, opt, clock = self.sc, self.opt, self.clock
-        rm = build_roadmap(sc, opt.roadmap)
-        clock.lap("roadmap")
-        table = search_paths(rm, opt.search)
-        clock.lap("search")
-        self._within_budget("assignment", "before the first attempt")
-        try:  # (HiGHS stops where the time budget ends: at 1,024 drones it runs for minutes)
-            asg = assign_goals(sc, rm, table, opt.assignment,
-                               time_limit=self._left())
+        try:
+            rm, table, asg = self._assign(opt.roadmap)
         except InfeasiblePlanError as e:
-            if e.constraint != "time_budget":
+            if e.constraint != "capacity" or opt.roadmap.approach_bearings >= FINE_BEARINGS:
                 raise
-            raise self._spent("assignment") from None
+            clock.lap("assignment")
+            _log.info("the goals do not hold the fleet through %d approach directions: "
+                      "trying %d", opt.roadmap.approach_bearings, FINE_BEARINGS)
+            rm, table, asg = self._assign(replace(opt.roadmap, approach_bearings=FINE_BEARINGS))
+            self.stats["approach_bearings"] = FINE_BEARINGS
         arrivals = _arrival_points(sc, rm, asg)
         _check_arrivals(sc, arrivals)
         clock.lap("assignment")
@@ -1171,6 +1183,23 @@ class _Planner:
         # paths and corridors take a second more)
         self._within_budget("search", "before the first attempt")
         return _Route.of(rm, asg, arrivals, paths, self._corridors(paths), table)
+
+    def _assign(self, options: RoadmapOptions) -> tuple[Roadmap, PathTable, Assignment]:
+        """Stages 1-3 on a roadmap of ``options``: the roadmap, its path table and the
+        assignment, timed."""
+        sc, opt, clock = self.sc, self.opt, self.clock
+        rm = build_roadmap(sc, options)
+        clock.lap("roadmap")
+        table = search_paths(rm, opt.search)
+        clock.lap("search")
+        self._within_budget("assignment", "before the first attempt")
+        try:  # (HiGHS stops where the time budget ends: at 1,024 drones it runs for minutes)
+            asg = assign_goals(sc, rm, table, opt.assignment, time_limit=self._left())
+        except InfeasiblePlanError as e:
+            if e.constraint != "time_budget":
+                raise
+            raise self._spent("assignment") from None
+        return rm, table, asg
 
     def _corridors(self, paths: list[np.ndarray]) -> list[Corridors]:
         """Stage 4: the corridors of ``paths``, timed."""
