@@ -97,3 +97,58 @@ def test_drones_packed_on_a_launch_pad_plan(doc: dict) -> None:
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_launch_pad_fuzz_long(doc: dict) -> None:
     _check(doc, allowed=("capacity",))
+
+
+@st.composite
+def walls_with_a_gap(draw: st.DrawFn) -> dict:
+    """A wall of overlapping zones (radius 10 m) across a 200 m world, with one gap of 2-8 m
+    at a random height; a drone of 0.2-3.5 m behind it and a 4 m one in front, whose
+    roadmap (inflated by 4 m plus the margin) shuts the gap."""
+    width, middle = draw(st.floats(2.0, 8.0)), draw(st.floats(60.0, 140.0))
+    ys = [middle - width / 2 - 10.0, middle + width / 2 + 10.0]
+    while ys[0] - 10.0 > 0.0:
+        ys.insert(0, ys[0] - 18.0)
+    while ys[-1] + 10.0 < 200.0:
+        ys.append(ys[-1] + 18.0)
+    return {
+        "bounds": [0.0, 0.0, 200.0, 200.0],
+        "zones": [{"center": [100.0, y], "radius": 10.0} for y in ys],
+        "drones": [{"id": "small", "start": [50.0, draw(st.floats(30.0, 170.0))],
+                    "radius": draw(st.floats(0.2, 3.5))},
+                   {"id": "large", "start": [150.0, 30.0], "radius": 4.0}],
+        "goals": [{"id": "G", "position": [160.0, 110.0]}, {"id": "H", "position": [160.0, 170.0]}],
+        "name": f"gap {width:.3f} m at {middle:.1f}",
+    }
+
+
+def _check_gap(doc: dict) -> None:
+    """A drone fits through a gap when twice its radius does, and no plan has it otherwise.
+
+    Planned: a drone with room for the margin (0.25 m) and the passages' raster (about two
+    cells of 0.2 m, and three quarters of a cell on either side) to spare.  Refused, by
+    name: a drone wider than the gap.  Between the two, either (a plan is verified).
+    """
+    width = float(doc["name"].split()[1])
+    radius = doc["drones"][0]["radius"]
+    if 2.0 * (radius + 0.25 + 0.15) + 0.4 <= width:
+        sc = ss.parse_scenario(doc, source="<wall>")
+        plan = ss.plan(sc)
+        assert ss.verify_plan(sc, plan).ok
+    elif 2.0 * radius > width:
+        with pytest.raises(NoPathError, match="drone small is walled in"):
+            ss.plan(ss.parse_scenario(doc, source="<wall>"))
+    else:
+        _check(doc)
+
+
+@given(walls_with_a_gap())
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_a_drone_passes_a_gap_of_a_wall_when_it_fits(doc: dict) -> None:
+    _check_gap(doc)
+
+
+@pytest.mark.slow
+@given(walls_with_a_gap())
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_gap_fuzz_long(doc: dict) -> None:
+    _check_gap(doc)
