@@ -198,8 +198,8 @@ def test_a_goal_that_twelve_directions_cannot_hold_the_fleet_through_tries_finer
     """Eight 3 m drones at one goal of arrival radius 10 m: arrival points on its ring must
     be 7 m apart (2 r + the 1 m margin), 41 degrees, so the ring holds
     floor(360 / 41) = 8 of them, but twelve directions 30 degrees apart hold 6 (60 degrees).
-    The planner tries again with 72 directions; nine drones are refused, the goal holding
-    8."""
+    The planner tries again with 24 (45 degrees: 8 drones); nine drones are refused, after
+    72 too, the goal holding 8."""
     def fleet(n: int) -> ss.Scenario:
         sc = open_field([(20 + 15 * k, 20) for k in range(n)], [(200, 250)], [(120, 140, 20)],
                         bounds=(0, 0, 400, 400))
@@ -211,7 +211,7 @@ def test_a_goal_that_twelve_directions_cannot_hold_the_fleet_through_tries_finer
     sc = fleet(8)
     plan = ss.plan(sc)
     _check(sc, plan)
-    assert plan.stats["approach_bearings"] == 72
+    assert plan.stats["approach_bearings"] == 24
     points = np.array([d.arrival_point for d in plan.drones])
     assert np.allclose(np.linalg.norm(points - [200, 250], axis=1), 10.0)
     gaps = np.linalg.norm(points[:, None] - points[None], axis=2) + 1e9 * np.eye(8)

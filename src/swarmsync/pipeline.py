@@ -1129,12 +1129,13 @@ class _Flight:
     manoeuvre: dict[str, Any] | None
 
 
-#: Approach directions around every goal with which the planner tries again where the goals
-#: cannot hold the fleet through fewer (:meth:`_Planner.route`): 5 degrees apart, so that the
-#: drones' approaches can be spaced as their separation needs to within a few degrees (on a
-#: 10-degree grid, 3 m drones on a ring of 10 m need 50 degrees where 45 would do: 7 drones
-#: instead of 8).
-FINE_BEARINGS = 72
+#: Approach directions around every goal with which the planner tries again, in turn, where
+#: the goals cannot hold the fleet through fewer (:meth:`_Planner.route`).  24 are 15
+#: degrees apart: 3 m drones on a ring of 10 m need 41 degrees, and take 45 (8 drones; 12
+#: directions give 60, 6 drones).  72 are 5 degrees apart, so that any spacing is met to
+#: within a few degrees; each try that the goals still cannot hold ends before the
+#: assignment's program, which the fewest directions that suffice keep small.
+FINER_BEARINGS = (24, 72)
 
 
 class _Planner:
@@ -1159,21 +1160,25 @@ class _Planner:
         """Stages 1-4: roadmap, paths, assignment and corridors.
 
         Where the goals cannot hold the fleet through the roadmap's approach directions
-        (``roadmap.approach_bearings``), the first three stages run again with
-        :data:`FINE_BEARINGS` of them, if that is more: twelve directions 30 degrees apart
+        (``roadmap.approach_bearings``), the first three stages run again with each of
+        :data:`FINER_BEARINGS` that is more, in turn: twelve directions 30 degrees apart
         hold six 3 m drones on a ring of 10 m, while 45 degrees apart hold eight.
         """
         sc, opt, clock = self.sc, self.opt, self.clock
-        try:
-            rm, table, asg = self._assign(opt.roadmap)
-        except InfeasiblePlanError as e:
-            if e.constraint != "capacity" or opt.roadmap.approach_bearings >= FINE_BEARINGS:
-                raise
-            clock.lap("assignment")
-            _log.info("the goals do not hold the fleet through %d approach directions: "
-                      "trying %d", opt.roadmap.approach_bearings, FINE_BEARINGS)
-            rm, table, asg = self._assign(replace(opt.roadmap, approach_bearings=FINE_BEARINGS))
-            self.stats["approach_bearings"] = FINE_BEARINGS
+        tries = [opt.roadmap.approach_bearings,
+                 *(b for b in FINER_BEARINGS if b > opt.roadmap.approach_bearings)]
+        for k, bearings in enumerate(tries):
+            try:
+                rm, table, asg = self._assign(replace(opt.roadmap, approach_bearings=bearings))
+                break
+            except InfeasiblePlanError as e:
+                if e.constraint != "capacity" or k == len(tries) - 1:
+                    raise
+                clock.lap("assignment")
+                _log.info("the goals do not hold the fleet through %d approach directions: "
+                          "trying %d", bearings, tries[k + 1])
+        if bearings != opt.roadmap.approach_bearings:
+            self.stats["approach_bearings"] = bearings
         arrivals = _arrival_points(sc, rm, asg)
         _check_arrivals(sc, arrivals)
         clock.lap("assignment")

@@ -76,7 +76,7 @@ class RoadmapOptions:
     approach_bearings:
         Number of evenly spaced approach directions tried around every goal, from 1 to 360.
         Where the goals cannot hold the fleet through them, the planner tries again with
-        :data:`~swarmsync.pipeline.FINE_BEARINGS` (72) if that is more.
+        more: those of :data:`~swarmsync.pipeline.FINER_BEARINGS` (24, then 72) that are.
     approach_distance:
         Distance [m] of the ring approach nodes from the goal, as a multiple of its
         ``arrival_radius`` (at least 20 m), from 1 to 100.
