@@ -184,7 +184,8 @@ def test_a_gap_only_the_small_drones_fit_carries_them_alone() -> None:
 
 def test_a_drone_larger_than_the_gap_is_still_walled_in() -> None:
     """The passage of the small drones carries no larger drone: one behind the wall that
-    does not fit its 3 m gap with the margin (1.4 m: 2 x 1.65 > 3) is refused, named."""
+    does not fit its 3 m gap with the margin (1.4 m: 2 x 1.65 > 3) is refused, named, and
+    the message says the margin counts."""
     path = Path(__file__).parent / "data" / "feasible" / "mixed_radii_gap.json"
     doc = json.loads(path.read_text())
     doc["drones"].append({"id": "middle", "start": [50.0, 60.0], "radius": 1.4})
@@ -192,6 +193,7 @@ def test_a_drone_larger_than_the_gap_is_still_walled_in() -> None:
     with pytest.raises(NoPathError, match="drone middle is walled in") as err:
         ss.plan(ss.parse_scenario(doc))
     assert err.value.drone == "middle"
+    assert "with a 0.25 m margin on either side" in str(err.value)  # what shut the gap
 
 
 def test_a_goal_that_twelve_directions_cannot_hold_the_fleet_through_tries_finer_ones() -> None:
