@@ -669,10 +669,8 @@ def assign_goals(
     slots = [len(rm.approach[g]) for g in range(len(sc.goals))]
     n = len(sc.drones)
 
-    # goals whose approach nodes all lie within twice their arrival radius (slot_clashes)
-    lone = [g for g, goal in enumerate(sc.goals) if len(rm.approach[g]) and bool(np.all(
-        np.linalg.norm(rm.nodes[rm.approach[g]] - goal.position, axis=1)
-        < 2.0 * goal.arrival_radius))]
+    # goals whose approach nodes all lead lone drones (slot_clashes)
+    lone = [g for g in range(len(sc.goals)) if len(rm.approach[g]) and _lone_slots(sc, rm, g).all()]
 
     def held() -> str:
         caps = [_capacity(slots[g], conflicts[g]) for g in range(len(sc.goals))]
@@ -730,14 +728,21 @@ def slot_clashes(sc: Scenario, rm: Roadmap, options: AssignmentOptions | None = 
         app = rm.nodes[rm.approach[g]] - np.asarray(goal.position)
         bearings = np.arctan2(app[:, 1], app[:, 0])
         pairs = slot_conflicts(bearings, goal.arrival_radius, sep, opt.min_approach_angle)
-        # approach nodes closer than twice the arrival radius (only where no node is
-        # farther, build_roadmap) lead a lone drone, and no second one
-        near = np.linalg.norm(app, axis=1) < 2.0 * goal.arrival_radius
+        near = _lone_slots(sc, rm, g)
         if near.any():
             pairs = sorted(set(pairs) | {(a, b) for a in range(len(app))
                                          for b in range(a + 1, len(app)) if near[a] or near[b]})
         conflicts.append(pairs)
     return conflicts, leg_conflicts(sc, rm, sep, opt.leg_tail)
+
+
+def _lone_slots(sc: Scenario, rm: Roadmap, g: int) -> np.ndarray:
+    """Which approach slots of goal ``g`` lead a lone drone and no second one: nodes closer
+    than twice its arrival radius (a goal has them only where no node is farther,
+    :func:`~swarmsync.roadmap.build_roadmap`)."""
+    goal = sc.goals[g]
+    return (np.linalg.norm(rm.nodes[rm.approach[g]] - np.asarray(goal.position), axis=1)
+            < 2.0 * goal.arrival_radius)
 
 
 def fleet_capacity(slots: list[int], conflicts: list[list[tuple[int, int]]],

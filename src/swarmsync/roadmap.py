@@ -126,8 +126,8 @@ class Roadmap:
         is cut off from the rest of the roadmap otherwise; see :func:`build_roadmap`).
         ``None``: ``inf`` everywhere.
     drone_radii:
-        (N,) radius [m] of each drone, whose start is ``start_nodes[i]``; ``None`` when no
-        edge is narrow.
+        (N,) radius [m] of each drone, whose start is ``start_nodes[i]`` (``build_roadmap``
+        sets it; with ``None``, as with ``fits=None``, every edge carries every drone).
     """
 
     nodes: np.ndarray
@@ -217,20 +217,30 @@ class _Parts:
     cut:
         The parts that a start cut off from every goal, or a goal cut off from every start,
         touches (a start's parts and a goal's are cut off when no part touches both).
-    of_starts, of_goals:
-        The parts that some start touches, and some goal.
+    starts_in, goals_in:
+        The parts each start touches, and each goal.
     """
 
     part: np.ndarray
     cut: list[int]
-    of_starts: set[int]
-    of_goals: set[int]
+    starts_in: list[set[int]]
+    goals_in: list[set[int]]
+
+    @property
+    def of_starts(self) -> set[int]:
+        """The parts that some start touches."""
+        return set().union(*self.starts_in)
+
+    @property
+    def of_goals(self) -> set[int]:
+        """The parts that some goal touches."""
+        return set().union(*self.goals_in)
 
     def ways(self, parts: list[int]) -> list[tuple[int, list[int]]]:
         """Each of ``parts`` (cut off) with the parts a way out of it should reach: those a
         goal touches for a part a start touches, else those a start touches."""
-        return [(p, sorted((self.of_goals if p in self.of_starts else self.of_starts) - {p}))
-                for p in parts]
+        of_starts, of_goals = self.of_starts, self.of_goals
+        return [(p, sorted((of_goals if p in of_starts else of_starts) - {p})) for p in parts]
 
 
 def _cut_parts(n_core: int, goal_nodes: np.ndarray, start_nodes: np.ndarray, a: np.ndarray,
@@ -254,7 +264,7 @@ def _cut_parts(n_core: int, goal_nodes: np.ndarray, start_nodes: np.ndarray, a: 
     for parts in goals_in:
         if parts and not parts & of_starts:
             cut |= parts
-    return _Parts(part, sorted(cut), of_starts, of_goals)
+    return _Parts(part, sorted(cut), starts_in, goals_in)
 
 
 def _bridges(zones: ZoneSet, nodes: np.ndarray, n_core: int, goal_nodes: np.ndarray,
@@ -454,16 +464,15 @@ def _narrow_passages(sc: Scenario, margin: float, zones: ZoneSet, graph: _Graph,
         parts = _cut_parts(graph.n_core, graph.goal_nodes, graph.start_nodes, e[:, 0], e[:, 1])
         if not parts.cut:
             break
-        lo, hi = np.minimum(e[:, 0], e[:, 1]), np.maximum(e[:, 0], e[:, 1])
-        touch = (lo < graph.n_core) & (hi >= graph.n_core)
         # each cut-off part: the radii that want a way out of it
         wanted: dict[int, set[float]] = {p: set() for p in parts.cut}
-        for ends, want in ((graph.start_nodes, radii), (graph.goal_nodes, None)):
-            for k, v in enumerate(ends.tolist()):
-                r = float(radii.min()) if want is None else float(want[k])
-                for p in set(parts.part[lo[touch & (hi == v)]].tolist()) & wanted.keys():
-                    if r < largest:
-                        wanted[p].add(r)
+        for k, touched in enumerate(parts.starts_in):
+            for p in touched & wanted.keys():
+                if radii[k] < largest:
+                    wanted[p].add(float(radii[k]))
+        for touched in parts.goals_in:
+            for p in touched & wanted.keys():
+                wanted[p].add(float(radii.min()))
         options = sorted({r for rs in wanted.values() for r in rs} - tried, reverse=True)
         if not options:
             break

@@ -343,6 +343,10 @@ def spread_paths(rm: Roadmap, table: PathTable, goal: np.ndarray, slot: np.ndarr
 
     lengths = np.array([length(p) for p in paths])
     longest = _SPREAD_LENGTH * float(lengths.max())
+    carry: list[np.ndarray | None] = [None] * n  # each drone's core edges that carry it
+    for members, edges_of_class in drone_classes(rm):
+        for d in members.tolist():
+            carry[d] = None if edges_of_class is None else edges_of_class[ce]
     moved: set[int] = set()
     for _ in range(opt.spread_rounds):
         changed = False
@@ -351,10 +355,8 @@ def spread_paths(rm: Roadmap, table: PathTable, goal: np.ndarray, slot: np.ndarr
                 continue
             np.add.at(use, used[d], -1.0)
             weight = base * (1.0 + np.maximum(0.0, use + 1.0 - limit) / limit)
-            if rm.drone_radii is not None:
-                carry = rm.usable(float(rm.drone_radii[d]))
-                if carry is not None:  # a narrow passage that does not carry this drone
-                    weight = np.where(carry[ce], weight, np.inf)
+            if carry[d] is not None:  # a narrow passage that does not carry this drone
+                weight = np.where(carry[d], weight, np.inf)
             adj.data[place] = np.concatenate([weight, weight])
             g, a = int(goal[d]), int(slot[d])
             dist, pred = dijkstra(adj, directed=False, indices=int(rm.approach[g][a]),
