@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -220,6 +221,70 @@ def test_a_goal_that_twelve_directions_cannot_hold_the_fleet_through_tries_finer
     assert gaps.min() >= 7.0 - 1e-9
     with pytest.raises(InfeasiblePlanError, match="G1 at most 8") as info:
         ss.plan(fleet(9))
+    assert info.value.constraint == "capacity"
+
+
+def _edge_goal(n: int) -> ss.Scenario:
+    """``n`` 1 m drones and one goal of arrival radius 5 m, 4 m from the world's edge: its
+    approach nodes at 20 m lie outside the world on every bearing more than 11.5 degrees
+    below the horizontal (sin > 0.2), and at 10 m on those more than 23.6 below (0.4)."""
+    doc = open_field([(20 + 25 * (k % 6), 180 - 12 * (k // 6)) for k in range(n)], [(250, 4)],
+                     [(150, 120, 10)], bounds=(0, 0, 300, 200)).model_dump()
+    doc["goals"][0]["arrival_radius"] = 5.0
+    for d in doc["drones"]:
+        d["radius"] = 1.0
+    return ss.parse_scenario(doc)
+
+
+def test_short_approaches_keep_the_bearings_whose_full_distance_is_outside_the_world() -> None:
+    """``short_approaches``: a bearing left out at ``approach_distance`` keeps a node closer
+    in, at most that distance and at least half of it (and twice the arrival radius), inside
+    the world and clear of the zones; the bearings that fit at full distance keep theirs."""
+    from swarmsync.roadmap import NodeKind, build_roadmap
+
+    sc = _edge_goal(1)
+    goal = np.array([250.0, 4.0])
+    rings = {}
+    for short in (False, True):
+        rm = build_roadmap(sc, RoadmapOptions(approach_bearings=72, short_approaches=short))
+        ring = rm.nodes[rm.approach[0][rm.kind[rm.approach[0]] == NodeKind.APPROACH]]
+        rings[short] = ring - goal
+    full, short = rings[False], rings[True]
+    assert np.allclose(np.linalg.norm(full, axis=1), 20.0)
+    dist = np.linalg.norm(short, axis=1)
+    assert np.all((dist >= 10.0 - 1e-9) & (dist <= 20.0 + 1e-9))
+    assert np.all(short[:, 1] + 4.0 >= 0.0)  # inside the world
+    kept = {round(float(np.degrees(np.arctan2(y, x)))) % 360 for x, y in full}
+    both = {round(float(np.degrees(np.arctan2(y, x)))) % 360 for x, y in short}
+    assert kept < both  # more bearings, and every full one
+    # at full distance the bearings of sin >= -0.2, closer in those of sin >= -0.4, each at
+    # the farthest of the eight distances from 20 m to 10 m whose node is inside the world
+    assert kept == {b for b in range(0, 360, 5) if math.sin(math.radians(b)) >= -0.2}
+    assert both == {b for b in range(0, 360, 5) if math.sin(math.radians(b)) >= -0.4}
+    steps = np.linspace(20.0, 10.0, 8)
+    for y, d in zip(short[:, 1], dist, strict=True):
+        assert d == pytest.approx(steps[steps * y / d >= -4.0].max())
+
+
+def test_a_goal_at_the_world_edge_holds_more_drones_with_short_approaches() -> None:
+    """Seven drones at the edge goal: 72 directions at full distance hold six of them, so
+    the planner tries short approaches, and all seven arrive on its ring; eight are
+    refused, the goal holding seven."""
+    from swarmsync.assignment import fleet_capacity, slot_clashes
+    from swarmsync.roadmap import build_roadmap
+
+    sc = _edge_goal(7)
+    for short, holds in ((False, 6), (True, 7)):
+        rm = build_roadmap(sc, RoadmapOptions(approach_bearings=72, short_approaches=short))
+        conflicts, cross = slot_clashes(sc, rm)
+        assert fleet_capacity([len(rm.approach[0])], conflicts, cross) == holds
+    plan = ss.plan(sc)
+    _check(sc, plan)
+    assert plan.stats["approach_bearings"] == 72 and plan.stats["short_approaches"]
+    points = np.array([d.arrival_point for d in plan.drones])
+    assert np.allclose(np.linalg.norm(points - [250, 4], axis=1), 5.0)
+    with pytest.raises(InfeasiblePlanError, match="G1 at most 7") as info:
+        ss.plan(_edge_goal(8))
     assert info.value.constraint == "capacity"
 
 
@@ -1226,15 +1291,21 @@ def test_the_braking_piece_uses_the_corridor_behind_a_short_last_leg() -> None:
 
 
 def test_a_goal_whose_approaches_leave_the_world_holds_one_drone() -> None:
-    """Approach points 80 m and more from a goal 10 m from two edges of a 100 m world: none
-    is in it, and every node in sight is within twice its arrival radius, so no direction
-    to arrive from is spaced for two drones.  The goal was refused as having no approach
-    direction (and once as "enclosed by zones Z1"), yet a lone drone arrives at the goal
-    itself: it now plans, and more drones are refused, told to lower the radius."""
+    """Approach points 120 m and more from a goal 10 m from two edges of a 100 m world (240 m,
+    or half that with short approaches): only those towards the far corner are in it, and
+    the zone in the middle blocks their legs; every node in sight is within twice its
+    arrival radius, so no direction to arrive from is spaced for two drones.  The goal was
+    refused as having no approach direction (and once as "enclosed by zones Z1"), yet a
+    lone drone arrives at the goal itself: it now plans, and more drones are refused, told
+    to lower the radius.  (With a radius of 40 m, short approaches at 80 m fit, and three
+    drones plan.)"""
     sc = open_field([(10, 10), (10, 90), (10, 50)], [(90, 90)], [(50, 50, 10)],
                     bounds=(0, 0, 100, 100))
     doc = sc.model_dump()
     doc["goals"][0]["arrival_radius"] = 40.0
+    plan = ss.plan(ss.parse_scenario(doc))
+    assert plan.stats["short_approaches"] and len({d.goal for d in plan.drones}) == 1
+    doc["goals"][0]["arrival_radius"] = 60.0
     with pytest.raises(InfeasiblePlanError) as info:
         ss.plan(ss.parse_scenario(doc))
     assert info.value.constraint == "capacity"

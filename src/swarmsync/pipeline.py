@@ -1134,8 +1134,17 @@ class _Flight:
 #: degrees apart: 3 m drones on a ring of 10 m need 41 degrees, and take 45 (8 drones; 12
 #: directions give 60, 6 drones).  72 are 5 degrees apart, so that any spacing is met to
 #: within a few degrees; each try that the goals still cannot hold ends before the
-#: assignment's program, which the fewest directions that suffice keep small.
+#: assignment's program, which the fewest directions that suffice keep small.  After them
+#: the same again with short approaches (``RoadmapOptions.short_approaches``): a goal near
+#: the world's edge or near zones keeps the directions whose approach node does not fit at
+#: its full distance.
 FINER_BEARINGS = (24, 72)
+
+
+def _directions(options: RoadmapOptions) -> str:
+    """How many approach directions ``options`` gives each goal, for the log."""
+    return (f"{options.approach_bearings} approach directions"
+            f"{' with short approaches' if options.short_approaches else ''}")
 
 
 class _Planner:
@@ -1162,23 +1171,32 @@ class _Planner:
         Where the goals cannot hold the fleet through the roadmap's approach directions
         (``roadmap.approach_bearings``), the first three stages run again with each of
         :data:`FINER_BEARINGS` that is more, in turn: twelve directions 30 degrees apart
-        hold six 3 m drones on a ring of 10 m, while 45 degrees apart hold eight.
+        hold six 3 m drones on a ring of 10 m, while 45 degrees apart hold eight.  Then
+        they run with those directions again, with short approaches
+        (``roadmap.short_approaches``): a goal 4 m from the world's edge has no approach
+        node at 40 m on half its bearings, but has some closer in.
         """
         sc, opt, clock = self.sc, self.opt, self.clock
-        tries = [opt.roadmap.approach_bearings,
-                 *(b for b in FINER_BEARINGS if b > opt.roadmap.approach_bearings)]
-        for k, bearings in enumerate(tries):
+        first = opt.roadmap
+        finer = [replace(first, approach_bearings=b) for b in FINER_BEARINGS
+                 if b > first.approach_bearings]
+        tries = [first, *finer]
+        if not first.short_approaches:
+            tries += [replace(o, short_approaches=True) for o in finer or [first]]
+        for k, options in enumerate(tries):
             try:
-                rm, table, asg = self._assign(replace(opt.roadmap, approach_bearings=bearings))
+                rm, table, asg = self._assign(options)
                 break
             except InfeasiblePlanError as e:
                 if e.constraint != "capacity" or k == len(tries) - 1:
                     raise
                 clock.lap("assignment")
-                _log.info("the goals do not hold the fleet through %d approach directions: "
-                          "trying %d", bearings, tries[k + 1])
-        if bearings != opt.roadmap.approach_bearings:
-            self.stats["approach_bearings"] = bearings
+                _log.info("the goals do not hold the fleet through %s: trying %s",
+                          _directions(options), _directions(tries[k + 1]))
+        if options.approach_bearings != first.approach_bearings:
+            self.stats["approach_bearings"] = options.approach_bearings
+        if options.short_approaches != first.short_approaches:
+            self.stats["short_approaches"] = True
         arrivals = _arrival_points(sc, rm, asg)
         _check_arrivals(sc, arrivals)
         clock.lap("assignment")

@@ -31,7 +31,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from swarmsync._checks import check, real, whole
+from swarmsync._checks import check, flag, real, whole
 from swarmsync.geometry import ZoneSet, segment_clearance, string_pull
 from swarmsync.scenario import Scenario
 
@@ -80,6 +80,13 @@ class RoadmapOptions:
     approach_distance:
         Distance [m] of the ring approach nodes from the goal, as a multiple of its
         ``arrival_radius`` (at least 20 m), from 1 to 100.
+    short_approaches:
+        Where a ring node at ``approach_distance`` would lie outside the world or in a zone,
+        or its leg from the goal would cross one, put it at the farthest of
+        :data:`_SHORT_STEPS` points of its bearing that is free, down to half that distance
+        and twice the arrival radius, instead of leaving the bearing out.  Off by default:
+        the planner turns it on where the goals cannot hold the fleet otherwise
+        (:data:`~swarmsync.pipeline.FINER_BEARINGS`).
     """
 
     margin: float = 0.25
@@ -87,11 +94,12 @@ class RoadmapOptions:
     start_neighbours: int = 4
     approach_bearings: int = 12
     approach_distance: float = 4.0
+    short_approaches: bool = False
 
     def __post_init__(self) -> None:
         check(self, margin=real(0.0, MAX_MARGIN), goal_neighbours=whole(1, 20),
               start_neighbours=whole(1, 16), approach_bearings=whole(1, 360),
-              approach_distance=real(1.0, 100.0))
+              approach_distance=real(1.0, 100.0), short_approaches=flag())
 
 
 @dataclass(frozen=True)
@@ -494,6 +502,9 @@ def _narrow_passages(sc: Scenario, margin: float, zones: ZoneSet, graph: _Graph,
 
 #: Most radii :func:`_narrow_passages` tries.
 _NARROW_ROUNDS = 4
+#: Distances tried along a bearing whose ring node is not free
+#: (:attr:`RoadmapOptions.short_approaches`): evenly from ``approach_distance`` down.
+_SHORT_STEPS = 8
 
 
 def free_raster(zones: ZoneSet, bounds: tuple[float, float, float, float],
@@ -677,14 +688,31 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
     for gi, g in enumerate(sc.goals):
         dist = max(opt.approach_distance * g.arrival_radius, 20.0)
         ang = 2 * np.pi * np.arange(opt.approach_bearings) / opt.approach_bearings
-        ring = goals[gi] + dist * np.column_stack([np.cos(ang), np.sin(ang)])
-        ok = _inside(ring, bounds)
+        unit = np.column_stack([np.cos(ang), np.sin(ang)])
         legs = zones  # what the approach legs keep clear of
-        if len(zones):
-            if zones.point_clearance(goals[gi])[0] < 0:  # a goal closer than the margin
-                legs = _room_zones(zones, goals[gi], r_drone, r_drone + opt.margin)
-            ok &= zones.point_clearance(ring) >= 0
-            ok &= legs.segment_clearance(np.repeat(goals[gi][None], len(ring), 0), ring) >= 0
+        if len(zones) and zones.point_clearance(goals[gi])[0] < 0:  # closer than the margin
+            legs = _room_zones(zones, goals[gi], r_drone, r_drone + opt.margin)
+
+        def free(ring: np.ndarray, gi: int = gi, legs: ZoneSet = legs) -> np.ndarray:
+            """Which of the ring points ``ring`` are inside the world, clear of the zones,
+            and joined to the goal by a leg clear of them."""
+            ok = _inside(ring, bounds)
+            if len(zones):
+                ok &= zones.point_clearance(ring) >= 0
+                ok &= legs.segment_clearance(np.repeat(goals[gi][None], len(ring), 0),
+                                             ring) >= 0
+            return ok
+
+        ring = goals[gi] + dist * unit
+        ok = free(ring)
+        if opt.short_approaches and not ok.all():
+            least = max(2.0 * g.arrival_radius, 0.5 * dist)
+            for d in np.linspace(dist, least, _SHORT_STEPS)[1:] if least < dist else []:
+                short = ~ok
+                near = goals[gi] + d * unit[short]
+                fits = free(near)
+                ring[np.flatnonzero(short)[fits]] = near[fits]
+                ok[np.flatnonzero(short)[fits]] = True
         legs_of_goal.append(legs)
         idx = n_v + np.arange(ok.sum())
         all_nodes.append(ring[ok])
