@@ -121,6 +121,24 @@ def test_fleet_capacity_counts_clashes_between_goals() -> None:
     assert fleet_capacity([12, 1], [ring, []], [(0, 0, 1, 0), (0, 1, 1, 0)]) == 6
 
 
+def test_fleet_capacity_with_a_drone_at_every_goal() -> None:
+    """``cover``: the most slots with one at every goal.  Goal 1's only slot clashes with
+    slots 0 and 1 of goal 0 (of 4, no clashes within): 3 with goal 1 covered, 4 without;
+    when it clashes with all four, no set covers both goals (0), greedy or exact."""
+    from swarmsync.assignment import fleet_capacity
+
+    two = [(0, 0, 1, 0), (0, 1, 1, 0)]
+    assert fleet_capacity([4, 1], [[], []], two) == 4
+    assert fleet_capacity([4, 1], [[], []], two, cover=True) == 3
+    assert fleet_capacity([4, 1], [[], []], two, enough=3, cover=True) == 3
+    assert fleet_capacity([4, 1], [[], []], two, enough=4, cover=True) == 3
+    every = [(0, a, 1, 0) for a in range(4)]
+    assert fleet_capacity([4, 1], [[], []], every) == 4
+    assert fleet_capacity([4, 1], [[], []], every, cover=True) == 0
+    assert fleet_capacity([4, 1], [[], []], every, enough=2, cover=True) == 0
+    assert fleet_capacity([4, 1, 0], [[], [], []], two, cover=True) == 3  # (no slots: none asked)
+
+
 def test_a_fleet_the_clashing_goals_cannot_hold_is_refused_naming_the_clashes() -> None:
     """Two goals 40 m apart in an open field: one by one they would hold 12 drones, but
     their rings face each other, the approach legs between them clash, and together they

@@ -288,6 +288,48 @@ def test_a_goal_at_the_world_edge_holds_more_drones_with_short_approaches() -> N
     assert info.value.constraint == "capacity"
 
 
+def test_drones_that_reach_only_a_goal_too_small_for_them_are_named() -> None:
+    """A wall of zones splits the world: D1 and D2 (3 m) reach only G1, whose arrival
+    radius of 2 m holds one of them (two need 7 m between arrival points); D3 and G2 are
+    behind the wall.  The goals hold three drones, but not these: the message names the
+    two drones and their goal instead of the goals' capacities alone."""
+    wall = [(200, y, 25) for y in range(0, 401, 40)]
+    doc = open_field([(50, 50), (100, 50), (300, 50)], [(100, 300), (300, 300)], wall).model_dump()
+    doc["goals"][0]["arrival_radius"] = 2.0
+    with pytest.raises(InfeasiblePlanError) as info:
+        ss.plan(ss.parse_scenario(doc))
+    assert info.value.constraint == "capacity"
+    assert "D1, D2 can reach only G1, which holds at most 1" in str(info.value)
+    assert "enlarge the arrival_radius of that goal" in str(info.value)
+    doc["goals"][0]["arrival_radius"] = 10.0  # a ring that holds both
+    plan = ss.plan(ss.parse_scenario(doc))
+    assert [d.goal for d in plan.drones] == ["G1", "G1", "G2"]
+
+
+def test_two_goals_too_close_for_a_drone_each_are_named() -> None:
+    """Two drones and two goals 8 m apart: each goal gets a drone, which arrives at the goal
+    itself, so 5 m drones (10 m apart at least) cannot, while 3 m ones can.  The goals
+    would hold both drones at one of them; the message says that their legs clash and
+    names the pair.  It is said before the assignment's program, whose branch and bound
+    took 3.5 s to fail with 72 approaches a goal (the whole refusal: 19 s, now 1 s)."""
+    def fleet(radius: float) -> ss.Scenario:
+        doc = open_field([(50, 50), (90, 50)], [(200, 300), (208, 300)], [(150, 150, 20)]
+                         ).model_dump()
+        for d in doc["drones"]:
+            d["radius"] = radius
+        return ss.parse_scenario(doc)
+
+    with pytest.raises(InfeasiblePlanError) as info:
+        ss.plan(fleet(5.0))
+    assert info.value.constraint == "capacity"
+    assert str(info.value).startswith("the 2 drones do not fit at the goals: not every goal "
+                                      "can get a drone, because the approach legs of goals "
+                                      "near each other clash (G1/G2)")
+    assert "move those goals apart" in str(info.value)
+    plan = ss.plan(fleet(3.0))
+    assert sorted(d.goal for d in plan.drones) == ["G1", "G2"]
+
+
 def test_several_drones_per_goal_arrive_apart_from_distinct_directions() -> None:
     sc = open_field([(30, 30), (30, 370), (370, 30), (370, 370)], [(200, 200)])
     plan = ss.plan(sc)
@@ -363,10 +405,10 @@ def test_feasibility_campaign_of_500() -> None:
 
 
 def test_long_lists_of_drones_are_shortened_in_messages() -> None:
-    from swarmsync.pipeline import _names
+    from swarmsync.errors import listed
 
-    assert _names(["D1", "D2"]) == "D1, D2"
-    assert _names([f"D{i}" for i in range(10)]) == "D0, D1, D2, D3, D4, D5 and 4 more"
+    assert listed(["D1", "D2"]) == "D1, D2"
+    assert listed([f"D{i}" for i in range(10)]) == "D0, D1, D2, D3, D4, D5 and 4 more"
 
 
 def _paper_programs(result: ss.PlanResult) -> list[Any]:

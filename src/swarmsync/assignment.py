@@ -51,7 +51,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from swarmsync._checks import check, real
-from swarmsync.errors import InfeasiblePlanError, NoPathError
+from swarmsync.errors import InfeasiblePlanError, NoPathError, listed
 from swarmsync.geometry import ZoneSet, segment_distance
 from swarmsync.roadmap import MAX_MARGIN, Roadmap, free_raster
 from swarmsync.scenario import Scenario
@@ -597,8 +597,10 @@ def _round_fractional(program: _Program, relaxed: MilpSolution, drone_of: np.nda
 
 
 def _cliques(slots: list[int], conflicts: list[tuple[int, int]]) -> list[tuple[int, ...]]:
-    """The maximal cliques of the clash graph on ``slots`` (Bron-Kerbosch with a pivot, on
-    bit sets: a goal has a dozen approaches), each in ascending order.
+    """The maximal cliques of the clash graph on ``slots`` (Bron-Kerbosch on bit sets, with
+    Tomita's pivot: the vertex with the most candidates among its neighbours), each in
+    ascending order.  Two goals 8 m apart with 72 approaches each have 5,184 maximal
+    cliques; the first vertex as pivot took 6.4 s to list them, this one 0.2 s.
 
     "At most one slot of each clique" allows the same assignments as "never both of a
     clashing pair", but its linear relaxation is far tighter (pairs around an odd cycle of
@@ -616,7 +618,13 @@ def _cliques(slots: list[int], conflicts: list[tuple[int, int]]) -> list[tuple[i
         if not cand and not done:
             out.append(tuple(slots[i] for i in range(len(slots)) if chosen >> i & 1))
             return
-        pivot = (cand | done).bit_length() - 1
+        pivot, most, pool = 0, -1, cand | done
+        while pool:
+            u = pool.bit_length() - 1
+            pool &= ~(1 << u)
+            k = (cand & near[u]).bit_count()
+            if k > most:
+                pivot, most = u, k
         rest = cand & ~near[pivot]
         while rest:
             v = rest.bit_length() - 1
@@ -685,22 +693,30 @@ def assign_goals(
                   f"away, so {'it holds' if one else 'each holds'} one drone; or add goals or "
                   "use fewer drones")
 
-    fleet = fleet_capacity(slots, conflicts, cross, enough=n)
+    def clashing() -> str:
+        pairs = sorted({(g, h) for g, _, h, _ in cross})
+        named = ", ".join(f"{sc.goals[g].id}/{sc.goals[h].id}" for g, h in pairs[:4])
+        return named + (f" and {len(pairs) - 4} more pairs" if len(pairs) > 4 else "")
+
+    # with at least as many drones as goals, every goal gets one
+    cover = n >= len(sc.goals)
+    fleet = fleet_capacity(slots, conflicts, cross, enough=n, cover=cover)
     if fleet < n:
         # the goals cannot hold the fleet, whoever flies where: said before the program (at
-        # 256 drones of the ``dense`` family its branch and bound took 12 s to fail)
+        # 256 drones of the ``dense`` family its branch and bound took 12 s to fail; two
+        # drones at two goals 8 m apart, 72 approaches each, took 3.5 s)
         alone = fleet_capacity(slots, conflicts, [])
         if alone < n:
             why = (f"each goal holds only as many drones as it has approach directions spaced "
                    f"for separation ({held()}); {advice}")
         else:
-            pairs = sorted({(g, h) for g, _, h, _ in cross})
-            named = ", ".join(f"{sc.goals[g].id}/{sc.goals[h].id}" for g, h in pairs[:4])
-            more = f" and {len(pairs) - 4} more pairs" if len(pairs) > 4 else ""
-            why = (f"together they hold at most {fleet}, because the approach legs of goals "
-                   f"near each other clash ({named}{more}), although one by one they would "
-                   f"hold {alone}; move those goals apart, add goals elsewhere or use fewer "
-                   "drones")
+            together = fleet_capacity(slots, conflicts, cross) if cover else fleet
+            held_by = (f"together they hold at most {together}" if together < n
+                       else f"with a drone at every goal they hold at most {fleet}" if fleet
+                       else "not every goal can get a drone")
+            why = (f"{held_by}, because the approach legs of goals near each other clash "
+                   f"({clashing()}), although one by one they would hold {alone}; move those "
+                   "goals apart, add goals elsewhere or use fewer drones")
         raise InfeasiblePlanError(f"the {n} drones do not fit at the goals: {why}",
                                   stage="assignment", constraint="capacity")
     try:
@@ -708,13 +724,46 @@ def assign_goals(
     except InfeasiblePlanError as e:
         if e.constraint == "time_budget":
             raise
+        caps = [_capacity(slots[g], conflicts[g]) for g in range(len(sc.goals))]
+        stranded = _stranded(reach, caps)
+        if stranded is not None:
+            drones, goals = stranded
+            one = len(goals) == 1
+            why = (f"{listed([sc.drones[d].id for d in drones])} can reach only "
+                   f"{listed([sc.goals[g].id for g in goals])}, which "
+                   f"{'holds' if one else 'hold together'} at most "
+                   f"{sum(caps[g] for g in goals)} ({held()})")
+            if not lone:
+                advice = (f"add goals they can reach, enlarge the arrival_radius of "
+                          f"{'that goal' if one else 'those goals'} or use fewer drones")
+        else:
+            spread = " and every goal given a drone" if n >= len(sc.goals) else ""
+            why = (f"the goals hold {n} or more together ({held()}), but not with every "
+                   f"drone at a goal it can reach{spread}")
+            if cross:
+                why += (f", while the approach legs of goals near each other clash "
+                        f"({clashing()})")
+                if not lone:
+                    advice = "move those goals apart, add goals elsewhere or use fewer drones"
         raise InfeasiblePlanError(
-            f"the {n} drones do not fit at the goals they can reach: the goals hold {n} or "
-            f"more together ({held()}), but not with every drone at a goal it can reach and every "
-            f"goal given a drone; {advice}",
+            f"the {n} drones do not fit at the goals they can reach: {why}; {advice}",
             stage="assignment",
             constraint="capacity",
         ) from e
+
+
+def _stranded(reach: np.ndarray, caps: list[int]) -> tuple[np.ndarray, list[int]] | None:
+    """Drones that the goals they can reach cannot hold: for the set of goals that some
+    drone reaches (``reach``: (N, G), fewest goals first), the drones that reach no other,
+    when they are more than those goals hold (``caps``, per goal) -- the drones and the
+    goals, or ``None`` when every such set holds its drones."""
+    for goals in sorted({tuple(np.flatnonzero(row).tolist()) for row in reach}, key=len):
+        others = np.ones(reach.shape[1], dtype=bool)
+        others[list(goals)] = False
+        inside = np.flatnonzero(~reach[:, others].any(axis=1))
+        if len(inside) > sum(caps[g] for g in goals):
+            return inside, list(goals)
+    return None
 
 
 def slot_clashes(sc: Scenario, rm: Roadmap, options: AssignmentOptions | None = None,
@@ -746,22 +795,27 @@ def _lone_slots(sc: Scenario, rm: Roadmap, g: int) -> np.ndarray:
 
 
 def fleet_capacity(slots: list[int], conflicts: list[list[tuple[int, int]]],
-                   cross: list[tuple[int, int, int, int]], enough: int | None = None) -> int:
+                   cross: list[tuple[int, int, int, int]], enough: int | None = None,
+                   cover: bool = False) -> int:
     """Most drones the goals hold together: the largest set of approach slots no two of
     which clash, within a goal (``conflicts``, per goal) or between goals (``cross``, from
-    :func:`leg_conflicts`).
+    :func:`leg_conflicts`); with ``cover``, the largest such set with a slot at every goal
+    that has slots (0 when there is none: the clashes between goals leave some goal
+    without a drone).
 
     Exact: per goal (:func:`_capacity`) without clashes between goals, else a small 0-1
     program (HiGHS; 36 ms for the 720 slots of 256 drones at 48 goals).  With ``enough``,
     the count returned may instead be any of at least ``enough`` when the goals hold that
-    many: a greedy set of slots (the fewest clashes first) answers first when it is as
-    large (0.1-1 ms from the paper to 256 drones).
+    many: a greedy set of slots (with ``cover``, each goal's slot of fewest clashes first,
+    then the others by their clashes) answers first when it is as large and covers every
+    goal asked (0.1-1 ms from the paper to 256 drones).
     """
     first = np.concatenate([[0], np.cumsum(slots)]).astype(np.int64)
     pairs = np.array([(first[g] + a, first[g] + b) for g, c in enumerate(conflicts)
                       for a, b in c] + [(first[g] + a, first[h] + b) for g, a, h, b in cross],
                      dtype=np.int64).reshape(-1, 2)
     n = int(first[-1])
+    cover = cover and bool(cross)  # (without clashes between goals every goal is covered)
     if enough is not None:
         # the slots with the fewest clashes first, each taken unless it clashes with one taken
         degree = np.bincount(pairs.ravel(), minlength=n)
@@ -769,20 +823,38 @@ def fleet_capacity(slots: list[int], conflicts: list[list[tuple[int, int]]],
         for a, b in pairs.tolist():
             clash[a].append(b)
             clash[b].append(a)
+        order = np.argsort(degree, kind="stable").tolist()
+        if cover:
+            goal_of = np.repeat(np.arange(len(slots)), slots)
+            firsts: dict[int, int] = {}
+            for v in order:
+                firsts.setdefault(int(goal_of[v]), v)
+            order = [*firsts.values(), *order]
         taken = [False] * n
-        for v in np.argsort(degree, kind="stable").tolist():
-            if not any(taken[w] for w in clash[v]):
+        for v in order:
+            if not taken[v] and not any(taken[w] for w in clash[v]):
                 taken[v] = True
-        if sum(taken) >= enough:
-            return sum(taken)
+        held = sum(taken)
+        if held >= enough and (not cover or all(any(taken[first[g]:first[g + 1]])
+                                                for g in range(len(slots)) if slots[g])):
+            return held
     if not cross:
         return sum(_capacity(k, c) for k, c in zip(slots, conflicts, strict=True))
     rows = csc_matrix((np.ones(2 * len(pairs)), (np.repeat(np.arange(len(pairs)), 2),
                                                  pairs.ravel())), shape=(len(pairs), n))
-    res = solve_milp(-np.ones(n), rows, np.full(len(pairs), -np.inf), np.ones(len(pairs)),
-                     np.zeros(n), np.ones(n), 0.5)
-    if res.x is None:  # not expected (taking no slot is feasible): claim no limit
-        return n
+    lower, upper = np.full(len(pairs), -np.inf), np.ones(len(pairs))
+    if cover:  # at least one slot of every goal that has slots
+        used = [g for g in range(len(slots)) if slots[g]]
+        each = csc_matrix((np.ones(sum(slots[g] for g in used)),
+                           (np.repeat(np.arange(len(used)), [slots[g] for g in used]),
+                            np.concatenate([np.arange(first[g], first[g + 1]) for g in used]))),
+                          shape=(len(used), n))
+        rows = vstack([rows, each]).tocsc()
+        lower = np.concatenate([lower, np.ones(len(used))])
+        upper = np.concatenate([upper, np.full(len(used), np.inf)])
+    res = solve_milp(-np.ones(n), rows, lower, upper, np.zeros(n), np.ones(n), 0.5)
+    if res.x is None:  # with cover: no set covers every goal; else not expected (taking no
+        return 0 if cover and res.status == "infeasible" else n  # slot is feasible)
     return round(-res.objective)
 
 

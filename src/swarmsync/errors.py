@@ -22,6 +22,13 @@ __all__ = [
 ]
 
 
+def listed(names: list[str], most: int = 6) -> str:
+    """Names for a message: ``"A, B, C"``, or the first ``most`` and how many more."""
+    if len(names) <= most:
+        return ", ".join(names)
+    return f"{', '.join(names[:most])} and {len(names) - most} more"
+
+
 class SwarmsyncError(Exception):
     """Root of every error swarmsync raises on purpose.
 

@@ -36,7 +36,7 @@ from swarmsync.decomposition import (
     solve_decomposed,
     subproblem,
 )
-from swarmsync.errors import InfeasiblePlanError, ScenarioError
+from swarmsync.errors import InfeasiblePlanError, ScenarioError, listed
 from swarmsync.plan import DronePlan, Plan, finite_or_none
 from swarmsync.relative_corridors import (
     RelativeConstraints,
@@ -1429,7 +1429,7 @@ class _Planner:
         piece (found before any repair round runs).  On to the next rung (more time) without
         the trajectory programs, which at 256 drones took minutes to fail."""
         ladder, lim = self.ladder, self.sc.limits
-        lane = _names([self.ids[d] for d in crowded[0]])
+        lane = listed([self.ids[d] for d in crowded[0]])
         ladder.failed(f"a narrow lane of {len(crowded[0])} drones ({lane}) has fewer "
                       f"entry pieces than drones on "
                       f"{_attempt_label(grid, replace(timing, repair_sweeps=0))}",
@@ -1455,7 +1455,7 @@ class _Planner:
                                                lambda: self._within_budget("initial"))
         clock.lap("initial")
         if initial is None:
-            names = _names([ids[d] for d in lonely])
+            names = listed([ids[d] for d in lonely])
             what = (f"the solver stalled on the programs of {names}" if stalled
                     else f"{names} cannot follow the corridors")
             # (a pair to blame from an earlier attempt is kept)
@@ -1503,7 +1503,7 @@ class _Planner:
                 why = ("cannot all be separated" if decomposition.proven_infeasible else
                        f"could not be separated (the joint program of {len(ids)} drones "
                        "is not tried)")
-                ladder.failed(f"drones {_names([ids[d] for d in group])} {why} on "
+                ladder.failed(f"drones {listed([ids[d] for d in group])} {why} on "
                               f"{_attempt_label(grid, timing, from_flights)}", grid,
                               flights=initial, suspects=frozenset(group),
                               failure=_Failure(prob, rel_dec, grid, [], group,
@@ -1659,13 +1659,6 @@ def _pace(lengths: list[np.ndarray], grid: TimeGrid) -> np.ndarray:
         pieces = np.bincount(seg, minlength=len(length))
         pace[i] = (length / (np.maximum(pieces, 1) * grid.piece_duration))[seg]
     return pace
-
-
-def _names(names: list[str], most: int = 6) -> str:
-    """``"A, B, C"``, or the first ``most`` and how many more."""
-    if len(names) <= most:
-        return ", ".join(names)
-    return f"{', '.join(names[:most])} and {len(names) - most} more"
 
 
 def _uncrowded_time(paths: list[np.ndarray], lengths: list[np.ndarray],
@@ -1910,7 +1903,7 @@ def _infeasible(sc: Scenario, attempts: list[str],
     if not blamed and failure.group is not None:
         # the diagnosis (within its time limit) singles out no pair: the group is the answer
         names = [sc.drones[d].id for d in failure.group]
-        return error(f"drones {_names(names)} cannot all be separated (no single pair to "
+        return error(f"drones {listed(names)} cannot all be separated (no single pair to "
                      f"blame){_where_they_meet(sc, prob, rel, grid, failure.reference)}",
                      "joint_qp", "separation",
                      names)
