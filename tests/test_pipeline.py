@@ -195,6 +195,9 @@ def test_a_drone_larger_than_the_gap_is_still_walled_in() -> None:
         ss.plan(ss.parse_scenario(doc))
     assert err.value.drone == "middle"
     assert "with a 0.25 m margin on either side" in str(err.value)  # what shut the gap
+    wider = ss.PlannerOptions(roadmap=RoadmapOptions(margin=0.5))
+    with pytest.raises(NoPathError, match=r"with a 0\.5 m margin on either side"):
+        ss.plan(ss.parse_scenario(doc), wider)
 
 
 def test_a_goal_that_twelve_directions_cannot_hold_the_fleet_through_tries_finer_ones() -> None:

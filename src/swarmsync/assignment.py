@@ -966,15 +966,12 @@ def _raise_enclosure(sc: Scenario, rm: Roadmap, reach: np.ndarray) -> None:
                 goal=sc.goals[g].id,
                 zones=zones,
             )
-    # the planning margin the roadmap keeps beyond every drone's radius
-    margin = (float(rm.zones.radii[0] - sc.zone_radii[0] - sc.drone_radii.max())
-              if len(rm.zones) else 0.0)
     for d in range(len(sc.drones)):
         if not reach[d].any():
             zones = wall(sc.starts[d], *components(float(sc.drones[d].radius)))
             raise NoPathError(
                 f"drone {sc.drones[d].id} is walled in by zones {', '.join(zones)}: no gap "
-                f"wider than the drone with a {margin:.3g} m margin on either side leads out; "
+                f"wider than the drone with a {rm.margin:.3g} m margin on either side leads out; "
                 "move its start or shrink those zones",
                 drone=sc.drones[d].id,
                 zones=zones,

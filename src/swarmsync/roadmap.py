@@ -136,6 +136,9 @@ class Roadmap:
     drone_radii:
         (N,) radius [m] of each drone, whose start is ``start_nodes[i]`` (``build_roadmap``
         sets it; with ``None``, as with ``fits=None``, every edge carries every drone).
+    margin:
+        The planning margin [m] of ``zones`` beyond the largest drone radius
+        (:attr:`RoadmapOptions.margin`).
     """
 
     nodes: np.ndarray
@@ -151,6 +154,7 @@ class Roadmap:
     triangles: np.ndarray
     fits: np.ndarray | None = None
     drone_radii: np.ndarray | None = None
+    margin: float = 0.25
 
     @property
     def n_nodes(self) -> int:
@@ -861,4 +865,5 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
         triangles=simplices,
         fits=fits,
         drone_radii=sc.drone_radii.copy(),
+        margin=opt.margin,
     )
