@@ -289,6 +289,7 @@ def test_a_goal_at_the_world_edge_holds_more_drones_with_short_approaches() -> N
     with pytest.raises(InfeasiblePlanError, match="G1 at most 7") as info:
         ss.plan(_edge_goal(8))
     assert info.value.constraint == "capacity"
+    assert "move G1 (goals[0]) away from the world's edge and the zones near it" in str(info.value)
 
 
 def test_drones_that_reach_only_a_goal_too_small_for_them_are_named() -> None:

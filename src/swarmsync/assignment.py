@@ -53,7 +53,7 @@ from scipy.spatial import cKDTree
 from swarmsync._checks import check, real
 from swarmsync.errors import InfeasiblePlanError, NoPathError, listed
 from swarmsync.geometry import ZoneSet, segment_distance
-from swarmsync.roadmap import MAX_MARGIN, Roadmap, free_raster
+from swarmsync.roadmap import MAX_MARGIN, NodeKind, Roadmap, free_raster
 from swarmsync.scenario import Scenario
 from swarmsync.search import PathTable
 from swarmsync.solvers import LinearRelaxation, MilpSolution, solve_milp
@@ -684,14 +684,25 @@ def assign_goals(
         caps = [_capacity(slots[g], conflicts[g]) for g in range(len(sc.goals))]
         return ", ".join(f"{goal.id} at most {c}" for goal, c in zip(sc.goals, caps, strict=True))
 
-    advice = "add goals, enlarge arrival_radius or use fewer drones"
+    def named(goals: list[int]) -> str:
+        return (f"{', '.join(sc.goals[g].id for g in goals)} "
+                f"({', '.join(f'goals[{g}]' for g in goals)})")
+
+    clauses = []
     if lone:
         one = len(lone) == 1
-        advice = (f"lower the arrival_radius of {', '.join(sc.goals[g].id for g in lone)} "
-                  f"({', '.join(f'goals[{g}]' for g in lone)}): no roadmap node in sight of "
-                  f"{'it is twice its' if one else 'them is twice their'} arrival_radius "
-                  f"away, so {'it holds' if one else 'each holds'} one drone; or add goals or "
-                  "use fewer drones")
+        clauses.append(f"lower the arrival_radius of {named(lone)}: no roadmap node in sight of "
+                       f"{'it is twice its' if one else 'them is twice their'} arrival_radius "
+                       f"away, so {'it holds' if one else 'each holds'} one drone")
+    cramped = [g for g in range(len(sc.goals)) if g not in lone and _cramped(rm, g)]
+    if cramped:
+        one = len(cramped) == 1
+        clauses.append(f"move {named(cramped)} away from the world's edge and the zones near "
+                       f"{'it' if one else 'them'}, or lower {'its' if one else 'their'} "
+                       f"arrival_radius: approach points, two to four times that radius away, "
+                       f"fit on only part of {'its' if one else 'their'} ring")
+    advice = ("; ".join(clauses) + "; or add goals or use fewer drones" if clauses
+              else "add goals, enlarge arrival_radius or use fewer drones")
 
     def clashing() -> str:
         pairs = sorted({(g, h) for g, _, h, _ in cross})
@@ -783,6 +794,20 @@ def slot_clashes(sc: Scenario, rm: Roadmap, options: AssignmentOptions | None = 
                                          for b in range(a + 1, len(app)) if near[a] or near[b]})
         conflicts.append(pairs)
     return conflicts, leg_conflicts(sc, rm, sep, opt.leg_tail)
+
+
+def _cramped(rm: Roadmap, g: int) -> bool:
+    """Whether goal ``g`` lost approach directions: fewer than two ring nodes, or a gap
+    between the bearings of its ring nodes half as wide again as the narrowest (the
+    roadmap's bearings are evenly spaced; those whose node fell outside the world or in a
+    zone are missing)."""
+    app = rm.approach[g]
+    ring = rm.nodes[app[rm.kind[app] == NodeKind.APPROACH]] - rm.nodes[rm.goal_nodes[g]]
+    if len(ring) < 2:
+        return True
+    bearings = np.sort(np.arctan2(ring[:, 1], ring[:, 0]))
+    gaps = np.diff(np.append(bearings, bearings[0] + 2.0 * np.pi))
+    return bool(gaps.max() > 1.5 * gaps.min())
 
 
 def _lone_slots(sc: Scenario, rm: Roadmap, g: int) -> np.ndarray:
