@@ -241,8 +241,9 @@ def _edge_goal(n: int) -> ss.Scenario:
 
 def test_short_approaches_keep_the_bearings_whose_full_distance_is_outside_the_world() -> None:
     """``short_approaches``: a bearing left out at ``approach_distance`` keeps a node closer
-    in, at most that distance and at least half of it (and twice the arrival radius), inside
-    the world and clear of the zones; the bearings that fit at full distance keep theirs."""
+    in, at most that distance and at least 10 m (the arrival radius of 5 m and 5 m beyond
+    it, more than a quarter of 20 m), inside the world and clear of the zones; the bearings
+    that fit at full distance keep theirs."""
     from swarmsync.roadmap import NodeKind, build_roadmap
 
     sc = _edge_goal(1)
@@ -267,6 +268,26 @@ def test_short_approaches_keep_the_bearings_whose_full_distance_is_outside_the_w
     steps = np.linspace(20.0, 10.0, 8)
     for y, d in zip(short[:, 1], dist, strict=True):
         assert d == pytest.approx(steps[steps * y / d >= -4.0].max())
+
+
+def test_short_approaches_within_twice_the_arrival_radius_still_give_a_direction() -> None:
+    """A goal of arrival radius 10 m, 6 m from the world's edge: its short approach nodes
+    reach down to 15 m (1.5 times the radius), closer than twice the radius, where a node
+    of the roadmap gives no direction; a ring node there still does, so it is not a slot
+    for a lone drone only."""
+    from swarmsync.assignment import _lone_slots
+    from swarmsync.roadmap import NodeKind, build_roadmap, shortest_approach
+
+    doc = _edge_goal(1).model_dump()
+    doc["goals"][0].update(position=[250.0, 6.0], arrival_radius=10.0)
+    sc = ss.parse_scenario(doc)
+    assert shortest_approach(10.0) == 15.0 and shortest_approach(2.0) == 7.0
+    rm = build_roadmap(sc, RoadmapOptions(approach_bearings=72, short_approaches=True))
+    app = rm.approach[0]
+    ring = rm.kind[app] == NodeKind.APPROACH
+    dist = np.linalg.norm(rm.nodes[app] - [250.0, 6.0], axis=1)
+    assert np.any(ring & (dist < 20.0)) and np.all(dist[ring] >= 15.0 - 1e-9)
+    assert not _lone_slots(sc, rm, 0)[ring].any()
 
 
 def test_a_goal_at_the_world_edge_holds_more_drones_with_short_approaches() -> None:
@@ -1337,21 +1358,20 @@ def test_the_braking_piece_uses_the_corridor_behind_a_short_last_leg() -> None:
 
 
 def test_a_goal_whose_approaches_leave_the_world_holds_one_drone() -> None:
-    """Approach points 120 m and more from a goal 10 m from two edges of a 100 m world (240 m,
-    or half that with short approaches): only those towards the far corner are in it, and
-    the zone in the middle blocks their legs; every node in sight is within twice its
-    arrival radius, so no direction to arrive from is spaced for two drones.  The goal was
-    refused as having no approach direction (and once as "enclosed by zones Z1"), yet a
-    lone drone arrives at the goal itself: it now plans, and more drones are refused, told
-    to lower the radius.  (With a radius of 40 m, short approaches at 80 m fit, and three
-    drones plan.)"""
+    """Approach points 120 m and more from a goal 10 m from two edges of a 100 m world (320 m,
+    or 1.5 times its arrival radius of 80 m with short approaches): none is in it, and
+    every node in sight is within twice its arrival radius, so no direction to arrive from
+    is spaced for two drones.  The goal was refused as having no approach direction (and
+    once as "enclosed by zones Z1"), yet a lone drone arrives at the goal itself: it now
+    plans, and more drones are refused, told to lower the radius.  (With a radius of 40 m,
+    short approaches from 60 m fit, and three drones plan.)"""
     sc = open_field([(10, 10), (10, 90), (10, 50)], [(90, 90)], [(50, 50, 10)],
                     bounds=(0, 0, 100, 100))
     doc = sc.model_dump()
     doc["goals"][0]["arrival_radius"] = 40.0
     plan = ss.plan(ss.parse_scenario(doc))
     assert plan.stats["short_approaches"] and len({d.goal for d in plan.drones}) == 1
-    doc["goals"][0]["arrival_radius"] = 60.0
+    doc["goals"][0]["arrival_radius"] = 80.0
     with pytest.raises(InfeasiblePlanError) as info:
         ss.plan(ss.parse_scenario(doc))
     assert info.value.constraint == "capacity"

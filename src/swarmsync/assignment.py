@@ -53,7 +53,7 @@ from scipy.spatial import cKDTree
 from swarmsync._checks import check, real
 from swarmsync.errors import InfeasiblePlanError, NoPathError, listed
 from swarmsync.geometry import ZoneSet, segment_distance
-from swarmsync.roadmap import MAX_MARGIN, NodeKind, Roadmap, free_raster
+from swarmsync.roadmap import MAX_MARGIN, NodeKind, Roadmap, free_raster, shortest_approach
 from swarmsync.scenario import Scenario
 from swarmsync.search import PathTable
 from swarmsync.solvers import LinearRelaxation, MilpSolution, solve_milp
@@ -680,8 +680,10 @@ def assign_goals(
     # goals whose approach nodes all lead lone drones (slot_clashes)
     lone = [g for g in range(len(sc.goals)) if len(rm.approach[g]) and _lone_slots(sc, rm, g).all()]
 
-    def held() -> str:
-        caps = [_capacity(slots[g], conflicts[g]) for g in range(len(sc.goals))]
+    def goal_capacities() -> list[int]:
+        return [_capacity(slots[g], conflicts[g]) for g in range(len(sc.goals))]
+
+    def held(caps: list[int]) -> str:
         return ", ".join(f"{goal.id} at most {c}" for goal, c in zip(sc.goals, caps, strict=True))
 
     def named(goals: list[int]) -> str:
@@ -719,7 +721,7 @@ def assign_goals(
         alone = fleet_capacity(slots, conflicts, [])
         if alone < n:
             why = (f"each goal holds only as many drones as it has approach directions spaced "
-                   f"for separation ({held()}); {advice}")
+                   f"for separation ({held(goal_capacities())}); {advice}")
         else:
             together = fleet_capacity(slots, conflicts, cross) if cover else fleet
             held_by = (f"together they hold at most {together}" if together < n
@@ -735,7 +737,7 @@ def assign_goals(
     except InfeasiblePlanError as e:
         if e.constraint == "time_budget":
             raise
-        caps = [_capacity(slots[g], conflicts[g]) for g in range(len(sc.goals))]
+        caps = goal_capacities()
         stranded = _stranded(reach, caps)
         if stranded is not None:
             drones, goals = stranded
@@ -743,13 +745,13 @@ def assign_goals(
             why = (f"{listed([sc.drones[d].id for d in drones])} can reach only "
                    f"{listed([sc.goals[g].id for g in goals])}, which "
                    f"{'holds' if one else 'hold together'} at most "
-                   f"{sum(caps[g] for g in goals)} ({held()})")
+                   f"{sum(caps[g] for g in goals)} ({held(caps)})")
             if not lone:
                 advice = (f"add goals they can reach, enlarge the arrival_radius of "
                           f"{'that goal' if one else 'those goals'} or use fewer drones")
         else:
             spread = " and every goal given a drone" if n >= len(sc.goals) else ""
-            why = (f"the goals hold {n} or more together ({held()}), but not with every "
+            why = (f"the goals hold {n} or more together ({held(caps)}), but not with every "
                    f"drone at a goal it can reach{spread}")
             if cross:
                 why += (f", while the approach legs of goals near each other clash "
@@ -813,10 +815,15 @@ def _cramped(rm: Roadmap, g: int) -> bool:
 def _lone_slots(sc: Scenario, rm: Roadmap, g: int) -> np.ndarray:
     """Which approach slots of goal ``g`` lead a lone drone and no second one: nodes closer
     than twice its arrival radius (a goal has them only where no node is farther,
-    :func:`~swarmsync.roadmap.build_roadmap`)."""
+    :func:`~swarmsync.roadmap.build_roadmap`), other than ring nodes of short approaches
+    (:func:`~swarmsync.roadmap.shortest_approach` away or farther), which give their
+    bearing's direction."""
     goal = sc.goals[g]
-    return (np.linalg.norm(rm.nodes[rm.approach[g]] - np.asarray(goal.position), axis=1)
-            < 2.0 * goal.arrival_radius)
+    app = rm.approach[g]
+    dist = np.linalg.norm(rm.nodes[app] - np.asarray(goal.position), axis=1)
+    ring = ((rm.kind[app] == NodeKind.APPROACH)
+            & (dist >= shortest_approach(goal.arrival_radius) * (1.0 - 1e-9)))
+    return (dist < 2.0 * goal.arrival_radius) & ~ring
 
 
 def fleet_capacity(slots: list[int], conflicts: list[list[tuple[int, int]]],

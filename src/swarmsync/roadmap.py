@@ -36,7 +36,7 @@ from swarmsync.geometry import ZoneSet, segment_clearance, string_pull
 from swarmsync.scenario import Scenario
 
 __all__ = ["MAX_MARGIN", "NodeKind", "Roadmap", "RoadmapOptions", "build_roadmap",
-           "free_raster"]
+           "free_raster", "shortest_approach"]
 
 
 class NodeKind:
@@ -83,9 +83,10 @@ class RoadmapOptions:
     short_approaches:
         Where a ring node at ``approach_distance`` would lie outside the world or in a zone,
         or its leg from the goal would cross one, put it at the farthest of
-        :data:`_SHORT_STEPS` points of its bearing that is free, down to half that distance
-        and twice the arrival radius, instead of leaving the bearing out.  Off by default:
-        the planner turns it on where the goals cannot hold the fleet otherwise
+        :data:`_SHORT_STEPS` points of its bearing that is free, down to a quarter of that
+        distance and :func:`shortest_approach` (1.5 times the arrival radius, and 5 m
+        beyond it), instead of leaving the bearing out.  Off by default: the planner turns
+        it on where the goals cannot hold the fleet otherwise
         (:data:`~swarmsync.pipeline.FINER_BEARINGS`).
     """
 
@@ -511,6 +512,14 @@ _NARROW_ROUNDS = 4
 _SHORT_STEPS = 8
 
 
+def shortest_approach(arrival_radius: float) -> float:
+    """Least distance [m] of a short approach node from its goal
+    (:attr:`RoadmapOptions.short_approaches`): 1.5 times the arrival radius, and at least
+    5 m beyond it, so that the leg from the node to the arrival point on the ring, at the
+    arrival radius, is half that radius long and no shorter than 5 m."""
+    return max(1.5 * arrival_radius, arrival_radius + 5.0)
+
+
 def free_raster(zones: ZoneSet, bounds: tuple[float, float, float, float],
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A raster of the world of at most :data:`_PASSAGE_CELLS` cells: (nx, ny) whether each
@@ -710,7 +719,7 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
         ring = goals[gi] + dist * unit
         ok = free(ring)
         if opt.short_approaches and not ok.all():
-            least = max(2.0 * g.arrival_radius, 0.5 * dist)
+            least = max(shortest_approach(g.arrival_radius), 0.25 * dist)
             for d in np.linspace(dist, least, _SHORT_STEPS)[1:] if least < dist else []:
                 short = ~ok
                 near = goals[gi] + d * unit[short]
