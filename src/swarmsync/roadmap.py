@@ -721,11 +721,13 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
         if opt.short_approaches and not ok.all():
             least = max(shortest_approach(g.arrival_radius), 0.25 * dist)
             for d in np.linspace(dist, least, _SHORT_STEPS)[1:] if least < dist else []:
-                short = ~ok
-                near = goals[gi] + d * unit[short]
+                left = np.flatnonzero(~ok)  # the bearings still without a node
+                if len(left) == 0:
+                    break
+                near = goals[gi] + d * unit[left]
                 fits = free(near)
-                ring[np.flatnonzero(short)[fits]] = near[fits]
-                ok[np.flatnonzero(short)[fits]] = True
+                ring[left[fits]] = near[fits]
+                ok[left[fits]] = True
         legs_of_goal.append(legs)
         idx = n_v + np.arange(ok.sum())
         all_nodes.append(ring[ok])
