@@ -701,7 +701,7 @@ def assign_goals(
         one = len(cramped) == 1
         clauses.append(f"move {named(cramped)} away from the world's edge and the zones near "
                        f"{'it' if one else 'them'}, or lower {'its' if one else 'their'} "
-                       f"arrival_radius: approach points, two to four times that radius away, "
+                       f"arrival_radius: approach points, 1.5 to 4 times that radius away, "
                        f"fit on only part of {'its' if one else 'their'} ring")
     advice = ("; ".join(clauses) + "; or add goals or use fewer drones" if clauses
               else "add goals, enlarge arrival_radius or use fewer drones")
