@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import math
 import time
 from dataclasses import replace
@@ -200,7 +201,8 @@ def test_a_drone_larger_than_the_gap_is_still_walled_in() -> None:
         ss.plan(ss.parse_scenario(doc), wider)
 
 
-def test_a_goal_that_twelve_directions_cannot_hold_the_fleet_through_tries_finer_ones() -> None:
+def test_a_goal_that_twelve_directions_cannot_hold_the_fleet_through_tries_finer_ones(
+        caplog: pytest.LogCaptureFixture) -> None:
     """Eight 3 m drones at one goal of arrival radius 10 m: arrival points on its ring must
     be 7 m apart (2 r + the 1 m margin), 41 degrees, so the ring holds
     floor(360 / 41) = 8 of them, but twelve directions 30 degrees apart hold 6 (60 degrees).
@@ -222,9 +224,14 @@ def test_a_goal_that_twelve_directions_cannot_hold_the_fleet_through_tries_finer
     assert np.allclose(np.linalg.norm(points - [200, 250], axis=1), 10.0)
     gaps = np.linalg.norm(points[:, None] - points[None], axis=2) + 1e9 * np.eye(8)
     assert gaps.min() >= 7.0 - 1e-9
-    with pytest.raises(InfeasiblePlanError, match="G1 at most 8") as info:
-        ss.plan(fleet(9))
+    with caplog.at_level(logging.INFO, logger="swarmsync.pipeline"):
+        with pytest.raises(InfeasiblePlanError, match="G1 at most 8") as info:
+            ss.plan(fleet(9))
     assert info.value.constraint == "capacity"
+    tried = [r.getMessage() for r in caplog.records if "trying" in r.getMessage()]
+    # every bearing has its node at full distance: no try with short approaches
+    assert tried == ["the goals do not hold the fleet: trying 24 approach directions",
+                     "the goals do not hold the fleet: trying 72 approach directions"]
 
 
 def _edge_goal(n: int) -> ss.Scenario:
@@ -290,7 +297,8 @@ def test_short_approaches_within_twice_the_arrival_radius_still_give_a_direction
     assert not _lone_slots(sc, rm, 0)[ring].any()
 
 
-def test_a_goal_at_the_world_edge_holds_more_drones_with_short_approaches() -> None:
+def test_a_goal_at_the_world_edge_holds_more_drones_with_short_approaches(
+        caplog: pytest.LogCaptureFixture) -> None:
     """Seven drones at the edge goal: 72 directions at full distance hold six of them, so
     the planner tries short approaches, and all seven arrive on its ring; eight are
     refused, the goal holding seven."""
@@ -307,8 +315,10 @@ def test_a_goal_at_the_world_edge_holds_more_drones_with_short_approaches() -> N
     assert plan.stats["approach_bearings"] == 72 and plan.stats["short_approaches"]
     points = np.array([d.arrival_point for d in plan.drones])
     assert np.allclose(np.linalg.norm(points - [250, 4], axis=1), 5.0)
-    with pytest.raises(InfeasiblePlanError, match="G1 at most 7") as info:
-        ss.plan(_edge_goal(8))
+    with caplog.at_level(logging.INFO, logger="swarmsync.pipeline"):
+        with pytest.raises(InfeasiblePlanError, match="G1 at most 7") as info:
+            ss.plan(_edge_goal(8))
+    assert "trying 72 approach directions with short approaches" in caplog.text
     assert info.value.constraint == "capacity"
     assert "move G1 (goals[0]) away from the world's edge and the zones near it" in str(info.value)
 

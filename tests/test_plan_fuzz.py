@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import swarmsync as ss
@@ -105,6 +105,12 @@ def walls_with_a_gap(draw: st.DrawFn) -> dict:
     at a random height; a drone of 0.2-3.5 m behind it and a 4 m one in front, whose
     roadmap (inflated by 4 m plus the margin) shuts the gap."""
     width, middle = draw(st.floats(2.0, 8.0)), draw(st.floats(60.0, 140.0))
+    return _wall(width, middle, draw(st.floats(30.0, 170.0)), draw(st.floats(0.2, 3.5)))
+
+
+def _wall(width: float, middle: float, start: float, radius: float) -> dict:
+    """The scenario of :func:`walls_with_a_gap`: a gap ``width`` wide centred at height
+    ``middle``, the small drone of ``radius`` starting at height ``start``."""
     ys = [middle - width / 2 - 10.0, middle + width / 2 + 10.0]
     while ys[0] - 10.0 > 0.0:
         ys.insert(0, ys[0] - 18.0)
@@ -113,8 +119,7 @@ def walls_with_a_gap(draw: st.DrawFn) -> dict:
     return {
         "bounds": [0.0, 0.0, 200.0, 200.0],
         "zones": [{"center": [100.0, y], "radius": 10.0} for y in ys],
-        "drones": [{"id": "small", "start": [50.0, draw(st.floats(30.0, 170.0))],
-                    "radius": draw(st.floats(0.2, 3.5))},
+        "drones": [{"id": "small", "start": [50.0, start], "radius": radius},
                    {"id": "large", "start": [150.0, 30.0], "radius": 4.0}],
         "goals": [{"id": "G", "position": [160.0, 110.0]}, {"id": "H", "position": [160.0, 170.0]}],
         "name": f"gap {width:.3f} m at {middle:.1f}",
@@ -142,6 +147,8 @@ def _check_gap(doc: dict) -> None:
 
 
 @given(walls_with_a_gap())
+@example(_wall(3.75, 60.0, 30.0, 1.25))  # entered the gap at a slant: could not follow its
+@example(_wall(4.099, 60.0, 30.0, 1.388))  # corridors with the narrow stretch at 8 times
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_a_drone_passes_a_gap_of_a_wall_when_it_fits(doc: dict) -> None:
     _check_gap(doc)

@@ -46,7 +46,7 @@ from swarmsync.relative_corridors import (
     corridor_boxes,
     lane_reversals,
 )
-from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
+from swarmsync.roadmap import NodeKind, Roadmap, RoadmapOptions, build_roadmap
 from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
 from swarmsync.scenario import MAX_ARRIVAL_TIME, Limits, Scenario
 from swarmsync.search import (
@@ -1174,7 +1174,9 @@ class _Planner:
         hold six 3 m drones on a ring of 10 m, while 45 degrees apart hold eight.  Then
         they run with those directions again, with short approaches
         (``roadmap.short_approaches``): a goal 4 m from the world's edge has no approach
-        node at 40 m on half its bearings, but has some closer in.
+        node at 40 m on half its bearings, but has some closer in.  A try with short
+        approaches is left out where every goal kept every bearing without them (the same
+        roadmap, refused again).
         """
         sc, opt, clock = self.sc, self.opt, self.clock
         first = opt.roadmap
@@ -1183,16 +1185,24 @@ class _Planner:
         tries = [first, *finer]
         if not first.short_approaches:
             tries += [replace(o, short_approaches=True) for o in finer or [first]]
-        for k, options in enumerate(tries):
+        whole: set[int] = set()  # bearings at which every goal kept every approach node
+        refused: InfeasiblePlanError | None = None
+        for options in tries:
+            if options.short_approaches and options.approach_bearings in whole:
+                continue  # (nothing to shorten: the same roadmap)
+            if refused is not None:
+                _log.info("the goals do not hold the fleet: trying %s", _directions(options))
             try:
-                rm, table, asg = self._assign(options)
+                rm, table, asg = self._assign(options, whole)
                 break
             except InfeasiblePlanError as e:
-                if e.constraint != "capacity" or k == len(tries) - 1:
+                if e.constraint != "capacity":
                     raise
+                refused = e
                 clock.lap("assignment")
-                _log.info("the goals do not hold the fleet through %s: trying %s",
-                          _directions(options), _directions(tries[k + 1]))
+        else:
+            assert refused is not None
+            raise refused
         if options.approach_bearings != first.approach_bearings:
             self.stats["approach_bearings"] = options.approach_bearings
         if options.short_approaches != first.short_approaches:
@@ -1207,12 +1217,17 @@ class _Planner:
         self._within_budget("search", "before the first attempt")
         return _Route.of(rm, asg, arrivals, paths, self._corridors(paths), table)
 
-    def _assign(self, options: RoadmapOptions) -> tuple[Roadmap, PathTable, Assignment]:
+    def _assign(self, options: RoadmapOptions,
+                whole: set[int]) -> tuple[Roadmap, PathTable, Assignment]:
         """Stages 1-3 on a roadmap of ``options``: the roadmap, its path table and the
-        assignment, timed."""
+        assignment, timed.  Adds ``options.approach_bearings`` to ``whole`` when every
+        goal's ring has a node on every bearing."""
         sc, opt, clock = self.sc, self.opt, self.clock
         rm = build_roadmap(sc, options)
         clock.lap("roadmap")
+        if all(int(np.count_nonzero(rm.kind[a] == NodeKind.APPROACH)) == options.approach_bearings
+               for a in rm.approach):
+            whole.add(options.approach_bearings)
         table = search_paths(rm, opt.search)
         clock.lap("search")
         self._within_budget("assignment", "before the first attempt")

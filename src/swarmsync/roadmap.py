@@ -408,7 +408,11 @@ def _pull_through(zones: ZoneSet, points: np.ndarray, room: np.ndarray) -> np.nd
     where there is room.  Of 70 walls with a gap of 2-8 m and a drone behind that fits it
     with the margin to spare (two samples, a script not kept), all 70 planned with the
     stretch at 8 times the least room; of the first 30, 29 at 4 times, 28 at twice, 27
-    pulled whole (keeping half the room) and 26 pulled taut.
+    pulled whole (keeping half the room) and 26 pulled taut.  Walls nearer the edge of
+    that sample (their gap 2 (r + 0.4) + 0.4 m wide plus up to 0.3 m, a third of them with
+    its centre at 60 m and the drone's start at 30 m, so that the passage enters the gap
+    at a slant; two samples of 40): 74 of 80 planned at 8 times (the others could not
+    follow their corridors into the gap), 80 of 80 at 16 times, 40 of 40 at 12.
     """
     least = int(np.argmin(room))
     narrow = room < _NARROW_STRETCH * room[least]
@@ -549,7 +553,7 @@ _PASSAGE_WEIGHT = 2.0
 _PASSAGE_ROOM = 5.0
 #: A passage's narrowest stretch, crossed on its own (:func:`_pull_through`): its cells of
 #: less than this many times the least room.
-_NARROW_STRETCH = 8.0
+_NARROW_STRETCH = 16.0
 
 
 #: Nearest nodes each node of a cut-off part of the roadmap may be joined to
