@@ -1020,6 +1020,28 @@ def test_after_a_crowded_lane_the_finer_grid_has_the_whole_stretch(monkeypatch,
     assert res.plan.stats["pieces"] >= 2 * before  # twice as fine, over a longer flight
 
 
+def test_a_drone_that_cannot_follow_its_corridors_is_told_what_would_let_it(
+        monkeypatch: pytest.MonkeyPatch, paper: ss.Scenario) -> None:
+    """Every attempt's per-drone programs fail for one drone (as if its turns were too
+    tight): the error names it and the limits, and says what to change: a later arrival
+    (the arrival time, where the scenario forces one, else the cruise speed) or a higher
+    acceleration."""
+    from swarmsync import pipeline
+
+    monkeypatch.setattr(pipeline, "_solve_each", lambda prob, opt, log=None, poll=None:
+                        (None, [0], False))
+    for doc in (paper.model_dump(), {**paper.model_dump(), "arrival_time": 120.0}):
+        sc = ss.parse_scenario(doc)
+        with pytest.raises(InfeasiblePlanError) as info:
+            ss.plan(sc)
+        assert info.value.constraint == "limits" and info.value.drones == ("UAV1",)
+        later = ("set a later arrival_time" if sc.arrival_time is not None
+                 else "lower limits.cruise_speed (a later arrival)")
+        assert (f"UAV1 cannot follow its corridors within max_speed and max_acceleration by "
+                f"the arrival time (tight turns between keep-out zones): {later}, raise "
+                "limits.max_acceleration") in str(info.value)
+
+
 def _failing_decompositions(monkeypatch: pytest.MonkeyPatch,
                             groups: list[list[int]]) -> list[np.ndarray]:
     """Make the planner's first ``len(groups)`` decomposed solves report ``groups[n]`` as

@@ -1904,10 +1904,13 @@ def _infeasible(sc: Scenario, attempts: list[str],
                 f"the solver could not finish the programs of {who} (numerical trouble, not a "
                 "proof that no trajectory exists; please report the scenario)",
                 "initial", "solver", names)
+        later = ("set a later arrival_time" if sc.arrival_time is not None
+                 else "lower limits.cruise_speed (a later arrival)")
         return error(
             f"{who} cannot follow {'its' if len(names) == 1 else 'their'} corridors within "
-            "max_speed and max_acceleration by the "
-            "arrival time (tight turns between keep-out zones)", "initial", "limits", names)
+            "max_speed and max_acceleration by the arrival time (tight turns between "
+            f"keep-out zones): {later}, raise limits.max_acceleration or widen the gaps "
+            "around the turns", "initial", "limits", names)
     if failure.group is not None:
         rel = group_constraints(rel, failure.group, prob.n_drones)
         blamed = _elastic_blame(subproblem(prob, failure.group), rel, opt)
