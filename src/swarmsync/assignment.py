@@ -696,7 +696,7 @@ def assign_goals(
         clauses.append(f"lower the arrival_radius of {named(lone)}: no roadmap node in sight of "
                        f"{'it is twice its' if one else 'them is twice their'} arrival_radius "
                        f"away, so {'it holds' if one else 'each holds'} one drone")
-    cramped = [g for g in range(len(sc.goals)) if g not in lone and _cramped(rm, g)]
+    cramped = [g for g in range(len(sc.goals)) if g not in lone and rm.lost_bearings(g)]
     if cramped:
         one = len(cramped) == 1
         clauses.append(f"move {named(cramped)} away from the world's edge and the zones near "
@@ -796,20 +796,6 @@ def slot_clashes(sc: Scenario, rm: Roadmap, options: AssignmentOptions | None = 
                                          for b in range(a + 1, len(app)) if near[a] or near[b]})
         conflicts.append(pairs)
     return conflicts, leg_conflicts(sc, rm, sep, opt.leg_tail)
-
-
-def _cramped(rm: Roadmap, g: int) -> bool:
-    """Whether goal ``g`` lost approach directions: fewer than two ring nodes, or a gap
-    between the bearings of its ring nodes half as wide again as the narrowest (the
-    roadmap's bearings are evenly spaced; those whose node fell outside the world or in a
-    zone are missing)."""
-    app = rm.approach[g]
-    ring = rm.nodes[app[rm.kind[app] == NodeKind.APPROACH]] - rm.nodes[rm.goal_nodes[g]]
-    if len(ring) < 2:
-        return True
-    bearings = np.sort(np.arctan2(ring[:, 1], ring[:, 0]))
-    gaps = np.diff(np.append(bearings, bearings[0] + 2.0 * np.pi))
-    return bool(gaps.max() > 1.5 * gaps.min())
 
 
 def _lone_slots(sc: Scenario, rm: Roadmap, g: int) -> np.ndarray:

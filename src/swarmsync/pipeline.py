@@ -46,7 +46,7 @@ from swarmsync.relative_corridors import (
     corridor_boxes,
     lane_reversals,
 )
-from swarmsync.roadmap import NodeKind, Roadmap, RoadmapOptions, build_roadmap
+from swarmsync.roadmap import Roadmap, RoadmapOptions, build_roadmap
 from swarmsync.safe_corridors import CorridorOptions, Corridors, build_corridors
 from swarmsync.scenario import MAX_ARRIVAL_TIME, Limits, Scenario
 from swarmsync.search import (
@@ -1192,8 +1192,12 @@ class _Planner:
                 continue  # (nothing to shorten: the same roadmap)
             if refused is not None:
                 _log.info("the goals do not hold the fleet: trying %s", _directions(options))
+            rm = build_roadmap(sc, options)
+            clock.lap("roadmap")
+            if not any(rm.lost_bearings(g) for g in range(len(sc.goals))):
+                whole.add(options.approach_bearings)
             try:
-                rm, table, asg = self._assign(options, whole)
+                table, asg = self._assign(rm)
                 break
             except InfeasiblePlanError as e:
                 if e.constraint != "capacity":
@@ -1217,17 +1221,9 @@ class _Planner:
         self._within_budget("search", "before the first attempt")
         return _Route.of(rm, asg, arrivals, paths, self._corridors(paths), table)
 
-    def _assign(self, options: RoadmapOptions,
-                whole: set[int]) -> tuple[Roadmap, PathTable, Assignment]:
-        """Stages 1-3 on a roadmap of ``options``: the roadmap, its path table and the
-        assignment, timed.  Adds ``options.approach_bearings`` to ``whole`` when every
-        goal's ring has a node on every bearing."""
+    def _assign(self, rm: Roadmap) -> tuple[PathTable, Assignment]:
+        """Stages 2-3 on roadmap ``rm``: its path table and the assignment, timed."""
         sc, opt, clock = self.sc, self.opt, self.clock
-        rm = build_roadmap(sc, options)
-        clock.lap("roadmap")
-        if all(int(np.count_nonzero(rm.kind[a] == NodeKind.APPROACH)) == options.approach_bearings
-               for a in rm.approach):
-            whole.add(options.approach_bearings)
         table = search_paths(rm, opt.search)
         clock.lap("search")
         self._within_budget("assignment", "before the first attempt")
@@ -1237,7 +1233,7 @@ class _Planner:
             if e.constraint != "time_budget":
                 raise
             raise self._spent("assignment") from None
-        return rm, table, asg
+        return table, asg
 
     def _corridors(self, paths: list[np.ndarray]) -> list[Corridors]:
         """Stage 4: the corridors of ``paths``, timed."""

@@ -140,6 +140,10 @@ class Roadmap:
     margin:
         The planning margin [m] of ``zones`` beyond the largest drone radius
         (:attr:`RoadmapOptions.margin`).
+    bearings:
+        The approach bearings of every goal's ring (:attr:`RoadmapOptions.approach_bearings`):
+        those of ``approach[g]`` that are :attr:`NodeKind.APPROACH` nodes, or fewer
+        (:meth:`lost_bearings`).
     """
 
     nodes: np.ndarray
@@ -155,11 +159,18 @@ class Roadmap:
     triangles: np.ndarray
     fits: np.ndarray | None = None
     drone_radii: np.ndarray | None = None
-    margin: float = 0.25
+    margin: float = RoadmapOptions.margin
+    bearings: int = RoadmapOptions.approach_bearings
 
     @property
     def n_nodes(self) -> int:
         return len(self.nodes)
+
+    def lost_bearings(self, g: int) -> int:
+        """How many of goal ``g``'s approach bearings have no ring node: their node lay
+        outside the world or in a zone, or its leg from the goal crossed one."""
+        app = self.approach[g]
+        return self.bearings - int(np.count_nonzero(self.kind[app] == NodeKind.APPROACH))
 
     def usable(self, radius: float) -> np.ndarray | None:
         """(E,) whether each edge carries a drone of ``radius`` [m]; ``None`` when every
@@ -881,4 +892,5 @@ def build_roadmap(sc: Scenario, options: RoadmapOptions | None = None) -> Roadma
         fits=fits,
         drone_radii=sc.drone_radii.copy(),
         margin=opt.margin,
+        bearings=opt.approach_bearings,
     )
