@@ -26,6 +26,29 @@ def open_field(drones: Sequence[tuple[float, float]], goals: Sequence[tuple[floa
     return ss.parse_scenario(doc)
 
 
+def slalom(gap: float = 30.0, cruise_speed: float = 20.0, max_acceleration: float = 3.0,
+           **extra: Any) -> ss.Scenario:
+    """One 1 m drone from (30, 30) to a goal at (370, 30), through three walls of 6 m zones
+    across a 400 x 200 m world, at x = 100, 200 and 300, with a ``gap`` [m] at their top,
+    bottom and top ends: three hairpin turns.  ``max_speed`` is 1.1 times ``cruise_speed``
+    [m/s]."""
+    def wall(x: float, y0: float, y1: float, r: float = 6.0) -> list[dict[str, Any]]:
+        n = int((y1 - y0) / r) + 1
+        return [{"center": [x, y0 + (y1 - y0) * k / (n - 1)], "radius": r} for k in range(n)]
+
+    doc: dict[str, Any] = {
+        "name": "slalom",
+        "bounds": [0, 0, 400, 200],
+        "zones": wall(100, 0, 200 - gap) + wall(200, gap, 200) + wall(300, 0, 200 - gap),
+        "drones": [{"id": "D0", "start": [30, 30], "radius": 1.0}],
+        "goals": [{"id": "G0", "position": [370, 30], "arrival_radius": 5.0}],
+        "limits": {"cruise_speed": cruise_speed, "max_speed": 1.1 * cruise_speed,
+                   "max_acceleration": max_acceleration},
+    }
+    doc.update(extra)
+    return ss.parse_scenario(doc)
+
+
 def lane_queue() -> list[np.ndarray]:
     """Paths of five drones from one start area through the same 500 m lane
     (200, 0) -> (700, 0)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
 import math
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 
 import swarmsync as ss
-from factories import as_solves, lane_queue, open_field
+from factories import as_solves, lane_queue, open_field, slalom
 from swarmsync.errors import InfeasiblePlanError, NoPathError
 from swarmsync.generate import FAMILIES, generate_scenario
 from swarmsync.geometry import ZoneSet
@@ -1040,6 +1041,47 @@ def test_a_drone_that_cannot_follow_its_corridors_is_told_what_would_let_it(
         assert (f"UAV1 cannot follow its corridors within max_speed and max_acceleration by "
                 f"the arrival time (tight turns between keep-out zones): {later}, raise "
                 "limits.max_acceleration") in str(info.value)
+
+
+def test_a_drone_too_fast_for_its_turns_plans_at_a_later_arrival() -> None:
+    """Three hairpin turns at a cruise speed of 20 m/s and 3 m/s^2: every rung of the ladder
+    (two arrival times, the finer grid) fails on the turns, and the rungs for the limits
+    lengthen the arrival time until the drone can follow its corridors.  Without them the
+    scenario is refused on the limits."""
+    sc = slalom()
+    with pytest.raises(InfeasiblePlanError) as info:
+        ss.plan(sc, ss.PlannerOptions(limit_rungs=0))
+    assert info.value.constraint == "limits" and info.value.drones == ("D0",)
+    assert len(info.value.attempts) == 3
+    plan = ss.plan(sc)
+    _check(sc, plan)
+    tried = plan.stats["recovery"]
+    assert len(tried) >= 3 and all("D0 cannot follow the corridors" in t for t in tried)
+    last = float(tried[-1].rsplit("T = ", 1)[1].split(" s")[0])
+    assert plan.arrival_time == pytest.approx(1.25 * last, rel=1e-3)
+    assert plan.stats["arrival_time_extended"]["to"] == plan.arrival_time
+
+
+def test_the_rungs_for_the_limits_lengthen_the_time_by_the_stretch_and_end(
+        monkeypatch: pytest.MonkeyPatch, paper: ss.Scenario) -> None:
+    """Where the per-drone programs always fail, the ladder's three rungs for the limits
+    (the first time, a longer one, the finer grid) are followed by ``limit_rungs``
+    attempts, each at ``time_stretch`` times the arrival time before, on the grid of the
+    longer time before the finer one; then the error names the drone."""
+    from swarmsync import pipeline
+
+    monkeypatch.setattr(pipeline, "_solve_each", lambda prob, opt, log=None, poll=None:
+                        (None, [0], False))
+    with pytest.raises(InfeasiblePlanError) as info:
+        ss.plan(paper, ss.PlannerOptions(limit_rungs=3, time_stretch=1.5))
+    tried = info.value.attempts
+    assert len(tried) == 3 + 3 and info.value.constraint == "limits"
+    times = [float(t.rsplit("T = ", 1)[1].split(" s")[0]) for t in tried]
+    pieces = [int(t.split(" on ")[1].split(" pieces")[0]) for t in tried]
+    assert times[2] == times[1] == pytest.approx(1.5 * times[0], rel=1e-3)
+    for before, after in itertools.pairwise(times[2:]):
+        assert after == pytest.approx(1.5 * before, rel=1e-3)
+    assert pieces[2] > pieces[1] and pieces[4] < pieces[2]  # the finer grid, then not
 
 
 def _failing_decompositions(monkeypatch: pytest.MonkeyPatch,

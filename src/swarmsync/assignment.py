@@ -448,29 +448,18 @@ def _in_time(res: MilpSolution, program: _Program) -> MilpSolution:
 
 def _relaxation(program: _Program) -> LinearRelaxation:
     """The linear relaxation of ``program`` (every variable in ``[0, 1]``), to be solved by
-    HiGHS's dual simplex method with presolve; with Devex pricing from
+    HiGHS's dual simplex method with presolve, pricing by Devex weights from
     :data:`_DEVEX_COLUMNS` columns (:class:`~swarmsync.solvers.LinearRelaxation`).
 
     Its optimum is rarely one vertex: drones whose paths join at a node can swap slots at no
-    cost, and the ties that tell them apart are below the simplex method's tolerances.
-    Which vertex comes back decides plans one by one, no better or worse on average.
-    Small relaxations are solved as earlier releases solved them through
-    ``scipy.optimize.milp`` (HiGHS's default pricing, which gives the same vertex on every
-    program measured), and their plans stay.  With Devex pricing, 40 of the 64-drone
-    benchmark's drones take other slots at the same cost, and its plan took 1.15 s instead
-    of 1.01 s (interleaved medians: more of its relaxation fractional, more windows), in as
-    many simplex iterations (1,190 against 1,129).  Large relaxations take far fewer: 128
-    drones 3,050 instead of 5,005 (0.35 s against 0.40 s), 256 drones 7,463 instead of
-    20,963 (2.2 s against 3.3 s), 512 drones 14,445 instead of 74,289 (15.9 s against 34.4 s),
-    to the same objectives.  On seeds the planner was not tuned on, Devex's vertices plan as
-    well (BENCHMARKS.md, 2026-12-17, third session): 256 drones seeds 14-27, 14 / 14 both, 4
-    first attempts both (663 s of plans in all against 1,123 s, median 50 s against 33 s).
-    On the tuned 256-drone seeds 0-13 the default's planned 8 fleets on their first
-    attempt, Devex's 4.  (At 128 drones, below the threshold, Devex's planned 11 of seeds
-    12-23 on their first attempt instead of 10, but the 128-drone benchmark's took two.)
-    Column generation was faster still (0.9 s at 256 drones) but needed a coarse program to
-    seed its columns.  An assignment that saw lanes could choose among equal costs on
-    purpose.
+    cost, below the simplex method's tolerances, so the pricing decides which optimal
+    assignment comes back, and with it plans one by one (no better or worse on average over
+    the samples measured: docs/method.md, section 7).  Small relaxations keep HiGHS's
+    default pricing, which gives the plans of earlier releases and is as fast there.  Large
+    ones take far fewer iterations with Devex, to the same objective: 256 drones 7,463
+    instead of 20,963 (2.2 s against 3.3 s), 512 drones 14,445 instead of 74,289 (15.9 s
+    against 34.4 s).  The measurements, and the other settings tried, are in BENCHMARKS.md
+    (2026-12-17, third session).
     """
     n = len(program.cost)
     return LinearRelaxation(program.cost, program.rows, program.lower, program.upper,

@@ -335,9 +335,8 @@ def _progress(verbose: bool) -> Iterator[None]:
 
 def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
              packaged: str | None = None, reproducible: bool = False,
-             verbose: bool = False, time_budget: float | None = None,
-             all_drones: bool = False,
-             acceleration_weight: float | None = None) -> tuple[Any, Any, Any]:
+             verbose: bool = False, options: Any = None,
+             all_drones: bool = False) -> tuple[Any, Any, Any]:
     from swarmsync.pipeline import plan_detailed
     from swarmsync.plan import save_plan
     from swarmsync.scenario import load_scenario, packaged_scenario
@@ -346,7 +345,6 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
 
     def go() -> tuple[Any, Any, Any]:
         sc = packaged_scenario(packaged) if packaged else load_scenario(scenario_path or "")
-        options = _planner_options(time_budget, acceleration_weight)
         with _progress(verbose):
             result = plan_detailed(sc, options)
         save_plan(result.plan, out_dir / "plan.json", reproducible=reproducible)
@@ -384,37 +382,24 @@ def _plan_to(scenario_path: Path | None, out_dir: Path, figures: bool,
     return sc, result, report
 
 
-def _check_budget(seconds: float | None) -> None:
-    """Refuse a ``--time-budget`` that is not a positive number of seconds (exit 2)."""
-    if seconds is not None and not seconds > 0:  # (NaN too)
-        raise _input_error(f"--time-budget: must be a positive number of seconds, got "
-                           f"{seconds:g}; leave it out for no limit")
-
-
-def _check_weight(weight: float | None) -> None:
-    """Refuse an ``--acceleration-weight`` that ``PlannerOptions`` refuses (exit 2), with
-    its range."""
-    if weight is None:
-        return
-    from swarmsync.pipeline import MAX_ACCELERATION_WEIGHT, PlannerOptions
-
-    try:
-        PlannerOptions(acceleration_weight=weight)
-    except ValueError:
-        raise _input_error(f"--acceleration-weight: must be a number in "
-                           f"[0, {MAX_ACCELERATION_WEIGHT:g}] (s^2), got {weight:g}; 0 plans "
-                           "minimum-jerk trajectories, and leaving it out takes the "
-                           "default") from None
-
-
 def _planner_options(time_budget: float | None, acceleration_weight: float | None) -> Any:
     """The ``PlannerOptions`` of the command line's flags, or ``None`` (the defaults) when
-    none is given."""
-    from swarmsync.pipeline import PlannerOptions
+    none is given; a ``--time-budget`` that is not a positive number of seconds, or an
+    ``--acceleration-weight`` that ``PlannerOptions`` refuses, is an input error (exit 2)."""
+    from swarmsync.pipeline import MAX_ACCELERATION_WEIGHT, PlannerOptions
 
+    if time_budget is not None and not time_budget > 0:  # (NaN too)
+        raise _input_error(f"--time-budget: must be a positive number of seconds, got "
+                           f"{time_budget:g}; leave it out for no limit")
     flags = {"time_budget": time_budget, "acceleration_weight": acceleration_weight}
     given: dict[str, Any] = {name: value for name, value in flags.items() if value is not None}
-    return PlannerOptions(**given) if given else None
+    try:
+        return PlannerOptions(**given) if given else None
+    except ValueError:
+        raise _input_error(f"--acceleration-weight: must be a number in "
+                           f"[0, {MAX_ACCELERATION_WEIGHT:g}] (s^2), got {acceleration_weight:g}; "
+                           "0 plans minimum-jerk trajectories, and leaving it out takes the "
+                           "default") from None
 
 
 _AccelerationWeight = Annotated[float | None, typer.Option(
@@ -446,11 +431,9 @@ def plan_cmd(
     On a terminal a status line shows the attempt and the stage while it plans (large fleets
     take seconds to minutes); --verbose prints them line by line instead.
     """
-    _check_budget(time_budget)
-    _check_weight(acceleration_weight)
+    options = _planner_options(time_budget, acceleration_weight)
     _plan_to(scenario, output, figures, reproducible=reproducible, verbose=verbose,
-             time_budget=time_budget, all_drones=all_drones,
-             acceleration_weight=acceleration_weight)
+             options=options, all_drones=all_drones)
 
 
 @app.command("verify", cls=_Command)
@@ -820,8 +803,7 @@ def batch_cmd(
 
     from swarmsync import batch as bt
 
-    _check_budget(time_budget)
-    _check_weight(acceleration_weight)
+    planner = _planner_options(time_budget, acceleration_weight)
 
     def prepare() -> tuple[list[bt.BatchTask], bt.ExecutorSpec]:
         for p in scenarios or []:
@@ -830,7 +812,6 @@ def batch_cmd(
                                     source=str(p))
             if not p.is_file():
                 raise ScenarioError("file not found; check the path", source=str(p))
-        planner = _planner_options(time_budget, acceleration_weight)
         tasks = bt.file_tasks(scenarios or [], simulate=simulate, planner=planner)
         for spec in generate or []:
             tasks += bt.generator_tasks(spec, simulate=simulate, planner=planner)

@@ -159,6 +159,14 @@ class PlannerOptions:
         after the finer grid.  From 1 to 10.  A ladder that ends without a plan is run once
         more on paths spread off crowded roadmap edges, if any edge carries more than
         ``search.crowd_limit`` drones (:func:`~swarmsync.search.spread_paths`).
+    limit_rungs:
+        Attempts beyond ``recovery_rungs`` where the ladder's last one failed on drones
+        that cannot follow their corridors within the limits (tight turns between zones):
+        each lengthens the arrival time of the attempt before by ``time_stretch``, on its
+        grid, until one plans or fails otherwise.  Speeds fall with the arrival time and
+        accelerations with its square, so a drone that can follow its corridors at all
+        does so at some arrival time; with the default 6 and ``time_stretch`` 1.25, the
+        last is 4.8 times the first.  From 0 to 20.
     recovery_sweeps:
         Repair rounds of the deconfliction on the second and third attempts, and on the
         first from ``repair_from_drones``
@@ -344,6 +352,7 @@ class PlannerOptions:
     approach_speed: float = 3.0
     time_stretch: float = 1.25
     recovery_rungs: int = 4
+    limit_rungs: int = 6
     recovery_sweeps: int = 3
     repair_from_drones: int = 64
     retime_flights: bool = True
@@ -374,6 +383,7 @@ class PlannerOptions:
               limit_factor=positive(1.0, why="the share of the limits the optimiser may use"),
               synchronise_arrival=flag(), deconflict=flag(), approach_speed=positive(),
               time_stretch=real(1.0, 4.0, above=True), recovery_rungs=whole(1, 10),
+              limit_rungs=whole(0, 20),
               recovery_sweeps=whole(0, MAX_REPAIR_SWEEPS), repair_from_drones=whole(0),
               retime_flights=flag(), initial_cone_rounds=whole(0, MAX_CONE_ROUNDS),
               initial_piece_time=real(0.0, MAX_ARRIVAL_TIME),
@@ -1473,7 +1483,7 @@ class _Planner:
             blame = (_Failure(prob, None, grid, lonely, stalled=stalled)
                      if ladder.failure is None or ladder.failure.relative is None else None)
             ladder.failed(f"{what} on {_attempt_label(grid, timing)}", grid, retime=True,
-                          suspects=frozenset(lonely), failure=blame)
+                          suspects=frozenset(lonely), failure=blame, limits=not stalled)
             return None
         corners = np.stack([route.corridors[i].corners[grid.segment[i]]
                             for i in range(len(ids))])
@@ -1818,6 +1828,8 @@ class _Ladder:
     retimed: bool = False
     # where the ladder goes if the attempt from flights fails too
     resume: dict[str, Any] | None = None
+    stretched: int = 0  # attempts past the ladder's end on longer times (limit_rungs)
+    coarse: TimingOptions | None = None  # the timing of the rung before the finer grid
 
     def next_attempt(self) -> bool:
         """Whether another attempt is to be made.  After a failed attempt from flights the
@@ -1830,7 +1842,7 @@ class _Ladder:
             for name, value in self.resume.items():
                 setattr(self, name, value)
             self.resume = None
-        if not (self.made - self.retimed < self.opt.recovery_rungs and self.rung <= _FINER):
+        if not (self.stretched or self._within(self.rung)):
             return False
         if (self.arrival_time or 0.0) > MAX_ARRIVAL_TIME:
             self.attempts.append(f"not attempted: T = {self.arrival_time:.1f} s, more than "
@@ -1845,19 +1857,26 @@ class _Ladder:
         flights, self.retime = self.retime, None
         return flights
 
+    def _within(self, rung: int) -> bool:
+        """Whether one more attempt, on ``rung``, is within the ladder's rungs."""
+        return self.made - self.retimed < self.opt.recovery_rungs and rung <= _FINER
+
     def last(self) -> bool:
-        """Whether the attempt being made is the ladder's last rung."""
+        """Whether the attempt being made is the ladder's last rung (or past it)."""
         return self.made - self.retimed >= self.opt.recovery_rungs or self.rung >= _FINER
 
     def failed(self, reason: str, grid: TimeGrid, retime: bool = False, crowded: bool = False,
                flights: np.ndarray | None = None, suspects: frozenset[int] | None = None,
-               failure: _Failure | None = None) -> None:
+               failure: _Failure | None = None, limits: bool = False) -> None:
         """Record the attempt on ``grid`` as failed, with the drones it failed on and the
         failure to report (when given), and step the ladder (``retime`` and ``crowded`` as
         in :func:`_next_rung`; a crowded lane's arrival time is then the caller's to choose,
         from the stretch).  ``flights``: the attempt's per-drone flights, when its drones
         could not be separated; the first time, the same rung runs again, rescheduled from
-        them (when the planner asks for it and there are repair rounds to run)."""
+        them (when the planner asks for it and there are repair rounds to run).
+        ``limits``: it failed on drones that cannot follow their corridors; where the
+        ladder ends there, up to ``limit_rungs`` attempts follow on the same grid, each at
+        ``time_stretch`` times the arrival time before."""
         if suspects is not None:
             self.suspects = suspects
         if failure is not None:
@@ -1866,6 +1885,18 @@ class _Ladder:
         _log.info("attempt %d did not plan: %s", self.made, reason)
         step = _next_rung(self.rung, self.timing, grid, self.opt, retime=retime,
                           crowded=crowded, whole=None if crowded else self.whole)
+        if step[0] == _FINER and self.rung < _FINER:
+            self.coarse = self.timing
+        self.stretched = 0 if not limits else self.stretched
+        if limits and (self.stretched or not self._within(step[0])):
+            if self.stretched < self.opt.limit_rungs:
+                if self.rung == _FINER and self.coarse is not None:
+                    self.timing = self.coarse
+                self.stretched += 1
+                self.arrival_time = grid.arrival_time * self.opt.time_stretch
+            else:
+                self.stretched, self.rung = 0, _FINER + 1  # the ladder ends
+            return
         rounds = max(self.timing.repair_sweeps, self.opt.recovery_sweeps)
         if (flights is not None and self.opt.deconflict and self.opt.retime_flights
                 and not self.retimed and rounds > 0):
