@@ -8,12 +8,16 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+import swarmsync as ss
 from factories import open_field
 from swarmsync.assignment import (
+    RadiusClashes,
     assign,
     assign_goals,
     assignment_objective,
     leg_conflicts,
+    radius_clashes,
+    slot_clashes,
     slot_conflicts,
 )
 from swarmsync.errors import InfeasiblePlanError
@@ -69,6 +73,89 @@ def test_milp_equals_brute_force(seed: int) -> None:
     assert res.objective == pytest.approx(expected, abs=1e-6)
     assert assignment_objective(cost, res.goal, res.slot, force) == pytest.approx(expected,
                                                                                  abs=1e-6)
+
+
+def _clash_by_radii(points: list[np.ndarray], radii: np.ndarray, margin: float
+                    ) -> RadiusClashes:
+    """The clashes of slots at ``points`` (per goal, (A_g, 2) [m]) for drones of ``radii``:
+    two drones whose slots are closer than their radii plus ``margin``."""
+    values, of = np.unique(radii, return_inverse=True)
+    flat = [(g, a, p) for g, pts in enumerate(points) for a, p in enumerate(pts)]
+    clashes = {}
+    for c in range(len(values)):
+        for e in range(c, len(values)):
+            need = values[c] + values[e] + margin
+            within: list[list[tuple[int, int]]] = [[] for _ in points]
+            between = []
+            for (g, a, p), (h, b, q) in itertools.combinations(flat, 2):
+                if np.linalg.norm(p - q) < need:
+                    if g == h:
+                        within[g].append((a, b))
+                    else:
+                        between.append((g, a, h, b))
+            clashes[c, e] = (within, between)
+    return RadiusClashes(of=of, clashes=clashes)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_clashes_by_each_pair_of_radii_equal_brute_force(seed: int) -> None:
+    """Slots at random points, drones of two or three radii: the program with a clash per
+    pair of radii (`radius_clashes`'s form) gives brute force's optimum, where two drones
+    may not take slots closer than their radii plus the margin.  (Of these 30, 8 have
+    another optimum spaced for the largest radius, and 12 without the clashes.)"""
+    rng = np.random.default_rng(100 + seed)
+    n_drones = int(rng.integers(2, 5))
+    radii = rng.choice([0.3, 1.0, 3.0], n_drones)
+    points = [rng.uniform(0, 10, (int(rng.integers(2, 5)), 2))
+              for _ in range(int(rng.integers(1, 3)))]
+    cost = [rng.uniform(10, 100, (n_drones, len(p))) for p in points]
+    force = float(rng.uniform(0, 40))
+    clashes = _clash_by_radii(points, radii, 1.0)
+
+    best = np.inf
+    slots = [(g, a) for g, p in enumerate(points) for a in range(len(p))]
+    for choice in itertools.permutations(range(len(slots)), n_drones):
+        goal = np.array([slots[c][0] for c in choice])
+        if n_drones >= len(points) and len(set(goal.tolist())) < len(points):
+            continue
+        at = [(slots[c], d) for d, c in enumerate(choice)]
+        if all(np.linalg.norm(points[g][a] - points[h][b]) >= radii[d] + radii[e] + 1.0
+               for ((g, a), d), ((h, b), e) in itertools.combinations(at, 2)):
+            slot = np.array([slots[c][1] for c in choice])
+            best = min(best, assignment_objective(cost, goal, slot, force))
+    empty: list[list[tuple[int, int]]] = [[] for _ in points]
+    if np.isinf(best):
+        with pytest.raises(InfeasiblePlanError):
+            assign(cost, empty, force, radii=clashes)
+        return
+    res = assign(cost, empty, force, radii=clashes)
+    assert res.objective == pytest.approx(best, abs=1e-6)
+
+
+def test_small_drones_beside_a_large_one_fill_a_ring_spaced_for_their_own_radii() -> None:
+    """One goal of arrival radius 10 m with 12 approaches (30 degrees, 5.18 m apart on the
+    ring): spaced for two 3 m drones (7 m) it holds 6, for 0.5 m drones all 12, and a 3 m
+    drone beside 0.5 m ones needs 4.5 m.  A fleet of one 3 m drone and nine 0.5 m ones
+    plans, with every arrival point at least the two drones' radii plus the margin from
+    every other."""
+    from swarmsync.assignment import _capacity
+
+    starts = [(60.0 + 12.0 * k, 40.0) for k in range(10)]
+    doc_drones = [{"id": f"D{k}", "start": list(p), "radius": 3.0 if k == 0 else 0.5}
+                  for k, p in enumerate(starts)]
+    sc = ss.parse_scenario({"name": "ring", "bounds": [0, 0, 400, 400], "zones": [],
+                            "drones": doc_drones,
+                            "goals": [{"id": "G", "position": [200, 300],
+                                       "arrival_radius": 10.0}]})
+    rm = build_roadmap(sc)
+    slots = len(rm.approach[0])  # the 12 ring nodes and 3 roadmap nodes in sight
+    assert _capacity(slots, slot_clashes(sc, rm)[0][0]) < 10
+    assert _capacity(slots, radius_clashes(sc, rm).clashes[0, 0][0][0]) >= 10
+    plan = ss.plan(sc)
+    ends = np.array([d.trajectory.evaluate(plan.arrival_time) for d in plan.drones])
+    radii = sc.drone_radii
+    for i, j in itertools.combinations(range(len(ends)), 2):
+        assert np.linalg.norm(ends[i] - ends[j]) >= radii[i] + radii[j] + 1.0 - 1e-6
 
 
 def test_conflicting_bearings_are_those_too_close_for_separation() -> None:

@@ -50,7 +50,7 @@ from scipy.sparse import coo_matrix, csc_matrix, csr_matrix, vstack
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from swarmsync._checks import check, real
+from swarmsync._checks import check, real, whole
 from swarmsync.errors import InfeasiblePlanError, NoPathError, listed
 from swarmsync.geometry import ZoneSet, segment_distance
 from swarmsync.roadmap import MAX_MARGIN, NodeKind, Roadmap, free_raster, shortest_approach
@@ -61,11 +61,13 @@ from swarmsync.solvers import LinearRelaxation, MilpSolution, solve_milp
 __all__ = [
     "Assignment",
     "AssignmentOptions",
+    "RadiusClashes",
     "assign",
     "assign_goals",
     "assignment_objective",
     "fleet_capacity",
     "leg_conflicts",
+    "radius_clashes",
     "slot_clashes",
     "slot_conflicts",
 ]
@@ -89,12 +91,21 @@ class AssignmentOptions:
     leg_tail:
         Length [m] of the last stretch of an approach leg, outside the arrival ring, that
         may not come within ``2 max r + separation_margin`` of another goal's used leg (all
-        drones fly that stretch in the same last seconds); finite, >= 0.
+        drones fly that stretch in the same last seconds; ``r_i + r_j +
+        separation_margin`` where a fleet of several radii does not fit so,
+        :func:`assign_goals`); finite, >= 0.
     tie_share:
         Orders of equal path cost (drones whose paths join at one node) are told apart by
         the squared distances from starts to approach nodes, weighted so that they add at
         most this share of the median path cost to the objective; 0 leaves such ties to the
         solver.  At most 0.01: a tie-break must not outweigh differences of path cost.
+    pairwise_drones:
+        Fleets of several radii and of at most this many drones (an integer >= 0) that do
+        not fit at the goals spaced for two of their largest drones are assigned again
+        spaced by each pair's radii (:func:`assign_goals`).  That program is larger and
+        its relaxation weaker: 12 drones of 7 radii at three goals of 72 approaches took
+        34 s (``benchmarks/random_worlds.py 600 104``, world 378), most such fleets well
+        under a second.
     """
 
     force_weight: float = 0.3
@@ -102,11 +113,12 @@ class AssignmentOptions:
     separation_margin: float = 1.0
     tie_share: float = 1e-6
     leg_tail: float = 30.0
+    pairwise_drones: int = 64
 
     def __post_init__(self) -> None:
         check(self, force_weight=real(0.0, 10.0), min_approach_angle=real(0.0, 180.0),
               separation_margin=real(0.0, MAX_MARGIN), tie_share=real(0.0, 0.01),
-              leg_tail=real(0.0))
+              leg_tail=real(0.0), pairwise_drones=whole(0))
 
 
 @dataclass(frozen=True)
@@ -148,14 +160,11 @@ def slot_conflicts(
     separation:
         Least distance [m] between two arrival points.
     """
-    out = []
-    for a in range(len(bearings)):
-        for b in range(a + 1, len(bearings)):
-            dth = abs((bearings[a] - bearings[b] + np.pi) % (2 * np.pi) - np.pi)
-            chord = 2.0 * arrival_radius * np.sin(dth / 2.0)
-            if chord < separation or np.degrees(dth) < min_angle_deg:
-                out.append((a, b))
-    return out
+    a, b = np.triu_indices(len(bearings), k=1)
+    dth = np.abs((bearings[a] - bearings[b] + np.pi) % (2 * np.pi) - np.pi)
+    chord = 2.0 * arrival_radius * np.sin(dth / 2.0)
+    clash = (chord < separation) | (np.degrees(dth) < min_angle_deg)
+    return list(zip(a[clash].tolist(), b[clash].tolist(), strict=True))
 
 
 def leg_conflicts(sc: Scenario, rm: Roadmap, separation: float,
@@ -224,6 +233,39 @@ def assignment_objective(
     return total
 
 
+@dataclass(frozen=True)
+class RadiusClashes:
+    """Clashes that depend on the radii of the two drones (a fleet of several radii).
+
+    Attributes
+    ----------
+    of:
+        (N,) each drone's class: the index of its radius among the fleet's distinct radii,
+        smallest first.
+    clashes:
+        Per pair of classes ``(c, e)``, ``c <= e``: the slot pairs per goal and between
+        goals (as :func:`slot_clashes` gives them) that a drone of class ``c`` and one of
+        class ``e`` may not use together, whichever takes which.
+    """
+
+    of: np.ndarray
+    clashes: dict[tuple[int, int], tuple[list[list[tuple[int, int]]],
+                                         list[tuple[int, int, int, int]]]]
+
+
+def radius_clashes(sc: Scenario, rm: Roadmap,
+                   options: AssignmentOptions | None = None) -> RadiusClashes:
+    """The slot clashes of each pair of the fleet's radii ``r, s``: arrival points (and the
+    ends of approach legs of goals near each other) ``r + s + separation_margin`` apart,
+    where :func:`slot_clashes` spaces every pair for two of the largest drones."""
+    opt = options or AssignmentOptions()
+    radii, of = np.unique(sc.drone_radii, return_inverse=True)
+    clashes = {(c, e): slot_clashes(sc, rm, opt, float(radii[c] + radii[e])
+                                    + opt.separation_margin)
+               for c in range(len(radii)) for e in range(c, len(radii))}
+    return RadiusClashes(of=of, clashes=clashes)
+
+
 def assign(
     cost: list[np.ndarray],
     conflicts: list[list[tuple[int, int]]],
@@ -232,6 +274,7 @@ def assign(
     tie_share: float = 1e-6,
     cross: list[tuple[int, int, int, int]] | None = None,
     time_limit: float = math.inf,
+    radii: RadiusClashes | None = None,
 ) -> Assignment:
     """Solve the assignment MILP exactly (its relaxation first, branch and bound if that is
     fractional).
@@ -252,6 +295,12 @@ def assign(
         Pairs of slots of two goals, ``(g, a, h, b)``, that may not both be used.
     time_limit:
         Seconds [s] HiGHS may take in all; it stops there (``inf``: no limit).
+    radii:
+        Clashes that depend on which drones take the two slots, besides ``conflicts`` and
+        ``cross`` (which then hold whoever takes them): for each class of drones ``c`` a
+        column per slot counts the class's drones there, ``v[c, s]``; a row per maximal
+        clique of the class's clashes with itself bounds their sum by 1, and a row per
+        clashing pair of slots of two classes, ``v[c, s] + v[e, t] <= 1``, both ways.
 
     Raises
     ------
@@ -356,6 +405,35 @@ def assign(
         for clique in _cliques(present[top], clashes[top]):
             if len(clique) > 1:
                 add(np.array([u_index[k] for k in clique]), np.ones(len(clique)), -np.inf, 1.0)
+    if radii is not None:
+        # v[c, s]: the drones of class c on slot s
+        class_key = radii.of[xd_a] * len(slot_keys) + slot_of
+        v_keys, v_of = np.unique(class_key, return_inverse=True)
+        by_v = np.argsort(v_of, kind="stable")
+        bounds_v = np.searchsorted(v_of[by_v], np.arange(len(v_keys) + 1))
+        column: dict[tuple[int, int], int] = {}
+        for i, k in enumerate(v_keys.tolist()):
+            sel = by_v[bounds_v[i] : bounds_v[i + 1]]
+            column[k // len(slot_keys), int(slot_keys[k % len(slot_keys)])] = nv
+            add(np.append(sel, nv), np.append(np.ones(len(sel)), -1.0), 0.0, 0.0)
+            nv += 1
+        obj = np.concatenate([obj, np.zeros(nv - len(obj))])
+        for (one, other), (within, between) in sorted(radii.clashes.items()):
+            pairs = [(g * max_a + a, g * max_a + b) for g in range(n_goals)
+                     for a, b in within[g]] + [(g * max_a + a, h * max_a + b)
+                                               for g, a, h, b in between]
+            if one == other:  # a class among itself: a row per maximal clique
+                mine = sorted(key for cls, key in column if cls == one)
+                for clique in _cliques(mine, pairs):
+                    if len(clique) > 1:
+                        add(np.array([column[one, k] for k in clique]), np.ones(len(clique)),
+                            -np.inf, 1.0)
+                continue
+            for k, m in pairs:
+                for here, there in ((one, other), (other, one)):
+                    if (here, k) in column and (there, m) in column:
+                        add(np.array([column[here, k], column[there, m]]), np.ones(2),
+                            -np.inf, 1.0)
     for g in range(n_goals):
         if n >= n_goals and caps[g] == 0:
             raise NoPathError(f"goal index {g} has no approach", goal=str(g))
@@ -642,27 +720,95 @@ def assign_goals(
     InfeasiblePlanError
         When the goals cannot hold the fleet (``constraint="capacity"``), or HiGHS reached
         ``time_limit`` (``constraint="time_budget"``).
+
+    The clashes space every two arrival points (and legs) for two of the fleet's largest
+    drones, ``2 max r + separation_margin`` apart (:func:`slot_clashes`).  Where a fleet of
+    several radii does not fit so, the program is solved again with clashes for each pair
+    of radii, ``r_i + r_j + separation_margin`` (:func:`radius_clashes`), which let small
+    drones sit closer to each other and to large ones; only when that fails too is the
+    fleet refused, with the first program's reasons.
     """
     opt = options or AssignmentOptions()
+    deadline = time.perf_counter() + time_limit
+    try:
+        return _assign_spaced(sc, rm, table, opt, time_limit)
+    except InfeasiblePlanError as e:
+        if (e.constraint != "capacity" or len(np.unique(sc.drone_radii)) < 2
+                or len(sc.drones) > opt.pairwise_drones):
+            raise
+        found = _assign_by_radii(sc, rm, table, opt, deadline - time.perf_counter())
+        if found is None:
+            raise
+        return found
+
+
+def _assign_by_radii(sc: Scenario, rm: Roadmap, table: PathTable, opt: AssignmentOptions,
+                     time_limit: float) -> Assignment | None:
+    """The assignment with clashes for each pair of the fleet's radii
+    (:func:`radius_clashes`), or ``None`` when there is none: when the drones of some
+    radius or larger would not fit even if they were all of that radius, or the program
+    has no solution.
+
+    Raises
+    ------
+    InfeasiblePlanError
+        ``constraint="time_budget"``, when HiGHS reached ``time_limit``.
+    """
+    cost = list(table.cost)
+    n = len(sc.drones)
+    radii = radius_clashes(sc, rm, opt)
+    slots = [len(rm.approach[g]) for g in range(len(sc.goals))]
+    for k in range(int(radii.of.max()) + 1):
+        # the drones of class k or larger fit no more slots than ones of class k would
+        within, between = radii.clashes[k, k]
+        larger = int((radii.of >= k).sum())
+        if fleet_capacity(slots, within, between, enough=larger,
+                          cover=k == 0 and n >= len(sc.goals)) < larger:
+            return None
+    common, _ = slot_clashes(sc, rm, opt, separation=0.0)  # bearings, lone drones
+    force, ties = _weights(sc, rm, cost, opt)
+    try:
+        return assign(cost, common, force, ties, opt.tie_share, [], max(time_limit, 0.0),
+                      radii=radii)
+    except InfeasiblePlanError as e:
+        if e.constraint == "time_budget":
+            raise
+        return None
+
+
+def _weights(sc: Scenario, rm: Roadmap, cost: list[np.ndarray], opt: AssignmentOptions,
+             ) -> tuple[float, list[np.ndarray]]:
+    """The assignment's force [m] (``force_weight`` times the median path cost) and its
+    tie-breaking costs: per goal, (N, A_g) squared distances [m^2] from the starts to the
+    approach nodes.
+
+    Drones whose best paths join at one roadmap node cost the same in any order from there
+    on (at 64 drones whole clusters do).  Such ties go to the least sum of squared distances
+    from starts to approach nodes: the order in which straight, synchronised flights keep
+    apart (Turpin et al.'s CAPT), so fewer of the equal-cost paths cross.  That decides
+    small programs; in a fleet the term is below the simplex method's tolerances, and the
+    order among equal costs is the solver's (at 64 drones, neither HiGHS 1.12 nor 1.16
+    returned the least one).  Re-matching the drones to the slots used by least path cost,
+    then least squared distances (exact, Hungarian method) was tried: on 40 seeds of 64
+    drones 35 first attempts instead of 32, but at 128 drones seeds 5 and 10 did not plan.
+    """
+    finite = np.concatenate([c[np.isfinite(c)] for c in cost])
+    ties = [np.sum((sc.starts[:, None, :] - rm.nodes[rm.approach[g]][None]) ** 2, axis=2)
+            for g in range(len(sc.goals))]
+    return opt.force_weight * float(np.median(finite)), ties
+
+
+def _assign_spaced(sc: Scenario, rm: Roadmap, table: PathTable, opt: AssignmentOptions,
+                   time_limit: float) -> Assignment:
+    """:func:`assign_goals` with the clashes of two of the fleet's largest drones, and its
+    reasons when the goals cannot hold the fleet so."""
     cost = list(table.cost)
     reach = np.stack([np.isfinite(c).any(axis=1) for c in cost], axis=1)  # (N, G)
     if (~reach.any(axis=1)).any() or (len(sc.drones) >= len(sc.goals) and
                                       (~reach.any(axis=0)).any()):
         _raise_enclosure(sc, rm, reach)
     conflicts, cross = slot_clashes(sc, rm, opt)
-    finite = np.concatenate([c[np.isfinite(c)] for c in cost])
-    force = opt.force_weight * float(np.median(finite))
-    # Drones whose best paths join at one roadmap node cost the same in any order from there
-    # on (at 64 drones whole clusters do).  Such ties go to the least sum of squared distances
-    # from starts to approach nodes: the order in which straight, synchronised flights keep
-    # apart (Turpin et al.'s CAPT), so fewer of the equal-cost paths cross.  That decides
-    # small programs; in a fleet the term is below the simplex method's tolerances, and the
-    # order among equal costs is the solver's (at 64 drones, neither HiGHS 1.12 nor 1.16
-    # returned the least one).  Re-matching the drones to the slots used by least path cost,
-    # then least squared distances (exact, Hungarian method) was tried: on 40 seeds of 64
-    # drones 35 first attempts instead of 32, but at 128 drones seeds 5 and 10 did not plan.
-    ties = [np.sum((sc.starts[:, None, :] - rm.nodes[rm.approach[g]][None]) ** 2, axis=2)
-            for g in range(len(sc.goals))]
+    force, ties = _weights(sc, rm, cost, opt)
     slots = [len(rm.approach[g]) for g in range(len(sc.goals))]
     n = len(sc.drones)
 
@@ -700,6 +846,10 @@ def assign_goals(
         named = ", ".join(f"{sc.goals[g].id}/{sc.goals[h].id}" for g, h in pairs[:4])
         return named + (f" and {len(pairs) - 4} more pairs" if len(pairs) > 4 else "")
 
+    # (a fleet of several radii is refused only when it does not fit spaced by each pair's
+    # radii either: assign_goals)
+    mixed = (", even spaced by each pair's radii" if len(np.unique(sc.drone_radii)) > 1
+             and n <= opt.pairwise_drones else "")
     # with at least as many drones as goals, every goal gets one
     cover = n >= len(sc.goals)
     fleet = fleet_capacity(slots, conflicts, cross, enough=n, cover=cover)
@@ -709,8 +859,9 @@ def assign_goals(
         # drones at two goals 8 m apart, 72 approaches each, took 3.5 s)
         alone = fleet_capacity(slots, conflicts, [])
         if alone < n:
+            spaced = "two of the fleet's largest drones" if mixed else "separation"
             why = (f"each goal holds only as many drones as it has approach directions spaced "
-                   f"for separation ({held(goal_capacities())}); {advice}")
+                   f"for {spaced} ({held(goal_capacities())}); {advice}")
         else:
             together = fleet_capacity(slots, conflicts, cross) if cover else fleet
             held_by = (f"together they hold at most {together}" if together < n
@@ -719,7 +870,7 @@ def assign_goals(
             why = (f"{held_by}, because the approach legs of goals near each other clash "
                    f"({clashing()}), although one by one they would hold {alone}; move those "
                    "goals apart, add goals elsewhere or use fewer drones")
-        raise InfeasiblePlanError(f"the {n} drones do not fit at the goals: {why}",
+        raise InfeasiblePlanError(f"the {n} drones do not fit at the goals{mixed}: {why}",
                                   stage="assignment", constraint="capacity")
     try:
         return assign(cost, conflicts, force, ties, opt.tie_share, cross, time_limit)
@@ -748,7 +899,7 @@ def assign_goals(
                 if not lone:
                     advice = "move those goals apart, add goals elsewhere or use fewer drones"
         raise InfeasiblePlanError(
-            f"the {n} drones do not fit at the goals they can reach: {why}; {advice}",
+            f"the {n} drones do not fit at the goals they can reach{mixed}: {why}; {advice}",
             stage="assignment",
             constraint="capacity",
         ) from e
@@ -769,11 +920,16 @@ def _stranded(reach: np.ndarray, caps: list[int]) -> tuple[np.ndarray, list[int]
 
 
 def slot_clashes(sc: Scenario, rm: Roadmap, options: AssignmentOptions | None = None,
+                 separation: float | None = None,
                  ) -> tuple[list[list[tuple[int, int]]], list[tuple[int, int, int, int]]]:
     """The approach slots that two drones may not use together: per goal
-    (:func:`slot_conflicts`) and between goals (:func:`leg_conflicts`)."""
+    (:func:`slot_conflicts`) and between goals (:func:`leg_conflicts`), for drones whose
+    arrival points must be ``separation`` [m] apart (default: two of the fleet's largest,
+    ``2 max r + separation_margin``).  Slots whose bearings are closer than
+    ``min_approach_angle``, and those of a lone drone, clash at any separation."""
     opt = options or AssignmentOptions()
-    sep = 2.0 * float(sc.drone_radii.max()) + opt.separation_margin
+    sep = (2.0 * float(sc.drone_radii.max()) + opt.separation_margin if separation is None
+           else separation)
     conflicts = []
     for g, goal in enumerate(sc.goals):
         app = rm.nodes[rm.approach[g]] - np.asarray(goal.position)
