@@ -16,6 +16,7 @@ import pytest
 
 import swarmsync as ss
 from factories import as_solves, lane_queue, open_field, slalom
+from swarmsync.assignment import AssignmentOptions
 from swarmsync.errors import InfeasiblePlanError, NoPathError
 from swarmsync.generate import FAMILIES, generate_scenario
 from swarmsync.geometry import ZoneSet
@@ -343,24 +344,30 @@ def test_drones_that_reach_only_a_goal_too_small_for_them_are_named() -> None:
 
 
 def test_a_mixed_fleet_too_large_for_its_goal_even_spaced_by_radii_is_told_so() -> None:
-    """One goal of 10 m arrival radius, one 3 m drone and 0.5 m ones: nine of them fit, with
-    the arrival points spaced by each pair's radii, but 24 do not at any bearings (20
-    degrees at least between two), and the message says the count was spaced for the
-    largest drones and that each pair's spacing did not fit either."""
+    """One goal of 5 m arrival radius, one 3 m drone and 0.5 m ones: eight of them fit, with
+    the arrival points spaced by each pair's radii, but fifteen do not at any bearings (23
+    degrees at least between two small ones, 53 between the large one and a small one),
+    and the message says the count was spaced for the largest drones and that each
+    pair's spacing did not fit either.  Above ``pairwise_drones`` it says only the first."""
     def fleet(small: int) -> ss.Scenario:
         drones = [{"id": f"D{k}", "start": [20.0 + 12.0 * (k % 30), 20.0 + 12.0 * (k // 30)],
                    "radius": 3.0 if k == 0 else 0.5} for k in range(small + 1)]
         return ss.parse_scenario({"bounds": [0, 0, 400, 400], "zones": [], "drones": drones,
                                   "goals": [{"id": "G", "position": [200, 300],
-                                             "arrival_radius": 10.0}]})
+                                             "arrival_radius": 5.0}]})
 
-    ss.plan(fleet(9))
+    ss.plan(fleet(8))
     with pytest.raises(InfeasiblePlanError) as info:
-        ss.plan(fleet(24))
+        ss.plan(fleet(15))
     assert info.value.constraint == "capacity"
-    assert ("the 25 drones do not fit at the goals, even spaced by each pair's radii: each "
-            "goal holds only as many drones as it has approach directions spaced for two of "
-            "the fleet's largest drones (G at most") in str(info.value)
+    largest = ("each goal holds only as many drones as it has approach directions spaced for "
+               "two of the fleet's largest drones (G at most")
+    assert f"the 16 drones do not fit at the goals, even spaced by each pair's radii: {largest}" \
+        in str(info.value)
+    few = ss.PlannerOptions(assignment=AssignmentOptions(pairwise_drones=8))
+    with pytest.raises(InfeasiblePlanError) as info:
+        ss.plan(fleet(8), few)
+    assert f"the 9 drones do not fit at the goals: {largest}" in str(info.value)
 
 
 def test_two_goals_too_close_for_a_drone_each_are_named() -> None:

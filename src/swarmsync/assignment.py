@@ -104,8 +104,9 @@ class AssignmentOptions:
         not fit at the goals spaced for two of their largest drones are assigned again
         spaced by each pair's radii (:func:`assign_goals`).  That program is larger and
         its relaxation weaker: 12 drones of 7 radii at three goals of 72 approaches took
-        34 s (``benchmarks/random_worlds.py 600 104``, world 378), most such fleets well
-        under a second.
+        34 s (``benchmarks/random_worlds.py 600 104``, world 378), and 64 drones of two
+        radii at five goals 320 s, though most fleets of up to 12 drones take well under
+        a second.
     """
 
     force_weight: float = 0.3
@@ -113,7 +114,7 @@ class AssignmentOptions:
     separation_margin: float = 1.0
     tie_share: float = 1e-6
     leg_tail: float = 30.0
-    pairwise_drones: int = 64
+    pairwise_drones: int = 16
 
     def __post_init__(self) -> None:
         check(self, force_weight=real(0.0, 10.0), min_approach_angle=real(0.0, 180.0),
@@ -859,7 +860,8 @@ def _assign_spaced(sc: Scenario, rm: Roadmap, table: PathTable, opt: AssignmentO
         # drones at two goals 8 m apart, 72 approaches each, took 3.5 s)
         alone = fleet_capacity(slots, conflicts, [])
         if alone < n:
-            spaced = "two of the fleet's largest drones" if mixed else "separation"
+            spaced = ("two of the fleet's largest drones" if len(np.unique(sc.drone_radii)) > 1
+                      else "separation")
             why = (f"each goal holds only as many drones as it has approach directions spaced "
                    f"for {spaced} ({held(goal_capacities())}); {advice}")
         else:
