@@ -734,13 +734,18 @@ def assign_goals(
     try:
         return _assign_spaced(sc, rm, table, opt, time_limit)
     except InfeasiblePlanError as e:
-        if (e.constraint != "capacity" or len(np.unique(sc.drone_radii)) < 2
-                or len(sc.drones) > opt.pairwise_drones):
+        if e.constraint != "capacity" or not _pairwise(sc, opt):
             raise
         found = _assign_by_radii(sc, rm, table, opt, deadline - time.perf_counter())
         if found is None:
             raise
         return found
+
+
+def _pairwise(sc: Scenario, opt: AssignmentOptions) -> bool:
+    """Whether a fleet that does not fit spaced for its largest drones is assigned again
+    spaced by each pair's radii: a fleet of several radii, of at most ``pairwise_drones``."""
+    return len(np.unique(sc.drone_radii)) > 1 and len(sc.drones) <= opt.pairwise_drones
 
 
 def _assign_by_radii(sc: Scenario, rm: Roadmap, table: PathTable, opt: AssignmentOptions,
@@ -849,8 +854,7 @@ def _assign_spaced(sc: Scenario, rm: Roadmap, table: PathTable, opt: AssignmentO
 
     # (a fleet of several radii is refused only when it does not fit spaced by each pair's
     # radii either: assign_goals)
-    mixed = (", even spaced by each pair's radii" if len(np.unique(sc.drone_radii)) > 1
-             and n <= opt.pairwise_drones else "")
+    mixed = ", even spaced by each pair's radii" if _pairwise(sc, opt) else ""
     # with at least as many drones as goals, every goal gets one
     cover = n >= len(sc.goals)
     fleet = fleet_capacity(slots, conflicts, cross, enough=n, cover=cover)

@@ -162,8 +162,9 @@ class PlannerOptions:
     limit_rungs:
         Attempts beyond ``recovery_rungs`` where the ladder's last one failed on drones
         that cannot follow their corridors within the limits (tight turns between zones):
-        each lengthens the arrival time of the attempt before by ``time_stretch``, on its
-        grid, until one plans or fails otherwise.  Speeds fall with the arrival time and
+        each lengthens the arrival time of the attempt before by ``time_stretch``, on the
+        grid of the rung before the finer one (on which such drones needed longer), until
+        one plans or fails otherwise.  Speeds fall with the arrival time and
         accelerations with its square, so a drone that can follow its corridors at all
         does so at some arrival time; with the default 6 and ``time_stretch`` 1.25, the
         last is 4.8 times the first.  From 0 to 20.
@@ -1829,6 +1830,7 @@ class _Ladder:
     # where the ladder goes if the attempt from flights fails too
     resume: dict[str, Any] | None = None
     stretched: int = 0  # attempts past the ladder's end on longer times (limit_rungs)
+    stretching: bool = False  # whether the next attempt is one of them
     coarse: TimingOptions | None = None  # the timing of the rung before the finer grid
 
     def next_attempt(self) -> bool:
@@ -1842,7 +1844,7 @@ class _Ladder:
             for name, value in self.resume.items():
                 setattr(self, name, value)
             self.resume = None
-        if not (self.stretched or self._within(self.rung)):
+        if not (self.stretching or self._within(self.rung)):
             return False
         if (self.arrival_time or 0.0) > MAX_ARRIVAL_TIME:
             self.attempts.append(f"not attempted: T = {self.arrival_time:.1f} s, more than "
@@ -1875,8 +1877,8 @@ class _Ladder:
         could not be separated; the first time, the same rung runs again, rescheduled from
         them (when the planner asks for it and there are repair rounds to run).
         ``limits``: it failed on drones that cannot follow their corridors; where the
-        ladder ends there, up to ``limit_rungs`` attempts follow on the same grid, each at
-        ``time_stretch`` times the arrival time before."""
+        ladder ends there, up to ``limit_rungs`` attempts follow, each at ``time_stretch``
+        times the arrival time before, on the grid of the rung before the finer one."""
         if suspects is not None:
             self.suspects = suspects
         if failure is not None:
@@ -1887,15 +1889,13 @@ class _Ladder:
                           crowded=crowded, whole=None if crowded else self.whole)
         if step[0] == _FINER and self.rung < _FINER:
             self.coarse = self.timing
-        self.stretched = 0 if not limits else self.stretched
-        if limits and (self.stretched or not self._within(step[0])):
-            if self.stretched < self.opt.limit_rungs:
-                if self.rung == _FINER and self.coarse is not None:
-                    self.timing = self.coarse
-                self.stretched += 1
-                self.arrival_time = grid.arrival_time * self.opt.time_stretch
-            else:
-                self.stretched, self.rung = 0, _FINER + 1  # the ladder ends
+        self.stretching = (limits and self.stretched < self.opt.limit_rungs
+                           and (self.stretched > 0 or not self._within(step[0])))
+        if self.stretching:
+            if self.rung == _FINER and self.coarse is not None:
+                self.timing = self.coarse
+            self.stretched += 1
+            self.arrival_time = grid.arrival_time * self.opt.time_stretch
             return
         rounds = max(self.timing.repair_sweeps, self.opt.recovery_sweeps)
         if (flights is not None and self.opt.deconflict and self.opt.retime_flights
