@@ -1133,6 +1133,57 @@ def _failing_decompositions(monkeypatch: pytest.MonkeyPatch,
     return flights
 
 
+def test_drones_taking_turns_through_gaps_plan_at_a_later_arrival() -> None:
+    """Nine drones of 0.3-4.2 m between 15 zones of a world 33 m wide: every rung of the
+    ladder fails on drones that cannot be separated, up to 1.25 times the first arrival
+    time and on the finer grid.  The rungs for the separation lengthen the arrival time on
+    the finer grid until they can; without them the scenario is refused."""
+    sc = ss.load_scenario(Path(__file__).parent / "data" / "feasible" / "taking_turns.json")
+    with pytest.raises(InfeasiblePlanError) as info:
+        ss.plan(sc, ss.PlannerOptions(separation_rungs=0))
+    assert info.value.constraint == "separation" and len(info.value.attempts) == 5
+    plan = ss.plan(sc)
+    _check(sc, plan)
+    tried = plan.stats["recovery"]
+    assert tried[:5] == list(info.value.attempts)
+    times = [float(t.rsplit("T = ", 1)[1].split(" s")[0]) for t in tried]
+    pieces = [int(t.split(" on ")[1].split(" pieces")[0]) for t in tried]
+    assert plan.arrival_time == pytest.approx(1.25 * times[-1], rel=1e-3)
+    assert plan.arrival_time > 1.25 * times[0]
+    # the finer grid's pieces (half the coarser one's)
+    k = len(plan.drones[0].trajectory.breaks) - 1
+    assert plan.arrival_time / k == pytest.approx(times[4] / pieces[4], rel=0.05)
+    assert times[3] / pieces[3] == pytest.approx(2 * times[4] / pieces[4], rel=0.05)
+
+
+def test_the_rungs_for_the_separation_lengthen_the_time_on_the_finer_grid(
+        monkeypatch: pytest.MonkeyPatch, paper: ss.Scenario) -> None:
+    """Where drones are proven inseparable on every rung of the ladder (the first time, the
+    same from its flights, with repair rounds, a longer time, the finer grid), up to
+    ``separation_rungs`` attempts follow, each at ``time_stretch`` times the arrival time
+    before, on the finer grid; a fleet above ``joint_drones`` gets none."""
+    failing = [[0, 1]] * 7
+    _failing_decompositions(monkeypatch, failing)
+    res = ss.plan_detailed(paper)
+    tried = res.plan.stats["recovery"]
+    assert len(tried) == 7 and all("cannot all be separated" in t for t in tried)
+    times = [float(t.rsplit("T = ", 1)[1].split(" s")[0]) for t in tried]
+    pieces = [int(t.split(" on ")[1].split(" pieces")[0]) for t in tried]
+    assert times[4] == times[3] == pytest.approx(1.25 * times[0], rel=1e-3)
+    assert pieces[4] > pieces[3]  # the finer grid
+    for before, after in itertools.pairwise([*times[4:], res.plan.arrival_time]):
+        assert after == pytest.approx(1.25 * before, rel=1e-3)
+    for t, k in zip(times[5:], pieces[5:], strict=True):  # the finer grid's pieces (or its
+        assert t / k < 0.6 * times[3] / pieces[3]  # most pieces), not the coarser one's
+    for options, attempts in ((ss.PlannerOptions(separation_rungs=1), 6),
+                              (ss.PlannerOptions(joint_drones=4), 5)):
+        _failing_decompositions(monkeypatch, failing)
+        with pytest.raises(InfeasiblePlanError) as info:
+            ss.plan(paper, options)
+        assert len(info.value.attempts) == attempts
+        assert info.value.constraint == "separation"
+
+
 @pytest.mark.parametrize("rungs", [1, 4])
 def test_drones_that_cannot_be_separated_are_rescheduled_from_their_flights(
         monkeypatch: pytest.MonkeyPatch, paper: ss.Scenario, rungs: int) -> None:

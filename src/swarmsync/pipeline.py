@@ -168,6 +168,14 @@ class PlannerOptions:
         accelerations with its square, so a drone that can follow its corridors at all
         does so at some arrival time; with the default 6 and ``time_stretch`` 1.25, the
         last is 4.8 times the first.  From 0 to 20.
+    separation_rungs:
+        Attempts beyond ``recovery_rungs`` where the ladder's last one failed on drones
+        that cannot be separated, in a fleet of at most ``joint_drones`` (whose failed
+        attempts are proofs, and take seconds): each lengthens the arrival time of the
+        attempt before by ``time_stretch``, on the ladder's last grid (the finer one),
+        until one plans or fails otherwise.  Drones that take turns through a narrow gap
+        need time to wait for each other: a fleet of 9 between 15 zones, refused after
+        1.25 times its first arrival time, plans at 1.56 times it.  From 0 to 20.
     recovery_sweeps:
         Repair rounds of the deconfliction on the second and third attempts, and on the
         first from ``repair_from_drones``
@@ -354,6 +362,7 @@ class PlannerOptions:
     time_stretch: float = 1.25
     recovery_rungs: int = 4
     limit_rungs: int = 6
+    separation_rungs: int = 6
     recovery_sweeps: int = 3
     repair_from_drones: int = 64
     retime_flights: bool = True
@@ -384,7 +393,7 @@ class PlannerOptions:
               limit_factor=positive(1.0, why="the share of the limits the optimiser may use"),
               synchronise_arrival=flag(), deconflict=flag(), approach_speed=positive(),
               time_stretch=real(1.0, 4.0, above=True), recovery_rungs=whole(1, 10),
-              limit_rungs=whole(0, 20),
+              limit_rungs=whole(0, 20), separation_rungs=whole(0, 20),
               recovery_sweeps=whole(0, MAX_REPAIR_SWEEPS), repair_from_drones=whole(0),
               retime_flights=flag(), initial_cone_rounds=whole(0, MAX_CONE_ROUNDS),
               initial_piece_time=real(0.0, MAX_ARRIVAL_TIME),
@@ -1473,6 +1482,9 @@ class _Planner:
         sc, opt, clock, log, ladder, ids = (self.sc, self.opt, self.clock, self.log,
                                             self.ladder, self.ids)
         grid = prob.grid
+        # drones that cannot be separated get later arrivals past the ladder's end in a
+        # fleet whose failed attempt is a proof and takes seconds (separation_rungs)
+        apart = "separation" if len(ids) <= opt.joint_drones else ""
         initial, lonely, stalled = _solve_each(prob, opt, log,
                                                lambda: self._within_budget("initial"))
         clock.lap("initial")
@@ -1484,7 +1496,8 @@ class _Planner:
             blame = (_Failure(prob, None, grid, lonely, stalled=stalled)
                      if ladder.failure is None or ladder.failure.relative is None else None)
             ladder.failed(f"{what} on {_attempt_label(grid, timing)}", grid, retime=True,
-                          suspects=frozenset(lonely), failure=blame, limits=not stalled)
+                          suspects=frozenset(lonely), failure=blame,
+                          stretch="" if stalled else "limits")
             return None
         corners = np.stack([route.corridors[i].corners[grid.segment[i]]
                             for i in range(len(ids))])
@@ -1529,7 +1542,7 @@ class _Planner:
                               f"{_attempt_label(grid, timing, from_flights)}", grid,
                               flights=initial, suspects=frozenset(group),
                               failure=_Failure(prob, rel_dec, grid, [], group,
-                                               reference=initial))
+                                               reference=initial), stretch=apart)
                 return None
         if cps is None:
             cps, rel = _solve_lazily(prob, rel, deferred, opt, clock, log)
@@ -1538,7 +1551,8 @@ class _Planner:
         if cps is None:
             ladder.failed(f"joint program not solved on {_attempt_label(grid, timing)}", grid,
                           suspects=frozenset(),
-                          failure=_Failure(prob, rel, grid, [], reference=initial))
+                          failure=_Failure(prob, rel, grid, [], reference=initial),
+                          stretch=apart)
             return None
         for _ in range(opt.relinearise):
             rel2 = build_relative_constraints(cps, sc.drone_radii, corners, sc.bounds, opt.rsfc,
@@ -1829,7 +1843,7 @@ class _Ladder:
     retimed: bool = False
     # where the ladder goes if the attempt from flights fails too
     resume: dict[str, Any] | None = None
-    stretched: int = 0  # attempts past the ladder's end on longer times (limit_rungs)
+    stretched: int = 0  # attempts past the ladder's end on longer times (_STRETCHES)
     stretching: bool = False  # whether the next attempt is one of them
     coarse: TimingOptions | None = None  # the timing of the rung before the finer grid
 
@@ -1869,16 +1883,19 @@ class _Ladder:
 
     def failed(self, reason: str, grid: TimeGrid, retime: bool = False, crowded: bool = False,
                flights: np.ndarray | None = None, suspects: frozenset[int] | None = None,
-               failure: _Failure | None = None, limits: bool = False) -> None:
+               failure: _Failure | None = None, stretch: str = "") -> None:
         """Record the attempt on ``grid`` as failed, with the drones it failed on and the
         failure to report (when given), and step the ladder (``retime`` and ``crowded`` as
         in :func:`_next_rung`; a crowded lane's arrival time is then the caller's to choose,
         from the stretch).  ``flights``: the attempt's per-drone flights, when its drones
         could not be separated; the first time, the same rung runs again, rescheduled from
         them (when the planner asks for it and there are repair rounds to run).
-        ``limits``: it failed on drones that cannot follow their corridors; where the
-        ladder ends there, up to ``limit_rungs`` attempts follow, each at ``time_stretch``
-        times the arrival time before, on the grid of the rung before the finer one."""
+        ``stretch``: a failure that a later arrival may cure, ``"limits"`` (drones that
+        cannot follow their corridors) or ``"separation"`` (drones that cannot be
+        separated); where the ladder ends there, up to ``limit_rungs`` or
+        ``separation_rungs`` attempts follow (:data:`_STRETCHES`), each at
+        ``time_stretch`` times the arrival time before: for the limits on the grid of the
+        rung before the finer one, for the separation on the finer one."""
         if suspects is not None:
             self.suspects = suspects
         if failure is not None:
@@ -1889,23 +1906,30 @@ class _Ladder:
                           crowded=crowded, whole=None if crowded else self.whole)
         if step[0] == _FINER and self.rung < _FINER:
             self.coarse = self.timing
-        self.stretching = (limits and self.stretched < self.opt.limit_rungs
-                           and (self.stretched > 0 or not self._within(step[0])))
-        if self.stretching:
-            if self.rung == _FINER and self.coarse is not None:
-                self.timing = self.coarse
-            self.stretched += 1
-            self.arrival_time = grid.arrival_time * self.opt.time_stretch
-            return
+        rungs = getattr(self.opt, _STRETCHES[stretch]) if stretch else 0
+        after: dict[str, Any] = dict(zip(("rung", "timing", "arrival_time"), step, strict=True))
+        stretching = (self.stretched < rungs
+                      and (self.stretched > 0 or not self._within(step[0])))
+        after |= {"stretching": stretching, "stretched": self.stretched + stretching}
+        if stretching:  # the same rung, a later arrival
+            limits = stretch == "limits" and self.rung == _FINER and self.coarse is not None
+            after |= {"rung": self.rung, "timing": self.coarse if limits else self.timing,
+                      "arrival_time": grid.arrival_time * self.opt.time_stretch}
         rounds = max(self.timing.repair_sweeps, self.opt.recovery_sweeps)
         if (flights is not None and self.opt.deconflict and self.opt.retime_flights
                 and not self.retimed and rounds > 0):
+            # the same attempt from its flights first; then on as decided here
             self.retime, self.retimed = (grid, flights, rounds), True
-            self.resume = dict(zip(("rung", "timing", "arrival_time"), step, strict=True))
-            self.resume |= {"suspects": self.suspects, "failure": self.failure,
-                            "whole": self.whole, "lanes_crowded": self.lanes_crowded}
+            self.resume = after | {"suspects": self.suspects, "failure": self.failure,
+                                   "whole": self.whole, "lanes_crowded": self.lanes_crowded}
             return
-        self.rung, self.timing, self.arrival_time = step
+        for name, value in after.items():
+            setattr(self, name, value)
+
+
+#: The failures that a later arrival time may cure, and the option that counts the attempts
+#: they get past the ladder's end (:meth:`_Ladder.failed`).
+_STRETCHES = {"limits": "limit_rungs", "separation": "separation_rungs"}
 
 
 def _infeasible(sc: Scenario, attempts: list[str],
