@@ -348,7 +348,8 @@ def test_a_mixed_fleet_too_large_for_its_goal_even_spaced_by_radii_is_told_so() 
     the arrival points spaced by each pair's radii, but fifteen do not at any bearings (23
     degrees at least between two small ones, 53 between the large one and a small one),
     and the message says the count was spaced for the largest drones and that each
-    pair's spacing did not fit either.  Above ``pairwise_drones`` it says only the first."""
+    pair's spacing did not fit either.  Above ``pairwise_drones`` it says only the first,
+    and above ``pairwise_rows`` that the program was not solved."""
     def fleet(small: int) -> ss.Scenario:
         drones = [{"id": f"D{k}", "start": [20.0 + 12.0 * (k % 30), 20.0 + 12.0 * (k // 30)],
                    "radius": 3.0 if k == 0 else 0.5} for k in range(small + 1)]
@@ -368,6 +369,14 @@ def test_a_mixed_fleet_too_large_for_its_goal_even_spaced_by_radii_is_told_so() 
     with pytest.raises(InfeasiblePlanError) as info:
         ss.plan(fleet(8), few)
     assert f"the 9 drones do not fit at the goals: {largest}" in str(info.value)
+    # a program above pairwise_rows is not solved, and the message says so
+    small = ss.PlannerOptions(assignment=AssignmentOptions(pairwise_rows=50))
+    with pytest.raises(InfeasiblePlanError) as info:
+        ss.plan(fleet(8), small)
+    assert info.value.constraint == "capacity"
+    assert f"the 9 drones do not fit at the goals: {largest}" in str(info.value)
+    assert str(info.value).endswith("rows, more than 50 (AssignmentOptions.pairwise_rows), "
+                                    "so it was not solved")
 
 
 def test_two_goals_too_close_for_a_drone_each_are_named() -> None:

@@ -107,6 +107,13 @@ class AssignmentOptions:
         34 s (``benchmarks/random_worlds.py 600 104``, world 378), and 64 drones of two
         radii at five goals 320 s, though most fleets of up to 12 drones take well under
         a second.
+    pairwise_rows:
+        Most rows (an integer >= 0) of that program: a larger one is not solved, and the
+        fleet is refused as it would be without it, saying so.  12 drones of 7 radii at
+        three goals of 72 approaches, two of them with arrival radii of 0.8 and 1.8 m, gave
+        277,800 rows (``random_worlds.py 600 109``, world 277), on which HiGHS's presolve,
+        which no time limit stops, ran for minutes; the largest in ``random_worlds.py
+        600 104`` had 80,318 (3.1 s), and world 378's 64,957 took 32 s.
     """
 
     force_weight: float = 0.3
@@ -115,11 +122,12 @@ class AssignmentOptions:
     tie_share: float = 1e-6
     leg_tail: float = 30.0
     pairwise_drones: int = 16
+    pairwise_rows: int = 150_000
 
     def __post_init__(self) -> None:
         check(self, force_weight=real(0.0, 10.0), min_approach_angle=real(0.0, 180.0),
               separation_margin=real(0.0, MAX_MARGIN), tie_share=real(0.0, 0.01),
-              leg_tail=real(0.0), pairwise_drones=whole(0))
+              leg_tail=real(0.0), pairwise_drones=whole(0), pairwise_rows=whole(0))
 
 
 @dataclass(frozen=True)
@@ -276,6 +284,7 @@ def assign(
     cross: list[tuple[int, int, int, int]] | None = None,
     time_limit: float = math.inf,
     radii: RadiusClashes | None = None,
+    max_rows: float = math.inf,
 ) -> Assignment:
     """Solve the assignment MILP exactly (its relaxation first, branch and bound if that is
     fractional).
@@ -302,12 +311,15 @@ def assign(
         column per slot counts the class's drones there, ``v[c, s]``; a row per maximal
         clique of the class's clashes with itself bounds their sum by 1, and a row per
         clashing pair of slots of two classes, ``v[c, s] + v[e, t] <= 1``, both ways.
+    max_rows:
+        Most rows of the program; a larger one is not solved (``constraint="size"``).
 
     Raises
     ------
     InfeasiblePlanError
         When no assignment meets the constraints (e.g. more drones than slots); or, with
-        ``constraint="time_budget"``, when HiGHS reached ``time_limit`` first.
+        ``constraint="time_budget"``, when HiGHS reached ``time_limit`` first; with
+        ``constraint="size"``, when the program has more than ``max_rows`` rows.
     """
     deadline = time.perf_counter() + time_limit
     n = cost[0].shape[0]
@@ -438,6 +450,9 @@ def assign(
     for g in range(n_goals):
         if n >= n_goals and caps[g] == 0:
             raise NoPathError(f"goal index {g} has no approach", goal=str(g))
+    if r > max_rows:
+        raise InfeasiblePlanError(f"the assignment's program has {r:,} rows, more than "
+                                  f"{max_rows:,.0f}", stage="assignment", constraint="size")
     least = np.full(n, np.inf)
     np.minimum.at(least, xd_a, primary)
     program = _Program(obj, coo_matrix(
@@ -736,10 +751,23 @@ def assign_goals(
     except InfeasiblePlanError as e:
         if e.constraint != "capacity" or not _pairwise(sc, opt):
             raise
-        found = _assign_by_radii(sc, rm, table, opt, deadline - time.perf_counter())
+        try:
+            found = _assign_by_radii(sc, rm, table, opt, deadline - time.perf_counter())
+        except InfeasiblePlanError as big:
+            if big.constraint != "size":
+                raise
+            # refused as without the program, and saying why it was not solved
+            raise InfeasiblePlanError(
+                f"{str(e).replace(_EVEN, '', 1)}; spaced by each pair's radii instead, "
+                f"{big} (AssignmentOptions.pairwise_rows), so it was not solved",
+                stage="assignment", constraint="capacity") from None
         if found is None:
             raise
         return found
+
+
+#: How a refusal says that the program spaced by each pair's radii ran (and failed too).
+_EVEN = ", even spaced by each pair's radii"
 
 
 def _pairwise(sc: Scenario, opt: AssignmentOptions) -> bool:
@@ -758,7 +786,8 @@ def _assign_by_radii(sc: Scenario, rm: Roadmap, table: PathTable, opt: Assignmen
     Raises
     ------
     InfeasiblePlanError
-        ``constraint="time_budget"``, when HiGHS reached ``time_limit``.
+        ``constraint="time_budget"``, when HiGHS reached ``time_limit``; ``"size"``, when
+        the program has more than ``pairwise_rows`` rows.
     """
     cost = list(table.cost)
     n = len(sc.drones)
@@ -775,9 +804,9 @@ def _assign_by_radii(sc: Scenario, rm: Roadmap, table: PathTable, opt: Assignmen
     force, ties = _weights(sc, rm, cost, opt)
     try:
         return assign(cost, common, force, ties, opt.tie_share, [], max(time_limit, 0.0),
-                      radii=radii)
+                      radii=radii, max_rows=opt.pairwise_rows)
     except InfeasiblePlanError as e:
-        if e.constraint == "time_budget":
+        if e.constraint in ("time_budget", "size"):
             raise
         return None
 
@@ -854,7 +883,7 @@ def _assign_spaced(sc: Scenario, rm: Roadmap, table: PathTable, opt: AssignmentO
 
     # (a fleet of several radii is refused only when it does not fit spaced by each pair's
     # radii either: assign_goals)
-    mixed = ", even spaced by each pair's radii" if _pairwise(sc, opt) else ""
+    mixed = _EVEN if _pairwise(sc, opt) else ""
     # with at least as many drones as goals, every goal gets one
     cover = n >= len(sc.goals)
     fleet = fleet_capacity(slots, conflicts, cross, enough=n, cover=cover)
