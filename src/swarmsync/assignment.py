@@ -312,7 +312,8 @@ def assign(
         clique of the class's clashes with itself bounds their sum by 1, and a row per
         clashing pair of slots of two classes, ``v[c, s] + v[e, t] <= 1``, both ways.
     max_rows:
-        Most rows of the program; a larger one is not solved (``constraint="size"``).
+        Most rows of the program; a larger one is not solved (``constraint="size"``), and
+        its building stops where it passes them.
 
     Raises
     ------
@@ -360,6 +361,10 @@ def assign(
         lo.append(lb)
         hi.append(ub)
         r += 1
+        if r > max_rows:  # (stopped where it passes, not built in full to be dropped)
+            raise InfeasiblePlanError(f"the assignment's program reached {r:,} rows, more "
+                                      f"than {max_rows:,.0f}", stage="assignment",
+                                      constraint="size")
 
     order = np.argsort(xd_a, kind="stable")
     bounds_d = np.searchsorted(xd_a[order], np.arange(n + 1))
@@ -450,9 +455,6 @@ def assign(
     for g in range(n_goals):
         if n >= n_goals and caps[g] == 0:
             raise NoPathError(f"goal index {g} has no approach", goal=str(g))
-    if r > max_rows:
-        raise InfeasiblePlanError(f"the assignment's program has {r:,} rows, more than "
-                                  f"{max_rows:,.0f}", stage="assignment", constraint="size")
     least = np.full(n, np.inf)
     np.minimum.at(least, xd_a, primary)
     program = _Program(obj, coo_matrix(

@@ -172,8 +172,9 @@ class PlannerOptions:
         Attempts beyond ``recovery_rungs`` where the ladder's last one failed on drones
         that cannot be separated, in a fleet of at most ``joint_drones`` (whose failed
         attempts are proofs, and take seconds): each lengthens the arrival time of the
-        attempt before by ``time_stretch``, on the ladder's last grid (the finer one),
-        until one plans or fails otherwise.  Drones that take turns through a narrow gap
+        attempt before by ``time_stretch``, on the grid of the ladder's last rung (the
+        finer one, unless ``recovery_rungs`` ends the ladder before it), until one plans
+        or fails otherwise.  Drones that take turns through a narrow gap
         need time to wait for each other: a fleet of 9 between 15 zones, refused after
         1.25 times its first arrival time, plans at 1.56 times it.  From 0 to 20.
     recovery_sweeps:
@@ -1843,7 +1844,7 @@ class _Ladder:
     retimed: bool = False
     # where the ladder goes if the attempt from flights fails too
     resume: dict[str, Any] | None = None
-    stretched: int = 0  # attempts past the ladder's end on longer times (_STRETCHES)
+    stretched: int = 0  # attempts past the ladder's end on longer times (failed())
     stretching: bool = False  # whether the next attempt is one of them
     coarse: TimingOptions | None = None  # the timing of the rung before the finer grid
 
@@ -1893,7 +1894,7 @@ class _Ladder:
         ``stretch``: a failure that a later arrival may cure, ``"limits"`` (drones that
         cannot follow their corridors) or ``"separation"`` (drones that cannot be
         separated); where the ladder ends there, up to ``limit_rungs`` or
-        ``separation_rungs`` attempts follow (:data:`_STRETCHES`), each at
+        ``separation_rungs`` attempts follow, each at
         ``time_stretch`` times the arrival time before: for the limits on the grid of the
         rung before the finer one, for the separation on the finer one."""
         if suspects is not None:
@@ -1906,11 +1907,12 @@ class _Ladder:
                           crowded=crowded, whole=None if crowded else self.whole)
         if step[0] == _FINER and self.rung < _FINER:
             self.coarse = self.timing
-        rungs = getattr(self.opt, _STRETCHES[stretch]) if stretch else 0
+        rungs = {"limits": self.opt.limit_rungs, "separation": self.opt.separation_rungs,
+                 "": 0}[stretch]
         after: dict[str, Any] = dict(zip(("rung", "timing", "arrival_time"), step, strict=True))
         stretching = (self.stretched < rungs
                       and (self.stretched > 0 or not self._within(step[0])))
-        after |= {"stretching": stretching, "stretched": self.stretched + stretching}
+        after |= {"stretching": stretching, "stretched": self.stretched + int(stretching)}
         if stretching:  # the same rung, a later arrival
             limits = stretch == "limits" and self.rung == _FINER and self.coarse is not None
             after |= {"rung": self.rung, "timing": self.coarse if limits else self.timing,
@@ -1925,11 +1927,6 @@ class _Ladder:
             return
         for name, value in after.items():
             setattr(self, name, value)
-
-
-#: The failures that a later arrival time may cure, and the option that counts the attempts
-#: they get past the ladder's end (:meth:`_Ladder.failed`).
-_STRETCHES = {"limits": "limit_rungs", "separation": "separation_rungs"}
 
 
 def _infeasible(sc: Scenario, attempts: list[str],
