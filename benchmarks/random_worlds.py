@@ -1,14 +1,14 @@
 """Random worlds: what the generator's families never make, to find what the planner refuses.
 
-Run: ``.venv/bin/python benchmarks/random_worlds.py [N] [RNG_SEED] [--pads]``
-(BENCHMARKS.md used ``600 104`` and ``150 7 --pads``).  Each scenario has a world of
-60-900 m (a third of them long and thin), 0-24 zones of which about a third overlap an
-earlier one, 1-12 drones of mixed radii (0.2-6 m) and 1-5 goals of arrival radii
-0.5-40 m, starts and goals at least 7 m outside every zone; half have their own limits,
-and some a forced arrival time.  Prints every scenario that
-plans but fails verification, raises anything but the planner's named errors, or fails
-for a reason other than the assignment's capacity, a missing approach direction or the
-limits, then the counts by outcome.
+Run: ``.venv/bin/python benchmarks/random_worlds.py [N] [RNG_SEED] [--pads] [--drones LO-HI]
+[--goals LO-HI]`` (BENCHMARKS.md used ``600 104`` and ``150 7 --pads``).  Each scenario has a
+world of 60-900 m (a third of them long and thin), 0-24 zones of which about a third overlap
+an earlier one, 1-12 drones of mixed radii (0.2-6 m) and 1-5 goals of arrival radii 0.5-40 m
+(``--drones`` and ``--goals`` set other counts, LO to HI), starts and goals at least 7 m
+outside every zone; half have their own limits, and some a forced arrival time.  Prints
+every scenario that plans but fails verification, raises anything but the planner's named
+errors, or fails for a reason other than the assignment's capacity, a missing approach
+direction or the limits, then the counts by outcome.
 
 With ``--pads``, launch pads instead: 2-12 drones of one radius (0.5, 1 or 3 m) on a grid
 of 1-4 columns, spaced ``2 r`` plus 1 mm, 1 cm, 5 cm, 20 cm or 1 m, turned to a random
@@ -32,8 +32,10 @@ from swarmsync.generate import launch_grid
 EXPECTED = ("capacity", "limits", "arrival_time", "no approach direction")
 
 
-def world(rng: np.random.Generator) -> dict[str, object]:
-    """One random scenario (a document for ``parse_scenario``)."""
+def world(rng: np.random.Generator, drones: tuple[int, int] = (1, 12),
+          goals: tuple[int, int] = (1, 5)) -> dict[str, object]:
+    """One random scenario (a document for ``parse_scenario``) of ``drones[0]`` to
+    ``drones[1]`` drones and ``goals[0]`` to ``goals[1]`` goals."""
     w = float(rng.uniform(60, 900))
     h = float(w * rng.choice([1.0, rng.uniform(0.15, 1.0)]))
     x0, y0 = float(rng.uniform(-500, 500)), float(rng.uniform(-500, 500))
@@ -58,10 +60,10 @@ def world(rng: np.random.Generator) -> dict[str, object]:
         "zones": [{"center": c.tolist(), "radius": r} for c, r in zip(centers, radii, strict=True)],
         "drones": [{"id": f"D{i}", "start": spot(),
                     "radius": float(rng.choice([0.3, 1.0, 3.0, rng.uniform(0.2, 6)]))}
-                   for i in range(int(rng.integers(1, 13)))],
+                   for i in range(int(rng.integers(drones[0], drones[1] + 1)))],
         "goals": [{"id": f"G{i}", "position": spot(),
                    "arrival_radius": float(rng.choice([10.0, rng.uniform(0.5, 40)]))}
-                  for i in range(int(rng.integers(1, 6)))],
+                  for i in range(int(rng.integers(goals[0], goals[1] + 1)))],
     }
     if rng.random() < 0.5:
         v_max = float(rng.uniform(2, 30))
@@ -94,11 +96,12 @@ def pad(rng: np.random.Generator) -> dict[str, object]:
     }
 
 
-def main(n: int, rng_seed: int, pads: bool = False) -> None:
+def main(n: int, rng_seed: int, pads: bool = False, drones: tuple[int, int] = (1, 12),
+         goals: tuple[int, int] = (1, 5)) -> None:
     rng = np.random.default_rng(rng_seed)
     outcome: collections.Counter[str] = collections.Counter()
     for s in range(n):
-        doc = pad(rng) if pads else world(rng)
+        doc = pad(rng) if pads else world(rng, drones, goals)
         try:
             sc = ss.parse_scenario(doc, source=f"world {s}")
         except ScenarioError:
@@ -128,6 +131,14 @@ def main(n: int, rng_seed: int, pads: bool = False) -> None:
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if a != "--pads"]
+    argv = sys.argv[1:]
+    ranges = {"--drones": (1, 12), "--goals": (1, 5)}
+    for flag in ranges:
+        if flag in argv:
+            at = argv.index(flag)
+            lo, hi = argv[at + 1].split("-")
+            ranges[flag] = (int(lo), int(hi))
+            del argv[at : at + 2]
+    args = [a for a in argv if a != "--pads"]
     main(int(args[0]) if args else 600, int(args[1]) if len(args) > 1 else 104,
-         pads="--pads" in sys.argv)
+         pads="--pads" in argv, drones=ranges["--drones"], goals=ranges["--goals"])

@@ -282,9 +282,9 @@ def test_odd_cycles_of_clashes_are_solved_exactly(monkeypatch) -> None:
     calls = {"relaxed": 0, "integer": 0}
     real, relax = asg._branch_and_bound, asg.LinearRelaxation
 
-    def counted(program, lb, ub):
+    def counted(program, lb, ub, **kwargs):
         calls["integer"] += 1
-        return real(program, lb, ub)
+        return real(program, lb, ub, **kwargs)
 
     def relaxation(*args, **kwargs):
         calls["relaxed"] += 1
@@ -318,9 +318,9 @@ def _record_relaxations(monkeypatch) -> list[str]:
             log.append("rows")
             super().add_rows(rows, lower, upper)
 
-    def branch(program, lb, ub):
+    def branch(program, lb, ub, **kwargs):
         log.append("branch")
-        return real(program, lb, ub)
+        return real(program, lb, ub, **kwargs)
 
     monkeypatch.setattr(asg, "LinearRelaxation", Logged)
     monkeypatch.setattr(asg, "_branch_and_bound", branch)
@@ -488,30 +488,74 @@ def test_approach_legs_of_goals_facing_each_other_clash() -> None:
     assert not any((g, a) in used and (h, b) in used for g, a, h, b in cross)
 
 
+def _with_settled_drones(cost: list[np.ndarray], conflicts: list[list[tuple[int, int]]],
+                         extra: np.ndarray) -> tuple[list[np.ndarray], list[list[tuple[int, int]]]]:
+    """The instance with the drones of ``extra`` (their costs to the three approaches of a
+    goal of their own, which only they reach) added: a part whose relaxation is integral."""
+    n, more = cost[0].shape[0], extra.shape[0]
+    grown = [np.vstack([c, np.full((more, c.shape[1]), np.inf)]) for c in cost]
+    grown.append(np.vstack([np.full((n, extra.shape[1]), np.inf), extra]))
+    return grown, [*conflicts, []]
+
+
 def test_a_fractional_relaxation_is_settled_by_the_small_program(monkeypatch) -> None:
     """Where the relaxation is fractional, branch and bound over the drones with fractional
     choices (the others keep theirs) is accepted only when its objective is within the
     optimality gap of the relaxation's bound; every answer stays within that gap (a share
     of the least path cost) of brute force, and some instances need no branch and bound
-    over the whole program."""
+    over the whole program.  The odd cycles' instances get three drones more, which settle
+    at a goal of their own: the small program frees at most half the fleet, or it would
+    be hardly smaller than the whole one, and does not run.  Where its optimum is not
+    within the gap, the branch and bound over everything starts from it.  The parts do not
+    interact, so the optimum is the sum of theirs."""
     import swarmsync.assignment as asg
 
-    settled = {"small": 0, "whole": 0}
+    settled = {"small": 0, "whole": 0, "started": 0}
     real = asg._branch_and_bound
 
-    def counted(program, lb, ub):
-        settled["whole" if np.all(lb == 0) and np.all(ub == 1) else "small"] += 1
-        return real(program, lb, ub)
+    def counted(program, lb, ub, **kwargs):
+        whole = np.all(lb == 0) and np.all(ub == 1)
+        settled["whole" if whole else "small"] += 1
+        if whole:
+            settled["started"] += kwargs.get("start") is not None
+        return real(program, lb, ub, **kwargs)
 
     monkeypatch.setattr(asg, "_branch_and_bound", counted)
+    rng = np.random.default_rng(11)
     for cost, conflicts, force in _odd_cycle_instances():
-        best = _brute_force(cost, conflicts, force)
+        extra = rng.uniform(10, 100, (3, 3))
+        best = _brute_force(cost, conflicts, force) + _brute_force([extra], [[]], force)
+        cost, conflicts = _with_settled_drones(cost, conflicts, extra)
         res = assign(cost, conflicts, force)
         least = sum(min(c[d].min() for c in cost) for d in range(cost[0].shape[0]))
         assert res.objective <= best + asg._MIP_GAP * least + 1e-9
         assert assignment_objective(cost, res.goal, res.slot, force) == pytest.approx(
             res.objective, abs=1e-6)
     assert settled["small"] > 0
+    assert settled["started"] > 0  # from the small program's optimum, where it was no proof
+
+
+def test_a_relaxation_fractional_for_most_drones_goes_to_the_whole_program(
+        monkeypatch) -> None:
+    """The odd cycles' instances alone leave most of their two or three drones fractional:
+    no small program runs on more than half the fleet, and the branch and bound over
+    everything runs with HiGHS's own settings (probing, the feasibility jump); the answers
+    equal brute force."""
+    import swarmsync.assignment as asg
+
+    calls: list[tuple[str, bool]] = []
+    real = asg._branch_and_bound
+
+    def counted(program, lb, ub, **kwargs):
+        whole = bool(np.all(lb == 0) and np.all(ub == 1))
+        calls.append(("whole" if whole else "small", kwargs.get("thorough", False)))
+        return real(program, lb, ub, **kwargs)
+
+    monkeypatch.setattr(asg, "_branch_and_bound", counted)
+    for cost, conflicts, force in _odd_cycle_instances():
+        res = assign(cost, conflicts, force)
+        assert res.objective == pytest.approx(_brute_force(cost, conflicts, force), abs=1e-6)
+    assert calls and all(kind == "whole" and thorough for kind, thorough in calls)
 
 
 def test_with_fewer_drones_than_goals_the_path_cost_is_exactly_the_least() -> None:

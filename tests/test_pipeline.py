@@ -379,6 +379,30 @@ def test_a_mixed_fleet_too_large_for_its_goal_even_spaced_by_radii_is_told_so() 
                                     "so it was not solved")
 
 
+def test_an_assignment_program_beyond_program_rows_is_refused_naming_the_clashing_goals(
+        ) -> None:
+    """Six drones to two goals 25 m apart, whose approach legs clash: the program plans, and
+    above ``program_rows`` it is not solved (HiGHS's presolve, which no time limit stops,
+    ran for minutes on such a program of 110,223 rows); the refusal says so and names the
+    goals whose clashes make the program large."""
+    drones = [{"id": f"D{k}", "start": [20.0 + 15.0 * k, 20.0], "radius": 1.0}
+              for k in range(6)]
+    sc = ss.parse_scenario({"bounds": [0, 0, 300, 300], "zones": [], "drones": drones,
+                            "goals": [{"id": "G1", "position": [140, 200], "arrival_radius": 10.0},
+                                      {"id": "G2", "position": [165, 200],
+                                       "arrival_radius": 10.0}]})
+    ss.plan(sc)
+    small = ss.PlannerOptions(assignment=AssignmentOptions(program_rows=60))
+    with pytest.raises(InfeasiblePlanError) as info:
+        ss.plan(sc, small)
+    assert info.value.constraint == "size"
+    assert str(info.value) == (
+        "the 6 drones were not assigned to the goals: the assignment's program reached 61 "
+        "rows, more than 60 (AssignmentOptions.program_rows), so it was not solved, from the "
+        "clashes between approach legs of goals near each other (G1/G2); move those goals "
+        "apart, add goals elsewhere or use fewer drones")
+
+
 def test_two_goals_too_close_for_a_drone_each_are_named() -> None:
     """Two drones and two goals 8 m apart: each goal gets a drone, which arrives at the goal
     itself, so 5 m drones (10 m apart at least) cannot, while 3 m ones can.  The goals

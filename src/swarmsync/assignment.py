@@ -114,6 +114,15 @@ class AssignmentOptions:
         277,800 rows (``random_worlds.py 600 109``, world 277), on which HiGHS's presolve,
         which no time limit stops, ran for minutes; the largest in ``random_worlds.py
         600 104`` had 80,318 (3.1 s), and world 378's 64,957 took 32 s.
+    program_rows:
+        Most rows (an integer >= 0) of the program spaced for two of the fleet's largest
+        drones: a larger one is not solved, and the fleet is refused, saying so.  Its rows
+        are few (at most 197 in ``random_worlds.py 600 104``, 2,282 for 256 drones at 48
+        goals) unless goals near each other clash in many ways: their clashes' maximal
+        cliques are rows.  28 drones at 11 goals of 72 approaches, eight of them 10 m rings
+        close together (``random_worlds.py 300 122 --drones 13-40 --goals 4-12``, world
+        11), gave 110,223 rows with 2.8 million non-zeros, on which HiGHS's presolve ran
+        for over 15 minutes.
     """
 
     force_weight: float = 0.3
@@ -123,11 +132,13 @@ class AssignmentOptions:
     leg_tail: float = 30.0
     pairwise_drones: int = 16
     pairwise_rows: int = 150_000
+    program_rows: int = 100_000
 
     def __post_init__(self) -> None:
         check(self, force_weight=real(0.0, 10.0), min_approach_angle=real(0.0, 180.0),
               separation_margin=real(0.0, MAX_MARGIN), tie_share=real(0.0, 0.01),
-              leg_tail=real(0.0), pairwise_drones=whole(0), pairwise_rows=whole(0))
+              leg_tail=real(0.0), pairwise_drones=whole(0), pairwise_rows=whole(0),
+              program_rows=whole(0))
 
 
 @dataclass(frozen=True)
@@ -475,10 +486,12 @@ def assign(
         sets = [goals for goals in members.values() if len(goals) > 1]  # joined by clashes
         program, res = _cut_capacities(program, relaxation, res, uses, sets, cost, conflicts,
                                        cross or [])
+    start = None  # a feasible assignment, for the branch and bound over everything
     if _fractional(res):
-        res = _round_fractional(program, res, xd_a, nx)
+        res, start = _round_fractional(program, res, xd_a, nx)
     if res.x is None or _fractional(res):
-        res = _branch_and_bound(program, np.zeros(nv), np.ones(nv))
+        res = _branch_and_bound(program, np.zeros(nv), np.ones(nv), start=start,
+                                thorough=True)
     if res.x is None:
         raise InfeasiblePlanError(
             f"no assignment of drones to goals meets the constraints ({res.message})",
@@ -568,12 +581,15 @@ def _relaxation(program: _Program) -> LinearRelaxation:
 _DEVEX_COLUMNS = 100_000
 
 
-def _branch_and_bound(program: _Program, lb: np.ndarray, ub: np.ndarray) -> MilpSolution:
+def _branch_and_bound(program: _Program, lb: np.ndarray, ub: np.ndarray, *,
+                      start: np.ndarray | None = None, thorough: bool = False) -> MilpSolution:
     """``program`` with every variable integer within the bounds ``lb <= v <= ub``, by
-    HiGHS's branch and bound to the program's gap
+    HiGHS's branch and bound to the program's gap, from the feasible solution ``start`` if
+    given, with HiGHS's own settings if ``thorough``
     (:func:`~swarmsync.solvers.solve_milp`)."""
     return _in_time(solve_milp(program.cost, program.rows, program.lower, program.upper, lb,
-                               ub, program.gap, program.deadline), program)
+                               ub, program.gap, program.deadline, start=start,
+                               thorough=thorough), program)
 
 
 def _cut_capacities(program: _Program, relaxation: LinearRelaxation, relaxed: MilpSolution,
@@ -654,31 +670,39 @@ _CUT_ROUNDS = 4
 
 
 def _round_fractional(program: _Program, relaxed: MilpSolution, drone_of: np.ndarray,
-                      nx: int) -> MilpSolution:
-    """The program's optimum from a fractional relaxed one, when a small program proves it.
+                      nx: int) -> tuple[MilpSolution, np.ndarray | None]:
+    """The program's optimum from a fractional relaxed one, when a small program proves it,
+    and a feasible solution of the program if one was found.
 
     The drones whose choices are all integral in the relaxation keep them, and branch and
     bound runs over the others only.  Its optimum is feasible for the whole program, and
     when its objective is within the program's gap of the relaxation's, a lower bound of
     the whole program's, it is as good a certificate as branch and bound on everything
     gives (which stops at the same gap); otherwise the relaxed result is
-    returned unchanged and the caller runs branch and bound on everything.  At 64 drones the
-    clash rows between goals leave 63 fractional variables (15 drones); the small program
-    takes 0.08 s instead of 1.9 s over the whole program, to an assignment of the same
-    objective (70,814.5, relaxation 70,812.4).
+    returned unchanged with that optimum, from which the caller's branch and bound on
+    everything starts.  At 64 drones the clash rows between goals leave 63 fractional
+    variables (15 drones); the small program takes 0.08 s instead of 1.9 s over the whole
+    program, to an assignment of the same objective (70,814.5, relaxation 70,812.4).
+
+    Where more than half the drones' choices are fractional the small program is hardly
+    smaller, and is not solved: 28 drones at six goals whose arrival rings overlap left 27
+    fractional, and it took 110 s, to an optimum 69 above the relaxation's bound.
     """
     x = relaxed.x
     assert x is not None
     frac = np.abs(x[:nx] - np.round(x[:nx])) > _INTEGRAL
-    free = np.isin(drone_of, np.unique(drone_of[frac]))
+    fractional = np.unique(drone_of[frac])
+    if 2 * len(fractional) > len(np.unique(drone_of)):
+        return relaxed, None
+    free = np.isin(drone_of, fractional)
     lo, hi = np.zeros(len(x)), np.ones(len(x))
     lo[:nx][~free] = hi[:nx][~free] = np.round(x[:nx][~free])
     res = _branch_and_bound(program, lo, hi)
     if res.x is None:
-        return relaxed
+        return relaxed, None
     if res.objective > relaxed.objective + program.gap:
-        return relaxed
-    return res
+        return relaxed, res.x
+    return res, None
 
 
 def _cliques(slots: list[int], conflicts: list[tuple[int, int]]) -> list[tuple[int, ...]]:
@@ -910,10 +934,20 @@ def _assign_spaced(sc: Scenario, rm: Roadmap, table: PathTable, opt: AssignmentO
         raise InfeasiblePlanError(f"the {n} drones do not fit at the goals{mixed}: {why}",
                                   stage="assignment", constraint="capacity")
     try:
-        return assign(cost, conflicts, force, ties, opt.tie_share, cross, time_limit)
+        return assign(cost, conflicts, force, ties, opt.tie_share, cross, time_limit,
+                      max_rows=opt.program_rows)
     except InfeasiblePlanError as e:
         if e.constraint == "time_budget":
             raise
+        if e.constraint == "size":  # (its maximal cliques of clashing slots: goals near
+            # each other join theirs, and the cliques of the union can number 100,000s)
+            near = (f", from the clashes between approach legs of goals near each other "
+                    f"({clashing()})" if cross else "")
+            raise InfeasiblePlanError(
+                f"the {n} drones were not assigned to the goals: {e} "
+                f"(AssignmentOptions.program_rows), so it was not solved{near}; move those "
+                f"goals apart, add goals elsewhere or use fewer drones",
+                stage="assignment", constraint="size") from None
         caps = goal_capacities()
         stranded = _stranded(reach, caps)
         if stranded is not None:

@@ -404,21 +404,34 @@ _HIGHS_PROBING = 15
 
 def solve_milp(cost: np.ndarray, a: sp.csc_matrix, row_lower: np.ndarray,
                row_upper: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-               gap: float, deadline: float = math.inf) -> MilpSolution:
+               gap: float, deadline: float = math.inf, *, start: np.ndarray | None = None,
+               thorough: bool = False) -> MilpSolution:
     """Minimise ``cost'x`` over integer ``x`` subject to ``row_lower <= a x <= row_upper`` and
     ``lower <= x <= upper`` (infinite bounds are ``inf``) by HiGHS's branch and bound, through
     ``highspy``; it stops within ``gap`` (absolute) of the optimum.
 
-    Two settings differ from HiGHS's defaults, chosen on the assignment's programs (0-1
-    variables, rows of ones): no probing in the presolve, and no feasibility-jump heuristic.
-    At 64 drones the program over the drones whose relaxed choices are fractional then takes
-    0.06-0.09 s instead of 0.17-0.25 s (through ``scipy.optimize.milp``, which cannot switch
-    either off), probing being 0.13 s of it (HiGHS itself suggests switching it off when it
-    runs long), to the same optimal objective.
+    Two settings differ from HiGHS's defaults unless ``thorough``, chosen on the
+    assignment's small programs (0-1 variables, rows of ones): no probing in the presolve,
+    and no feasibility-jump heuristic.  At 64 drones the program over the drones whose
+    relaxed choices are fractional then takes 0.06-0.09 s instead of 0.17-0.25 s (through
+    ``scipy.optimize.milp``, which cannot switch either off), probing being 0.13 s of it
+    (HiGHS itself suggests switching it off when it runs long), to the same optimal
+    objective.  On a hard program they are what HiGHS needs: without them, 28 drones at six
+    goals whose arrival rings overlap (8,772 rows) found no feasible assignment in 15
+    minutes, its cut rounds at the root never ending; with them, the optimum in 41 s.
+    ``start``, a feasible solution, gives the search a bound to prune by from the outset.
     """
     h = _highs(cost, a, row_lower, row_upper, lower, upper, integer=True)
-    h.setOptionValue("presolve_rule_off", 1 << _HIGHS_PROBING)
-    h.setOptionValue("mip_heuristic_run_feasibility_jump", False)
+    if not thorough:
+        h.setOptionValue("presolve_rule_off", 1 << _HIGHS_PROBING)
+        h.setOptionValue("mip_heuristic_run_feasibility_jump", False)
+    if start is not None:
+        import highspy
+
+        known = highspy.HighsSolution()
+        known.col_value = np.asarray(start, dtype=float)
+        known.value_valid = True
+        h.setSolution(known)
     h.setOptionValue("mip_rel_gap", 0.0)
     h.setOptionValue("mip_abs_gap", float(gap))
     return _run(h, deadline)
