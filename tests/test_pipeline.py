@@ -1802,16 +1802,19 @@ def test_no_second_ladder_without_crowded_edges_or_time(monkeypatch, paper, case
 @pytest.mark.slow
 def test_a_fleet_crowded_through_one_gap_plans_on_spread_paths() -> None:
     """``dense`` 64 drones (seed 6): every attempt on the shortest paths fails on a group of
-    17-23 drones; on paths spread off the crowded edges the second ladder's first attempt
-    plans, at the first attempt's arrival time.  On minimum jerk, which this fleet was
-    found on: with the default weight on acceleration it plans on spread paths too, but on
-    the second ladder's second attempt."""
+    15-29 drones; on paths spread off the crowded edges the second ladder plans, at the
+    first attempt's arrival time.  On minimum jerk, which this fleet was found on.  Its
+    assignment's relaxation leaves 48 drones fractional, so the branch and bound runs over
+    the whole program, with HiGHS's own settings: an assignment of the same cost as the
+    one before them, on whose spread paths the second attempt plans (the first before)."""
     sc = generate_scenario("dense", drones=64, goals=16, zones=40, seed=6)
     plan = ss.plan(sc, ss.PlannerOptions(acceleration_weight=0.0))
     _check(sc, plan)
-    *shortest, spread = plan.stats["recovery"]
+    recovery = plan.stats["recovery"]
+    ladder = [r.startswith("the shortest paths did not plan: ") for r in recovery].index(True)
+    shortest = recovery[:ladder]
+    assert len(shortest) >= 3
     assert all("cannot all be separated" in r or "narrow lane" in r for r in shortest)
-    assert spread.startswith("the shortest paths did not plan: ")
     assert plan.stats["paths_spread"] > 0
     first = float(shortest[0].split("T = ")[1].split(" s")[0])  # (to 0.1 s)
     assert plan.arrival_time == pytest.approx(first, abs=0.06)
