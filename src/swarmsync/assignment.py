@@ -29,7 +29,10 @@ and bound over the whole program).  Cycles through goals
 that hold their counts can leave it fractional still (the 64-drone benchmark: 63
 fractional variables): branch and bound over those drones alone, the others kept, settles
 it when its objective is within the optimality gap of the relaxation's (0.06-0.09 s
-instead of 1.9 s over the whole program); otherwise branch and bound runs over everything.
+instead of 1.9 s over the whole program); otherwise branch and bound runs over everything,
+from that program's optimum and with HiGHS's own settings (directly, where more than half
+the drones are fractional).  A program of more rows than ``program_rows`` is not solved
+(:class:`AssignmentOptions`).
 The objective is
 ``sum c x - sum_g sum_m value_m y[g, m]`` with
 ``value_1`` large when there are fewer drones than goals (spread: cover as many goals as
