@@ -381,10 +381,10 @@ def test_a_mixed_fleet_too_large_for_its_goal_even_spaced_by_radii_is_told_so() 
 
 def test_an_assignment_program_beyond_program_rows_is_refused_naming_the_clashing_goals(
         ) -> None:
-    """Six drones to two goals 25 m apart, whose approach legs clash: the program plans, and
-    above ``program_rows`` it is not solved (HiGHS's presolve, which no time limit stops,
-    ran for minutes on such a program of 110,223 rows); the refusal says so and names the
-    goals whose clashes make the program large."""
+    """Six drones to two goals 25 m apart, whose approach legs clash: the fleet plans, and
+    above ``program_rows`` the program is not solved (HiGHS's presolve, which no time limit
+    stops, ran for over 15 minutes on one of 110,223 rows); the refusal says so and names
+    the goals whose clashes make the program large."""
     drones = [{"id": f"D{k}", "start": [20.0 + 15.0 * k, 20.0], "radius": 1.0}
               for k in range(6)]
     sc = ss.parse_scenario({"bounds": [0, 0, 300, 300], "zones": [], "drones": drones,
