@@ -379,12 +379,13 @@ def test_a_mixed_fleet_too_large_for_its_goal_even_spaced_by_radii_is_told_so() 
                                     "so it was not solved")
 
 
-def test_an_assignment_program_beyond_program_rows_is_refused_naming_the_clashing_goals(
+def test_an_assignment_program_beyond_program_entries_is_refused_naming_the_clashing_goals(
         ) -> None:
     """Six drones to two goals 25 m apart, whose approach legs clash: the fleet plans, and
-    above ``program_rows`` the program is not solved (HiGHS's presolve, which no time limit
-    stops, ran for over 15 minutes on one of 110,223 rows); the refusal says so and names
-    the goals whose clashes make the program large."""
+    above ``program_entries`` non-zeros in its rows of clashing slots the program is not
+    solved (HiGHS's presolve, which no time limit stops, ran for over 15 minutes on one
+    with 2.8 million); the refusal says so and names the goals whose clashes make the
+    program large."""
     drones = [{"id": f"D{k}", "start": [20.0 + 15.0 * k, 20.0], "radius": 1.0}
               for k in range(6)]
     sc = ss.parse_scenario({"bounds": [0, 0, 300, 300], "zones": [], "drones": drones,
@@ -392,15 +393,15 @@ def test_an_assignment_program_beyond_program_rows_is_refused_naming_the_clashin
                                       {"id": "G2", "position": [165, 200],
                                        "arrival_radius": 10.0}]})
     ss.plan(sc)
-    small = ss.PlannerOptions(assignment=AssignmentOptions(program_rows=60))
+    small = ss.PlannerOptions(assignment=AssignmentOptions(program_entries=60))
     with pytest.raises(InfeasiblePlanError) as info:
         ss.plan(sc, small)
     assert info.value.constraint == "size"
     assert str(info.value) == (
-        "the 6 drones were not assigned to the goals: the assignment's program reached 61 "
-        "rows, more than 60 (AssignmentOptions.program_rows), so it was not solved, from the "
-        "clashes between approach legs of goals near each other (G1/G2); move those goals "
-        "apart, add goals elsewhere or use fewer drones")
+        "the 6 drones were not assigned to the goals: the assignment's rows of clashing "
+        "slots reached 62 non-zeros, more than 60 (AssignmentOptions.program_entries), so "
+        "its program was not solved, from the clashes between approach legs of goals near "
+        "each other (G1/G2); move those goals apart, add goals elsewhere or use fewer drones")
 
 
 def test_two_goals_too_close_for_a_drone_each_are_named() -> None:

@@ -31,8 +31,8 @@ fractional variables): branch and bound over those drones alone, the others kept
 it when its objective is within the optimality gap of the relaxation's (0.06-0.09 s
 instead of 1.9 s over the whole program); otherwise branch and bound runs over everything,
 from that program's optimum and with HiGHS's own settings (directly, where more than half
-the drones are fractional).  A program of more rows than ``program_rows`` is not solved
-(:class:`AssignmentOptions`).
+the drones are fractional).  A program with more non-zeros in its rows of clashing slots
+than ``program_entries`` is not solved (:class:`AssignmentOptions`).
 The objective is
 ``sum c x - sum_g sum_m value_m y[g, m]`` with
 ``value_1`` large when there are fewer drones than goals (spread: cover as many goals as
@@ -117,15 +117,17 @@ class AssignmentOptions:
         277,800 rows (``random_worlds.py 600 109``, world 277), on which HiGHS's presolve,
         which no time limit stops, ran for minutes; the largest in ``random_worlds.py
         600 104`` had 80,318 (3.1 s), and world 378's 64,957 took 32 s.
-    program_rows:
-        Most rows (an integer >= 0) of the program spaced for two of the fleet's largest
-        drones: a larger one is not solved, and the fleet is refused, saying so.  Its rows
-        are few (at most 197 in ``random_worlds.py 600 104``, 2,282 for 256 drones at 48
-        goals) unless goals near each other clash in many ways: their clashes' maximal
-        cliques are rows.  28 drones at 11 goals of 72 approaches, eight of them 10 m rings
-        close together (``random_worlds.py 300 122 --drones 13-40 --goals 4-12``, world
-        11), gave 110,223 rows with 2.8 million non-zeros, on which HiGHS's presolve ran
-        for over 15 minutes.
+    program_entries:
+        Most non-zeros (an integer >= 0) in the rows of clashing slots of the program spaced
+        for two of the fleet's largest drones: a larger one is not solved, and the fleet is
+        refused, saying so.  Those rows are few (the 256-drone benchmark has 570 cliques)
+        unless goals near each other clash in many ways: their clashes' maximal cliques are
+        rows.  28 drones at 11 goals of 72 approaches, eight of them 10 m rings close
+        together (``random_worlds.py 300 122 --drones 13-40 --goals 4-12``, world 11), gave
+        110,223 rows and 2.8 million non-zeros, and 16 drones at 9 goals (``300 125``,
+        world 106) 32,464 rows and 1.3 million: on each HiGHS's presolve ran for over
+        15 and over 3 minutes.  The largest pairwise programs of ``random_worlds.py 600
+        104``, solved in 3-30 s, have about 160,000.
     """
 
     force_weight: float = 0.3
@@ -135,13 +137,13 @@ class AssignmentOptions:
     leg_tail: float = 30.0
     pairwise_drones: int = 16
     pairwise_rows: int = 150_000
-    program_rows: int = 100_000
+    program_entries: int = 400_000
 
     def __post_init__(self) -> None:
         check(self, force_weight=real(0.0, 10.0), min_approach_angle=real(0.0, 180.0),
               separation_margin=real(0.0, MAX_MARGIN), tie_share=real(0.0, 0.01),
               leg_tail=real(0.0), pairwise_drones=whole(0), pairwise_rows=whole(0),
-              program_rows=whole(0))
+              program_entries=whole(0))
 
 
 @dataclass(frozen=True)
@@ -299,6 +301,7 @@ def assign(
     time_limit: float = math.inf,
     radii: RadiusClashes | None = None,
     max_rows: float = math.inf,
+    max_entries: float = math.inf,
 ) -> Assignment:
     """Solve the assignment MILP exactly (its relaxation first, branch and bound if that is
     fractional).
@@ -328,13 +331,16 @@ def assign(
     max_rows:
         Most rows of the program; a larger one is not solved (``constraint="size"``), and
         its building stops where it passes them.
+    max_entries:
+        Most non-zeros of its rows of clashing slots (cliques and pairs), likewise.
 
     Raises
     ------
     InfeasiblePlanError
         When no assignment meets the constraints (e.g. more drones than slots); or, with
         ``constraint="time_budget"``, when HiGHS reached ``time_limit`` first; with
-        ``constraint="size"``, when the program has more than ``max_rows`` rows.
+        ``constraint="size"``, when the program has more than ``max_rows`` rows or more
+        than ``max_entries`` non-zeros in its rows of clashing slots.
     """
     deadline = time.perf_counter() + time_limit
     n = cost[0].shape[0]
@@ -366,19 +372,27 @@ def assign(
 
     rows, cols, vals, lo, hi = [], [], [], [], []
     r = 0
+    entries = 0  # non-zeros of the rows of clashing slots (at most one of them used)
 
     def add(cidx: np.ndarray, cval: np.ndarray, lb: float, ub: float) -> None:
-        nonlocal r
+        nonlocal r, entries
         rows.append(np.full(len(cidx), r))
         cols.append(cidx)
         vals.append(cval)
         lo.append(lb)
         hi.append(ub)
         r += 1
-        if r > max_rows:  # (stopped where it passes, not built in full to be dropped)
+        if lb == -np.inf and ub == 1.0:
+            entries += len(cidx)
+        # (stopped where it passes, not built in full to be dropped)
+        if r > max_rows:
             raise InfeasiblePlanError(f"the assignment's program reached {r:,} rows, more "
                                       f"than {max_rows:,.0f}", stage="assignment",
                                       constraint="size")
+        if entries > max_entries:
+            raise InfeasiblePlanError(f"the assignment's rows of clashing slots reached "
+                                      f"{entries:,} non-zeros, more than {max_entries:,.0f}",
+                                      stage="assignment", constraint="size")
 
     order = np.argsort(xd_a, kind="stable")
     bounds_d = np.searchsorted(xd_a[order], np.arange(n + 1))
@@ -938,7 +952,7 @@ def _assign_spaced(sc: Scenario, rm: Roadmap, table: PathTable, opt: AssignmentO
                                   stage="assignment", constraint="capacity")
     try:
         return assign(cost, conflicts, force, ties, opt.tie_share, cross, time_limit,
-                      max_rows=opt.program_rows)
+                      max_entries=opt.program_entries)
     except InfeasiblePlanError as e:
         if e.constraint == "time_budget":
             raise
@@ -948,7 +962,8 @@ def _assign_spaced(sc: Scenario, rm: Roadmap, table: PathTable, opt: AssignmentO
                     f"({clashing()})" if cross else "")
             raise InfeasiblePlanError(
                 f"the {n} drones were not assigned to the goals: {e} "
-                f"(AssignmentOptions.program_rows), so it was not solved{near}; move those "
+                f"(AssignmentOptions.program_entries), so its program was not solved{near}; "
+                f"move those "
                 f"goals apart, add goals elsewhere or use fewer drones",
                 stage="assignment", constraint="size") from None
         caps = goal_capacities()
