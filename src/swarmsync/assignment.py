@@ -505,7 +505,7 @@ def assign(
                                        cross or [])
     start = None  # a feasible assignment, for the branch and bound over everything
     if _fractional(res):
-        res, start = _round_fractional(program, res, xd_a, nx)
+        res, start = _round_fractional(program, res, xd_a, nx, n)
     if res.x is None or _fractional(res):
         res = _branch_and_bound(program, np.zeros(nv), np.ones(nv), start=start,
                                 thorough=True)
@@ -687,7 +687,7 @@ _CUT_ROUNDS = 4
 
 
 def _round_fractional(program: _Program, relaxed: MilpSolution, drone_of: np.ndarray,
-                      nx: int) -> tuple[MilpSolution, np.ndarray | None]:
+                      nx: int, n_drones: int) -> tuple[MilpSolution, np.ndarray | None]:
     """The program's optimum from a fractional relaxed one, when a small program proves it,
     and a feasible solution of the program if one was found.
 
@@ -709,7 +709,7 @@ def _round_fractional(program: _Program, relaxed: MilpSolution, drone_of: np.nda
     assert x is not None
     frac = np.abs(x[:nx] - np.round(x[:nx])) > _INTEGRAL
     fractional = np.unique(drone_of[frac])
-    if 2 * len(fractional) > len(np.unique(drone_of)):
+    if 2 * len(fractional) > n_drones:
         return relaxed, None
     free = np.isin(drone_of, fractional)
     lo, hi = np.zeros(len(x)), np.ones(len(x))
